@@ -1,0 +1,284 @@
+"""Boundaries: ordered closed polygons in mm, padded into fixed-size buckets.
+
+A :class:`Boundary` is a pytree (a ``NamedTuple``) of arrays, so it passes straight
+through ``jax.jit`` and ``jax.vmap``. Every per-point array has the *bucket* length
+(a multiple of 64) and ``count`` says how many entries are real; kernels index modulo
+``count`` so padded slots are never read. Padded slots hold a copy of point
+``j mod count`` so that even a careless reader sees valid geometry.
+
+Conventions (DESIGN.md): units mm, x right, y up, the polygon counter-clockwise
+(interior on the left), no repeated consecutive points.
+
+Everything here that builds a boundary runs on the host in numpy (it validates input
+and raises ``ValueError``); the result holds ``jax`` arrays.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+BUCKET_MULTIPLE = 64
+#: The largest bucket allowed by default (points per boundary).
+MAX_BUCKET = 4096
+#: Default normal smoothing window k (see README "Normals": measured on pixel circles).
+DEFAULT_WINDOW = 3
+
+
+def bucket_for(n: int, multiple: int = BUCKET_MULTIPLE) -> int:
+    """The smallest multiple of ``multiple`` that holds ``n`` points.
+
+    >>> bucket_for(226), bucket_for(64), bucket_for(1)
+    (256, 64, 64)
+    """
+    return max(multiple, -(-int(n) // multiple) * multiple)
+
+
+class Boundary(NamedTuple):
+    """A closed CCW boundary padded to a bucket, with its derived geometry.
+
+    Fields (a batch of boundaries carries a leading axis on every field):
+      points:     (bucket, 2) boundary points in mm; slots >= count are padding.
+      normals:    (bucket, 2) inward unit normals, a_i = left normal of x[i+k] - x[i-k].
+      count:      () int32, the number of real points N.
+      centroid:   (2,) area centroid c of the polygon (centre of gravity).
+      rho:        () max |x_i - c|, the torque arm that makes wrenches unit-free.
+      moments:    (bucket,) m_i = (x_i - c) x a_i (z component); > 0 is counter-clockwise.
+      arclength:  (bucket,) arc length from point 0 to point i along the polygon, mm.
+      perimeter:  () polygon perimeter, mm.
+      area:       () polygon area, mm^2 (> 0).
+      freedom_start: (bucket,) angle (rad) of x_i - x_{i-k}: start of the freedom arc.
+      freedom_width: (bucket,) CCW width (rad) of the freedom arc, from x_i - x_{i-k}
+                  to x_i - x_{i+k}; pi on a straight edge, pi + turn at a corner.
+    """
+
+    points: jax.Array
+    normals: jax.Array
+    count: jax.Array
+    centroid: jax.Array
+    rho: jax.Array
+    moments: jax.Array
+    arclength: jax.Array
+    perimeter: jax.Array
+    area: jax.Array
+    freedom_start: jax.Array
+    freedom_width: jax.Array
+
+    # ------------------------------------------------------------------ building
+    @classmethod
+    def from_points(
+        cls,
+        points_mm,
+        *,
+        window: int = DEFAULT_WINDOW,
+        bucket: int | None = None,
+        max_bucket: int = MAX_BUCKET,
+    ) -> "Boundary":
+        """Build a boundary from an ordered closed point list in mm.
+
+        The list may be clockwise or counter-clockwise (it is made CCW), may repeat its
+        first point at the end, and may contain consecutive duplicates (removed).
+
+        Args:
+          points_mm: (N, 2) array-like of x, y in mm, in order along the boundary.
+          window: the normal smoothing window k >= 1: a_i is the left normal of
+            x[i+k] - x[i-k]. Pixel boundaries need k > 1 (README, "Normals").
+          bucket: the padded length; default the smallest multiple of 64 >= N.
+          max_bucket: the largest bucket allowed.
+
+        Returns:
+          A ``Boundary`` with jax arrays.
+
+        Raises:
+          ValueError: if the input is not (N, 2), holds NaN or inf, has fewer than 4
+            distinct points, has zero area, or does not fit ``max_bucket``/``bucket``.
+
+        >>> b = Boundary.from_points([[0, 0], [10, 0], [10, 10], [0, 10]], window=1)
+        >>> int(b.count), b.points.shape, [float(v) for v in b.centroid]
+        (4, (64, 2), [5.0, 5.0])
+        >>> [float(v) for v in b.normals[0]]  # corner (0,0): left normal of (0,10)-(10,0)... inward
+        [0.7071067690849304, 0.7071067690849304]
+        """
+        pts = _clean_points(points_mm)
+        n = len(pts)
+        if window < 1 or not isinstance(window, (int, np.integer)):
+            raise ValueError(f"window must be a positive integer, got {window!r}")
+        if bucket is None:
+            bucket = bucket_for(n)
+        if bucket % BUCKET_MULTIPLE or bucket <= 0:
+            raise ValueError(f"bucket must be a positive multiple of {BUCKET_MULTIPLE}, got {bucket}")
+        if n > bucket or bucket > max_bucket:
+            raise ValueError(
+                f"boundary has {n} points, more than the bucket/limit allows "
+                f"(bucket {bucket}, max_bucket {max_bucket}); resample it to fewer points"
+            )
+        geom = _geometry(pts, int(window))
+        idx = np.arange(bucket) % n
+        f32 = np.float32
+        return cls(
+            points=jnp.asarray(pts[idx], f32),
+            normals=jnp.asarray(geom["normals"][idx], f32),
+            count=jnp.asarray(n, jnp.int32),
+            centroid=jnp.asarray(geom["centroid"], f32),
+            rho=jnp.asarray(geom["rho"], f32),
+            moments=jnp.asarray(geom["moments"][idx], f32),
+            arclength=jnp.asarray(geom["arclength"][idx], f32),
+            perimeter=jnp.asarray(geom["perimeter"], f32),
+            area=jnp.asarray(geom["area"], f32),
+            freedom_start=jnp.asarray(geom["freedom_start"][idx], f32),
+            freedom_width=jnp.asarray(geom["freedom_width"][idx], f32),
+        )
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def bucket(self) -> int:
+        """The padded length (the last-but-one axis of ``points``)."""
+        return int(self.points.shape[-2])
+
+    @property
+    def is_batched(self) -> bool:
+        return self.points.ndim == 3
+
+    def valid_points(self) -> np.ndarray:
+        """The N real points of an unbatched boundary, as a numpy array (host)."""
+        if self.is_batched:
+            raise ValueError("valid_points() takes one boundary; index the batch first")
+        return np.asarray(self.points)[: int(self.count)]
+
+    def repad(self, bucket: int) -> "Boundary":
+        """The same boundary in another bucket (host-side; unbatched only)."""
+        if self.is_batched:
+            raise ValueError("repad() takes one boundary; index the batch first")
+        n = int(self.count)
+        if bucket % BUCKET_MULTIPLE or bucket < n:
+            raise ValueError(f"bucket {bucket} is not a multiple of {BUCKET_MULTIPLE} holding {n} points")
+        idx = np.arange(bucket) % n
+        per_point = {"points", "normals", "moments", "arclength", "freedom_start", "freedom_width"}
+        return Boundary(**{
+            name: (jnp.asarray(np.asarray(val)[idx]) if name in per_point else val)
+            for name, val in self._asdict().items()
+        })
+
+    def select(self, i) -> "Boundary":
+        """Boundary ``i`` (or a sub-batch for a slice/array) of a batch."""
+        if not self.is_batched:
+            raise ValueError("select() takes a batch of boundaries")
+        return jax.tree_util.tree_map(lambda x: x[i], self)
+
+    @property
+    def batch_size(self) -> int:
+        """The number of boundaries in a batch (1 for an unbatched boundary)."""
+        return int(self.points.shape[0]) if self.is_batched else 1
+
+
+def pad_boundaries(boundaries: Sequence, *, bucket: int | None = None, **kwargs) -> Boundary:
+    """Stack boundaries of different lengths into one batch on one bucket.
+
+    Args:
+      boundaries: ``Boundary`` objects or (N, 2) point arrays in mm (those are built with
+        ``Boundary.from_points(points, **kwargs)``).
+      bucket: the common bucket; default the largest bucket among them.
+
+    Returns:
+      A batched ``Boundary``: every field has a leading axis of len(boundaries).
+
+    >>> sq = [[0, 0], [10, 0], [10, 10], [0, 10]]
+    >>> batch = pad_boundaries([sq, [[0, 0], [20, 0], [20, 5], [10, 9], [0, 5]]], window=1)
+    >>> batch.points.shape, [int(c) for c in batch.count]
+    ((2, 64, 2), [4, 5])
+    """
+    if len(boundaries) == 0:
+        raise ValueError("pad_boundaries needs at least one boundary")
+    built = [b if isinstance(b, Boundary) else Boundary.from_points(b, **kwargs) for b in boundaries]
+    for b in built:
+        if b.is_batched:
+            raise ValueError("pad_boundaries takes unbatched boundaries")
+    target = bucket if bucket is not None else max(b.bucket for b in built)
+    built = [b if b.bucket == target else b.repad(target) for b in built]
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *built)
+
+
+def stack_boundaries(boundaries: Sequence[Boundary]) -> Boundary:
+    """Stack boundaries that already share a bucket (no re-padding)."""
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *boundaries)
+
+
+# ---------------------------------------------------------------------- host maths
+def _clean_points(points_mm) -> np.ndarray:
+    try:
+        pts = np.asarray(points_mm, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"boundary points must be numbers: {err}") from None
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise ValueError(f"boundary points must have shape (N, 2), got {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        bad = int(np.sum(~np.isfinite(pts).all(axis=1)))
+        raise ValueError(f"boundary has {bad} point(s) with NaN or inf")
+    if len(pts) == 0:
+        raise ValueError("boundary has no points")
+    # drop consecutive duplicates, including a closing point equal to the first
+    keep = np.any(pts != np.roll(pts, 1, axis=0), axis=1)
+    if not keep.any():
+        keep[0] = True
+    pts = pts[keep]
+    if len(np.unique(pts, axis=0)) < 4:
+        raise ValueError(
+            f"boundary needs at least 4 distinct points, got {len(np.unique(pts, axis=0))}"
+        )
+    area = _signed_area(pts)
+    scale = np.ptp(pts, axis=0).max()
+    if abs(area) <= 1e-12 * max(scale, 1e-300) ** 2:
+        raise ValueError("boundary has zero area (its points are collinear or it folds onto itself)")
+    if area < 0:  # make it counter-clockwise, keeping point 0 first
+        pts = np.concatenate([pts[:1], pts[:0:-1]])
+    return pts
+
+
+def _signed_area(pts: np.ndarray) -> float:
+    x, y = pts[:, 0], pts[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(norm > 0, norm, 1.0)
+
+
+def _geometry(pts: np.ndarray, window: int) -> dict:
+    n = len(pts)
+    x, y = pts[:, 0], pts[:, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cross = x * yn - xn * y
+    area = 0.5 * cross.sum()
+    centroid = np.array([((x + xn) * cross).sum(), ((y + yn) * cross).sum()]) / (6.0 * area)
+    k = min(window, max(1, (n - 1) // 2))
+    ahead = np.roll(pts, -k, axis=0)  # x[i+k]
+    behind = np.roll(pts, k, axis=0)  # x[i-k]
+    chord = ahead - behind
+    # a chord of zero length (a spike folding back on itself): fall back to window 1
+    degenerate = np.linalg.norm(chord, axis=1) == 0
+    if degenerate.any():
+        chord[degenerate] = (np.roll(pts, -1, axis=0) - np.roll(pts, 1, axis=0))[degenerate]
+    normals = _unit(np.stack([-chord[:, 1], chord[:, 0]], axis=1)) + 0.0  # left normal = inward
+    rel = pts - centroid
+    moments = rel[:, 0] * normals[:, 1] - rel[:, 1] * normals[:, 0]
+    seg = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
+    arclength = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+    back = pts - behind    # direction of x_i - x_{i-k}: start of the freedom arc
+    fwd = pts - ahead      # direction of x_i - x_{i+k}: its end
+    start = np.arctan2(back[:, 1], back[:, 0])
+    end = np.arctan2(fwd[:, 1], fwd[:, 0])
+    width = np.mod(end - start, 2 * np.pi)
+    return dict(
+        normals=normals,
+        centroid=centroid,
+        rho=float(np.max(np.linalg.norm(rel, axis=1))),
+        moments=moments,
+        arclength=arclength,
+        perimeter=float(seg.sum()),
+        area=float(area),
+        freedom_start=start,
+        freedom_width=width,
+    )

@@ -1,0 +1,569 @@
+"""The paper's genetic algorithm (Gordy's GA.M 1.1x) as one jit-compiled program.
+
+One GA generation of every frame of a batch is one step of a ``lax.while_loop``; the
+population fitness is vmapped over genomes and frames. Every frame stops on its own
+criterion (a stopped frame no longer changes: the batched loop selects its old state) and
+the loop ends when all frames have stopped.
+
+GA.M, as DESIGN.md spells it out, per iteration t = 1, 2, ...:
+
+1. evaluate all m genomes (t = 1: m genomes drawn uniformly, or seeded by ``init``);
+2. elitism ``paper``: the worst genome of the new generation is replaced by the previous
+   best (the paper's reading, default); ``gordy``: every 50 iterations the best so far
+   replaces the last genome;
+3. gain = max(best so far, generation best) - best so far; a gain above ``gain_tol``
+   resets the no-gain counter, otherwise it grows by one; keep the best so far;
+4. stop when the no-gain counter exceeds ``stall_generations`` or t reaches
+   ``max_generations``;
+5. reproduction by roulette; single-point crossover of genome i with genome i + m/2 with
+   the crossover rate; every gene redrawn uniformly with the mutation rate.
+
+Fitness is compared through an exact ranking key (objective.ranking_key): feasible grasps
+by their value, infeasible ones below all feasible ones, by their number of violations.
+
+Structure (generation size, encoding, selection, elitism) is static; rates, limits and
+``min_separation_mm`` are traced arrays, so configs that differ only in them share one
+compiled program, and can be vmapped over for parameter sweeps.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from functools import partial
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .boundary import Boundary
+from .closure import accessibility_closure, contact_table, epsilon_quality, gather_contacts
+from .objective import ObjectiveTerms, _terms, penalized, ranking_key
+
+ENCODINGS = ("positions", "bitstring")
+SELECTIONS = ("paper", "feasible")
+ELITISMS = ("paper", "gordy")
+
+#: ``stop_reason`` codes of a solve result.
+STOP_RUNNING, STOP_STALL, STOP_MAX_GENERATIONS = 0, 1, 2
+STOP_REASONS = {STOP_RUNNING: "running", STOP_STALL: "stall", STOP_MAX_GENERATIONS: "max_generations"}
+GORDY_ELITE_PERIOD = 50
+
+
+@dataclasses.dataclass(frozen=True)
+class GAConfig:
+    """GA parameters, with the paper's values as defaults (section 4).
+
+    Attributes:
+      generation_size: m, the population size (even, >= 4). Static: changing it recompiles.
+      crossover_rate: probability that a pair (i, i + m/2) crosses, in [0, 1].
+      mutation_rate: probability that a gene is redrawn, in [0, 1]. For ``bitstring`` it
+        applies per bit scaled by 4 / N (the expected number of redrawn genes per genome
+        equals that of ``positions``); the paper's literal per-bit rate would redraw ~27
+        bits of a 226-point string every generation and never keep four fingers.
+      max_generations: the most iterations (> 0).
+      stall_generations: stop after this many iterations without a gain (> 0).
+      gain_tol: the smallest gain that resets the stall counter (GA.M: 1e-4).
+      elitism: ``paper`` (worst of each new generation <- previous best) or ``gordy``
+        (every 50 iterations the best replaces the last genome).
+      encoding: ``positions`` (four integer indices) or ``bitstring`` (one bit a point).
+      selection: ``paper``: roulette on (f - min f) ** (1 + ln(t) / 100) with the -1e20
+        penalties, as in GA.M (every feasible genome then weighs the same in float);
+        ``feasible``: the same roulette over the feasible genomes only, shifted by the
+        smallest feasible value, which keeps the pressure among feasible grasps.
+      min_separation_mm: the smallest distance between two fingertips (0 in the paper).
+    """
+
+    generation_size: int = 60
+    crossover_rate: float = 0.80
+    mutation_rate: float = 0.12
+    max_generations: int = 5000
+    stall_generations: int = 1000
+    gain_tol: float = 1e-4
+    elitism: str = "paper"
+    encoding: str = "positions"
+    selection: str = "feasible"
+    min_separation_mm: float = 0.0
+
+    def __post_init__(self):
+        m = self.generation_size
+        if not isinstance(m, int) or isinstance(m, bool) or m < 4 or m % 2:
+            raise ValueError(f"generation_size must be an even integer >= 4, got {m!r}")
+        for name in ("crossover_rate", "mutation_rate"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not 0.0 <= float(v) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {v!r}")
+        for name in ("max_generations", "stall_generations"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        if not isinstance(self.gain_tol, (int, float)) or self.gain_tol < 0:
+            raise ValueError(f"gain_tol must be >= 0, got {self.gain_tol!r}")
+        ms = self.min_separation_mm
+        if not isinstance(ms, (int, float)) or not math.isfinite(ms) or ms < 0:
+            raise ValueError(f"min_separation_mm must be a finite number >= 0, got {ms!r}")
+        for name, allowed in (("elitism", ELITISMS), ("encoding", ENCODINGS), ("selection", SELECTIONS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"unknown {name} {getattr(self, name)!r}; choose one of {allowed}")
+
+    @classmethod
+    def paper(cls) -> "GAConfig":
+        """The paper's GA literally: 60, 0.80, 0.12, 5000, 1000, GA.M's roulette with the
+        -1e20 penalties, the paper's elitism and its bit string."""
+        return cls(selection="paper", elitism="paper", encoding="bitstring")
+
+    @classmethod
+    def from_toml(cls, path) -> "GAConfig":
+        """Read a config from a TOML file: keys at the top level or under ``[ga]``."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ValueError(f"config file not found: {path}") from None
+        except tomllib.TOMLDecodeError as err:
+            raise ValueError(f"{path}: not valid TOML: {err}") from None
+        return cls.from_dict(data.get("ga", data), source=str(path))
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "config") -> "GAConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"{source}: unknown GA key(s) {unknown}; known keys: {sorted(names)}")
+        return cls(**data)
+
+    def replace(self, **changes) -> "GAConfig":
+        return dataclasses.replace(self, **changes)
+
+    # the split between what compiles and what is traced
+    def structure(self) -> "GAStructure":
+        return GAStructure(self.generation_size, self.encoding, self.selection, self.elitism)
+
+    def params(self) -> "GAParams":
+        f32 = jnp.float32
+        return GAParams(
+            crossover_rate=jnp.asarray(self.crossover_rate, f32),
+            mutation_rate=jnp.asarray(self.mutation_rate, f32),
+            max_generations=jnp.asarray(self.max_generations, jnp.int32),
+            stall_generations=jnp.asarray(self.stall_generations, jnp.int32),
+            gain_tol=jnp.asarray(self.gain_tol, f32),
+            min_separation_mm=jnp.asarray(self.min_separation_mm, f32),
+        )
+
+
+class GAStructure(NamedTuple):
+    """The static (compile-time) part of a config."""
+
+    generation_size: int
+    encoding: str
+    selection: str
+    elitism: str
+
+
+class GAParams(NamedTuple):
+    """The traced part of a config: scalars, or arrays with a leading batch axis."""
+
+    crossover_rate: jax.Array
+    mutation_rate: jax.Array
+    max_generations: jax.Array
+    stall_generations: jax.Array
+    gain_tol: jax.Array
+    min_separation_mm: jax.Array
+
+
+class GAState(NamedTuple):
+    """The state of one frame's GA between generations."""
+
+    genomes: jax.Array  # (m, 4) int32 positions, or (m, bucket) bool bits
+    key: jax.Array  # ranking key of each genome, (m,)
+    best_genome: jax.Array  # (4,) or (bucket,)
+    best_key: jax.Array  # ()
+    generation: jax.Array  # () int32, generations evaluated
+    stall: jax.Array  # () int32, generations without a gain
+    stop_reason: jax.Array  # () int32, STOP_* (0 while running)
+    seed: jax.Array  # (2,) uint32 words drawn from the frame's jax key (generation_uniforms)
+
+
+class SolveResult(NamedTuple):
+    """One frame's answer (a batch carries a leading axis on every field)."""
+
+    indices: jax.Array  # (4,) int32, sorted
+    points: jax.Array  # (4, 2) mm
+    normals: jax.Array  # (4, 2) inward unit normals
+    objective: jax.Array  # the paper's f (value + violations * -1e20)
+    value: jax.Array  # the feasible part of f, exact
+    violations: jax.Array  # int32, u1 + u2 + u3 + u4 (0 = feasible)
+    epsilon: jax.Array  # Ferrari-Canny quality
+    form_closure: jax.Array  # bool, exact test
+    accessibility_closure: jax.Array  # bool, the paper's translational test
+    generations: jax.Array  # int32
+    stop_reason: jax.Array  # int32, STOP_*
+    history: jax.Array | None  # (H,) best ranking key per generation, when asked
+
+
+# ------------------------------------------------------------------ operators
+def draw_genomes(rng, n: int, count, structure: GAStructure, bucket: int) -> jax.Array:
+    """n genomes with every gene uniform in its range.
+
+    ``positions``: four indices uniform in [0, count). ``bitstring``: four distinct bits
+    set uniformly (a uniform draw of all N bits would almost never hold exactly four ones).
+    """
+    if structure.encoding == "positions":
+        return _sort4(jax.random.randint(rng, (n, 4), 0, count, jnp.int32))
+    u = jax.random.uniform(rng, (n, bucket))
+    u = jnp.where(jnp.arange(bucket) < count, u, 2.0)  # padded bits are never set
+    fourth = jnp.sort(u, axis=-1)[:, 3:4]
+    return u <= fourth
+
+
+def decode(genomes, structure: GAStructure) -> tuple[jax.Array, jax.Array]:
+    """Genomes to (indices (..., 4), extra u1 violation (...)).
+
+    A bit string with other than four ones is infeasible (u1); its first set bits (or 0)
+    stand in as indices.
+    """
+    if structure.encoding == "positions":
+        return genomes, jnp.zeros(genomes.shape[:-1], bool)
+    ones = jnp.cumsum(genomes.astype(jnp.int32), axis=-1)
+    idx = jnp.stack([jnp.argmax(ones >= j + 1, axis=-1) for j in range(4)], axis=-1).astype(jnp.int32)
+    return idx, ones[..., -1] != 4
+
+
+def encode(indices, structure: GAStructure, bucket: int) -> jax.Array:
+    """Indices (..., 4) to genomes of the encoding."""
+    indices = jnp.asarray(indices, jnp.int32)
+    if structure.encoding == "positions":
+        return _sort4(indices)
+    return jnp.any(indices[..., :, None] == jnp.arange(bucket), axis=-2)
+
+
+def selection_weights(keys, generation, structure: GAStructure) -> jax.Array:
+    """Roulette weights of a generation from the genomes' ranking keys.
+
+    ``paper``: (f - min f) ** (1 + ln(t) / 100), f the paper's penalized objective (its
+    value is lost under -1e20 in float32, as in GA.M's float64). ``feasible``: the same
+    over feasible genomes, shifted by the smallest feasible value; infeasible genomes
+    weigh 0 unless none is feasible, when fewer violations weigh more.
+    """
+    power = 1.0 + jnp.log(generation.astype(jnp.float32)) / 100.0
+    if structure.selection == "paper":
+        shifted = keys - jnp.min(keys)
+    else:
+        feasible = keys > 0.5 * objective_floor()
+        any_feasible = jnp.any(feasible)
+        low = jnp.min(jnp.where(feasible, keys, jnp.inf))
+        shifted = jnp.where(
+            any_feasible,
+            jnp.where(feasible, keys - low, 0.0),
+            keys - jnp.min(keys),
+        )
+    return jnp.power(jnp.maximum(shifted, 0.0), power)
+
+
+def roulette(u, weights) -> jax.Array:
+    """Draw len(weights) indices with probability proportional to the weights (uniform
+    when they are all zero or not finite).
+
+    Args:
+      u: (m,) uniforms in [0, 1), one per draw.
+      weights: (m,) non-negative weights.
+    """
+    m = weights.shape[-1]
+    cum = jnp.cumsum(weights)
+    total = cum[-1]
+    ok = (total > 0) & jnp.isfinite(total)
+    cum = jnp.where(ok, cum, jnp.arange(1, m + 1, dtype=cum.dtype))
+    return jnp.minimum(jnp.searchsorted(cum, u * cum[-1], side="right", method="compare_all"), m - 1)
+
+
+def crossover(u, genomes, rate, count, structure: GAStructure) -> jax.Array:
+    """Single-point crossover of genome i with genome i + m/2, each pair with ``rate``:
+    the genes after a uniform cut point in [1, genes) are swapped.
+
+    Args:
+      u: (2, m/2) uniforms: whether each pair crosses, and where it is cut.
+      genomes: (m, G) genomes.
+      rate: the crossover rate (traced).
+      count: the boundary's point count (genes of a bit string).
+    """
+    m, length = genomes.shape
+    half = m // 2
+    a, b = genomes[:half], genomes[half:]
+    do = u[0] < rate
+    genes = 4 if structure.encoding == "positions" else count
+    cut = 1 + jnp.floor(u[1] * (genes - 1)).astype(jnp.int32)
+    swap = do[:, None] & (jnp.arange(length)[None, :] >= cut[:, None])
+    return jnp.concatenate([jnp.where(swap, b, a), jnp.where(swap, a, b)])
+
+
+def mutate(u, genomes, rate, count, structure: GAStructure) -> jax.Array:
+    """Every gene, with probability ``rate``, is redrawn uniformly in its range.
+
+    Args:
+      u: (2, *genomes.shape) uniforms: whether each gene is redrawn, and its new value.
+      genomes: (m, G) genomes.
+      rate: the mutation rate (traced); per bit scaled by 4 / count for bit strings.
+      count: the boundary's point count.
+    """
+    if structure.encoding == "positions":
+        new = jnp.minimum(jnp.floor(u[1] * count).astype(jnp.int32), count - 1)
+        return jnp.where(u[0] < rate, new, genomes)
+    per_bit = rate * 4.0 / count.astype(jnp.float32)
+    valid = jnp.arange(genomes.shape[-1]) < count
+    return jnp.where((u[0] < per_bit) & valid, u[1] < 0.5, genomes)
+
+
+def _mix32(x):
+    """lowbias32 (C. Wellons): a bijective 32-bit integer hash with low bias."""
+    x = x ^ (x >> 16)
+    x = x * jnp.uint32(0x7FEB352D)
+    x = x ^ (x >> 15)
+    x = x * jnp.uint32(0x846CA68B)
+    return x ^ (x >> 16)
+
+
+def generation_uniforms(seed, generation, m: int, genome_length: int):
+    """All the uniforms one generation needs: selection (m,), crossover (2, m/2),
+    mutation (2, m, G).
+
+    A counter-based stream: word j of generation t is mix(mix(seed0 ^ mix(t ^ seed1)) +
+    j * golden), with ``seed`` two words drawn once from the frame's jax key. Five times
+    cheaper per word than threefry, which dominated a generation of 200 frames on the CPU;
+    pure and deterministic, so the same key gives the same answer bit for bit.
+    """
+    n_sel, n_cross, n_mut = m, m, 2 * m * genome_length
+    t = jnp.asarray(generation, jnp.uint32)
+    base = _mix32(seed[0] ^ _mix32(t ^ seed[1]))
+    lanes = jnp.arange(n_sel + n_cross + n_mut, dtype=jnp.uint32)
+    bits = _mix32(base + lanes * jnp.uint32(0x9E3779B9))
+    u = (bits >> 8).astype(jnp.float32) * jnp.float32(2.0**-24)
+    return (
+        u[:n_sel],
+        u[n_sel : n_sel + n_cross].reshape(2, m // 2),
+        u[n_sel + n_cross :].reshape(2, m, genome_length),
+    )
+
+
+def _row(genomes, i):
+    """genomes[i] as a masked sum (a one-row gather, cheaper batched on the CPU)."""
+    pick = jnp.arange(genomes.shape[0]) == i
+    if genomes.dtype == jnp.bool_:
+        return jnp.any(pick[:, None] & genomes, axis=0)
+    return jnp.sum(jnp.where(pick[:, None], genomes, 0), axis=0).astype(genomes.dtype)
+
+
+def _sort4(x):
+    """Sort the last axis of length 4 with a 5-comparator network (cheaper than sort)."""
+    a, b, c, d = (x[..., i] for i in range(4))
+    a, b = jnp.minimum(a, b), jnp.maximum(a, b)
+    c, d = jnp.minimum(c, d), jnp.maximum(c, d)
+    a, c = jnp.minimum(a, c), jnp.maximum(a, c)
+    b, d = jnp.minimum(b, d), jnp.maximum(b, d)
+    b, c = jnp.minimum(b, c), jnp.maximum(b, c)
+    return jnp.stack([a, b, c, d], axis=-1)
+
+
+def objective_floor():
+    """Ranking keys above half of this are feasible."""
+    return jnp.float32(0.0) - jnp.float32(1e20)
+
+
+# ------------------------------------------------------------------ evaluation
+def evaluate(boundary: Boundary, genomes, params: GAParams, structure: GAStructure, table=None):
+    """Objective terms and ranking keys of genomes on one boundary."""
+    idx, bad_bits = decode(genomes, structure)
+    con = gather_contacts(boundary, idx, table)
+    terms = _terms(con, boundary.rho, params.min_separation_mm, _tol())
+    terms = terms._replace(violations=terms.violations + bad_bits.astype(jnp.int32))
+    return terms, ranking_key(terms)
+
+
+def _tol():
+    from .closure import FORM_CLOSURE_TOL
+
+    return FORM_CLOSURE_TOL
+
+
+# ------------------------------------------------------------------ the run loop
+def init_state(rng, boundary: Boundary, params: GAParams, structure: GAStructure, init=None) -> GAState:
+    """The first generation (drawn, or seeded with ``init`` (k, 4) indices), not yet
+    evaluated."""
+    m = structure.generation_size
+    bucket = boundary.points.shape[-2]
+    k_draw, k_seed = jax.random.split(rng)
+    genomes = draw_genomes(k_draw, m, boundary.count, structure, bucket)
+    if init is not None:
+        seeds = encode(jnp.mod(init, boundary.count), structure, bucket)
+        genomes = genomes.at[: seeds.shape[0]].set(seeds)
+    return GAState(
+        genomes=genomes,
+        key=jnp.full((m,), -jnp.inf, jnp.float32),
+        best_genome=genomes[0],
+        best_key=jnp.float32(-jnp.inf),
+        generation=jnp.int32(0),
+        stall=jnp.int32(0),
+        stop_reason=jnp.int32(STOP_RUNNING),
+        seed=jax.random.bits(k_seed, (2,), jnp.uint32),
+    )
+
+
+def step(state: GAState, boundary: Boundary, params: GAParams, structure: GAStructure, table=None) -> GAState:
+    """One GA.M iteration: evaluate, elitism, gain and stall, stop test, reproduce."""
+    m = structure.generation_size
+    t = state.generation + 1
+    _, keys = evaluate(boundary, state.genomes, params, structure, table)
+    genomes = state.genomes
+    slots = jnp.arange(m)
+    if structure.elitism == "paper":  # the worst of the new generation <- previous best
+        # (masks rather than scatters: a vmapped scatter is slow on the CPU)
+        put = (slots == jnp.argmin(keys)) & (t > 1)
+        genomes = jnp.where(put[:, None], state.best_genome[None], genomes)
+        keys = jnp.where(put, state.best_key, keys)
+    gen_best = jnp.argmax(keys)
+    gen_best_key = jnp.max(keys)
+    new_best_key = jnp.maximum(state.best_key, gen_best_key)
+    gain = new_best_key - state.best_key
+    improved = gen_best_key > state.best_key
+    best_genome = jnp.where(improved, _row(genomes, gen_best), state.best_genome)
+    stall = jnp.where(gain > params.gain_tol, 0, state.stall + 1)
+    stop = jnp.where(
+        stall > params.stall_generations,
+        STOP_STALL,
+        jnp.where(t >= params.max_generations, STOP_MAX_GENERATIONS, STOP_RUNNING),
+    ).astype(jnp.int32)
+
+    u_sel, u_cross, u_mut = generation_uniforms(state.seed, t, m, genomes.shape[-1])
+    weights = selection_weights(keys, t, structure)
+    parents = genomes[roulette(u_sel, weights)]
+    children = crossover(u_cross, parents, params.crossover_rate, boundary.count, structure)
+    children = mutate(u_mut, children, params.mutation_rate, boundary.count, structure)
+    if structure.encoding == "positions":
+        children = _sort4(children)
+    if structure.elitism == "gordy":
+        put = (slots == m - 1) & ((t % GORDY_ELITE_PERIOD) == 0)
+        children = jnp.where(put[:, None], best_genome[None], children)
+    return GAState(children, keys, best_genome, new_best_key, t, stall, stop, state.seed)
+
+
+def _run_one(rng, boundary, params, init, structure: GAStructure, history_length: int):
+    table = contact_table(boundary)
+    state = init_state(rng, boundary, params, structure, init)
+    hist = jnp.full((max(history_length, 1),), -jnp.inf, jnp.float32)
+
+    def cond(carry):
+        return carry[0].stop_reason == STOP_RUNNING
+
+    def body(carry):
+        s, h = carry
+        s = step(s, boundary, params, structure, table)
+        if history_length:
+            h = h.at[jnp.minimum(s.generation - 1, history_length - 1)].set(s.best_key)
+        return s, h
+
+    state, hist = jax.lax.while_loop(cond, body, (state, hist))
+    return state, (hist if history_length else None)
+
+
+def finalize(boundary: Boundary, state: GAState, params: GAParams, structure: GAStructure, history=None) -> SolveResult:
+    """The solve result of a finished state (one frame)."""
+    idx, bad_bits = decode(state.best_genome[None], structure)
+    idx = _sort4(jnp.mod(idx[0], boundary.count))
+    con = gather_contacts(boundary, idx)
+    terms = _terms(con, boundary.rho, params.min_separation_mm, _tol())
+    terms = terms._replace(violations=terms.violations + bad_bits[0].astype(jnp.int32))
+    return SolveResult(
+        indices=idx,
+        points=boundary.points[idx],
+        normals=boundary.normals[idx],
+        objective=penalized(terms),
+        value=terms.value,
+        violations=terms.violations,
+        epsilon=epsilon_quality(boundary, idx),
+        form_closure=terms.form_closure,
+        accessibility_closure=accessibility_closure(boundary, idx),
+        generations=state.generation,
+        stop_reason=state.stop_reason,
+        history=history,
+    )
+
+
+@partial(jax.jit, static_argnames=("structure", "history_length"))
+def _solve_batch_jit(boundaries, params, keys, init, structure: GAStructure, history_length: int):
+    def one(b, k, i, p):
+        state, hist = _run_one(k, b, p, i, structure, history_length)
+        return finalize(b, state, p, structure, hist)
+
+    param_axes = GAParams(*(0 if jnp.ndim(v) else None for v in params))
+    init_axis = None if init is None else 0
+    return jax.vmap(one, in_axes=(0, 0, init_axis, param_axes))(boundaries, keys, init, params)
+
+
+def solve_batch(
+    boundaries: Boundary,
+    config: GAConfig | None = None,
+    keys=None,
+    init=None,
+    *,
+    params: GAParams | None = None,
+    history: bool = False,
+) -> SolveResult:
+    """Solve a batch of frames with one compiled GA.
+
+    Args:
+      boundaries: a batched ``Boundary`` (leading axis F), e.g. from ``pad_boundaries``.
+      config: a ``GAConfig`` (default ``GAConfig()``).
+      keys: F jax.random keys (``jax.random.split(key, F)``), or one key to split.
+      init: optional (F, k, 4) indices that seed the first k genomes of each frame.
+      params: optional ``GAParams`` overriding the config's rates and limits; each field a
+        scalar or an (F,) array (a per-frame sweep in one program).
+      history: also return the best ranking key of each generation, (F, max_generations).
+
+    Returns:
+      A ``SolveResult`` with a leading axis F on every field.
+    """
+    config = config or GAConfig()
+    if not isinstance(boundaries, Boundary) or boundaries.points.ndim != 3:
+        raise ValueError("solve_batch takes a batched Boundary (use pad_boundaries); for one frame use solve")
+    n = boundaries.points.shape[0]
+    if keys is None:
+        raise ValueError("solve_batch needs keys: pass jax.random.key(seed) or one key per frame")
+    keys = _frame_keys(keys, n)
+    if init is not None:
+        init = jnp.asarray(init, jnp.int32)
+        if init.ndim != 3 or init.shape[0] != n or init.shape[2] != 4:
+            raise ValueError(f"init must have shape ({n}, k, 4), got {init.shape}")
+        if init.shape[1] > config.generation_size:
+            raise ValueError("init holds more genomes than the generation size")
+    params = config.params() if params is None else params
+    length = config.max_generations if history else 0
+    return _solve_batch_jit(boundaries, params, keys, init, config.structure(), length)
+
+
+def solve(boundary: Boundary, config: GAConfig | None = None, key=None, init=None, **kwargs) -> SolveResult:
+    """Solve one frame: ``solve_batch`` on a batch of one, unbatched result.
+
+    >>> import jax, jaxgrasp as jg
+    >>> pts = [[x, 0] for x in range(40)] + [[40, y] for y in range(30)] + \\
+    ...       [[40 - x, 30] for x in range(40)] + [[0, 30 - y] for y in range(30)]
+    >>> r = jg.solve(jg.Boundary.from_points(pts), jg.GAConfig(stall_generations=200), jax.random.key(0))
+    >>> bool(r.form_closure), int(r.violations)
+    (True, 0)
+    """
+    if key is None:
+        raise ValueError("solve needs a key: pass jax.random.key(seed)")
+    batch = jax.tree_util.tree_map(lambda x: x[None], boundary)
+    init = None if init is None else jnp.asarray(init)[None]
+    out = solve_batch(batch, config, jnp.asarray(key)[None] if jnp.ndim(key) == 0 else key, init, **kwargs)
+    return jax.tree_util.tree_map(lambda x: x[0], out)
+
+
+def _frame_keys(keys, n):
+    keys = jnp.asarray(keys)
+    if jnp.issubdtype(keys.dtype, jax.dtypes.prng_key):
+        if keys.ndim == 0:
+            return jax.random.split(keys, n)
+        if keys.shape[0] != n:
+            raise ValueError(f"need {n} keys, got {keys.shape[0]}")
+        return keys
+    raise ValueError("keys must be jax.random.key values (new-style typed keys)")

@@ -1,0 +1,136 @@
+"""The paper's objective (eq. 2) with its constraints, and other objectives.
+
+    f = (|M_cw| + |M_ccw|) / (N_cw - N_ccw + 0.01) + sum_i u_i v_i,   v_i = -1e20
+
+with M_cw, M_ccw the summed clockwise / counter-clockwise contact moments
+m_i = (p_i - c) x a_i (mm), N_cw = #(m_i < 0), N_ccw = #(m_i > 0), and
+
+    u1 = 1 unless there are exactly four distinct contacts (indices distinct modulo N
+         and, beyond the paper, at least ``min_separation_mm`` apart),
+    u2 = 1 if the contacts' polygon has zero area (all four collinear; the convex hull
+         is used so that the order of the indices does not matter),
+    u3 = 1 unless both clockwise and counter-clockwise moments exist,
+    u4 = 1 unless the grasp is in form closure (the exact test of closure.py).
+
+Float32 cannot hold f + k * -1e20 apart from -1e20 * k, so the objective is kept as two
+exact parts: the number of violated constraints and the feasible value. Feasible grasps
+carry no penalty, so their order is exact; :func:`paper_objective` returns the paper's
+single number, and :func:`paper_terms` both parts for ranking (fewer violations first,
+then the larger value).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .boundary import Boundary
+from .closure import FORM_CLOSURE_TOL, _closure_from_cofactors, _cofactors, gather_contacts
+
+PAPER_EPS = 0.01
+PAPER_PENALTY = -1e20
+#: Relative tolerance of the zero-area (collinear contacts) test.
+COLLINEAR_RTOL = 1e-6
+
+
+class ObjectiveTerms(NamedTuple):
+    """Both exact parts of the paper's objective, each of shape (...)."""
+
+    value: jax.Array  # (|M_cw| + |M_ccw|) / (N_cw - N_ccw + eps)
+    violations: jax.Array  # int32, u1 + u2 + u3 + u4
+    form_closure: jax.Array  # bool, u4 == 0
+
+
+def _pairs():
+    return [(i, j) for i in range(4) for j in range(i + 1, 4)]
+
+
+def _terms(con, rho, min_separation_mm, tol):
+    m = con.moment
+    dtype = m[0].dtype
+    n_cw = sum((mi < 0).astype(dtype) for mi in m)
+    n_ccw = sum((mi > 0).astype(dtype) for mi in m)
+    total = sum(jnp.abs(mi) for mi in m)  # |M_cw| + |M_ccw| (zero moments add nothing)
+    value = total / (n_cw - n_ccw + PAPER_EPS)
+
+    min_sep2 = jnp.square(jnp.asarray(min_separation_mm, dtype))
+    distinct = None
+    max_d2 = None
+    for i, j in _pairs():
+        d2 = jnp.square(con.px[i] - con.px[j]) + jnp.square(con.py[i] - con.py[j])
+        ok = (con.index[i] != con.index[j]) & (d2 >= min_sep2)
+        distinct = ok if distinct is None else distinct & ok
+        max_d2 = d2 if max_d2 is None else jnp.maximum(max_d2, d2)
+    u1 = ~distinct
+
+    collinear = None
+    for i, j, k in [(0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)]:
+        cross = (con.px[j] - con.px[i]) * (con.py[k] - con.py[i]) - (con.py[j] - con.py[i]) * (
+            con.px[k] - con.px[i]
+        )
+        flat = jnp.abs(cross) <= COLLINEAR_RTOL * max_d2
+        collinear = flat if collinear is None else collinear & flat
+    u2 = collinear
+    u3 = (n_cw == 0) | (n_ccw == 0)
+    closed = _closure_from_cofactors(_cofactors(con, rho), tol)
+    u4 = ~closed
+    violations = u1.astype(jnp.int32) + u2.astype(jnp.int32) + u3.astype(jnp.int32) + u4.astype(jnp.int32)
+    return ObjectiveTerms(value, violations, closed)
+
+
+def paper_terms(
+    boundary: Boundary, indices, *, min_separation_mm=0.0, tol: float = FORM_CLOSURE_TOL
+) -> ObjectiveTerms:
+    """The paper's objective as (value, number of violated constraints, form closure).
+
+    Args:
+      boundary: one ``Boundary``.
+      indices: integer array (..., 4).
+      min_separation_mm: the smallest allowed distance between two contacts (0 in the
+        paper); may be a traced value.
+      tol: the form-closure threshold.
+
+    Returns:
+      ``ObjectiveTerms`` of arrays (...).
+    """
+    con = gather_contacts(boundary, indices)
+    return _terms(con, boundary.rho, min_separation_mm, tol)
+
+
+def paper_objective(
+    boundary: Boundary, indices, *, min_separation_mm=0.0, tol: float = FORM_CLOSURE_TOL
+) -> jax.Array:
+    """The paper's eq. 2, maximized: value + (u1 + u2 + u3 + u4) * -1e20.
+
+    Feasible grasps (all u_i = 0) return the value exactly; the order of infeasible
+    grasps among themselves is lost in float32, as it is in the paper's float64.
+
+    Args:
+      boundary: one ``Boundary``.
+      indices: integer array (..., 4).
+      min_separation_mm: the smallest distance between two contacts (0 in the paper).
+      tol: the form-closure threshold.
+
+    Returns:
+      float32 array (...).
+
+    >>> from jaxgrasp.boundary import Boundary
+    >>> sq = Boundary.from_points([[0, 0], [2, 0], [4, 0], [4, 2], [4, 4], [2, 4], [0, 4], [0, 2]], window=1)
+    >>> float(paper_objective(sq, jnp.array([1, 3, 5, 7])))  # no moments, no closure: 2 x -1e20
+    -2.0000000400817547e+20
+    """
+    t = paper_terms(boundary, indices, min_separation_mm=min_separation_mm, tol=tol)
+    return penalized(t)
+
+
+def penalized(terms: ObjectiveTerms) -> jax.Array:
+    """The paper's single number from exact terms: value + violations * -1e20."""
+    return jnp.where(terms.violations == 0, terms.value, terms.value + terms.violations * PAPER_PENALTY)
+
+
+def ranking_key(terms: ObjectiveTerms) -> jax.Array:
+    """A float32 key whose order is the exact lexicographic order (fewer violations,
+    then larger value) for feasible grasps; infeasible grasps rank below all feasible
+    ones, by their number of violations."""
+    return jnp.where(terms.violations == 0, terms.value, PAPER_PENALTY * terms.violations)
