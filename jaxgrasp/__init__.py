@@ -18,3 +18,4 @@ from .objective import ObjectiveTerms, paper_objective, paper_terms
 __version__ = "0.1.0"
 from .ga import GAConfig, GAParams, GAState, SolveResult, solve, solve_batch, STOP_REASONS
 from .shapes import synthetic_suite
+from .regrasp import TrackCarry, TrackResult, map_contacts, track

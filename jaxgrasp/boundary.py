@@ -219,10 +219,11 @@ def _clean_points(points_mm) -> np.ndarray:
     if len(pts) == 0:
         raise ValueError("boundary has no points")
     # drop consecutive duplicates, including a closing point equal to the first
-    keep = np.any(pts != np.roll(pts, 1, axis=0), axis=1)
-    if not keep.any():
-        keep[0] = True
+    keep = np.ones(len(pts), bool)
+    keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
     pts = pts[keep]
+    while len(pts) > 1 and np.all(pts[-1] == pts[0]):  # closing copies of point 0
+        pts = pts[:-1]
     if len(np.unique(pts, axis=0)) < 4:
         raise ValueError(
             f"boundary needs at least 4 distinct points, got {len(np.unique(pts, axis=0))}"

@@ -28,6 +28,7 @@ compiled program, and can be vmapped over for parameter sweeps.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import tomllib
 from functools import partial
@@ -42,13 +43,14 @@ from .closure import accessibility_closure, contact_table, epsilon_quality, gath
 from .objective import ObjectiveTerms, _terms, penalized, ranking_key
 
 ENCODINGS = ("positions", "bitstring")
-SELECTIONS = ("paper", "feasible")
+SELECTIONS = ("paper", "feasible", "zero", "proportional")
 ELITISMS = ("paper", "gordy")
 
 #: ``stop_reason`` codes of a solve result.
 STOP_RUNNING, STOP_STALL, STOP_MAX_GENERATIONS = 0, 1, 2
 STOP_REASONS = {STOP_RUNNING: "running", STOP_STALL: "stall", STOP_MAX_GENERATIONS: "max_generations"}
 GORDY_ELITE_PERIOD = 50
+POLISHES = ("none", "single", "pairs")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,6 +75,9 @@ class GAConfig:
         ``feasible``: the same roulette over the feasible genomes only, shifted by the
         smallest feasible value, which keeps the pressure among feasible grasps.
       min_separation_mm: the smallest distance between two fingertips (0 in the paper).
+      travel_weight: beyond the paper, when tracking: a feasible grasp's fitness is its
+        value minus travel_weight x the fingers' total travel (mm) from the previous
+        frame's grasp (fingers matched to minimise travel). 0 (the paper) by default.
     """
 
     generation_size: int = 60
@@ -85,6 +90,9 @@ class GAConfig:
     encoding: str = "positions"
     selection: str = "feasible"
     min_separation_mm: float = 0.0
+    travel_weight: float = 0.0
+    restart_generations: int = 0
+    polish: str = "pairs"
 
     def __post_init__(self):
         m = self.generation_size
@@ -103,15 +111,23 @@ class GAConfig:
         ms = self.min_separation_mm
         if not isinstance(ms, (int, float)) or not math.isfinite(ms) or ms < 0:
             raise ValueError(f"min_separation_mm must be a finite number >= 0, got {ms!r}")
-        for name, allowed in (("elitism", ELITISMS), ("encoding", ENCODINGS), ("selection", SELECTIONS)):
+        tw = self.travel_weight
+        if not isinstance(tw, (int, float)) or not math.isfinite(tw) or tw < 0:
+            raise ValueError(f"travel_weight must be a finite number >= 0, got {tw!r}")
+        if not isinstance(self.restart_generations, int) or self.restart_generations < 0:
+            raise ValueError(f"restart_generations must be an integer >= 0, got {self.restart_generations!r}")
+        for name, allowed in (("elitism", ELITISMS), ("encoding", ENCODINGS), ("selection", SELECTIONS),
+                              ("polish", POLISHES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"unknown {name} {getattr(self, name)!r}; choose one of {allowed}")
 
     @classmethod
     def paper(cls) -> "GAConfig":
-        """The paper's GA literally: 60, 0.80, 0.12, 5000, 1000, GA.M's roulette with the
-        -1e20 penalties, the paper's elitism and its bit string."""
-        return cls(selection="paper", elitism="paper", encoding="bitstring")
+        """The paper's GA: 60, 0.80, 0.12, 5000, 1000, GA.M's roulette with the -1e20
+        penalties, the paper's elitism, no polish. The genome is four positions, the
+        same search space as the paper's bit string and the better encoding (README,
+        "GA"); ``GAConfig.paper().replace(encoding="bitstring")`` is the literal string."""
+        return cls(selection="paper", elitism="paper", encoding="positions", polish="none")
 
     @classmethod
     def from_toml(cls, path) -> "GAConfig":
@@ -138,7 +154,7 @@ class GAConfig:
 
     # the split between what compiles and what is traced
     def structure(self) -> "GAStructure":
-        return GAStructure(self.generation_size, self.encoding, self.selection, self.elitism)
+        return GAStructure(self.generation_size, self.encoding, self.selection, self.elitism, self.polish)
 
     def params(self) -> "GAParams":
         f32 = jnp.float32
@@ -149,6 +165,8 @@ class GAConfig:
             stall_generations=jnp.asarray(self.stall_generations, jnp.int32),
             gain_tol=jnp.asarray(self.gain_tol, f32),
             min_separation_mm=jnp.asarray(self.min_separation_mm, f32),
+            travel_weight=jnp.asarray(self.travel_weight, f32),
+            restart_generations=jnp.asarray(self.restart_generations, jnp.int32),
         )
 
 
@@ -159,6 +177,7 @@ class GAStructure(NamedTuple):
     encoding: str
     selection: str
     elitism: str
+    polish: str = "none"
 
 
 class GAParams(NamedTuple):
@@ -170,6 +189,8 @@ class GAParams(NamedTuple):
     stall_generations: jax.Array
     gain_tol: jax.Array
     min_separation_mm: jax.Array
+    travel_weight: jax.Array
+    restart_generations: jax.Array
 
 
 class GAState(NamedTuple):
@@ -225,9 +246,15 @@ def decode(genomes, structure: GAStructure) -> tuple[jax.Array, jax.Array]:
     """
     if structure.encoding == "positions":
         return genomes, jnp.zeros(genomes.shape[:-1], bool)
-    ones = jnp.cumsum(genomes.astype(jnp.int32), axis=-1)
-    idx = jnp.stack([jnp.argmax(ones >= j + 1, axis=-1) for j in range(4)], axis=-1).astype(jnp.int32)
-    return idx, ones[..., -1] != 4
+    lanes = jnp.arange(genomes.shape[-1], dtype=jnp.int32)
+    rest = genomes
+    found = []
+    for _ in range(4):  # the first set bit, four times (a cumsum is quadratic on the CPU)
+        first = jnp.argmax(rest, axis=-1).astype(jnp.int32)
+        found.append(first)
+        rest = rest & (lanes != first[..., None])
+    n_ones = jnp.sum(genomes, axis=-1, dtype=jnp.int32)
+    return jnp.stack(found, axis=-1), n_ones != 4
 
 
 def encode(indices, structure: GAStructure, bucket: int) -> jax.Array:
@@ -235,7 +262,11 @@ def encode(indices, structure: GAStructure, bucket: int) -> jax.Array:
     indices = jnp.asarray(indices, jnp.int32)
     if structure.encoding == "positions":
         return _sort4(indices)
-    return jnp.any(indices[..., :, None] == jnp.arange(bucket), axis=-2)
+    lanes = jnp.arange(bucket)
+    bits = jnp.zeros(indices.shape[:-1] + (bucket,), bool)
+    for j in range(4):  # unrolled: an any() over a middle axis is slow on the CPU
+        bits = bits | (indices[..., j : j + 1] == lanes)
+    return bits
 
 
 def selection_weights(keys, generation, structure: GAStructure) -> jax.Array:
@@ -249,6 +280,11 @@ def selection_weights(keys, generation, structure: GAStructure) -> jax.Array:
     power = 1.0 + jnp.log(generation.astype(jnp.float32)) / 100.0
     if structure.selection == "paper":
         shifted = keys - jnp.min(keys)
+    elif structure.selection == "zero":
+        f = jnp.where(keys > 0.5 * objective_floor(), keys, 0.0)
+        shifted = f - jnp.min(f)
+    elif structure.selection == "proportional":
+        shifted = jnp.where(keys > 0.5 * objective_floor(), jnp.maximum(keys, 0.0), 0.0)
     else:
         feasible = keys > 0.5 * objective_floor()
         any_feasible = jnp.any(feasible)
@@ -298,20 +334,31 @@ def crossover(u, genomes, rate, count, structure: GAStructure) -> jax.Array:
 
 
 def mutate(u, genomes, rate, count, structure: GAStructure) -> jax.Array:
-    """Every gene, with probability ``rate``, is redrawn uniformly in its range.
+    """Mutation: every gene, with probability ``rate``, is redrawn uniformly in its range.
+
+    ``positions``: each of the four indices is redrawn in [0, count) with ``rate``.
+    ``bitstring``: four mutation slots per genome; each, with ``rate``, redraws one
+    uniformly chosen bit in {0, 1}: the same expected number of changes as GA.M's
+    per-bit rate scaled by 4 / N (GA.M's literal 0.12 per bit would redraw ~27 bits of
+    a 226-point string every generation and never keep four fingers), drawn with 4
+    rather than N random numbers.
 
     Args:
-      u: (2, *genomes.shape) uniforms: whether each gene is redrawn, and its new value.
+      u: (3, m, 4) uniforms: whether each gene/slot mutates, its new value, the bit value.
       genomes: (m, G) genomes.
-      rate: the mutation rate (traced); per bit scaled by 4 / count for bit strings.
+      rate: the mutation rate (traced).
       count: the boundary's point count.
     """
+    do = u[0] < rate
+    new = jnp.minimum(jnp.floor(u[1] * count).astype(jnp.int32), count - 1)
     if structure.encoding == "positions":
-        new = jnp.minimum(jnp.floor(u[1] * count).astype(jnp.int32), count - 1)
-        return jnp.where(u[0] < rate, new, genomes)
-    per_bit = rate * 4.0 / count.astype(jnp.float32)
-    valid = jnp.arange(genomes.shape[-1]) < count
-    return jnp.where((u[0] < per_bit) & valid, u[1] < 0.5, genomes)
+        return jnp.where(do, new, genomes)
+    lanes = jnp.arange(genomes.shape[-1])
+    value = u[2] < 0.5
+    for slot in range(4):
+        hit = do[:, slot : slot + 1] & (new[:, slot : slot + 1] == lanes)
+        genomes = jnp.where(hit, value[:, slot : slot + 1], genomes)
+    return genomes
 
 
 def _mix32(x):
@@ -325,14 +372,14 @@ def _mix32(x):
 
 def generation_uniforms(seed, generation, m: int, genome_length: int):
     """All the uniforms one generation needs: selection (m,), crossover (2, m/2),
-    mutation (2, m, G).
+    mutation (3, m, 4) (``genome_length`` is unused: mutation draws per slot).
 
     A counter-based stream: word j of generation t is mix(mix(seed0 ^ mix(t ^ seed1)) +
     j * golden), with ``seed`` two words drawn once from the frame's jax key. Five times
     cheaper per word than threefry, which dominated a generation of 200 frames on the CPU;
     pure and deterministic, so the same key gives the same answer bit for bit.
     """
-    n_sel, n_cross, n_mut = m, m, 2 * m * genome_length
+    n_sel, n_cross, n_mut = m, m, 3 * m * 4
     t = jnp.asarray(generation, jnp.uint32)
     base = _mix32(seed[0] ^ _mix32(t ^ seed[1]))
     lanes = jnp.arange(n_sel + n_cross + n_mut, dtype=jnp.uint32)
@@ -341,7 +388,7 @@ def generation_uniforms(seed, generation, m: int, genome_length: int):
     return (
         u[:n_sel],
         u[n_sel : n_sel + n_cross].reshape(2, m // 2),
-        u[n_sel + n_cross :].reshape(2, m, genome_length),
+        u[n_sel + n_cross :].reshape(3, m, 4),
     )
 
 
@@ -370,13 +417,40 @@ def objective_floor():
 
 
 # ------------------------------------------------------------------ evaluation
-def evaluate(boundary: Boundary, genomes, params: GAParams, structure: GAStructure, table=None):
-    """Objective terms and ranking keys of genomes on one boundary."""
+def evaluate(boundary: Boundary, genomes, params: GAParams, structure: GAStructure, table=None, reference=None):
+    """Objective terms and ranking keys of genomes on one boundary.
+
+    With ``reference`` (4, 2) points (the previous frame's grasp), a feasible genome's key
+    is its value minus ``params.travel_weight`` times its matched finger travel (mm).
+    """
     idx, bad_bits = decode(genomes, structure)
     con = gather_contacts(boundary, idx, table)
     terms = _terms(con, boundary.rho, params.min_separation_mm, _tol())
     terms = terms._replace(violations=terms.violations + bad_bits.astype(jnp.int32))
-    return terms, ranking_key(terms)
+    key = ranking_key(terms)
+    if reference is not None:
+        points = jnp.stack([jnp.stack(con.px, -1), jnp.stack(con.py, -1)], -1)
+        _, total = matched_travel(points, reference)
+        key = jnp.where(terms.violations == 0, key - params.travel_weight * total, key)
+    return terms, key
+
+
+_PERMUTATIONS = tuple(itertools.permutations(range(4)))
+
+
+def matched_travel(points, reference):
+    """Finger travel from ``reference`` (4, 2) to ``points`` (..., 4, 2), the fingers
+    matched to minimise the total (the best of the 24 assignments).
+
+    Returns:
+      (per-finger travel (..., 4) in the order of ``points``, total (...)).
+    """
+    d = jnp.linalg.norm(points[..., :, None, :] - reference[..., None, :, :], axis=-1)  # (..., 4, 4)
+    totals = jnp.stack([sum(d[..., i, p[i]] for i in range(4)) for p in _PERMUTATIONS], -1)
+    best = jnp.argmin(totals, axis=-1)
+    perm = jnp.asarray(_PERMUTATIONS, jnp.int32)[best]  # (..., 4)
+    per_finger = jnp.take_along_axis(d, perm[..., :, None], axis=-1)[..., 0]
+    return per_finger, jnp.min(totals, axis=-1)
 
 
 def _tol():
@@ -408,11 +482,12 @@ def init_state(rng, boundary: Boundary, params: GAParams, structure: GAStructure
     )
 
 
-def step(state: GAState, boundary: Boundary, params: GAParams, structure: GAStructure, table=None) -> GAState:
+def step(state: GAState, boundary: Boundary, params: GAParams, structure: GAStructure, table=None,
+         reference=None) -> GAState:
     """One GA.M iteration: evaluate, elitism, gain and stall, stop test, reproduce."""
     m = structure.generation_size
     t = state.generation + 1
-    _, keys = evaluate(boundary, state.genomes, params, structure, table)
+    _, keys = evaluate(boundary, state.genomes, params, structure, table, reference)
     genomes = state.genomes
     slots = jnp.arange(m)
     if structure.elitism == "paper":  # the worst of the new generation <- previous best
@@ -443,10 +518,28 @@ def step(state: GAState, boundary: Boundary, params: GAParams, structure: GAStru
     if structure.elitism == "gordy":
         put = (slots == m - 1) & ((t % GORDY_ELITE_PERIOD) == 0)
         children = jnp.where(put[:, None], best_genome[None], children)
+    # restart: after every restart_generations without a gain, all but the best redrawn
+    every = params.restart_generations
+    restart = (every > 0) & (stall > 0) & (jnp.mod(stall, jnp.maximum(every, 1)) == 0)
+    fresh = jnp.minimum(jnp.floor(u_mut[2] * boundary.count).astype(jnp.int32), boundary.count - 1)
+    fresh = encode(fresh, structure, genomes.shape[-1])
+    fresh = jnp.where((slots == 0)[:, None], best_genome[None], fresh)
+    children = jnp.where(restart, fresh, children)
     return GAState(children, keys, best_genome, new_best_key, t, stall, stop, state.seed)
 
 
-def _run_one(rng, boundary, params, init, structure: GAStructure, history_length: int):
+def run_frame(rng, boundary, params, init, structure: GAStructure, history_length: int = 0, reference=None):
+    """Run the GA on one frame to its stop; returns (final GAState, history or None).
+
+    Args:
+      rng: a jax.random key.
+      boundary: one ``Boundary``.
+      params: ``GAParams`` (scalars).
+      init: None or (k, 4) indices seeding the first k genomes.
+      structure: the static ``GAStructure``.
+      history_length: record the best key of each of that many generations (0: none).
+      reference: None or (4, 2) points of the previous grasp (the travel term).
+    """
     table = contact_table(boundary)
     state = init_state(rng, boundary, params, structure, init)
     hist = jnp.full((max(history_length, 1),), -jnp.inf, jnp.float32)
@@ -456,7 +549,7 @@ def _run_one(rng, boundary, params, init, structure: GAStructure, history_length
 
     def body(carry):
         s, h = carry
-        s = step(s, boundary, params, structure, table)
+        s = step(s, boundary, params, structure, table, reference)
         if history_length:
             h = h.at[jnp.minimum(s.generation - 1, history_length - 1)].set(s.best_key)
         return s, h
@@ -465,13 +558,19 @@ def _run_one(rng, boundary, params, init, structure: GAStructure, history_length
     return state, (hist if history_length else None)
 
 
-def finalize(boundary: Boundary, state: GAState, params: GAParams, structure: GAStructure, history=None) -> SolveResult:
-    """The solve result of a finished state (one frame)."""
+def finalize(boundary: Boundary, state: GAState, params: GAParams, structure: GAStructure, history=None,
+             reference=None) -> SolveResult:
+    """The solve result of a finished state (one frame), after the config's polish."""
     idx, bad_bits = decode(state.best_genome[None], structure)
     idx = _sort4(jnp.mod(idx[0], boundary.count))
+    bad = bad_bits[0]
+    if structure.polish != "none":
+        idx, _, _ = polish(boundary, idx, params, moves=1 if structure.polish == "single" else 2,
+                           reference=reference)
+        bad = jnp.bool_(False)  # polish works on positions: exactly four fingers
     con = gather_contacts(boundary, idx)
     terms = _terms(con, boundary.rho, params.min_separation_mm, _tol())
-    terms = terms._replace(violations=terms.violations + bad_bits[0].astype(jnp.int32))
+    terms = terms._replace(violations=terms.violations + bad.astype(jnp.int32))
     return SolveResult(
         indices=idx,
         points=boundary.points[idx],
@@ -491,12 +590,21 @@ def finalize(boundary: Boundary, state: GAState, params: GAParams, structure: GA
 @partial(jax.jit, static_argnames=("structure", "history_length"))
 def _solve_batch_jit(boundaries, params, keys, init, structure: GAStructure, history_length: int):
     def one(b, k, i, p):
-        state, hist = _run_one(k, b, p, i, structure, history_length)
-        return finalize(b, state, p, structure, hist)
+        return run_frame(k, b, p, i, structure, history_length)
 
     param_axes = GAParams(*(0 if jnp.ndim(v) else None for v in params))
     init_axis = None if init is None else 0
-    return jax.vmap(one, in_axes=(0, 0, init_axis, param_axes))(boundaries, keys, init, params)
+    states, hists = jax.vmap(one, in_axes=(0, 0, init_axis, param_axes))(boundaries, keys, init, params)
+    n = boundaries.points.shape[0]
+    per_frame = jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, (n,) + jnp.shape(v)), params)
+
+    def fin(args):
+        b, s, p, h = args
+        return finalize(b, s, p, structure, h)
+
+    if structure.polish == "pairs":  # N^2 trial grasps per frame: frame by frame, in bounded memory
+        return jax.lax.map(fin, (boundaries, states, per_frame, hists))
+    return jax.vmap(fin)((boundaries, states, per_frame, hists))
 
 
 def solve_batch(
@@ -567,3 +675,70 @@ def _frame_keys(keys, n):
             raise ValueError(f"need {n} keys, got {keys.shape[0]}")
         return keys
     raise ValueError("keys must be jax.random.key values (new-style typed keys)")
+
+
+# ------------------------------------------------------------------ local polish
+_PAIRS = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
+
+
+def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max_sweeps: int = 4,
+           reference=None, table=None):
+    """Exhaustive improvement of one grasp over all moves of one or two fingers.
+
+    A sweep tries, for every finger (``moves=1``) or every pair of fingers (``moves=2``),
+    all placements on the boundary with the other fingers held (4 N or 6 N^2
+    evaluations), and takes the best move whenever it raises the ranking key; sweeps
+    repeat until nothing moves or ``max_sweeps`` is reached. The GA's answer is usually
+    already optimal against single moves; two-finger moves are what jump between the
+    basins of form-closure grasps (README, "GA").
+
+    Args:
+      boundary: one ``Boundary``.
+      indices: (4,) the grasp to improve.
+      params: ``GAParams`` (min separation and travel weight apply).
+      moves: 1 or 2 fingers moved at a time.
+      max_sweeps: the most sweeps.
+      reference: optional (4, 2) previous grasp points (travel term).
+      table: optional ``contact_table(boundary)``.
+
+    Returns:
+      ((4,) sorted indices, their ranking key, sweeps run).
+    """
+    if moves not in (1, 2):
+        raise ValueError("moves must be 1 or 2")
+    positions = GAStructure(4, "positions", "feasible", "paper")
+    bucket = boundary.points.shape[-2]
+    cand = jnp.arange(bucket, dtype=jnp.int32)
+    lanes = jnp.arange(4)
+    if moves == 1:
+        groups = [(f,) for f in range(4)]
+        grid = cand[:, None]  # (bucket, 1)
+        valid = cand < boundary.count
+    else:
+        groups = list(_PAIRS)
+        grid = jnp.stack(jnp.meshgrid(cand, cand, indexing="ij"), -1).reshape(-1, 2)  # (bucket^2, 2)
+        valid = jnp.all(grid < boundary.count, axis=-1)
+    indices = _sort4(jnp.asarray(indices, jnp.int32))
+    _, key0 = evaluate(boundary, indices[None], params, positions, table, reference)
+
+    def sweep(carry):
+        idx, key, n, _ = carry
+        moved = jnp.bool_(False)
+        for group in groups:
+            trial = jnp.broadcast_to(idx, (grid.shape[0], 4))
+            for slot, finger in enumerate(group):
+                trial = jnp.where(lanes == finger, grid[:, slot : slot + 1], trial)
+            _, keys = evaluate(boundary, trial, params, positions, table, reference)
+            keys = jnp.where(valid, keys, -jnp.inf)
+            j = jnp.argmax(keys)
+            better = keys[j] > key
+            idx = jnp.where(better, trial[j], idx)
+            key = jnp.where(better, keys[j], key)
+            moved = moved | better
+        return _sort4(idx), key, n + 1, moved
+
+    def cond(carry):
+        return carry[3] & (carry[2] < max_sweeps)
+
+    idx, key, n, _ = jax.lax.while_loop(cond, sweep, (indices, key0[0], jnp.int32(0), jnp.bool_(True)))
+    return idx, key, n

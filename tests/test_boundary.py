@@ -93,11 +93,6 @@ def test_closing_duplicate_and_consecutive_duplicates_are_removed():
     np.testing.assert_array_equal(b.valid_points(), pts)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="boundary._clean_points drops the FIRST point of a closed ring (it equals the "
-    "last), so input point i becomes index i - 1: contact indices no longer match the input",
-)
 def test_closing_duplicate_keeps_point_zero_first():
     sq = [[0, 0], [10, 0], [10, 10], [0, 10]]
     b = Boundary.from_points(sq + [[0, 0]])
@@ -133,6 +128,19 @@ def test_normals_on_straight_sides_are_the_side_normal():
     np.testing.assert_allclose(a[bottom], np.tile([0.0, 1.0], (35, 1)), atol=1e-7)
     np.testing.assert_allclose(a[right], np.tile([-1.0, 0.0], (5, 1)), atol=1e-7)
     np.testing.assert_allclose(a[left], np.tile([1.0, 0.0], (25, 1)), atol=1e-7)
+
+
+@pytest.mark.parametrize("window", [1, 2, 3, 5])
+def test_normals_are_the_left_normal_of_the_window_chord(window):
+    pts = sample_sides(star())  # corners and reflex corners: the window matters
+    b = Boundary.from_points(pts, window=window)
+    n = len(pts)
+    chord = np.roll(pts, -window, axis=0) - np.roll(pts, window, axis=0)  # x[i+k] - x[i-k]
+    left = np.stack([-chord[:, 1], chord[:, 0]], axis=1)
+    left /= np.linalg.norm(left, axis=1, keepdims=True)
+    np.testing.assert_allclose(np.asarray(b.normals)[:n], left, atol=1e-6)
+    other = Boundary.from_points(pts, window=window + 1)
+    assert np.abs(np.asarray(other.normals)[:n] - left).max() > 0.05
 
 
 def test_normals_of_a_circle_are_radial():

@@ -1,0 +1,243 @@
+"""Regrasp of deforming objects: warm-started tracking over frame sequences (section 3).
+
+Frame t's GA starts from frame t-1's best grasp mapped onto the new boundary, plus
+mutated copies of it and random genomes; frame 0 (and every frame with ``warm=False``,
+the paper's Case I) starts from random genomes. One compiled program: ``lax.scan`` over
+the frames of a sequence, ``vmap`` over sequences; sequences of different lengths are
+padded (``lengths``), and padded frames neither run nor change the carried grasp.
+
+Initial generation of a warm frame (generation size m):
+  * 1 genome: the previous grasp mapped onto the new boundary;
+  * ``n_mutants`` (default m/2 - 1) copies of it with every finger moved by a random
+    offset of up to ``mutant_radius`` (default 5%) of the boundary's points, so that the
+    neighbourhood where a slowly deforming object's optimum moves to is searched first;
+  * the rest (m/2) random, as in a cold start, so that the GA can still find an optimum
+    that jumped elsewhere (a new side grew, the previous optimum became infeasible).
+
+Mapping a contact onto the new boundary: ``position`` takes the nearest new boundary
+point (mm); ``arclength`` keeps the contact's fraction of the perimeter from point 0.
+"""
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .boundary import Boundary
+from .ga import (
+    GAConfig,
+    GAParams,
+    GAStructure,
+    SolveResult,
+    _frame_keys,
+    finalize,
+    matched_travel,
+    run_frame,
+)
+
+MAPPINGS = ("position", "arclength")
+
+
+class TrackCarry(NamedTuple):
+    """What one frame hands to the next (per sequence): pass ``TrackResult.carry`` back to
+    ``track`` to continue a sequence chunk by chunk (long videos in bounded memory)."""
+
+    boundary: Boundary  # the last valid frame's boundary
+    indices: jax.Array  # (4,) its grasp
+    points: jax.Array  # (4, 2) mm
+    have_prev: jax.Array  # () bool: False before the first valid frame
+
+
+class TrackResult(NamedTuple):
+    """Per-frame results of tracking; every field has leading axes (S, T)."""
+
+    grasp: SolveResult  # the frame's solve result (fields (S, T, ...))
+    travel: jax.Array  # (S, T, 4) mm each finger moved from the previous frame's grasp
+    total_travel: jax.Array  # (S, T) mm, sum of travel
+    mapped_indices: jax.Array  # (S, T, 4) the previous grasp mapped onto this frame
+    valid: jax.Array  # (S, T) bool, False for padded frames
+    carry: TrackCarry  # per sequence (leading axis S): the state after the last frame
+
+
+def map_contacts(prev: Boundary, indices, new: Boundary, mapping: str = "position") -> jax.Array:
+    """Map contact ``indices`` (..., 4) of boundary ``prev`` onto boundary ``new``.
+
+    Args:
+      prev: the previous frame's boundary.
+      indices: contacts on ``prev``.
+      new: the new frame's boundary (same bucket not required).
+      mapping: ``position`` (nearest point in mm) or ``arclength`` (same fraction of the
+        perimeter from point 0).
+
+    Returns:
+      int32 indices (..., 4) on ``new``, each in [0, new.count).
+
+    >>> import jaxgrasp as jg
+    >>> a = jg.Boundary.from_points([[0, 0], [10, 0], [10, 10], [0, 10]], window=1)
+    >>> b = jg.Boundary.from_points([[0, 0], [5, 0], [10, 0], [10, 10], [0, 10]], window=1)
+    >>> map_contacts(a, jnp.array([0, 1, 2, 3]), b).tolist()
+    [0, 2, 3, 4]
+    """
+    if mapping not in MAPPINGS:
+        raise ValueError(f"unknown mapping {mapping!r}; choose one of {MAPPINGS}")
+    idx = jnp.mod(jnp.asarray(indices, jnp.int32), prev.count)
+    valid = jnp.arange(new.points.shape[-2]) < new.count
+    if mapping == "position":
+        p = prev.points[idx]  # (..., 4, 2)
+        d2 = jnp.sum(jnp.square(p[..., None, :] - new.points), axis=-1)  # (..., 4, bucket)
+    else:
+        frac = prev.arclength[idx] / prev.perimeter
+        new_frac = new.arclength / new.perimeter
+        diff = jnp.abs(frac[..., None] - new_frac)
+        d2 = jnp.minimum(diff, 1.0 - diff)
+    return jnp.argmin(jnp.where(valid, d2, jnp.inf), axis=-1).astype(jnp.int32)
+
+
+def warm_genomes(rng, mapped, count, m: int, n_mutants: int, radius) -> jax.Array:
+    """The seeded part of a warm generation: the mapped grasp and its mutants.
+
+    Args:
+      rng: a jax.random key.
+      mapped: (4,) the previous grasp on the new boundary.
+      count: the new boundary's point count.
+      m: the generation size.
+      n_mutants: how many mutated copies.
+      radius: the largest finger offset, as a fraction of ``count``.
+
+    Returns:
+      (1 + n_mutants, 4) int32 indices.
+    """
+    reach = jnp.maximum(1, jnp.round(radius * count)).astype(jnp.int32)
+    offsets = jax.random.randint(rng, (n_mutants, 4), -reach, reach + 1)
+    mutants = jnp.mod(mapped[None] + offsets, count)
+    return jnp.concatenate([mapped[None], mutants]).astype(jnp.int32)
+
+
+def _track_sequence(frames: Boundary, length, key, carry0, offset, cold_params: GAParams, warm_params: GAParams,
+                    structure: GAStructure, warm: bool, mapping: str, n_mutants: int, radius,
+                    use_travel: bool):
+    n_frames = frames.points.shape[0]
+    n_seed = 1 + n_mutants
+
+    def body(carry, xs):
+        prev_b, prev_idx, prev_pts, have_prev = carry
+        b, t = xs
+        k_frame = jax.random.fold_in(key, t + offset)
+        k_ga, k_mut = jax.random.split(k_frame)
+        mapped = map_contacts(prev_b, prev_idx, b, mapping)
+        is_warm = have_prev & warm
+        seeds = warm_genomes(k_mut, mapped, b.count, structure.generation_size, n_mutants, radius)
+        params = jax.tree_util.tree_map(lambda c, w: jnp.where(is_warm, w, c), cold_params, warm_params)
+        # a cold frame gets no seeds: its "seeds" are redrawn uniformly
+        rand = jax.random.randint(k_mut, (n_seed, 4), 0, b.count, jnp.int32)
+        init = jnp.where(is_warm, seeds, rand)
+        reference = prev_pts if use_travel else None
+        if use_travel:
+            params = params._replace(travel_weight=jnp.where(have_prev, params.travel_weight, 0.0))
+        state, _ = run_frame(k_ga, b, params, init, structure, 0, reference)
+        res = finalize(b, state, params, structure, reference=reference)
+        per_finger, total = matched_travel(res.points, prev_pts)
+        per_finger = jnp.where(have_prev, per_finger, 0.0)
+        total = jnp.where(have_prev, total, 0.0)
+        valid = t < length
+        new_carry = jax.tree_util.tree_map(
+            lambda new, old: jnp.where(valid, new, old),
+            TrackCarry(b, res.indices, res.points, jnp.bool_(True)),
+            carry,
+        )
+        return new_carry, (res, per_finger, total, mapped, valid)
+
+    carry, (res, per_finger, total, mapped, valid) = jax.lax.scan(body, carry0, (frames, jnp.arange(n_frames)))
+    return TrackResult(res, per_finger, total, mapped, valid, carry)
+
+
+@partial(jax.jit, static_argnames=("structure", "warm", "mapping", "n_mutants", "use_travel"))
+def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, radius, structure, warm, mapping,
+               n_mutants, use_travel):
+    fn = partial(_track_sequence, structure=structure, warm=warm, mapping=mapping, n_mutants=n_mutants,
+                 use_travel=use_travel)
+    return jax.vmap(lambda f, n, k, c: fn(f, n, k, c, offset, cold_params, warm_params, radius=radius))(
+        frames, lengths, keys, carry)
+
+
+def initial_carry(frames: Boundary) -> TrackCarry:
+    """The carry before any frame: no previous grasp (frames has leading axes (S, T))."""
+    n_seq = frames.points.shape[0]
+    b0 = jax.tree_util.tree_map(lambda x: x[:, 0], frames)
+    return TrackCarry(
+        b0,
+        jnp.zeros((n_seq, 4), jnp.int32),
+        jnp.zeros((n_seq, 4, 2), frames.points.dtype),
+        jnp.zeros((n_seq,), bool),
+    )
+
+
+def track(
+    frames: Boundary,
+    config: GAConfig | None = None,
+    key=None,
+    *,
+    warm: bool = True,
+    warm_config: GAConfig | None = None,
+    mapping: str = "position",
+    lengths=None,
+    n_mutants: int | None = None,
+    mutant_radius: float = 0.05,
+    carry: TrackCarry | None = None,
+    frame_offset: int = 0,
+) -> TrackResult:
+    """Track the optimal grasp through frame sequences.
+
+    Args:
+      frames: a ``Boundary`` batch with leading axes (S, T) (S sequences of T frames, one
+        bucket) or (T,) for one sequence (e.g. ``SyntheticSuite.sequence_boundaries()``).
+      config: the GA of cold frames (frame 0, and every frame when ``warm=False``).
+      key: a jax.random key (split over sequences) or S keys.
+      warm: Case II of the paper (True) or Case I (False: every frame from scratch).
+      warm_config: the GA of warm frames; default ``config`` with a quarter of its stall
+        limit (a warm start begins next to the optimum, so less patience is needed; see
+        README "Tracking" for the measured effect). Only rates and limits may differ from
+        ``config`` (it shares the compiled program).
+      mapping: ``position`` or ``arclength`` (see ``map_contacts``).
+      lengths: (S,) number of valid frames per sequence (default: all T).
+      n_mutants: mutated copies of the mapped grasp (default m/2 - 1).
+      mutant_radius: the largest mutant finger offset, as a fraction of the points.
+      carry: ``TrackResult.carry`` of the previous chunk, to continue the sequences (its
+        boundaries must share this chunk's bucket).
+      frame_offset: the index of this chunk's first frame (keys are folded with the frame
+        index, so a sequence tracked in chunks gives the same answer as in one piece).
+
+    Returns:
+      ``TrackResult`` with leading axes (S, T) (a single sequence keeps S = 1).
+    """
+    config = config or GAConfig()
+    if warm_config is None:
+        warm_config = config.replace(stall_generations=max(1, config.stall_generations // 4))
+    if warm_config.structure() != config.structure():
+        raise ValueError("warm_config may differ from config only in rates and limits")
+    if mapping not in MAPPINGS:
+        raise ValueError(f"unknown mapping {mapping!r}; choose one of {MAPPINGS}")
+    if not isinstance(frames, Boundary) or frames.points.ndim not in (3, 4):
+        raise ValueError("track takes a Boundary batch with leading axes (T,) or (S, T)")
+    if frames.points.ndim == 3:
+        frames = jax.tree_util.tree_map(lambda x: x[None], frames)
+    n_seq, n_frames = frames.points.shape[:2]
+    if key is None:
+        raise ValueError("track needs a key: pass jax.random.key(seed)")
+    keys = _frame_keys(key, n_seq)
+    if lengths is None:
+        lengths = jnp.full((n_seq,), n_frames, jnp.int32)
+    lengths = jnp.asarray(lengths, jnp.int32)
+    if lengths.shape != (n_seq,):
+        raise ValueError(f"lengths must have shape ({n_seq},), got {lengths.shape}")
+    m = config.generation_size
+    n_mutants = m // 2 - 1 if n_mutants is None else int(n_mutants)
+    if not 0 <= n_mutants <= m - 1:
+        raise ValueError(f"n_mutants must be in [0, {m - 1}]")
+    use_travel = config.travel_weight > 0 or warm_config.travel_weight > 0
+    if carry is None:
+        carry = initial_carry(frames)
+    return _track_jit(frames, lengths, keys, carry, jnp.int32(frame_offset), config.params(), warm_config.params(),
+                      jnp.float32(mutant_radius), config.structure(), bool(warm), mapping, n_mutants, use_travel)

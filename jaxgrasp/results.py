@@ -1,0 +1,742 @@
+"""Grasp records and their writers: JSONL, CSV, ``summary.json``, annotated frames and video.
+
+One record (a ``dict``, one line of ``grasps.jsonl``) per frame, with the keys of
+DESIGN.md (:data:`RECORD_KEYS`)::
+
+    frame                  int, the frame's number in its recording (0-based)
+    status                 "ok" or "failed"
+    reason                 "" when ok, else why the frame failed
+    contacts_px            [[x, y] x 4] pixel (column, row) of the four contacts, or null
+    contacts_mm            [[x, y] x 4] mm, x right, y up (vision.pixels_to_mm), or null
+    normals                [[ax, ay] x 4] inward unit normals (mm frame), or null
+    objective              the paper's f (eq. 2): the value when feasible, else
+                           value + violations * -1e20; null when failed
+    epsilon                Ferrari-Canny quality (0 when not in form closure)
+    form_closure           bool, the exact test
+    accessibility_closure  bool, the paper's translational test
+    generations            GA iterations run for this frame
+    seconds                the frame's time: segmentation + its share of the GA (see cli)
+
+and extras (:data:`EXTRA_KEYS`): ``indices`` (boundary point indices), ``points`` (the
+boundary's point count), ``value``, ``violations``, ``stop_reason`` (a name of
+``ga.STOP_REASONS``), ``warm`` (started from the previous grasp), ``travel_mm`` (the
+fingers' total travel from the previous grasp, matched), ``touches_border``,
+``image_shape`` ([H, W]), ``seconds_vision``, ``seconds_ga``, ``source`` (the file of
+the frame, for image folders) and ``notes``.
+
+Writers stream: :class:`JsonlWriter` appends and flushes every record as its frame
+finishes (an interrupted run keeps what it did; :func:`finished_frames` lists it for
+``--resume``), :func:`write_csv` and :class:`SummaryAccumulator` read records one at a
+time, and :class:`AnnotatedWriter` writes ``annotated/NNNNN.png`` and ``annotated.mp4``
+frame by frame. Nothing here holds a whole run in memory.
+
+This is an I/O layer (like ``vision``): it uses OpenCV and the file system; the kernels
+never import it.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import re
+import warnings
+from array import array
+from pathlib import Path
+from typing import Any, Iterable, Iterator, Mapping
+
+import cv2
+import numpy as np
+
+from .ga import STOP_REASONS
+from .vision import mm_to_pixels
+
+__all__ = [
+    "RECORD_KEYS",
+    "EXTRA_KEYS",
+    "CSV_COLUMNS",
+    "ResultsWarning",
+    "grasp_record",
+    "failed_record",
+    "JsonlWriter",
+    "iter_jsonl",
+    "read_jsonl",
+    "finished_frames",
+    "write_csv",
+    "read_csv",
+    "SummaryAccumulator",
+    "summarize",
+    "write_summary",
+    "annotate_frame",
+    "annotation_scale",
+    "AnnotatedWriter",
+    "frame_name",
+]
+
+#: The keys every record has (DESIGN.md), in file order.
+RECORD_KEYS = (
+    "frame", "status", "reason", "contacts_px", "contacts_mm", "normals", "objective",
+    "epsilon", "form_closure", "accessibility_closure", "generations", "seconds",
+)
+#: Further keys of a record (present, possibly null).
+EXTRA_KEYS = (
+    "indices", "points", "value", "violations", "stop_reason", "warm", "travel_mm",
+    "touches_border", "image_shape", "seconds_vision", "seconds_ga", "source", "notes",
+)
+#: The columns of ``grasps.csv``: contacts flattened (x1, y1 .. x4, y4 in pixels,
+#: x1_mm .. y4_mm, nx1 .. ny4), the rest as in the record.
+CSV_COLUMNS = (
+    ("frame", "status", "reason")
+    + tuple(f"{a}{i}" for i in range(1, 5) for a in ("x", "y"))
+    + tuple(f"{a}{i}_mm" for i in range(1, 5) for a in ("x", "y"))
+    + tuple(f"{a}{i}" for i in range(1, 5) for a in ("nx", "ny"))
+    + ("objective", "epsilon", "form_closure", "accessibility_closure", "generations",
+       "seconds", "value", "violations", "stop_reason", "warm", "travel_mm",
+       "touches_border", "seconds_vision", "seconds_ga", "source")
+)
+
+
+class ResultsWarning(UserWarning):
+    """Something in a results file was skipped or repaired (a truncated last line)."""
+
+
+# ========================================================================== records
+def _f(x, nd: int | None = None):
+    """A JSON-safe float (None for NaN/inf), optionally rounded."""
+    v = float(x)
+    if not math.isfinite(v):
+        return None
+    return round(v, nd) if nd is not None else v
+
+
+def _pairs(a, nd: int) -> list:
+    return [[round(float(p[0]), nd), round(float(p[1]), nd)] for p in np.asarray(a, np.float64)]
+
+
+def _stop_name(code) -> str:
+    return STOP_REASONS.get(int(code), str(int(code)))
+
+
+def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: float = 0.0,
+                 seconds_vision: float | None = None, seconds_ga: float | None = None,
+                 points: int | None = None, touches_border: bool = False,
+                 travel_mm: float | None = None, warm: bool | None = None,
+                 source: str | None = None, notes: Iterable[str] = ()) -> dict:
+    """The record of a frame whose grasp was found (``status`` "ok").
+
+    Args:
+      frame: the frame number in its recording.
+      grasp: one frame's solve result (``ga.SolveResult`` with unbatched numpy or jax
+        fields: ``indices`` (4,), ``points`` (4, 2) mm, ``normals`` (4, 2), ``objective``,
+        ``value``, ``violations``, ``epsilon``, ``form_closure``,
+        ``accessibility_closure``, ``generations``, ``stop_reason``).
+      image_shape: (H, W) of the frame (H maps mm back to pixel rows).
+      mm_per_px: the scale s used for the boundary (scalar or (sx, sy)).
+      seconds: the frame's total time.
+      seconds_vision, seconds_ga: its parts, when known.
+      points: the boundary's point count.
+      touches_border: the object reaches the frame's edge.
+      travel_mm: the fingers' total travel from the previous frame's grasp.
+      warm: whether the GA was seeded with the previous grasp.
+      source: the frame's file, for image folders.
+      notes: remarks (several objects...).
+
+    Returns:
+      A dict with :data:`RECORD_KEYS` then :data:`EXTRA_KEYS`.
+
+    >>> from types import SimpleNamespace as NS
+    >>> g = NS(indices=[0, 5, 9, 14], points=[[1, 98], [6, 98], [9, 90], [1, 90]],
+    ...        normals=[[0, -1], [0, -1], [-1, 0], [1, 0]], objective=6500.0, value=6500.0,
+    ...        violations=0, epsilon=0.1, form_closure=True, accessibility_closure=True,
+    ...        generations=120, stop_reason=1)
+    >>> r = grasp_record(3, g, image_shape=(100, 100))
+    >>> r["status"], r["contacts_px"][0], r["stop_reason"]
+    ('ok', [1.0, 1.0], 'stall')
+    """
+    pts = np.asarray(grasp.points, np.float64)
+    px = mm_to_pixels(pts, int(image_shape[0]), mm_per_px)
+    return {
+        "frame": int(frame),
+        "status": "ok",
+        "reason": "",
+        "contacts_px": _pairs(px, 3),
+        "contacts_mm": _pairs(pts, 4),
+        "normals": _pairs(grasp.normals, 5),
+        "objective": _f(grasp.objective),
+        "epsilon": _f(grasp.epsilon, 7),
+        "form_closure": bool(grasp.form_closure),
+        "accessibility_closure": bool(grasp.accessibility_closure),
+        "generations": int(grasp.generations),
+        "seconds": _f(seconds, 6),
+        "indices": [int(i) for i in np.asarray(grasp.indices)],
+        "points": None if points is None else int(points),
+        "value": _f(grasp.value),
+        "violations": int(grasp.violations),
+        "stop_reason": _stop_name(grasp.stop_reason),
+        "warm": None if warm is None else bool(warm),
+        "travel_mm": None if travel_mm is None else _f(travel_mm, 4),
+        "touches_border": bool(touches_border),
+        "image_shape": [int(image_shape[0]), int(image_shape[1])],
+        "seconds_vision": None if seconds_vision is None else _f(seconds_vision, 6),
+        "seconds_ga": None if seconds_ga is None else _f(seconds_ga, 6),
+        "source": source,
+        "notes": list(notes),
+    }
+
+
+def failed_record(frame: int, reason: str, *, image_shape=None, seconds: float = 0.0,
+                  touches_border: bool = False, points: int | None = None,
+                  source: str | None = None, notes: Iterable[str] = ()) -> dict:
+    """The record of a frame without a grasp (``status`` "failed").
+
+    Args:
+      frame: the frame number.
+      reason: why (non-empty), e.g. "no object: ...", "boundary too small: ...".
+      image_shape: (H, W) when the frame was read.
+      seconds: time spent on it.
+      touches_border, points, source, notes: as in :func:`grasp_record`.
+
+    Returns:
+      A dict with every key of :func:`grasp_record`; grasp fields are null.
+
+    >>> failed_record(7, "no object: nothing left")["contacts_px"] is None
+    True
+    """
+    if not reason:
+        raise ValueError("a failed record needs a reason")
+    rec = dict.fromkeys(RECORD_KEYS + EXTRA_KEYS)
+    rec.update(frame=int(frame), status="failed", reason=str(reason), form_closure=False,
+               accessibility_closure=False, generations=0, seconds=_f(seconds, 6),
+               touches_border=bool(touches_border), source=source, notes=list(notes),
+               points=None if points is None else int(points),
+               image_shape=None if image_shape is None else [int(image_shape[0]), int(image_shape[1])],
+               seconds_vision=_f(seconds, 6))
+    return rec
+
+
+# ============================================================================ JSONL
+def _repair_tail(path: Path) -> int:
+    """Cut a truncated last line (a run killed mid-write); return the bytes dropped."""
+    size = path.stat().st_size
+    if size == 0:
+        return 0
+    with open(path, "rb+") as fh:
+        fh.seek(-1, os.SEEK_END)
+        if fh.read(1) == b"\n":
+            return 0
+        # find the last newline
+        block = 4096
+        pos = size
+        keep = 0
+        while pos > 0:
+            step = min(block, pos)
+            pos -= step
+            fh.seek(pos)
+            chunk = fh.read(step)
+            k = chunk.rfind(b"\n")
+            if k >= 0:
+                keep = pos + k + 1
+                break
+        fh.truncate(keep)
+        return size - keep
+
+
+class JsonlWriter:
+    """Append records to a JSON-lines file, one line per record, flushed at once.
+
+    Every :meth:`write` flushes the line to the operating system, so a run that is
+    interrupted (Ctrl-C, a crash, a killed job) leaves every finished frame on disk.
+
+    Args:
+      path: the ``.jsonl`` file (its folder is created).
+      append: keep existing lines (``--resume``); a truncated last line is cut first.
+        Otherwise the file is started afresh.
+      fsync: also ``os.fsync`` after every record (survives a power cut; slower).
+
+    >>> import tempfile; d = tempfile.mkdtemp()
+    >>> with JsonlWriter(d + "/g.jsonl") as w:
+    ...     w.write(failed_record(0, "no object"))
+    >>> sorted(finished_frames(d + "/g.jsonl"))
+    [0]
+    """
+
+    def __init__(self, path, *, append: bool = False, fsync: bool = False):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.dropped_bytes = 0
+        if append and self.path.exists():
+            self.dropped_bytes = _repair_tail(self.path)
+            if self.dropped_bytes:
+                warnings.warn(f"{self.path}: cut a truncated last line ({self.dropped_bytes} bytes)",
+                              ResultsWarning, stacklevel=2)
+        self._fh = open(self.path, "a" if append else "w", encoding="utf-8")
+        self._fsync = fsync
+        self.count = 0
+
+    def write(self, record: Mapping[str, Any]) -> None:
+        """Write one record as a line and flush it."""
+        self._fh.write(json.dumps(record, separators=(",", ":"), allow_nan=False) + "\n")
+        self._fh.flush()
+        if self._fsync:
+            os.fsync(self._fh.fileno())
+        self.count += 1
+
+    def close(self) -> None:
+        """Close the file (idempotent)."""
+        if not self._fh.closed:
+            self._fh.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def iter_jsonl(path) -> Iterator[dict]:
+    """Stream the records of a JSON-lines file; a truncated or corrupt line is skipped
+    with a :class:`ResultsWarning` (it is the frame an interrupted run did not finish).
+
+    Args:
+      path: the ``.jsonl`` file.
+
+    Returns:
+      An iterator of dicts.
+    """
+    with open(path, encoding="utf-8") as fh:
+        for n, line in enumerate(fh, 1):
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                warnings.warn(f"{path}:{n}: skipped a truncated or corrupt line", ResultsWarning,
+                              stacklevel=2)
+                continue
+            if isinstance(rec, dict) and "frame" in rec:
+                yield rec
+
+
+def read_jsonl(path) -> list[dict]:
+    """All records of a JSON-lines file (see :func:`iter_jsonl`)."""
+    return list(iter_jsonl(path))
+
+
+def finished_frames(path) -> set[int]:
+    """The frame numbers that already have a record (ok or failed): what ``--resume``
+    skips. An absent file gives the empty set.
+
+    Args:
+      path: the ``grasps.jsonl`` file.
+
+    Returns:
+      A set of ints.
+    """
+    p = Path(path)
+    if not p.exists():
+        return set()
+    return {int(r["frame"]) for r in iter_jsonl(p)}
+
+
+# ============================================================================== CSV
+def _csv_row(rec: Mapping[str, Any]) -> dict:
+    row = {k: rec.get(k) for k in CSV_COLUMNS if k in rec}
+    for key, names in (("contacts_px", ("x", "y")), ("normals", ("nx", "ny"))):
+        pts = rec.get(key)
+        for i in range(4):
+            for j, a in enumerate(names):
+                row[f"{a}{i + 1}"] = None if pts is None else pts[i][j]
+    pts = rec.get("contacts_mm")
+    for i in range(4):
+        for j, a in enumerate(("x", "y")):
+            row[f"{a}{i + 1}_mm"] = None if pts is None else pts[i][j]
+    return {k: ("" if v is None else v) for k, v in row.items()}
+
+
+def write_csv(records: Iterable[Mapping[str, Any]], path) -> int:
+    """Write records as CSV with the columns :data:`CSV_COLUMNS` (streaming).
+
+    Args:
+      records: an iterable of records (e.g. ``iter_jsonl("grasps.jsonl")``).
+      path: the ``.csv`` file.
+
+    Returns:
+      The number of rows written.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    n = 0
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(CSV_COLUMNS), extrasaction="ignore")
+        w.writeheader()
+        for rec in records:
+            w.writerow(_csv_row(rec))
+            n += 1
+    return n
+
+
+def read_csv(path) -> list[dict]:
+    """The rows of a ``grasps.csv`` as dicts of strings (a convenience for tests and scripts)."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+# ========================================================================== summary
+def _stats(values: array) -> dict | None:
+    if not len(values):
+        return None
+    v = np.frombuffer(values, dtype=np.float64)
+    return {"mean": float(v.mean()), "median": float(np.median(v)), "min": float(v.min()),
+            "max": float(v.max()), "p90": float(np.percentile(v, 90))}
+
+
+def _reason_kind(reason: str) -> str:
+    """The kind of a failure: the text before the first colon ("no object", ...)."""
+    return reason.split(":", 1)[0].strip() or reason
+
+
+class SummaryAccumulator:
+    """Running totals over records, in bounded memory (a few floats per frame).
+
+    >>> acc = SummaryAccumulator()
+    >>> acc.add(failed_record(0, "no object: empty"))
+    >>> s = acc.summary(); s["frames"], s["failed"], s["failure_kinds"]
+    (1, 1, {'no object': 1})
+    """
+
+    MAX_LISTED_FAILURES = 50
+
+    def __init__(self):
+        self.frames = self.ok = self.failed = 0
+        self.touches_border = self.form_closure = self.accessibility = self.disagree = 0
+        self.warm = 0
+        self.stop = {}
+        self.kinds = {}
+        self.failures = []
+        self.border_frames = []
+        self._obj, self._eps, self._gen, self._sec = array("d"), array("d"), array("d"), array("d")
+        self._travel = array("d")
+
+    def add(self, rec: Mapping[str, Any]) -> None:
+        """Count one record."""
+        self.frames += 1
+        self._sec.append(float(rec.get("seconds") or 0.0))
+        if rec.get("touches_border"):
+            self.touches_border += 1
+            if len(self.border_frames) < self.MAX_LISTED_FAILURES:
+                self.border_frames.append(int(rec["frame"]))
+        if rec.get("status") != "ok":
+            self.failed += 1
+            reason = str(rec.get("reason") or "failed")
+            kind = _reason_kind(reason)
+            self.kinds[kind] = self.kinds.get(kind, 0) + 1
+            if len(self.failures) < self.MAX_LISTED_FAILURES:
+                self.failures.append({"frame": int(rec["frame"]), "reason": reason})
+            return
+        self.ok += 1
+        fc, ac = bool(rec.get("form_closure")), bool(rec.get("accessibility_closure"))
+        self.form_closure += fc
+        self.accessibility += ac
+        self.disagree += fc != ac
+        self.warm += bool(rec.get("warm"))
+        sr = rec.get("stop_reason") or "unknown"
+        self.stop[sr] = self.stop.get(sr, 0) + 1
+        if rec.get("objective") is not None:
+            self._obj.append(float(rec["objective"]))
+        if rec.get("epsilon") is not None:
+            self._eps.append(float(rec["epsilon"]))
+        self._gen.append(float(rec.get("generations") or 0))
+        if rec.get("travel_mm") is not None and rec.get("warm"):
+            self._travel.append(float(rec["travel_mm"]))
+
+    def summary(self, **meta) -> dict:
+        """The summary dict (``meta`` entries first)."""
+        feasible = array("d", (v for v in self._obj if v > -1e19))
+        return {
+            **meta,
+            "frames": self.frames,
+            "ok": self.ok,
+            "failed": self.failed,
+            "touches_border": self.touches_border,
+            "form_closure": self.form_closure,
+            "accessibility_closure": self.accessibility,
+            "accessibility_disagrees": self.disagree,
+            "warm_started": self.warm,
+            "objective": _stats(self._obj),
+            "objective_feasible": _stats(feasible),
+            "epsilon": _stats(self._eps),
+            "generations": _stats(self._gen),
+            "seconds": _stats(self._sec),
+            "travel_mm": _stats(self._travel),
+            "stop_reasons": dict(sorted(self.stop.items())),
+            "failure_kinds": dict(sorted(self.kinds.items())),
+            "failures": list(self.failures),
+            "failures_listed": "all" if len(self.failures) == self.failed else f"first {len(self.failures)}",
+            "border_frames": list(self.border_frames),
+        }
+
+
+def summarize(records: Iterable[Mapping[str, Any]], **meta) -> dict:
+    """The summary of records (counts, objective/epsilon/generations/seconds statistics,
+    failure kinds): :class:`SummaryAccumulator` over an iterable.
+
+    Args:
+      records: an iterable of records.
+      **meta: entries to put first (input, config, timings...).
+
+    Returns:
+      A JSON-ready dict.
+    """
+    acc = SummaryAccumulator()
+    for r in records:
+        acc.add(r)
+    return acc.summary(**meta)
+
+
+def write_summary(summary: Mapping[str, Any], path) -> Path:
+    """Write a summary dict as indented JSON (NaN/inf become null)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(_json_safe(summary), indent=2) + "\n", encoding="utf-8")
+    return path
+
+
+def _json_safe(x):
+    if isinstance(x, Mapping):
+        return {str(k): _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, Path):
+        return str(x)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    if isinstance(x, np.ndarray):
+        return _json_safe(x.tolist())
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+# ======================================================================== annotation
+#: BGR colours of the annotation.
+BOUNDARY_BGR = (60, 200, 60)
+CONTACT_BGR = (40, 40, 230)
+NORMAL_BGR = (230, 150, 30)
+TEXT_BGR = (20, 220, 255)
+FAILED_BGR = (40, 40, 230)
+BORDER_BGR = (0, 165, 255)
+_SHIFT = 4  # sub-pixel bits of cv2 drawing
+_ONE = 1 << _SHIFT
+
+
+def annotation_scale(image_shape, target: int = 400, max_scale: int = 4) -> int:
+    """The integer upscaling that makes a frame about ``target`` pixels on its long side
+    (a 100x100 camera frame is drawn at 4x, so contacts and arrows are legible).
+
+    >>> annotation_scale((100, 100)), annotation_scale((480, 854))
+    (4, 1)
+    """
+    return int(max(1, min(max_scale, target // max(1, max(image_shape[:2])))))
+
+
+def _to_canvas(gray, scale: int) -> np.ndarray:
+    g = np.asarray(gray)
+    if g.ndim == 3:
+        img = g if g.shape[2] == 3 else cv2.cvtColor(g, cv2.COLOR_BGRA2BGR)
+    else:
+        img = cv2.cvtColor(g, cv2.COLOR_GRAY2BGR)
+    if scale != 1:
+        img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+    return np.ascontiguousarray(img)
+
+
+def _canvas_px(px, scale: int) -> np.ndarray:
+    """Pixel (column, row) centres -> fixed-point canvas coordinates."""
+    p = (np.asarray(px, np.float64) + 0.5) * scale - 0.5
+    return np.rint(p * _ONE).astype(np.int32)
+
+
+def annotate_frame(gray, record: Mapping[str, Any] | None = None, *, contour_px=None,
+                   scale: int | None = None, mm_per_px=1.0, arrow_px: float | None = None,
+                   label: str | None = None) -> np.ndarray:
+    """Draw a frame's grasp: the grey frame in colour, the boundary, the four contacts as
+    filled circles and their inward normals as arrows, and a one-line caption.
+
+    Args:
+      gray: the (H, W) grey frame (or a BGR image).
+      record: the frame's record (:func:`grasp_record` / :func:`failed_record`); None
+        draws only the frame and the boundary.
+      contour_px: (N, 2) (column, row) boundary pixels to draw (optional).
+      scale: integer upscaling (default :func:`annotation_scale`).
+      mm_per_px: the scale of the record's normals (mm frame, y up) -> pixel directions.
+      arrow_px: arrow length in frame pixels (default 12% of the smaller side).
+      label: caption prefix (default ``"frame N"``).
+
+    Returns:
+      (H * scale, W * scale, 3) uint8 BGR image.
+
+    >>> img = annotate_frame(np.full((20, 30), 200, np.uint8), failed_record(0, "no object"))
+    >>> img.shape
+    (80, 120, 3)
+    """
+    g = np.asarray(gray)
+    h, w = g.shape[:2]
+    scale = annotation_scale((h, w)) if scale is None else int(scale)
+    img = _to_canvas(g, scale)
+    thick = max(1, scale // 2)
+    if contour_px is not None and len(contour_px) > 1:
+        cv2.polylines(img, [_canvas_px(contour_px, scale).reshape(-1, 1, 2)], True, BOUNDARY_BGR,
+                      thick, cv2.LINE_AA, _SHIFT)
+    ok = record is not None and record.get("status") == "ok" and record.get("contacts_px") is not None
+    if ok:
+        px = np.asarray(record["contacts_px"], np.float64)
+        s = np.broadcast_to(np.asarray(mm_per_px, np.float64), (2,))
+        normals = record.get("normals")
+        length = (0.12 * min(h, w) if arrow_px is None else float(arrow_px)) * scale
+        if normals is not None:
+            n = np.asarray(normals, np.float64)
+            d = np.stack([n[:, 0] / s[0], -n[:, 1] / s[1]], axis=1)  # y up -> rows down
+            d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+            start = (px + 0.5) * scale - 0.5
+            for p0, di in zip(start, d):
+                p1 = p0 + di * length
+                cv2.arrowedLine(img, tuple(np.rint(p0 * _ONE).astype(int)), tuple(np.rint(p1 * _ONE).astype(int)),
+                                NORMAL_BGR, thick, cv2.LINE_AA, _SHIFT, 0.25)
+        radius = int(round(max(2.0, 1.1 * scale) * _ONE))
+        for c in _canvas_px(px, scale):
+            cv2.circle(img, (int(c[0]), int(c[1])), radius, CONTACT_BGR, -1, cv2.LINE_AA, _SHIFT)
+    # caption
+    if record is not None:
+        head = label if label is not None else f"frame {record.get('frame')}"
+        if ok:
+            fc = "FC" if record.get("form_closure") else "no FC"
+            obj = record.get("objective")
+            obj_s = "-" if obj is None else (f"{obj:.4g}" if abs(obj) < 1e15 else f"{obj:.1e}")
+            text, colour = f"{head}  f={obj_s}  eps={record.get('epsilon') or 0:.3f}  {fc}", TEXT_BGR
+        else:
+            text, colour = f"{head}  FAILED: {_reason_kind(str(record.get('reason', '')))}", FAILED_BGR
+        font = max(0.3, 0.0011 * img.shape[1])
+        cv2.putText(img, text, (4, int(14 * font / 0.45)), cv2.FONT_HERSHEY_SIMPLEX, font, (0, 0, 0),
+                    3, cv2.LINE_AA)
+        cv2.putText(img, text, (4, int(14 * font / 0.45)), cv2.FONT_HERSHEY_SIMPLEX, font, colour, 1,
+                    cv2.LINE_AA)
+        if record.get("touches_border"):
+            y = img.shape[0] - 6
+            cv2.putText(img, "touches border", (4, y), cv2.FONT_HERSHEY_SIMPLEX, font, (0, 0, 0), 3, cv2.LINE_AA)
+            cv2.putText(img, "touches border", (4, y), cv2.FONT_HERSHEY_SIMPLEX, font, BORDER_BGR, 1, cv2.LINE_AA)
+    return img
+
+
+def frame_name(frame: int) -> str:
+    """The file name of an annotated frame: ``NNNNN.png`` (zero-padded to 5 digits).
+
+    >>> frame_name(7)
+    '00007.png'
+    """
+    return f"{int(frame):05d}.png"
+
+
+_FRAME_PNG = re.compile(r"^\d{5,}\.png$")
+
+
+class AnnotatedWriter:
+    """Write annotated frames as ``DIR/annotated/NNNNN.png`` and one video
+    ``DIR/annotated.mp4`` (OpenCV ``mp4v``).
+
+    When OpenCV cannot open an ``mp4v`` writer (a build without that encoder), the video
+    falls back to ``annotated.avi`` with Motion-JPEG and a warning says so
+    (:attr:`video_note`). The video takes its size from the first frame; later frames of
+    another size are resized into it.
+
+    Args:
+      out_dir: the output folder (``annotated/`` is created in it).
+      fps: frames per second of the video.
+      pngs: write the PNG files.
+      video: write the video.
+      png_compression: zlib level 0-9 of the PNGs (1: fast, the default).
+      clear: remove old ``annotated/NNNNN.png`` files first (a fresh run).
+
+    Attributes:
+      video_path: the video written (None before the first frame or without video).
+      video_codec: "mp4v" or "MJPG".
+      video_note: "" or the fallback message.
+      frames: frames written.
+    """
+
+    def __init__(self, out_dir, *, fps: float = 30.0, pngs: bool = True, video: bool = True,
+                 png_compression: int = 1, clear: bool = False):
+        self.out_dir = Path(out_dir)
+        self.png_dir = self.out_dir / "annotated"
+        self.fps = float(fps) if fps and fps > 0 else 30.0
+        self.pngs, self.video = bool(pngs), bool(video)
+        self._png_params = [cv2.IMWRITE_PNG_COMPRESSION, int(png_compression)]
+        if self.pngs:
+            self.png_dir.mkdir(parents=True, exist_ok=True)
+            if clear:
+                for p in self.png_dir.iterdir():
+                    if _FRAME_PNG.match(p.name):
+                        p.unlink()
+        self._vw = None
+        self._size = None
+        self.video_path = None
+        self.video_codec = None
+        self.video_note = ""
+        self.frames = 0
+
+    def png_path(self, frame: int) -> Path:
+        """Where frame ``frame``'s PNG goes."""
+        return self.png_dir / frame_name(frame)
+
+    def _open(self, size) -> None:
+        w, h = size
+        for name, codec in (("annotated.mp4", "mp4v"), ("annotated.avi", "MJPG")):
+            path = self.out_dir / name
+            vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), self.fps, (w, h))
+            if vw.isOpened():
+                self._vw, self.video_path, self.video_codec = vw, path, codec
+                if codec != "mp4v":
+                    self.video_note = (f"OpenCV cannot write mp4v video here; wrote {path.name} "
+                                       "(Motion-JPEG) instead")
+                    warnings.warn(self.video_note, ResultsWarning, stacklevel=3)
+                return
+            vw.release()
+            try:
+                path.unlink()
+            except OSError:
+                pass
+        self.video = False
+        self.video_note = "OpenCV could open no video writer (mp4v, MJPG): no video written"
+        warnings.warn(self.video_note, ResultsWarning, stacklevel=3)
+
+    def write(self, frame: int, image: np.ndarray, *, png: bool | None = None) -> None:
+        """Add one annotated image (BGR): its PNG (unless ``png`` is False) and a video frame."""
+        if self.pngs and (png is None or png):
+            if not cv2.imwrite(str(self.png_path(frame)), image, self._png_params):
+                raise OSError(f"cannot write {self.png_path(frame)}")
+        if self.video:
+            if self._vw is None:
+                self._size = (image.shape[1], image.shape[0])
+                self._open(self._size)
+            if self._vw is not None:
+                if (image.shape[1], image.shape[0]) != self._size:
+                    image = cv2.resize(image, self._size, interpolation=cv2.INTER_AREA)
+                self._vw.write(image)
+        self.frames += 1
+
+    def close(self) -> dict:
+        """Finish the video; returns ``{"video", "codec", "note", "frames"}``."""
+        if self._vw is not None:
+            self._vw.release()
+            self._vw = None
+        return {"video": None if self.video_path is None else str(self.video_path),
+                "codec": self.video_codec, "note": self.video_note, "frames": self.frames}
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,240 @@
+"""The GA: config validation, operators, determinism, stopping, no recompilation."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxgrasp as jg
+from jaxgrasp import ga
+
+FAST = jg.GAConfig(stall_generations=60, max_generations=400, polish="none")
+
+
+def rect(w=40, h=30):
+    pts = [[x, 0] for x in range(w)] + [[w, y] for y in range(h)]
+    pts += [[w - x, h] for x in range(w)] + [[0, h - y] for y in range(h)]
+    return np.asarray(pts, float)
+
+
+@pytest.fixture(scope="module")
+def suite_small():
+    return jg.synthetic_suite(0, n_sequences=3, frames=2, spacing_mm=4.0)
+
+
+# ---------------------------------------------------------------- config
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(generation_size=61), "even"),
+        (dict(generation_size=2), "even"),
+        (dict(crossover_rate=1.5), "crossover_rate"),
+        (dict(mutation_rate=-0.1), "mutation_rate"),
+        (dict(max_generations=0), "max_generations"),
+        (dict(stall_generations=-5), "stall_generations"),
+        (dict(selection="tournament"), "unknown selection"),
+        (dict(encoding="gray"), "unknown encoding"),
+        (dict(elitism="none"), "unknown elitism"),
+        (dict(polish="triples"), "unknown polish"),
+        (dict(min_separation_mm=float("nan")), "min_separation_mm"),
+    ],
+)
+def test_bad_config_values_raise(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        jg.GAConfig(**kwargs)
+
+
+def test_paper_config_and_toml(tmp_path):
+    paper = jg.GAConfig.paper()
+    assert (paper.generation_size, paper.crossover_rate, paper.mutation_rate) == (60, 0.80, 0.12)
+    assert (paper.max_generations, paper.stall_generations) == (5000, 1000)
+    assert paper.selection == "paper" and paper.elitism == "paper"
+    from pathlib import Path
+
+    shipped = Path(__file__).resolve().parents[1] / "configs" / "paper.toml"
+    assert jg.GAConfig.from_toml(shipped) == paper
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[ga]\ngeneration_size = 60\nmutation = 0.1\n")
+    with pytest.raises(ValueError, match="unknown GA key"):
+        jg.GAConfig.from_toml(bad)
+    with pytest.raises(ValueError, match="not found"):
+        jg.GAConfig.from_toml(tmp_path / "missing.toml")
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[ga\n")
+    with pytest.raises(ValueError, match="TOML"):
+        jg.GAConfig.from_toml(broken)
+
+
+# ---------------------------------------------------------------- operators
+def test_encode_decode_roundtrip():
+    s = jg.GAConfig(encoding="bitstring").structure()
+    idx = jnp.array([[3, 17, 40, 63], [0, 1, 2, 5]])
+    bits = ga.encode(idx, s, 64)
+    assert bits.shape == (2, 64) and bits.sum(axis=-1).tolist() == [4, 4]
+    back, bad = ga.decode(bits, s)
+    assert back.tolist() == idx.tolist() and not bad.any()
+    three = bits.at[0, 3].set(False)
+    assert bool(ga.decode(three, s)[1][0])  # three ones: infeasible (u1)
+
+
+def test_crossover_swaps_tails_and_keeps_genes():
+    s = jg.GAConfig().structure()
+    g = jnp.array([[0, 1, 2, 3], [4, 5, 6, 7], [10, 11, 12, 13], [14, 15, 16, 17]])
+    u = jnp.array([[0.0, 0.99], [0.5, 0.5]])  # pair 0 crosses (cut at 2), pair 1 does not
+    out = ga.crossover(u, g, 0.8, jnp.int32(100), s)
+    assert out[0].tolist() == [0, 1, 12, 13] and out[2].tolist() == [10, 11, 2, 3]
+    assert out[1].tolist() == [4, 5, 6, 7] and out[3].tolist() == [14, 15, 16, 17]
+
+
+def test_mutation_rate_is_respected():
+    s = jg.GAConfig().structure()
+    g = jnp.zeros((4000, 4), jnp.int32)
+    u = jax.random.uniform(jax.random.key(0), (3, 4000, 4))
+    out = ga.mutate(u, g, 0.12, jnp.int32(1000), s)
+    changed = float(jnp.mean(out != 0))
+    assert 0.11 < changed < 0.13
+    assert int(out.max()) < 1000
+
+
+def test_roulette_follows_weights_and_handles_zeros():
+    w = jnp.array([0.0, 1.0, 3.0, 0.0])
+    u = jax.random.uniform(jax.random.key(1), (4,))
+    picks = np.concatenate([np.asarray(ga.roulette(jax.random.uniform(jax.random.key(k), (4,)), w))
+                            for k in range(3000)])
+    freq = np.bincount(picks, minlength=4) / len(picks)
+    assert freq[0] == 0 and freq[3] == 0 and abs(freq[2] - 0.75) < 0.02
+    uniform = np.asarray(ga.roulette(u, jnp.zeros(4)))
+    assert uniform.min() >= 0 and uniform.max() <= 3
+
+
+def test_paper_selection_loses_pressure_among_feasible():
+    """The pitfall of DESIGN.md: with -1e20 penalties, f - min f is the same for every
+    feasible genome in float32; the 'feasible' selection keeps the differences."""
+    keys = jnp.array([6000.0, 6500.0, 7000.0, -1e20, -2e20, -1e20], jnp.float32)
+    w_paper = ga.selection_weights(keys, jnp.int32(1), jg.GAConfig(selection="paper").structure())
+    assert float(w_paper[0]) == float(w_paper[2])
+    w_fixed = ga.selection_weights(keys, jnp.int32(1), jg.GAConfig(selection="feasible").structure())
+    assert float(w_fixed[2]) > float(w_fixed[1]) > float(w_fixed[0]) == 0.0
+    assert float(w_fixed[3]) == 0.0
+
+
+def test_uniforms_are_uniform_and_differ_between_generations():
+    seed = jnp.array([1, 2], jnp.uint32)
+    a = ga.generation_uniforms(seed, jnp.int32(1), 60, 4)
+    b = ga.generation_uniforms(seed, jnp.int32(2), 60, 4)
+    flat = np.concatenate([np.ravel(x) for x in a])
+    assert 0 <= flat.min() and flat.max() < 1 and abs(flat.mean() - 0.5) < 0.05
+    assert not np.array_equal(np.asarray(a[0]), np.asarray(b[0]))
+
+
+def test_matched_travel_picks_the_best_assignment():
+    ref = jnp.array([[0.0, 0], [10, 0], [10, 10], [0, 10]])
+    pts = ref[jnp.array([2, 3, 0, 1])] + jnp.array([1.0, 0])
+    per, total = ga.matched_travel(pts, ref)
+    np.testing.assert_allclose(np.asarray(per), 1.0, rtol=1e-6)
+    assert abs(float(total) - 4.0) < 1e-5
+
+
+# ---------------------------------------------------------------- solving
+def test_solve_finds_a_form_closure_grasp_and_is_deterministic():
+    b = jg.Boundary.from_points(rect())
+    r1 = jg.solve(b, FAST, jax.random.key(3))
+    r2 = jg.solve(b, FAST, jax.random.key(3))
+    assert bool(r1.form_closure) and int(r1.violations) == 0
+    assert float(r1.epsilon) > 0
+    assert r1.indices.tolist() == r2.indices.tolist()
+    assert float(r1.objective) == float(r2.objective)
+    # the answer is what the kernels say of it
+    assert float(r1.objective) == float(jg.paper_objective(b, r1.indices))
+    np.testing.assert_array_equal(np.asarray(r1.points), np.asarray(b.points)[np.asarray(r1.indices)])
+
+
+def test_stopping_rules(suite_small):
+    bs = suite_small.boundaries()
+    r = jg.solve_batch(bs, jg.GAConfig(stall_generations=30, max_generations=5000, polish="none"),
+                       jax.random.key(0))
+    assert np.all(np.asarray(r.stop_reason) == ga.STOP_STALL)
+    assert np.all(np.asarray(r.generations) > 31)
+    r = jg.solve_batch(bs, jg.GAConfig(stall_generations=1000, max_generations=40, polish="none"),
+                       jax.random.key(0))
+    assert np.all(np.asarray(r.stop_reason) == ga.STOP_MAX_GENERATIONS)
+    assert np.all(np.asarray(r.generations) == 40)
+
+
+def test_batch_equals_frames_one_by_one(suite_small):
+    bs = suite_small.boundaries()
+    keys = jax.random.split(jax.random.key(5), bs.points.shape[0])
+    batch = jg.solve_batch(bs, FAST, keys)
+    for i in range(bs.points.shape[0]):
+        one = jg.solve(bs.select(i), FAST, keys[i])
+        assert one.indices.tolist() == batch.indices[i].tolist()
+        assert int(one.generations) == int(batch.generations[i])
+
+
+def test_history_is_monotone(suite_small):
+    bs = suite_small.boundaries()
+    r = jg.solve_batch(bs, FAST, jax.random.key(0), history=True)
+    h = np.asarray(r.history)
+    assert h.shape == (bs.points.shape[0], FAST.max_generations)
+    for row, n in zip(h, np.asarray(r.generations)):
+        run = row[:n]
+        assert np.all(np.diff(run) >= 0)
+        assert np.all(np.isinf(row[n:]))
+
+
+def test_rates_and_limits_do_not_recompile(suite_small):
+    bs = suite_small.boundaries()
+    jg.solve_batch(bs, FAST, jax.random.key(0))
+    before = ga._solve_batch_jit._cache_size()
+    for cfg in (FAST.replace(mutation_rate=0.3, crossover_rate=0.5),
+                FAST.replace(stall_generations=20, max_generations=100, min_separation_mm=3.0)):
+        jg.solve_batch(bs, cfg, jax.random.key(1))
+    assert ga._solve_batch_jit._cache_size() == before
+
+
+def test_per_frame_params_sweep(suite_small):
+    bs = suite_small.boundaries()
+    n = bs.points.shape[0]
+    params = FAST.params()._replace(max_generations=jnp.arange(10, 10 + n, dtype=jnp.int32),
+                                    stall_generations=jnp.full((n,), 10_000, jnp.int32))
+    r = jg.solve_batch(bs, FAST, jax.random.key(0), params=params)
+    assert np.asarray(r.generations).tolist() == list(range(10, 10 + n))
+
+
+def test_init_seeds_the_first_generation():
+    b = jg.Boundary.from_points(rect())
+    best = jg.solve(b, jg.GAConfig(stall_generations=200), jax.random.key(0))
+    cfg = jg.GAConfig(stall_generations=5, max_generations=6, mutation_rate=0.0, crossover_rate=0.0,
+                      polish="none")
+    seeded = jg.solve(b, cfg, jax.random.key(9), init=best.indices[None])
+    assert float(seeded.objective) >= float(best.objective)
+
+
+def test_min_separation_is_respected():
+    b = jg.Boundary.from_points(rect())
+    r = jg.solve(b, jg.GAConfig(min_separation_mm=12.0, stall_generations=150), jax.random.key(0))
+    p = np.asarray(r.points)
+    d = np.linalg.norm(p[:, None] - p[None], axis=-1)[np.triu_indices(4, 1)]
+    assert int(r.violations) == 0 and d.min() >= 12.0
+
+
+def test_polish_never_lowers_the_key():
+    b = jg.Boundary.from_points(rect())
+    p = jg.GAConfig().params()
+    for start in ([1, 40, 75, 110], [5, 50, 80, 130]):
+        _, key0 = ga.evaluate(b, jnp.array([start]), p, jg.GAConfig().structure())
+        idx, key, n = ga.polish(b, jnp.array(start), p, moves=2)
+        assert float(key) >= float(key0[0])
+        assert int(n) >= 1
+
+
+def test_solve_rejects_bad_arguments():
+    b = jg.Boundary.from_points(rect())
+    with pytest.raises(ValueError, match="key"):
+        jg.solve(b, FAST)
+    with pytest.raises(ValueError, match="batched"):
+        jg.solve_batch(b, FAST, jax.random.key(0))
+    batch = jg.pad_boundaries([rect(), rect(30, 20)])
+    with pytest.raises(ValueError, match="init"):
+        jg.solve_batch(batch, FAST, jax.random.key(0), init=jnp.zeros((2, 3)))
+    with pytest.raises(ValueError, match="keys"):
+        jg.solve_batch(batch, FAST, jnp.zeros((2, 2), jnp.uint32))

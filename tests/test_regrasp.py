@@ -1,0 +1,101 @@
+"""Warm-started tracking over frame sequences."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxgrasp as jg
+from jaxgrasp import regrasp
+
+CFG = jg.GAConfig(stall_generations=120, max_generations=2000, polish="none")
+
+
+BUCKET = 192
+
+
+@pytest.fixture(scope="module")
+def frames():
+    suite = jg.synthetic_suite(1, n_sequences=4, frames=5, spacing_mm=2.0)
+    return suite.sequence_boundaries(bucket=BUCKET)
+
+
+def test_mapping_keeps_contacts_on_the_new_boundary(frames):
+    a = jax.tree_util.tree_map(lambda x: x[0, 0], frames)
+    b = jax.tree_util.tree_map(lambda x: x[0, 1], frames)
+    idx = jnp.array([0, 7, 19, 33])
+    for mapping in regrasp.MAPPINGS:
+        m = regrasp.map_contacts(a, idx, b, mapping)
+        assert m.shape == (4,)
+        assert int(m.min()) >= 0 and int(m.max()) < int(b.count)
+    # by position: the nearest new point, no farther than the deformation
+    m = np.asarray(regrasp.map_contacts(a, idx, b, "position"))
+    d = np.linalg.norm(np.asarray(b.points)[m] - np.asarray(a.points)[np.asarray(idx)], axis=1)
+    assert d.max() < 8.0
+    with pytest.raises(ValueError):
+        regrasp.map_contacts(a, idx, b, "nearest")
+
+
+def test_warm_start_from_the_optimum_returns_it_at_once(frames):
+    one = jax.tree_util.tree_map(lambda x: x[:1, :1], frames)  # one frame
+    b = jax.tree_util.tree_map(lambda x: x[0, 0], frames)
+    best = jg.solve(b, jg.GAConfig(stall_generations=300), jax.random.key(0))
+    twice = jax.tree_util.tree_map(lambda x: jnp.concatenate([x, x], axis=1), one)  # same frame twice
+    # frame 1 is the same shape: its warm start is frame 0's answer
+    cfg = jg.GAConfig(stall_generations=300)
+    r = jg.track(twice, cfg, jax.random.key(0), warm_config=cfg.replace(stall_generations=5))
+    assert r.grasp.indices[0, 1].tolist() == r.grasp.indices[0, 0].tolist()
+    assert int(r.grasp.generations[0, 1]) <= 7
+    assert float(r.grasp.objective[0, 1]) >= float(best.objective) * (1 - 1e-6)
+    assert float(r.total_travel[0, 1]) == 0.0
+
+
+def test_warm_needs_fewer_generations_than_cold(frames):
+    cold = jg.track(frames, CFG, jax.random.key(0), warm=False)
+    warm = jg.track(frames, CFG, jax.random.key(0), warm=True)
+    g_cold = np.asarray(cold.grasp.generations)[:, 1:]
+    g_warm = np.asarray(warm.grasp.generations)[:, 1:]
+    assert g_warm.mean() < g_cold.mean()
+    assert np.all(np.asarray(warm.grasp.form_closure))
+    assert np.all(np.asarray(cold.total_travel) >= 0) and np.all(np.asarray(warm.travel[:, 0]) == 0)
+
+
+def test_no_recompile_between_sequences_of_one_bucket(frames):
+    jg.track(frames, CFG, jax.random.key(0))
+    before = regrasp._track_jit._cache_size()
+    other = jg.synthetic_suite(2, n_sequences=4, frames=5, spacing_mm=2.0).sequence_boundaries(
+        bucket=BUCKET)
+    jg.track(other, CFG.replace(mutation_rate=0.2), jax.random.key(1), lengths=[5, 4, 3, 5])
+    assert regrasp._track_jit._cache_size() == before
+
+
+def test_padded_frames_do_not_run_or_change_the_carry(frames):
+    r = jg.track(frames, CFG, jax.random.key(0), lengths=[5, 3, 5, 1])
+    valid = np.asarray(r.valid)
+    assert valid[1].tolist() == [True, True, True, False, False]
+    assert r.carry.indices[1].tolist() == r.grasp.indices[1, 2].tolist()
+    assert r.carry.indices[3].tolist() == r.grasp.indices[3, 0].tolist()
+
+
+def test_chunks_give_the_same_answer_as_one_piece(frames):
+    whole = jg.track(frames, CFG, jax.random.key(4))
+    a = jg.track(jax.tree_util.tree_map(lambda x: x[:, :2], frames), CFG, jax.random.key(4))
+    b = jg.track(jax.tree_util.tree_map(lambda x: x[:, 2:], frames), CFG, jax.random.key(4),
+                 carry=a.carry, frame_offset=2)
+    assert np.asarray(whole.grasp.indices[:, 2:]).tolist() == np.asarray(b.grasp.indices).tolist()
+
+
+def test_travel_weight_reduces_travel(frames):
+    free = jg.track(frames, CFG, jax.random.key(0))
+    tight = jg.track(frames, CFG.replace(travel_weight=200.0), jax.random.key(0))
+    assert float(np.asarray(tight.total_travel).sum()) <= float(np.asarray(free.total_travel).sum())
+
+
+def test_track_rejects_bad_arguments(frames):
+    with pytest.raises(ValueError, match="key"):
+        jg.track(frames, CFG)
+    with pytest.raises(ValueError, match="mapping"):
+        jg.track(frames, CFG, jax.random.key(0), mapping="closest")
+    with pytest.raises(ValueError, match="lengths"):
+        jg.track(frames, CFG, jax.random.key(0), lengths=[1, 2])
+    with pytest.raises(ValueError, match="rates and limits"):
+        jg.track(frames, CFG, jax.random.key(0), warm_config=CFG.replace(generation_size=40))
