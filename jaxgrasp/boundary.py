@@ -75,6 +75,7 @@ class Boundary(NamedTuple):
         window: int = DEFAULT_WINDOW,
         bucket: int | None = None,
         max_bucket: int = MAX_BUCKET,
+        _host: bool = False,
     ) -> "Boundary":
         """Build a boundary from an ordered closed point list in mm.
 
@@ -117,19 +118,20 @@ class Boundary(NamedTuple):
         geom = _geometry(pts, int(window))
         idx = np.arange(bucket) % n
         f32 = np.float32
-        return cls(
-            points=jnp.asarray(pts[idx], f32),
-            normals=jnp.asarray(geom["normals"][idx], f32),
-            count=jnp.asarray(n, jnp.int32),
-            centroid=jnp.asarray(geom["centroid"], f32),
-            rho=jnp.asarray(geom["rho"], f32),
-            moments=jnp.asarray(geom["moments"][idx], f32),
-            arclength=jnp.asarray(geom["arclength"][idx], f32),
-            perimeter=jnp.asarray(geom["perimeter"], f32),
-            area=jnp.asarray(geom["area"], f32),
-            freedom_start=jnp.asarray(geom["freedom_start"][idx], f32),
-            freedom_width=jnp.asarray(geom["freedom_width"][idx], f32),
+        host = cls(
+            points=pts[idx].astype(f32),
+            normals=geom["normals"][idx].astype(f32),
+            count=np.int32(n),
+            centroid=geom["centroid"].astype(f32),
+            rho=f32(geom["rho"]),
+            moments=geom["moments"][idx].astype(f32),
+            arclength=geom["arclength"][idx].astype(f32),
+            perimeter=f32(geom["perimeter"]),
+            area=f32(geom["area"]),
+            freedom_start=geom["freedom_start"][idx].astype(f32),
+            freedom_width=geom["freedom_width"][idx].astype(f32),
         )
+        return host if _host else jax.device_put(host)  # one transfer for all fields
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -156,8 +158,10 @@ class Boundary(NamedTuple):
             raise ValueError(f"bucket {bucket} is not a multiple of {BUCKET_MULTIPLE} holding {n} points")
         idx = np.arange(bucket) % n
         per_point = {"points", "normals", "moments", "arclength", "freedom_start", "freedom_width"}
+        on_host = isinstance(self.points, np.ndarray)
         return Boundary(**{
-            name: (jnp.asarray(np.asarray(val)[idx]) if name in per_point else val)
+            name: ((np.asarray(val)[idx] if on_host else jnp.asarray(np.asarray(val)[idx]))
+                   if name in per_point else val)
             for name, val in self._asdict().items()
         })
 
@@ -191,13 +195,17 @@ def pad_boundaries(boundaries: Sequence, *, bucket: int | None = None, **kwargs)
     """
     if len(boundaries) == 0:
         raise ValueError("pad_boundaries needs at least one boundary")
-    built = [b if isinstance(b, Boundary) else Boundary.from_points(b, **kwargs) for b in boundaries]
+    built = [
+        jax.tree_util.tree_map(np.asarray, b) if isinstance(b, Boundary)
+        else Boundary.from_points(b, _host=True, **kwargs)
+        for b in boundaries
+    ]
     for b in built:
         if b.is_batched:
             raise ValueError("pad_boundaries takes unbatched boundaries")
     target = bucket if bucket is not None else max(b.bucket for b in built)
     built = [b if b.bucket == target else b.repad(target) for b in built]
-    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *built)
+    return jax.device_put(jax.tree_util.tree_map(lambda *xs: np.stack(xs), *built))
 
 
 def stack_boundaries(boundaries: Sequence[Boundary]) -> Boundary:

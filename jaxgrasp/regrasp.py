@@ -24,6 +24,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .boundary import Boundary
 from .ga import (
@@ -115,49 +116,67 @@ def warm_genomes(rng, mapped, count, m: int, n_mutants: int, radius) -> jax.Arra
     return jnp.concatenate([mapped[None], mutants]).astype(jnp.int32)
 
 
+def _frame_step(carry: TrackCarry, b: Boundary, t, length, key, params: GAParams, structure: GAStructure,
+                is_warm, mapping: str, n_mutants: int, radius, use_travel: bool):
+    """Solve one frame from the carried grasp; returns (new carry, per-frame outputs)."""
+    k_ga, k_mut = jax.random.split(jax.random.fold_in(key, t))
+    mapped = map_contacts(carry.boundary, carry.indices, b, mapping)
+    is_warm = carry.have_prev & is_warm
+    seeds = warm_genomes(k_mut, mapped, b.count, structure.generation_size, n_mutants, radius)
+    rand = jax.random.randint(k_mut, seeds.shape, 0, b.count, jnp.int32)  # a cold frame's "seeds"
+    init = jnp.where(is_warm, seeds, rand)
+    reference = carry.points if use_travel else None
+    if use_travel:
+        params = params._replace(travel_weight=jnp.where(carry.have_prev, params.travel_weight, 0.0))
+    state, _ = run_frame(k_ga, b, params, init, structure, 0, reference)
+    res = finalize(b, state, params, structure, reference=reference)
+    per_finger, total = matched_travel(res.points, carry.points)
+    per_finger = jnp.where(carry.have_prev, per_finger, 0.0)
+    total = jnp.where(carry.have_prev, total, 0.0)
+    valid = t < length
+    new_carry = jax.tree_util.tree_map(
+        lambda new, old: jnp.where(valid, new, old),
+        TrackCarry(b, res.indices, res.points, jnp.bool_(True)),
+        carry,
+    )
+    return new_carry, (res, per_finger, total, mapped, valid)
+
+
 def _track_sequence(frames: Boundary, length, key, carry0, offset, cold_params: GAParams, warm_params: GAParams,
-                    structure: GAStructure, warm: bool, mapping: str, n_mutants: int, radius,
-                    use_travel: bool):
+                    cold: GAStructure, warm: GAStructure | None, cold_first: bool, mapping: str,
+                    n_mutants: int, radius, use_travel: bool):
+    """One sequence: frame 0 cold when ``cold_first``, then the rest with the warm GA (or
+    every frame cold when ``warm`` is None: Case I)."""
     n_frames = frames.points.shape[0]
-    n_seed = 1 + n_mutants
+    common = dict(mapping=mapping, n_mutants=n_mutants, radius=radius, use_travel=use_travel)
+    local = jnp.arange(n_frames)
 
-    def body(carry, xs):
-        prev_b, prev_idx, prev_pts, have_prev = carry
-        b, t = xs
-        k_frame = jax.random.fold_in(key, t + offset)
-        k_ga, k_mut = jax.random.split(k_frame)
-        mapped = map_contacts(prev_b, prev_idx, b, mapping)
-        is_warm = have_prev & warm
-        seeds = warm_genomes(k_mut, mapped, b.count, structure.generation_size, n_mutants, radius)
-        params = jax.tree_util.tree_map(lambda c, w: jnp.where(is_warm, w, c), cold_params, warm_params)
-        # a cold frame gets no seeds: its "seeds" are redrawn uniformly
-        rand = jax.random.randint(k_mut, (n_seed, 4), 0, b.count, jnp.int32)
-        init = jnp.where(is_warm, seeds, rand)
-        reference = prev_pts if use_travel else None
-        if use_travel:
-            params = params._replace(travel_weight=jnp.where(have_prev, params.travel_weight, 0.0))
-        state, _ = run_frame(k_ga, b, params, init, structure, 0, reference)
-        res = finalize(b, state, params, structure, reference=reference)
-        per_finger, total = matched_travel(res.points, prev_pts)
-        per_finger = jnp.where(have_prev, per_finger, 0.0)
-        total = jnp.where(have_prev, total, 0.0)
-        valid = t < length
-        new_carry = jax.tree_util.tree_map(
-            lambda new, old: jnp.where(valid, new, old),
-            TrackCarry(b, res.indices, res.points, jnp.bool_(True)),
-            carry,
-        )
-        return new_carry, (res, per_finger, total, mapped, valid)
+    def scan(structure, params, is_warm, carry, frames_, ts):
+        def body(c, xs):
+            b, t = xs
+            return _frame_step(c, b, t + offset, length + offset, key, params, structure, is_warm, **common)
 
-    carry, (res, per_finger, total, mapped, valid) = jax.lax.scan(body, carry0, (frames, jnp.arange(n_frames)))
+        return jax.lax.scan(body, carry, (frames_, ts))
+
+    if warm is None:
+        carry, outs = scan(cold, cold_params, False, carry0, frames, local)
+    elif not cold_first:
+        carry, outs = scan(warm, warm_params, True, carry0, frames, local)
+    else:
+        b0 = jax.tree_util.tree_map(lambda x: x[0], frames)
+        carry, first = _frame_step(carry0, b0, offset, length + offset, key, cold_params, cold, False, **common)
+        rest = jax.tree_util.tree_map(lambda x: x[1:], frames)
+        carry, outs = scan(warm, warm_params, True, carry, rest, local[1:])
+        outs = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b]), first, outs)
+    res, per_finger, total, mapped, valid = outs
     return TrackResult(res, per_finger, total, mapped, valid, carry)
 
 
-@partial(jax.jit, static_argnames=("structure", "warm", "mapping", "n_mutants", "use_travel"))
-def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, radius, structure, warm, mapping,
-               n_mutants, use_travel):
-    fn = partial(_track_sequence, structure=structure, warm=warm, mapping=mapping, n_mutants=n_mutants,
-                 use_travel=use_travel)
+@partial(jax.jit, static_argnames=("cold", "warm", "cold_first", "mapping", "n_mutants", "use_travel"))
+def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, radius, cold, warm, cold_first,
+               mapping, n_mutants, use_travel):
+    fn = partial(_track_sequence, cold=cold, warm=warm, cold_first=cold_first, mapping=mapping,
+                 n_mutants=n_mutants, use_travel=use_travel)
     return jax.vmap(lambda f, n, k, c: fn(f, n, k, c, offset, cold_params, warm_params, radius=radius))(
         frames, lengths, keys, carry)
 
@@ -197,9 +216,11 @@ def track(
       key: a jax.random key (split over sequences) or S keys.
       warm: Case II of the paper (True) or Case I (False: every frame from scratch).
       warm_config: the GA of warm frames; default ``config`` with a quarter of its stall
-        limit (a warm start begins next to the optimum, so less patience is needed; see
-        README "Tracking" for the measured effect). Only rates and limits may differ from
-        ``config`` (it shares the compiled program).
+        limit and single-finger polish (a warm start begins next to the optimum, so less
+        patience and a cheaper polish suffice; README "Tracking" has the measured effect).
+        Frame 0 of a chunk without a carried grasp is solved with ``config``, the other
+        frames with ``warm_config``; a carry in which some sequences have no grasp yet
+        makes frame 0 cold for all of them.
       mapping: ``position`` or ``arclength`` (see ``map_contacts``).
       lengths: (S,) number of valid frames per sequence (default: all T).
       n_mutants: mutated copies of the mapped grasp (default m/2 - 1).
@@ -214,9 +235,10 @@ def track(
     """
     config = config or GAConfig()
     if warm_config is None:
-        warm_config = config.replace(stall_generations=max(1, config.stall_generations // 4))
-    if warm_config.structure() != config.structure():
-        raise ValueError("warm_config may differ from config only in rates and limits")
+        warm_config = config.replace(stall_generations=max(1, config.stall_generations // 4),
+                                     polish="single" if config.polish != "none" else "none")
+    if warm_config.encoding != config.encoding:
+        raise ValueError("warm_config must use the same encoding as config")
     if mapping not in MAPPINGS:
         raise ValueError(f"unknown mapping {mapping!r}; choose one of {MAPPINGS}")
     if not isinstance(frames, Boundary) or frames.points.ndim not in (3, 4):
@@ -239,5 +261,7 @@ def track(
     use_travel = config.travel_weight > 0 or warm_config.travel_weight > 0
     if carry is None:
         carry = initial_carry(frames)
+    cold_first = bool(warm) and not bool(np.all(np.asarray(carry.have_prev)))
     return _track_jit(frames, lengths, keys, carry, jnp.int32(frame_offset), config.params(), warm_config.params(),
-                      jnp.float32(mutant_radius), config.structure(), bool(warm), mapping, n_mutants, use_travel)
+                      jnp.float32(mutant_radius), config.structure(), warm_config.structure() if warm else None,
+                      cold_first, mapping, n_mutants, use_travel)

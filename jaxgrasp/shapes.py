@@ -448,8 +448,8 @@ class SyntheticSuite:
         shapes = self.shapes()
         if bucket is None:
             bucket = bucket_for(max(len(p) for p in shapes))
-        built = [Boundary.from_points(p, bucket=bucket, **kwargs) for p in shapes]
-        return pad_boundaries(built, bucket=bucket)
+        return pad_boundaries(shapes, bucket=bucket, **kwargs)
+
 
     def sequence_boundaries(self, *, bucket: int | None = None, **kwargs) -> Boundary:
         """All shapes as a :class:`Boundary` with leading axes (n_sequences, frames).

@@ -97,5 +97,5 @@ def test_track_rejects_bad_arguments(frames):
         jg.track(frames, CFG, jax.random.key(0), mapping="closest")
     with pytest.raises(ValueError, match="lengths"):
         jg.track(frames, CFG, jax.random.key(0), lengths=[1, 2])
-    with pytest.raises(ValueError, match="rates and limits"):
-        jg.track(frames, CFG, jax.random.key(0), warm_config=CFG.replace(generation_size=40))
+    with pytest.raises(ValueError, match="encoding"):
+        jg.track(frames, CFG, jax.random.key(0), warm_config=CFG.replace(encoding="bitstring"))
