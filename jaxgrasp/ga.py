@@ -51,6 +51,7 @@ STOP_RUNNING, STOP_STALL, STOP_MAX_GENERATIONS = 0, 1, 2
 STOP_REASONS = {STOP_RUNNING: "running", STOP_STALL: "stall", STOP_MAX_GENERATIONS: "max_generations"}
 GORDY_ELITE_PERIOD = 50
 POLISHES = ("none", "single", "pairs")
+GENE_SAMPLINGS = ("uniform", "moment")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,6 +94,7 @@ class GAConfig:
     travel_weight: float = 0.0
     restart_generations: int = 0
     polish: str = "pairs"
+    gene_sampling: str = "uniform"
 
     def __post_init__(self):
         m = self.generation_size
@@ -117,7 +119,7 @@ class GAConfig:
         if not isinstance(self.restart_generations, int) or self.restart_generations < 0:
             raise ValueError(f"restart_generations must be an integer >= 0, got {self.restart_generations!r}")
         for name, allowed in (("elitism", ELITISMS), ("encoding", ENCODINGS), ("selection", SELECTIONS),
-                              ("polish", POLISHES)):
+                              ("polish", POLISHES), ("gene_sampling", GENE_SAMPLINGS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"unknown {name} {getattr(self, name)!r}; choose one of {allowed}")
 
@@ -154,7 +156,8 @@ class GAConfig:
 
     # the split between what compiles and what is traced
     def structure(self) -> "GAStructure":
-        return GAStructure(self.generation_size, self.encoding, self.selection, self.elitism, self.polish)
+        return GAStructure(self.generation_size, self.encoding, self.selection, self.elitism, self.polish,
+                           self.gene_sampling)
 
     def params(self) -> "GAParams":
         f32 = jnp.float32
@@ -178,6 +181,7 @@ class GAStructure(NamedTuple):
     selection: str
     elitism: str
     polish: str = "none"
+    gene_sampling: str = "uniform"
 
 
 class GAParams(NamedTuple):
@@ -224,6 +228,26 @@ class SolveResult(NamedTuple):
 
 
 # ------------------------------------------------------------------ operators
+def gene_distribution(boundary: Boundary, structure: GAStructure):
+    """The cumulative distribution genes are redrawn from: None (uniform over the N
+    points, GA.M) or, for ``gene_sampling="moment"``, proportional to |m_i| ** 2."""
+    if structure.gene_sampling == "uniform":
+        return None
+    w = jnp.where(jnp.arange(boundary.moments.shape[-1]) < boundary.count, jnp.square(boundary.moments), 0.0)
+    w = w + 1e-6 * jnp.max(w)  # every point stays reachable
+    w = jnp.where(jnp.arange(boundary.moments.shape[-1]) < boundary.count, w, 0.0)
+    cdf = jnp.cumsum(w)
+    return cdf / cdf[-1]
+
+
+def draw_positions(u, count, gene_cdf=None):
+    """Uniforms in [0, 1) to point indices in [0, count): uniformly, or by ``gene_cdf``."""
+    if gene_cdf is None:
+        return jnp.minimum(jnp.floor(u * count).astype(jnp.int32), count - 1)
+    idx = jnp.searchsorted(gene_cdf, u, side="right", method="compare_all").astype(jnp.int32)
+    return jnp.minimum(idx, count - 1)
+
+
 def draw_genomes(rng, n: int, count, structure: GAStructure, bucket: int) -> jax.Array:
     """n genomes with every gene uniform in its range.
 
@@ -333,7 +357,7 @@ def crossover(u, genomes, rate, count, structure: GAStructure) -> jax.Array:
     return jnp.concatenate([jnp.where(swap, b, a), jnp.where(swap, a, b)])
 
 
-def mutate(u, genomes, rate, count, structure: GAStructure) -> jax.Array:
+def mutate(u, genomes, rate, count, structure: GAStructure, gene_cdf=None) -> jax.Array:
     """Mutation: every gene, with probability ``rate``, is redrawn uniformly in its range.
 
     ``positions``: each of the four indices is redrawn in [0, count) with ``rate``.
@@ -350,7 +374,7 @@ def mutate(u, genomes, rate, count, structure: GAStructure) -> jax.Array:
       count: the boundary's point count.
     """
     do = u[0] < rate
-    new = jnp.minimum(jnp.floor(u[1] * count).astype(jnp.int32), count - 1)
+    new = draw_positions(u[1], count, gene_cdf)
     if structure.encoding == "positions":
         return jnp.where(do, new, genomes)
     lanes = jnp.arange(genomes.shape[-1])
@@ -512,7 +536,8 @@ def step(state: GAState, boundary: Boundary, params: GAParams, structure: GAStru
     weights = selection_weights(keys, t, structure)
     parents = genomes[roulette(u_sel, weights)]
     children = crossover(u_cross, parents, params.crossover_rate, boundary.count, structure)
-    children = mutate(u_mut, children, params.mutation_rate, boundary.count, structure)
+    children = mutate(u_mut, children, params.mutation_rate, boundary.count, structure,
+                      gene_distribution(boundary, structure))
     if structure.encoding == "positions":
         children = _sort4(children)
     if structure.elitism == "gordy":
