@@ -111,11 +111,11 @@ def _git() -> dict:
 
     def run(*cmd):
         try:
-            return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
+            return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.rstrip()
         except (OSError, subprocess.SubprocessError):
             return ""
 
-    return dict(head=run("git", "rev-parse", "HEAD"),
+    return dict(head=run("git", "rev-parse", "HEAD").strip(),
                 modified=[l[3:] for l in run("git", "status", "--porcelain").splitlines() if l])
 
 

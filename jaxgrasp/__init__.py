@@ -19,3 +19,4 @@ __version__ = "0.1.0"
 from .ga import GAConfig, GAParams, GAState, SolveResult, solve, solve_batch, STOP_REASONS
 from .shapes import synthetic_suite
 from .regrasp import TrackCarry, TrackResult, map_contacts, track
+from .exhaustive import ExhaustiveResult, exhaustive

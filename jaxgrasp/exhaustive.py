@@ -24,20 +24,22 @@ quadruple is the AND of four facts about its triples.
 
 The index range is cut into tiles of T points (``chunk_size``, default 16). For every
 tile triple A <= B <= C one pass computes the T^3 tensor of F once and keeps one byte per
-index triple a < b < c (bit 0: F > tol, bit 1: F < -tol, bit 2: maybe collinear; zero
-where a < b < c < N or a pair's separation fails) and the same bits packed along c into
-uint32 words. The quadruples are then enumerated in boxes of tiles I <= J <= K <= L
-(T^4 slots; their multisets are ranked in colex order): for each (i, j, k) of a box the
-AND of three words, one per l-triple, selected by the sign of c_3, holds one bit per l of
-the tile at which the quadruple is in form closure; popcount counts them. The per-box
-work is O(T^3) word operations for T^4 quadruples, and nothing but the count is needed
-for most boxes: the objective is evaluated quadruple by quadruple (T^4, exactly as
-``objective._terms`` does: (|m_i| + |m_j| + |m_k| + |m_l|) / (N_cw - N_ccw + 0.01)) only
-in boxes whose upper bound (from per-triple maxima) reaches the running best; boxes are
-visited in decreasing order of that bound, so very few are. The boxes form one
-``lax.fori_loop`` whose carry holds the running best and the counts: nothing returns to
-the host between boxes; N (``boundary.count``) and the separation are traced, so every
-boundary of a bucket shares one compiled program.
+index triple (a, b, c) (bit 0: F > tol, bit 1: F < -tol, bit 2: maybe collinear; the byte
+is 0 unless a < b < c < N and all three pairs are separated), and the same bits packed
+along c into uint32 words. The quadruples are then enumerated in boxes of tiles
+I <= J <= K <= L (T^4 slots; the multisets are ranked in colex order, so the boxes of a
+smaller N are a prefix): for each (i, j, k) of a box, the AND of three words (those of
+(i, j, l), (i, k, l), (j, k, l)), chosen by the sign of c_3, has one bit per l of the tile
+at which the quadruple is in form closure; popcount counts them. A box thus costs O(T^3)
+word operations for T^4 quadruples, and for most boxes nothing but the count is needed:
+the objective is evaluated quadruple by quadruple (exactly as ``objective._terms`` does:
+(|m_i| + |m_j| + |m_k| + |m_l|) / (N_cw - N_ccw + 0.01), or the smallest face epsilon)
+only in boxes whose upper bound reaches the running best (paper: the sum of the tiles'
+largest |m| over 0.01; epsilon: the smallest of the four tile triples' largest face
+epsilon); the boxes are visited in decreasing order of that bound, so few are. The boxes
+form one ``lax.fori_loop`` whose carry holds the running best and the counts: nothing
+returns to the host between boxes; N (``boundary.count``) and the separation are traced,
+so every boundary of a bucket shares one compiled program.
 
 The collinearity bit is a superset of the exact test (|cross| <= 2e-6 times the largest
 squared distance on the boundary, the exact one uses the largest of the quadruple): the
@@ -49,12 +51,14 @@ Ties: among quadruples of equal key the lexicographically smallest (i, j, k, l) 
 box's maxima are taken in row-major, i.e. lexicographic, order, and candidates from
 different boxes are merged by (key, then indices)). When no quadruple is feasible, an
 exact pass ranks all by their number of violated constraints (ranking_key), ties again to
-the smallest quadruple. The within-1% count takes a second pass over the boxes whose bound
-reaches 99% of the optimum.
+the smallest quadruple. The within-1% count is a second pass over the boxes whose bound
+reaches 99% of the optimum (paper: quadruple by quadruple; epsilon: epsilon >= t iff all
+four faces reach t, so it is the popcount of codes rebuilt with the faces below t
+cleared).
 
-Memory: the triple cache holds C(N/T + 2, 3) * (T^3 + 12 T^2) bytes (43 MB for a
-512-point bucket, 330 MB for 1024, the largest bucket accepted); a box's work arrays are
-a few hundred kB.
+Memory: the triple cache holds about C(N/T + 2, 3) (T^3 + 12 T^2) bytes, the box tables
+about 40 bytes a box (43 MB in all for a 512-point bucket, 342 MB for 1024, the largest
+bucket accepted); a box's work arrays are a few hundred kB.
 """
 from __future__ import annotations
 
@@ -78,6 +82,8 @@ DEFAULT_TILE = 16
 MAX_TILE = 32
 #: The largest bucket :func:`exhaustive` accepts (its triple cache is ~330 MB at T = 16).
 MAX_EXHAUSTIVE_BUCKET = 1024
+#: The most memory the tables may take (a smaller chunk_size means more boxes).
+MAX_TABLE_BYTES = 768 * 2**20
 #: Bits of a triple's code byte.
 _POS, _NEG, _FLAT = 1, 2, 4
 _LIVE = _POS | _NEG
@@ -163,6 +169,13 @@ def _add_count(lo, hi, c):
     return new, hi + (new < lo).astype(jnp.uint32)
 
 
+def _table_bytes(bucket: int, tile: int) -> int:
+    """The memory of the triple cache and the box tables of a bucket."""
+    n_tiles = -(-bucket // tile)
+    triples = -(-math.comb(n_tiles + 2, 3) // _CACHE_CHUNK) * _CACHE_CHUNK
+    return triples * (tile**3 + 12 * tile**2 + 4) + 40 * math.comb(n_tiles + 3, 4)
+
+
 def _u64(words) -> int:
     lo, hi = (int(np.asarray(w)) for w in words)
     return (hi << 32) | lo
@@ -197,9 +210,12 @@ class _TripleTensors(NamedTuple):
     part: jax.Array  # paper: (|m_a| + |m_b|) + |m_c|; epsilon: the face's epsilon
 
 
-def _triple_tensors(pts: _Points, tiles, tile, rho, count, min_sep2, flat_tol, objective):
+def _triple_tensors(pts: _Points, tiles, tile, rho, count, min_sep2, flat_tol, objective,
+                    threshold=None):
     """F(a, b, c), the masks and the objective part for all index triples of tiles
-    (A, B, C): a along axis 1, b along axis 2, c along axis 0 (the pack axis)."""
+    (A, B, C): a along axis 1, b along axis 2, c along axis 0 (the pack axis). With a
+    ``threshold`` (epsilon), the sign bits are cleared where the face's epsilon is below
+    it: the count of such codes is the count of quadruples whose epsilon reaches it."""
     px, py, ax, ay, m, idx = _tile_fields(pts, tiles, (1, 2, 0), tile)
     # closure._cofactors on contacts (a, a, b, c): its c_0 is F(a, b, c)
     con = Contacts(*(tuple(f[q] for q in (0, 0, 1, 2)) for f in (px, py, ax, ay, m, idx)))
@@ -225,6 +241,8 @@ def _triple_tensors(pts: _Points, tiles, tile, rho, count, min_sep2, flat_tol, o
         n = (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
         area2 = jnp.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
         part = jnp.abs(f) / jnp.where(area2 > 0, area2, jnp.inf)
+        if threshold is not None:
+            code = jnp.where(part >= threshold, code, code & jnp.uint8(_FLAT))
     shape = (tile, tile, tile)
     return _TripleTensors(jnp.broadcast_to(code, shape), jnp.broadcast_to(part, shape))
 
@@ -242,27 +260,56 @@ def _pack(code):
 class _Cache(NamedTuple):
     codes: jax.Array  # (n_triples, T, T, T) uint8, (c, a, b) layout
     words: jax.Array  # (n_triples, 3, T, T) uint32 over (a, b): pos, neg, flat bits along c
-    top: jax.Array  # (n_triples,) the largest part over live triples (-inf if none)
+    top: jax.Array  # (n_triples,) epsilon: the largest face epsilon of a live triple (or 0)
 
 
-def _build_cache(pts, n_triples, n_triples_max, tables3, tile, tensors) -> _Cache:
-    def body(t, cache):
-        a, b, c = _decode(t, tables3)
-        tri = tensors((a, b, c))
-        live = (tri.code & _LIVE) != 0
-        top = jnp.max(jnp.max(jnp.where(live, tri.part, -jnp.inf), axis=0))
-        return _Cache(
-            cache.codes.at[t].set(tri.code),
-            cache.words.at[t].set(_pack(tri.code)),
-            cache.top.at[t].set(top),
-        )
+#: Tile triples computed per step of the cache loop (vectorized).
+_CACHE_CHUNK = 32
 
-    init = _Cache(
-        jnp.zeros((n_triples_max, tile, tile, tile), jnp.uint8),
-        jnp.zeros((n_triples_max, 3, tile, tile), jnp.uint32),
-        jnp.full((n_triples_max,), -jnp.inf, jnp.float32),
+
+def _materialized(fn, always_true):
+    """fn() computed inside a conditional on ``always_true`` (a traced predicate, true at
+    run time, that XLA cannot fold): its outputs are materialized, so XLA cannot fuse the
+    computation into (and recompute it in) each of several consumers. (On the CPU
+    jax.lax.optimization_barrier does not prevent that fusion.)"""
+    shapes = jax.eval_shape(fn)
+    zeros = lambda: jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
+    return jax.lax.cond(always_true, fn, zeros)
+
+
+def _float_max(x):
+    """max of a float32 array (no NaN) through an order-preserving map of its bits to
+    int32: an integer max reduction vectorizes on the CPU, the float one does not."""
+    flip = lambda b: b ^ ((b >> 31) & jnp.int32(0x7FFFFFFF))  # an involution
+    bits = flip(jax.lax.bitcast_convert_type(x, jnp.int32))
+    return jax.lax.bitcast_convert_type(flip(jnp.max(bits)), jnp.float32)
+
+
+def _build_cache(n_triples, n_triples_max, tables3, tile, tensors, objective, reuse=None) -> _Cache:
+    """The code tensors and packed words of all tile triples of ranks < n_triples
+    (written over ``reuse``, a cache no longer needed, when given: one buffer)."""
+    chunk = _CACHE_CHUNK
+    n_pad = -(-n_triples_max // chunk) * chunk
+
+    def one(t):
+        tri = tensors(tuple(_decode(t, tables3)))
+        if objective == "paper":
+            return tri.code, jnp.float32(0)
+        return tri.code, _float_max(jnp.where((tri.code & _LIVE) != 0, tri.part, 0.0))
+
+    def body(q, cache):
+        t = jnp.minimum(q * chunk + jnp.arange(chunk, dtype=jnp.int32), n_triples_max - 1)
+        codes, top = _materialized(lambda: jax.vmap(one)(t), q >= 0)
+        words = jax.vmap(_pack)(codes)
+        put = lambda full, part: jax.lax.dynamic_update_slice_in_dim(full, part, q * chunk, 0)
+        return _Cache(put(cache.codes, codes), put(cache.words, words), put(cache.top, top))
+
+    init = reuse if reuse is not None else _Cache(
+        jnp.zeros((n_pad, tile, tile, tile), jnp.uint8),
+        jnp.zeros((n_pad, 3, tile, tile), jnp.uint32),
+        jnp.zeros((n_pad,), jnp.float32),
     )
-    return jax.lax.fori_loop(0, n_triples, body, init)
+    return jax.lax.fori_loop(0, (n_triples + chunk - 1) // chunk, body, init)
 
 
 # ------------------------------------------------------------------ box kernels
@@ -348,12 +395,18 @@ def _box_candidates(feasible, key, box, tile, k):
     """The k best (key, indices) of a box from (i, j, k, l) arrays; ties in row-major,
     i.e. lexicographic, order (lax.top_k keeps the lower index first)."""
     flat = jnp.where(feasible, key, -jnp.inf).reshape(-1)
-    if k == 1:
-        pos = jnp.argmax(flat)[None].astype(jnp.int32)
-        vals = flat[pos]
+    size = flat.shape[0]
+    if k == 1:  # the first maximum, by integer reductions (vectorized)
+        top = _float_max(flat)
+        pos = jnp.min(jnp.where(flat == top, jnp.arange(size, dtype=jnp.int32), size))
+        pos = jnp.minimum(pos, size - 1)[None]
+        vals = top[None]
     else:
-        vals, pos = jax.lax.top_k(flat, k)
+        vals, pos = jax.lax.top_k(flat, min(k, size))
         pos = pos.astype(jnp.int32)
+        if k > size:
+            vals = jnp.concatenate([vals, jnp.full((k - size,), -jnp.inf, vals.dtype)])
+            pos = jnp.concatenate([pos, jnp.zeros((k - size,), jnp.int32)])
     digits = []
     for _ in range(4):
         digits.append(pos % tile)
@@ -413,17 +466,17 @@ def _exhaustive_jit(boundary: Boundary, min_separation_mm, tile: int, objective:
 
     tensors = partial(_triple_tensors, pts, tile=tile, rho=rho, count=count, min_sep2=min_sep2,
                       flat_tol=flat_tol, objective=objective)
-    cache = _build_cache(pts, n_triples, n_triples_max, tables3, tile, tensors)
+    cache = _build_cache(n_triples, n_triples_max, tables3, tile, tensors, objective)
 
     # every box, its tile triples and its bound, best bound first
     boxes = jnp.stack(_decode(jnp.arange(n_boxes_max, dtype=jnp.int32), tables4), axis=-1)
     bi, bj, bk, bl = (boxes[:, q] for q in range(4))
     ranks = jnp.stack([_rank3(bi, bj, bk, tables3), _rank3(bi, bj, bl, tables3),
                        _rank3(bi, bk, bl, tables3), _rank3(bj, bk, bl, tables3)], axis=-1)
-    if objective == "paper":
+    if objective == "paper":  # f <= (|m_i| + |m_j| + |m_k| + |m_l|) / 0.01
         tile_max = jnp.max(am.reshape(n_tiles_max, tile), axis=1)
-        bound = (cache.top[ranks[:, 0]] + tile_max[bl]) / PAPER_EPS
-    else:
+        bound = jnp.sum(tile_max[boxes], axis=1) / PAPER_EPS
+    else:  # epsilon <= the smallest of the four triples' largest face epsilon
         bound = jnp.min(cache.top[ranks], axis=1)
     bound = bound + 1e-5 * jnp.abs(bound)
     live_box = jnp.arange(n_boxes_max) < n_boxes
@@ -442,10 +495,12 @@ def _exhaustive_jit(boundary: Boundary, min_separation_mm, tile: int, objective:
                 + s_l[:, None, None, None]
             return total / (diff.astype(f32) + PAPER_EPS)
         i, j, k, l = box
-        e3 = jnp.transpose(tensors((i, j, k)).part, (1, 2, 0))[None]  # |c_3| / face (i,j,k)
-        e2 = tensors((i, j, l)).part[:, :, :, None]
-        e1 = tensors((i, k, l)).part[:, :, None, :]
-        e0 = tensors((j, k, l)).part[:, None, :, :]
+        faces = lambda: [tensors(t).part for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))]
+        e3, e2, e1, e0 = _materialized(faces, i >= 0)  # T^3 each, not per quadruple
+        e3 = jnp.transpose(e3, (1, 2, 0))[None]  # (1, i, j, k): |c_3| / face (i, j, k)
+        e2 = e2[:, :, :, None]  # (l, i, j, 1)
+        e1 = e1[:, :, None, :]  # (l, i, 1, k)
+        e0 = e0[:, None, :, :]  # (l, 1, j, k)
         return jnp.minimum(jnp.minimum(e0, e1), jnp.minimum(e2, e3))
 
     def dense(rk, box):
@@ -455,8 +510,14 @@ def _exhaustive_jit(boundary: Boundary, min_separation_mm, tile: int, objective:
         return _exact_box(boundary, box, tile, count, min_sep, objective)
 
     def offer(feasible, key, box, best_keys, best_idx):
-        vals, idx = _box_candidates(feasible, key, box, tile, top_k)
-        return _merge(best_keys, best_idx, vals, idx)
+        """Merge a box's best quadruples into the running list if its maximum reaches the
+        list's last key."""
+        def merge(_):
+            vals, idx = _box_candidates(feasible, key, box, tile, top_k)
+            return _merge(best_keys, best_idx, vals, idx)
+
+        kmax = _float_max(jnp.where(feasible, key, -jnp.inf))
+        return jax.lax.cond(kmax >= best_keys[-1], merge, lambda _: (best_keys, best_idx), None)
 
     big = jnp.iinfo(jnp.int32).max
 
@@ -503,12 +564,18 @@ def _exhaustive_jit(boundary: Boundary, min_separation_mm, tile: int, objective:
         b = carry[0]
         return any_feasible & (b < n_boxes) & (bound[order[jnp.minimum(b, n_boxes_max - 1)]] >= threshold)
 
+    if objective == "epsilon":  # epsilon >= t iff all four faces reach t: count bits
+        count_cache = _build_cache(n_triples, n_triples_max, tables3, tile,
+                                   partial(tensors, threshold=threshold), objective, reuse=cache)
+    else:
+        count_cache = cache
+
     def body2(carry):
         b, lo2, hi2 = carry
         rank = order[b]
         box = boxes[rank]
         rk = ranks[rank]
-        n, unsure = _count_box(cache, rk)
+        n, unsure = _count_box(count_cache, rk)
         if exact_only:
             unsure = jnp.bool_(True)
 
@@ -516,8 +583,11 @@ def _exhaustive_jit(boundary: Boundary, min_separation_mm, tile: int, objective:
             f, k = fk
             return jnp.sum(f & (k >= threshold), dtype=jnp.int32)
 
-        c = jax.lax.cond(unsure, lambda _: within(exact(box)), lambda _: jax.lax.cond(
-            n > 0, lambda _: within(dense(rk, box)), lambda _: jnp.int32(0), None), None)
+        if objective == "epsilon":
+            fast = lambda _: n
+        else:
+            fast = lambda _: jax.lax.cond(n > 0, lambda _: within(dense(rk, box)), lambda _: jnp.int32(0), None)
+        c = jax.lax.cond(unsure, lambda _: within(exact(box)), fast, None)
         lo2, hi2 = _add_count(lo2, hi2, c)
         return b + 1, lo2, hi2
 
@@ -596,9 +666,11 @@ def exhaustive(
     >>> import jaxgrasp as jg
     >>> pts = [[x, 0] for x in range(0, 40, 4)] + [[40, y] for y in range(0, 24, 4)] + \\
     ...       [[40 - x, 24] for x in range(0, 40, 4)] + [[0, 24 - y] for y in range(0, 24, 4)]
-    >>> r = exhaustive(jg.Boundary.from_points(pts, window=1))
-    >>> r.n_quadruples, r.violations, bool(r.form_closure), r.indices.tolist()
-    (46376, 0, True, [0, 10, 17, 25])
+    >>> r = exhaustive(jg.Boundary.from_points(pts, window=1))  # a 40 x 24 mm rectangle
+    >>> r.n_quadruples, r.n_feasible, r.violations, r.value
+    (35960, 1849, 0, 4800.0)
+    >>> r.indices.tolist(), r.n_within_1pct  # two mirror-image optima: the smaller is kept
+    ([1, 15, 17, 31], 2)
     """
     if objective not in OBJECTIVES:
         raise ValueError(f"unknown objective {objective!r}; choose one of {OBJECTIVES}")
@@ -617,6 +689,12 @@ def exhaustive(
     ms = float(min_separation_mm)
     if not math.isfinite(ms) or ms < 0:
         raise ValueError(f"min_separation_mm must be a finite number >= 0, got {min_separation_mm!r}")
+    need = _table_bytes(boundary.bucket, int(tile))
+    if need > MAX_TABLE_BYTES:
+        raise ValueError(
+            f"chunk_size {tile} on a {boundary.bucket}-point bucket needs {need / 2**20:.0f} MB of "
+            f"tables (limit {MAX_TABLE_BYTES / 2**20:.0f} MB): use a larger chunk_size"
+        )
     t0 = time.perf_counter()
     out = _exhaustive_jit(boundary, jnp.float32(ms), int(tile), objective, int(top_k))
     out = jax.device_get(out)

@@ -56,7 +56,10 @@ GENE_SAMPLINGS = ("uniform", "moment")
 
 @dataclasses.dataclass(frozen=True)
 class GAConfig:
-    """GA parameters, with the paper's values as defaults (section 4).
+    """GA parameters. The defaults are the measured best variant (README, "GA"): the
+    paper's numbers (section 4) except a mutation rate of 0.30, with the ``feasible``
+    roulette, genes redrawn in proportion to |m|^2, and a final two-finger polish.
+    ``GAConfig.paper()`` is the paper's GA.
 
     Attributes:
       generation_size: m, the population size (even, >= 4). Static: changing it recompiles.
@@ -76,6 +79,11 @@ class GAConfig:
         ``feasible``: the same roulette over the feasible genomes only, shifted by the
         smallest feasible value, which keeps the pressure among feasible grasps.
       min_separation_mm: the smallest distance between two fingertips (0 in the paper).
+      polish: ``none``, ``single`` or ``pairs``: after the GA stops, move one finger or
+        two at a time to their best placement while the key improves (see ``polish``).
+      gene_sampling: ``uniform`` (GA.M: a redrawn gene is uniform over the N points) or
+        ``moment`` (proportional to m_i^2: the objective sums |m_i|, so the points with
+        large moments are where optima lie; every point keeps a non-zero chance).
       travel_weight: beyond the paper, when tracking: a feasible grasp's fitness is its
         value minus travel_weight x the fingers' total travel (mm) from the previous
         frame's grasp (fingers matched to minimise travel). 0 (the paper) by default.
@@ -83,7 +91,7 @@ class GAConfig:
 
     generation_size: int = 60
     crossover_rate: float = 0.80
-    mutation_rate: float = 0.12
+    mutation_rate: float = 0.30
     max_generations: int = 5000
     stall_generations: int = 1000
     gain_tol: float = 1e-4
@@ -94,7 +102,7 @@ class GAConfig:
     travel_weight: float = 0.0
     restart_generations: int = 0
     polish: str = "pairs"
-    gene_sampling: str = "uniform"
+    gene_sampling: str = "moment"
 
     def __post_init__(self):
         m = self.generation_size
@@ -129,7 +137,8 @@ class GAConfig:
         penalties, the paper's elitism, no polish. The genome is four positions, the
         same search space as the paper's bit string and the better encoding (README,
         "GA"); ``GAConfig.paper().replace(encoding="bitstring")`` is the literal string."""
-        return cls(selection="paper", elitism="paper", encoding="positions", polish="none")
+        return cls(mutation_rate=0.12, selection="paper", elitism="paper", encoding="positions", polish="none",
+                   gene_sampling="uniform")
 
     @classmethod
     def from_toml(cls, path) -> "GAConfig":

@@ -92,7 +92,7 @@ def _caption(info: dict) -> str:
     if info.get("epsilon") is not None:
         parts.append(f"eps = {info['epsilon']:.3f}")
     if info.get("form_closure") is not None:
-        parts.append("form closure" if info["form_closure"] else "no form closure")
+        parts.append("closed" if info["form_closure"] else "NOT closed")
     return ", ".join(parts)
 
 
@@ -107,7 +107,8 @@ def plot_grasp(ax, boundary, result=None, *, arrow_mm: float | None = None, titl
       result: a SolveResult, a ``grasps.jsonl`` record, or None.
       arrow_mm: normal arrow length in mm (default 15% of the shape's larger extent).
       title: the axes title (default: none; ``caption`` adds f, eps and closure below).
-      caption: write objective, epsilon and closure as the x-label's second line.
+      caption: write the objective f, epsilon and whether the grasp is in form closure
+        ("closed") as the x-label's second line.
       outline_kw, contact_kw, arrow_kw: style overrides (``ax.plot``, ``ax.scatter``,
         ``ax.quiver`` keywords).
       show_points: also mark every boundary point (the GA's design variables).

@@ -606,7 +606,7 @@ def annotate_frame(gray, record: Mapping[str, Any] | None = None, *, contour_px=
                 p1 = p0 + di * length
                 cv2.arrowedLine(img, tuple(np.rint(p0 * _ONE).astype(int)), tuple(np.rint(p1 * _ONE).astype(int)),
                                 NORMAL_BGR, thick, cv2.LINE_AA, _SHIFT, 0.25)
-        radius = int(round(max(2.0, 1.1 * scale) * _ONE))
+        radius = int(round(max(2.0, 1.4 * scale) * _ONE))
         for c in _canvas_px(px, scale):
             cv2.circle(img, (int(c[0]), int(c[1])), radius, CONTACT_BGR, -1, cv2.LINE_AA, _SHIFT)
     # caption

@@ -1,0 +1,383 @@
+"""Tests of the ``jaxgrasp`` command (jaxgrasp.cli) on tiny synthetic recordings made here.
+
+Every run uses one tiny GA (written to a TOML), ``--chunk 4`` and ``--bucket 128`` with
+at least 4 frames to track, so that the runs share one compiled program.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from jaxgrasp import cli
+from jaxgrasp import results as R
+
+SIZE = 64
+
+
+@pytest.fixture(scope="module")
+def config(tmp_path_factory):
+    p = tmp_path_factory.mktemp("cfg") / "tiny.toml"
+    p.write_text('[ga]\nstall_generations = 50\nmax_generations = 200\npolish = "none"\n'
+                 "[track]\nwarm_stall_generations = 20\n")
+    return str(p)
+
+
+@pytest.fixture
+def run(config, tmp_path, capsys):
+    """main(["track", *inputs, common options]) -> (rc, out dir, stdout, stderr)."""
+
+    def go(*inputs, out="out", extra=(), chunk="4"):
+        out_dir = tmp_path / out
+        argv = ["track", *map(str, inputs), "--config", config, "--out", str(out_dir), "--chunk", chunk,
+                "--bucket", "128", *extra]
+        rc = cli.main(argv)
+        cap = capsys.readouterr()
+        return rc, out_dir, cap.out, cap.err
+
+    return go
+
+
+def frames(n, seed=0):
+    return cli.render_demo_frames(n, size=SIZE, seed=seed)
+
+
+def image_folder(path: Path, imgs, start=0):
+    path.mkdir(parents=True, exist_ok=True)
+    for i, f in enumerate(imgs):
+        cv2.imwrite(str(path / f"t{start + i:03d}.png"), f)
+    return path
+
+
+def records(out: Path):
+    return R.read_jsonl(out / "grasps.jsonl")
+
+
+def no_traceback(err: str):
+    assert "Traceback" not in err
+
+
+# ============================================================================= runs
+def test_video_track_writes_every_output(run, tmp_path):
+    video = cli.write_video(tmp_path / "rec.mp4", frames(6))
+    rc, out, stdout, err = run(video)
+    assert rc == 0, err
+    recs = records(out)
+    assert [r["frame"] for r in recs] == list(range(6))
+    assert all(r["status"] == "ok" and r["form_closure"] for r in recs)
+    assert all(tuple(r)[: len(R.RECORD_KEYS)] == R.RECORD_KEYS for r in recs)
+    assert recs[0]["warm"] is False and all(r["warm"] for r in recs[1:])
+    # contacts_px are the boundary pixels of the contacts: (column, row) inside the frame
+    px = np.asarray([r["contacts_px"] for r in recs])
+    assert px.shape == (6, 4, 2) and px.min() >= 0 and px.max() < SIZE
+    # CSV: the columns, one row per frame
+    with open(out / "grasps.csv") as fh:
+        assert tuple(fh.readline().strip().split(",")) == R.CSV_COLUMNS
+    assert len(R.read_csv(out / "grasps.csv")) == 6
+    # annotated frames and video
+    assert sorted(p.name for p in (out / "annotated").iterdir()) == [R.frame_name(i) for i in range(6)]
+    video_out = out / "annotated.mp4" if (out / "annotated.mp4").exists() else out / "annotated.avi"
+    cap = cv2.VideoCapture(str(video_out))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    assert n == 6
+    s = json.loads((out / "summary.json").read_text())
+    assert (s["frames"], s["ok"], s["failed"]) == (6, 6, 0)
+    assert s["recordings"][0]["name"] == "rec" and s["config"]["ga"]["stall_generations"] == 50
+    assert "results in" in stdout
+
+
+def test_records_are_appended_as_frames_finish(config, tmp_path):
+    folder = image_folder(tmp_path / "seq", frames(5))
+    out = tmp_path / "out"
+    seen = []
+
+    def check(rec, fb):
+        # every finished frame is on disk before the next one is written
+        seen.append(len((out / "grasps.jsonl").read_text().splitlines()))
+
+    cfg, track, src = cli.load_config(config)
+    opts = cli.TrackOptions(config=cfg, track=track, config_source=src, chunk=4, bucket=128, quiet=True)
+    cli.run_tracking(cli.resolve_inputs([str(folder)]), out, opts, on_record=check)
+    assert seen == [1, 2, 3, 4, 5]
+
+
+def test_interrupted_run_keeps_finished_frames(config, tmp_path):
+    folder = image_folder(tmp_path / "seq", frames(8))
+    out = tmp_path / "out"
+    cfg, track, src = cli.load_config(config)
+    opts = cli.TrackOptions(config=cfg, track=track, config_source=src, chunk=4, bucket=128, quiet=True)
+
+    def stop(rec, fb):
+        if rec["frame"] == 3:
+            raise KeyboardInterrupt  # Ctrl-C while frame 3 is being written
+
+    with pytest.raises(KeyboardInterrupt):
+        cli.run_tracking(cli.resolve_inputs([str(folder)]), out, opts, on_record=stop)
+    assert [r["frame"] for r in records(out)] == [0, 1, 2, 3]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["interrupted"] is True and s["frames"] == 4
+    assert len(R.read_csv(out / "grasps.csv")) == 4
+    # --resume finishes the job
+    opts.resume = True
+    cli.run_tracking(cli.resolve_inputs([str(folder)]), out, opts)
+    assert [r["frame"] for r in records(out)] == list(range(8))
+
+
+def test_resume_skips_finished_frames_and_starts_warm(run, tmp_path):
+    imgs = frames(8)
+    folder = image_folder(tmp_path / "seq", imgs[:4])
+    rc, out, _, err = run(folder)
+    assert rc == 0, err
+    first = records(out)
+    image_folder(folder, imgs[4:], start=4)  # the recording grew (or the run was interrupted)
+    with open(out / "grasps.jsonl", "a") as fh:
+        fh.write('{"frame": 4, "sta')  # and a run was killed mid-line
+    rc, out, _, err = run(folder, extra=["--resume"])
+    assert rc == 0, err
+    recs = records(out)
+    assert [r["frame"] for r in recs] == list(range(8))
+    assert recs[:4] == first  # finished frames kept as they were
+    assert recs[4]["warm"] is True  # the first resumed frame starts from frame 3's grasp
+    s = json.loads((out / "summary.json").read_text())
+    assert s["frames_this_run"] == 4 and s["recordings"][0]["frames_resumed"] == 4 and s["frames"] == 8
+    assert len(list((out / "annotated").iterdir())) == 8
+    assert len(R.read_csv(out / "grasps.csv")) == 8
+    # resuming a finished run does nothing and succeeds
+    rc, out, _, err = run(folder, extra=["--resume"])
+    assert rc == 0 and json.loads((out / "summary.json").read_text())["frames_this_run"] == 0
+
+
+def test_several_recordings_batched_into_subfolders(run, tmp_path):
+    a = cli.write_video(tmp_path / "a.mp4", frames(4, seed=1))
+    b = image_folder(tmp_path / "b", frames(3, seed=2))  # shorter: padded with lengths
+    c = cli.write_video(tmp_path / "sub" / "a.mp4", frames(4, seed=3))  # same name: made unique
+    rc, out, _, err = run(a, b, c)
+    assert rc == 0, err
+    s = json.loads((out / "summary.json").read_text())
+    names = [r["name"] for r in s["recordings"]]
+    assert names == ["a", "b", "a-2"] and s["recordings_count"] == 3
+    assert (s["frames"], s["ok"]) == (11, 11)
+    for name, n in zip(names, (4, 3, 4)):
+        d = out / name
+        assert [r["frame"] for r in records(d)] == list(range(n))
+        assert (d / "grasps.csv").exists() and (d / "summary.json").exists()
+        assert len(list((d / "annotated").iterdir())) == n
+    assert not (out / "grasps.jsonl").exists()
+
+
+def test_folder_of_recordings(run, tmp_path):
+    root = tmp_path / "recordings"
+    image_folder(root / "one", frames(4, seed=4))
+    cli.write_video(root / "two.mp4", frames(4, seed=5))
+    image_folder(root / "three", frames(3, seed=6))
+    (root / "notes.txt").write_text("not a recording")
+    rc, out, _, err = run(root)
+    assert rc == 0, err
+    assert "notes.txt" in err  # skipped with a warning
+    s = json.loads((out / "summary.json").read_text())
+    assert [r["name"] for r in s["recordings"]] == ["one", "three", "two"]
+    assert all((out / n / "grasps.jsonl").exists() for n in ("one", "two", "three"))
+
+
+def test_bucket_grows_when_a_boundary_does_not_fit(run, tmp_path):
+    folder = image_folder(tmp_path / "seq", frames(4))
+    rc, out, _, err = run(folder, extra=["--bucket", "64"])
+    assert rc == 0 and "re-padding to 128" in err
+    assert json.loads((out / "summary.json").read_text())["bucket"] == 128
+
+
+def test_glob_input(run, tmp_path):
+    folder = image_folder(tmp_path / "seq", frames(4))
+    cv2.imwrite(str(folder / "other.jpg"), frames(1)[0])  # not matched by the pattern
+    rc, out, _, err = run(str(folder / "t*.png"))
+    assert rc == 0, err
+    assert [r["source"] for r in records(out)] == [f"t{i:03d}.png" for i in range(4)]
+
+
+def test_cold_and_seed_options(run, tmp_path):
+    folder = image_folder(tmp_path / "seq", frames(4))
+    rc, out, _, err = run(folder, extra=["--cold", "--seed", "3", "--progress"])
+    assert rc == 0, err
+    assert "4/4 frames" in err and "fps" in err  # the progress bar, on stderr
+    assert all(r["warm"] is False for r in records(out))
+    s = json.loads((out / "summary.json").read_text())
+    assert s["warm_start"] is False and s["seed"] == 3
+
+
+# ====================================================================== bad inputs
+def test_missing_path_is_an_input_error(run, tmp_path):
+    rc, _, _, err = run(tmp_path / "nope.mp4")
+    assert rc == 2 and "jaxgrasp: error: no such file or folder" in err
+    no_traceback(err)
+    rc, _, _, err = run(str(tmp_path / "*.png"))
+    assert rc == 2 and "no image files match" in err
+
+
+def test_unreadable_image_file_is_an_input_error(run, tmp_path):
+    bad = tmp_path / "frame.png"
+    bad.write_bytes(b"\x89PNG this is not really a png")
+    rc, _, _, err = run(bad)
+    assert rc == 2 and "unreadable image file" in err
+    no_traceback(err)
+
+
+def test_corrupt_video_is_an_input_error(run, tmp_path):
+    bad = tmp_path / "broken.mp4"
+    bad.write_bytes(os.urandom(4096))
+    rc, _, _, err = run(bad)
+    assert rc == 2 and "jaxgrasp: error:" in err and "broken.mp4" in err
+    no_traceback(err)
+
+
+def test_zero_frames_is_an_input_error(run, tmp_path):
+    (tmp_path / "empty").mkdir()
+    rc, _, _, err = run(tmp_path / "empty")
+    assert rc == 2 and "no frames" in err
+    (tmp_path / "empty.mp4").write_bytes(b"")
+    rc, _, _, err = run(tmp_path / "empty.mp4")
+    assert rc == 2 and "empty" in err
+    only_text = tmp_path / "texts"
+    only_text.mkdir()
+    (only_text / "a.txt").write_text("x")
+    rc, _, _, err = run(only_text)
+    assert rc == 2 and "no frames" in err
+    no_traceback(err)
+
+
+def test_non_image_files_are_skipped_with_a_warning(run, tmp_path):
+    folder = image_folder(tmp_path / "seq", frames(4))
+    (folder / "README.txt").write_text("notes")
+    (folder / "labels.csv").write_text("a,b")
+    rc, out, _, err = run(folder)
+    assert rc == 0
+    assert "jaxgrasp: warning: skipped 2 non-image file(s)" in err and "README.txt" in err
+    assert len(records(out)) == 4
+
+
+def test_frame_without_object_fails_and_the_run_goes_on(run, tmp_path):
+    imgs = frames(5)
+    imgs[2] = np.clip(np.random.default_rng(0).normal(200, 5, imgs[2].shape), 0, 255).astype(np.uint8)
+    folder = image_folder(tmp_path / "seq", imgs)
+    rc, out, _, err = run(folder)
+    assert rc == 3
+    recs = records(out)
+    assert [r["status"] for r in recs] == ["ok", "ok", "failed", "ok", "ok"]
+    assert recs[2]["reason"].startswith("no object") and recs[2]["contacts_px"] is None
+    assert recs[3]["warm"] is True  # warm from frame 1, over the failed frame
+    assert (out / "annotated" / "00002.png").exists()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["failed"] == 1 and s["recordings"][0]["failure_kinds"] == {"no object": 1}
+    assert "1 no object" in err
+    no_traceback(err)
+
+
+def test_object_touching_the_border_is_flagged(run, tmp_path):
+    imgs = frames(4)
+    imgs[1] = np.roll(imgs[1], 30, axis=1)  # pushed out over the right edge
+    imgs[1][:, -1] = imgs[1][:, -2]
+    imgs[1][20:40, 55:] = 45
+    folder = image_folder(tmp_path / "seq", imgs)
+    rc, out, _, _ = run(folder)
+    recs = records(out)
+    assert rc == 0 and all(r["status"] == "ok" for r in recs)
+    assert [r["touches_border"] for r in recs] == [False, True, False, False]
+    assert json.loads((out / "summary.json").read_text())["touches_border"] == 1
+
+
+def test_boundary_too_small_fails(run, tmp_path):
+    imgs = frames(5)
+    imgs[3] = np.full_like(imgs[3], 200)
+    imgs[3][30:35, 30:35] = 40  # 5x5 px: 12 boundary pixels after the opening
+    folder = image_folder(tmp_path / "seq", imgs)
+    rc, out, _, _ = run(folder)
+    assert rc == 3
+    rec = records(out)[3]
+    assert rec["status"] == "failed" and rec["reason"].startswith("boundary too small")
+
+
+def test_frames_of_different_sizes_fail_with_a_reason(run, tmp_path):
+    imgs = list(frames(5))
+    imgs[2] = cv2.resize(imgs[2], (80, 72))
+    folder = image_folder(tmp_path / "seq", imgs)
+    rc, out, _, _ = run(folder)
+    assert rc == 3
+    recs = records(out)
+    assert [r["status"] for r in recs] == ["ok", "ok", "failed", "ok", "ok"]
+    assert "frame size differs: 80x72" in recs[2]["reason"] and "64x64" in recs[2]["reason"]
+
+
+def test_corrupt_image_inside_a_folder_fails_that_frame(run, tmp_path):
+    folder = image_folder(tmp_path / "seq", frames(5))
+    (folder / "t002.png").write_bytes(b"garbage")
+    rc, out, _, _ = run(folder)
+    assert rc == 3
+    rec = records(out)[2]
+    assert rec["status"] == "failed" and rec["reason"].startswith("unreadable image") and rec["source"] == "t002.png"
+
+
+def test_usage_errors_exit_2(config, tmp_path, capsys):
+    assert cli.main([]) == 2
+    assert cli.main(["track"]) == 2
+    assert cli.main(["track", str(tmp_path), "--chunk", "0"]) == 2
+    assert cli.main(["track", str(tmp_path), "--mm-per-px", "-1"]) == 2
+    assert cli.main(["track", str(tmp_path), "--object", "purple"]) == 2
+    assert cli.main(["frobnicate"]) == 2
+    assert cli.main(["--help"]) == 0
+    err = capsys.readouterr().err
+    assert "jaxgrasp: error:" in err
+    no_traceback(err)
+
+
+def test_bad_config_is_an_input_error(tmp_path, capsys):
+    folder = image_folder(tmp_path / "seq", frames(4))
+    assert cli.main(["track", str(folder), "--config", str(tmp_path / "none.toml")]) == 2
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[ga]\ngeneration_sise = 60\n")
+    assert cli.main(["track", str(folder), "--config", str(bad)]) == 2
+    bad.write_text("[ga\n")
+    assert cli.main(["track", str(folder), "--config", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "config file not found" in err and "unknown GA key" in err and "not valid TOML" in err
+    no_traceback(err)
+
+
+def test_named_configs_load():
+    cfg, track, src = cli.load_config("realtime")
+    assert cfg.max_generations == 1000 and track["warm_stall_generations"] == 50 and "realtime" in src
+    # the built-in copy matches configs/realtime.toml
+    builtin, btrack, _ = cli._config_from_dict(cli.REALTIME, "builtin")
+    assert builtin == cfg and btrack == track
+    paper, _, _ = cli.load_config("paper")
+    assert paper.max_generations == 5000 and paper.stall_generations == 1000 and paper.selection == "paper"
+
+
+# ============================================================================= demo
+def test_demo_runs(tmp_path, capsys):
+    out = tmp_path / "demo"
+    rc = cli.main(["demo", "--out", str(out), "--frames", "6", "--chunk", "6"])
+    stdout = capsys.readouterr().out
+    assert rc == 0
+    for name in ("grasps.jsonl", "grasps.csv", "summary.json", "figure.png"):
+        assert (out / name).exists(), name
+    assert (out / "input.mp4").exists() or (out / "input.avi").exists()
+    assert len(list((out / "annotated").iterdir())) == 6
+    assert "objective" in stdout and "results in" in stdout
+    assert len([line for line in stdout.splitlines() if line.strip()[:1].isdigit()]) >= 6
+
+
+def test_console_script_subprocess(tmp_path):
+    exe = Path(sys.executable).with_name("jaxgrasp")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "jaxgrasp.cli"]
+    p = subprocess.run(cmd + ["track", str(tmp_path / "missing.mp4")], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    assert p.stderr.strip().startswith("jaxgrasp: error:") and "Traceback" not in p.stderr
+    p = subprocess.run(cmd + ["--help"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and "track" in p.stdout and "demo" in p.stdout

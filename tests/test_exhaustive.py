@@ -1,0 +1,247 @@
+"""Tests for jaxgrasp.exhaustive: the global optimum over all quadruples.
+
+The reference is brute force: every combination i < j < k < l from itertools (which are in
+lexicographic order, so the first maximum is the lexicographically smallest), evaluated by
+``objective.paper_terms`` (the GA's own objective) and ranked by ``ranking_key``; epsilon by
+``closure.epsilon_quality``.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxgrasp.boundary import Boundary, pad_boundaries
+from jaxgrasp.closure import epsilon_quality
+from jaxgrasp.exhaustive import ExhaustiveResult, _add_count, _exhaustive_jit, _u64, exhaustive
+from jaxgrasp.objective import paper_terms, penalized, ranking_key
+from jaxgrasp.shapes import synthetic_suite
+
+_terms = jax.jit(lambda b, q, ms: paper_terms(b, q, min_separation_mm=ms))
+_eps = jax.jit(epsilon_quality)
+
+
+def all_quadruples(n: int) -> np.ndarray:
+    """(C(n, 4), 4) int32, in itertools' (lexicographic) order."""
+    flat = itertools.chain.from_iterable(itertools.combinations(range(n), 4))
+    return np.fromiter(flat, np.int32, count=4 * math.comb(n, 4)).reshape(-1, 4)
+
+
+def _padded(f, b, quads, *args):
+    """f(b, quads, *args) with quads padded to a multiple of 2^20 (fewer compilations)."""
+    size = -(-len(quads) // 2**20) * 2**20
+    pad = np.concatenate([quads, np.tile(np.arange(4, dtype=np.int32), (size - len(quads), 1))])
+    out = f(b, pad, *args)
+    return jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(quads)], out)
+
+
+def brute_force(b: Boundary, min_sep: float = 0.0, objective: str = "paper") -> dict:
+    quads = all_quadruples(int(b.count))
+    terms = _padded(_terms, b, quads, jnp.float32(min_sep))
+    feasible = terms.violations == 0
+    rank = np.asarray(ranking_key(terms))
+    key = rank if objective == "paper" else np.where(feasible, _padded(_eps, b, quads), rank)
+    best = int(np.argmax(key))  # the first maximum: the lexicographically smallest
+    opt = key[best]
+    within = int(np.sum(feasible & (key >= opt - np.float32(0.01) * abs(opt)))) if feasible.any() else 0
+    order = np.lexsort((quads[:, 3], quads[:, 2], quads[:, 1], quads[:, 0], -key))
+    return dict(quads=quads, key=key, feasible=feasible, best=quads[best], opt=opt,
+                n_feasible=int(feasible.sum()), within=within, order=order,
+                objective=float(np.asarray(penalized(terms))[best]))
+
+
+@pytest.fixture(scope="module")
+def shapes():
+    suite = synthetic_suite(0, n_sequences=3, frames=2, spacing_mm=4.0)
+    picked = [suite.sequences[0][0], suite.sequences[1][1], suite.sequences[2][0]]
+    return [Boundary.from_points(p) for p in picked]
+
+
+def rectangle(w=40, h=24, step=4):
+    """A rectangle with evenly spaced points: symmetric, so optima tie."""
+    pts = [[x, 0] for x in range(0, w, step)] + [[w, y] for y in range(0, h, step)] + \
+          [[w - x, h] for x in range(0, w, step)] + [[0, h - y] for y in range(0, h, step)]
+    return Boundary.from_points(pts, window=1)
+
+
+def two_prongs(p=-0.2043219402010894, q=0.3461144441140852, r=-0.23616620485002598,
+               w=-0.055802532623218215, scale=10.0, per_edge=6):
+    """A U-shaped polygon (two prongs joined at the top) whose boundary crosses y = 0 at
+    x = 0, 10, 20, 30 mm on four slanted sides: those four contacts are collinear and in
+    form closure (the slopes were found by a random search)."""
+    v = np.array([(-3 * p, 3), (p, -1), (1 - q, -1), (1 + 1.5 * q, 1.5), (2 - 1.5 * r, 1.5),
+                  (2 + r, -1), (3 - w, -1), (3 + 3 * w, 3)])
+    pts, marks = [], []
+    for e in range(8):
+        a, b = v[e], v[(e + 1) % 8]
+        ts = set(np.linspace(0, 1, per_edge, endpoint=False))
+        if e % 2 == 0:
+            ts |= {(0 - a[1]) / (b[1] - a[1])}
+        for t in sorted(ts):
+            pt = a + t * (b - a)
+            if e % 2 == 0 and abs(pt[1]) < 1e-12:
+                pt = np.array([round(pt[0] * 1e6) / 1e6, 0.0])
+                marks.append(len(pts))
+            pts.append(pt)
+    return Boundary.from_points(np.array(pts) * scale, window=1), marks
+
+
+def check(result: ExhaustiveResult, ref: dict, n: int):
+    assert result.n_quadruples == math.comb(n, 4) == len(ref["quads"])
+    assert result.n_feasible == ref["n_feasible"]
+    assert result.indices.tolist() == ref["best"].tolist()
+    assert result.n_within_1pct == ref["within"]
+    assert result.objective == pytest.approx(ref["objective"], rel=1e-6)
+
+
+# ---------------------------------------------------------------- the optimum
+@pytest.mark.parametrize("min_sep", [0.0, 8.0])
+def test_matches_brute_force(shapes, min_sep):
+    for b in shapes:
+        ref = brute_force(b, min_sep)
+        r = exhaustive(b, min_separation_mm=min_sep)
+        check(r, ref, int(b.count))
+        assert r.violations == 0 and r.form_closure
+        assert r.value == ref["opt"]  # bit for bit: the same float32 expressions
+        assert r.objective == r.value
+        assert r.top_keys[0] == r.value and r.top_indices[0].tolist() == r.indices.tolist()
+
+
+def test_min_separation_is_respected(shapes):
+    b = shapes[0]
+    loose, tight = exhaustive(b), exhaustive(b, min_separation_mm=20.0)
+    assert tight.n_feasible < loose.n_feasible
+    p = np.asarray(b.points)[tight.indices]
+    d = np.linalg.norm(p[:, None] - p[None], axis=-1)[np.triu_indices(4, 1)]
+    assert d.min() >= 20.0
+
+
+def test_chunk_sizes_agree(shapes):
+    b = shapes[1]  # 63 points: tiles of 5 do not divide it (T = 32: test_top_k)
+    ref = brute_force(b, 4.0)
+    r = exhaustive(b, min_separation_mm=4.0, chunk_size=5)
+    check(r, ref, int(b.count))
+    assert r.value == ref["opt"]
+
+
+def test_ties_go_to_the_lexicographically_smallest():
+    b = rectangle()
+    ref = brute_force(b)
+    assert np.sum(ref["key"] == ref["opt"]) >= 2  # mirror images tie exactly
+    r = exhaustive(b)
+    check(r, ref, int(b.count))
+    assert r.indices.tolist() == [1, 15, 17, 31]
+
+
+def test_top_k_and_large_tiles():
+    b = rectangle()
+    ref = brute_force(b)
+    r = exhaustive(b, top_k=5, chunk_size=32)  # 32 points: one box, three words a triple
+    check(r, ref, int(b.count))
+    best5 = ref["order"][:5]
+    assert r.top_indices.tolist() == ref["quads"][best5].tolist()
+    np.testing.assert_array_equal(r.top_keys, ref["key"][best5])
+    assert r.indices.tolist() == r.top_indices[0].tolist()
+
+
+# ---------------------------------------------------------------- constraints
+def test_collinear_closed_grasp_is_rejected():
+    b, marks = two_prongs()
+    closed = paper_terms(b, jnp.array(marks))
+    assert bool(closed.form_closure) and int(closed.violations) == 1  # only u2
+    ref = brute_force(b)
+    r = exhaustive(b)
+    check(r, ref, int(b.count))
+    out = _exhaustive_jit(b, jnp.float32(0.0), 16, "paper", 1)
+    assert int(out["n_exact_boxes"]) >= 1  # decided by objective._terms itself
+
+
+def test_no_feasible_grasp_ranks_by_violations(shapes):
+    b = shapes[2]
+    ref = brute_force(b, 1e3)  # farther apart than the object is wide
+    assert ref["n_feasible"] == 0
+    r = exhaustive(b, min_separation_mm=1e3)
+    check(r, ref, int(b.count))
+    assert r.violations >= 1 and r.n_within_1pct == 0
+    assert r.top_keys[0] == ref["opt"]
+
+
+def test_exact_path_agrees_with_fast_path(shapes):
+    b = shapes[0]
+    fast = _exhaustive_jit(b, jnp.float32(4.0), 16, "paper", 1)
+    slow = _exhaustive_jit(b, jnp.float32(4.0), 16, "paper", 1, True)
+    assert int(slow["n_exact_boxes"]) == int(slow["n_boxes"])
+    for name in ("indices", "top_keys", "n_feasible", "n_within"):
+        np.testing.assert_array_equal(np.asarray(fast[name]), np.asarray(slow[name]))
+
+
+# ---------------------------------------------------------------- epsilon
+def test_epsilon_objective(shapes):
+    for b in (shapes[0], shapes[2]):
+        ref = brute_force(b, 0.0, "epsilon")
+        r = exhaustive(b, "epsilon")
+        assert r.n_feasible == ref["n_feasible"]
+        assert r.epsilon == pytest.approx(float(ref["opt"]), rel=1e-6)
+        # the optimum is unique here beyond float32 noise: the same quadruple
+        second = np.sort(ref["key"])[-2]
+        assert second < ref["opt"] * (1 - 1e-5)
+        assert r.indices.tolist() == ref["best"].tolist()
+        assert r.n_within_1pct == ref["within"]
+        assert r.form_closure and r.violations == 0
+
+
+# ---------------------------------------------------------------- compilation, counts
+def test_no_recompile_within_a_bucket(shapes):
+    a, b = shapes[0], shapes[2]
+    assert a.bucket == b.bucket and int(a.count) != int(b.count)
+    exhaustive(a, min_separation_mm=1.0)
+    size = _exhaustive_jit._cache_size()
+    r = exhaustive(b, min_separation_mm=3.0)
+    assert _exhaustive_jit._cache_size() == size
+    assert r.n_quadruples == math.comb(int(b.count), 4)
+
+
+def test_repadded_boundary_gives_the_same_answer(shapes):
+    b = shapes[1]
+    assert b.bucket == 64
+    r64, r128 = exhaustive(b), exhaustive(b.repad(128))
+    assert r64.indices.tolist() == r128.indices.tolist()
+    assert (r64.n_feasible, r64.n_within_1pct, r64.value) == (r128.n_feasible, r128.n_within_1pct, r128.value)
+
+
+def test_64_bit_counts():
+    lo, hi = _add_count(jnp.uint32(2**32 - 5), jnp.uint32(1), jnp.int32(7))
+    assert (int(lo), int(hi)) == (2, 2)
+    assert _u64((lo, hi)) == 2 * 2**32 + 2
+
+
+def test_small_boundary():
+    b = Boundary.from_points([[0, 0], [4, 0], [8, 0], [8, 4], [8, 8], [4, 8], [0, 8], [0, 4]], window=1)
+    ref = brute_force(b)
+    check(exhaustive(b, chunk_size=5), ref, 8)
+    check(exhaustive(b), ref, 8)
+
+
+def test_rejects_bad_arguments(shapes):
+    b = shapes[0]
+    with pytest.raises(ValueError, match="objective"):
+        exhaustive(b, "volume")
+    with pytest.raises(ValueError, match="unbatched"):
+        exhaustive(pad_boundaries([b, b]))
+    for bad in (0, 33, 2.5):
+        with pytest.raises(ValueError, match="chunk_size"):
+            exhaustive(b, chunk_size=bad)
+    with pytest.raises(ValueError, match="top_k"):
+        exhaustive(b, top_k=0)
+    with pytest.raises(ValueError, match="min_separation_mm"):
+        exhaustive(b, min_separation_mm=-1.0)
+    big = Boundary.from_points(np.c_[np.cos(np.linspace(0, 6.28, 1100, endpoint=False)),
+                                     np.sin(np.linspace(0, 6.28, 1100, endpoint=False))] * 100)
+    with pytest.raises(ValueError, match="bucket"):
+        exhaustive(big)
+    with pytest.raises(ValueError, match="larger chunk_size"):  # too many boxes
+        exhaustive(Boundary.from_points(np.asarray(big.points)[:600:2]), chunk_size=2)
