@@ -215,9 +215,9 @@ def track(
       config: the GA of cold frames (frame 0, and every frame when ``warm=False``).
       key: a jax.random key (split over sequences) or S keys.
       warm: Case II of the paper (True) or Case I (False: every frame from scratch).
-      warm_config: the GA of warm frames; default ``config`` with a quarter of its stall
-        limit and single-finger polish (a warm start begins next to the optimum, so less
-        patience and a cheaper polish suffice; README "Tracking" has the measured effect).
+      warm_config: the GA of warm frames; default ``config`` with a tenth of its stall
+        limit (a warm start begins next to the optimum, so less patience suffices; the
+        polish still looks for a better basin; README "Tracking" has the measured effect).
         Frame 0 of a chunk without a carried grasp is solved with ``config``, the other
         frames with ``warm_config``; a carry in which some sequences have no grasp yet
         makes frame 0 cold for all of them.
@@ -235,8 +235,7 @@ def track(
     """
     config = config or GAConfig()
     if warm_config is None:
-        warm_config = config.replace(stall_generations=max(1, config.stall_generations // 4),
-                                     polish="single" if config.polish != "none" else "none")
+        warm_config = config.replace(stall_generations=max(1, config.stall_generations // 10))
     if warm_config.encoding != config.encoding:
         raise ValueError("warm_config must use the same encoding as config")
     if mapping not in MAPPINGS:
