@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 PIP    := $(VENV)/bin/pip
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench experiments clean
 
 $(VENV)/bin/activate:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) (set PYTHON=...)"; exit 2; }
@@ -31,7 +31,16 @@ test: $(VENV)/.test
 
 bench: $(VENV)/.bench
 	$(PY) experiments/bench_kernels.py
-	$(PY) experiments/bench_ga.py
+	$(PY) experiments/bench_exhaustive.py
+	$(PY) experiments/bench_ga.py --quick
+	$(PY) experiments/bench_vision.py
+	$(PY) experiments/bench_track.py
+
+# the paper's tables and the GA against the exhaustive optimum (minutes each)
+experiments: $(VENV)/.bench
+	$(PY) experiments/table1.py
+	$(PY) experiments/optimality.py
+	$(PY) experiments/table2.py
 
 clean:
 	rm -rf $(VENV) demo_out results .pytest_cache

@@ -237,24 +237,37 @@ class SolveResult(NamedTuple):
 
 
 # ------------------------------------------------------------------ operators
+#: Entries of the inverse-CDF table of ``gene_sampling="moment"``, and the share of
+#: draws that stay uniform (so every point keeps a chance of at least 0.1 / N).
+GENE_TABLE_SIZE = 1024
+GENE_UNIFORM_SHARE = 0.1
+
+
 def gene_distribution(boundary: Boundary, structure: GAStructure):
-    """The cumulative distribution genes are redrawn from: None (uniform over the N
-    points, GA.M) or, for ``gene_sampling="moment"``, proportional to |m_i| ** 2."""
+    """The table genes are redrawn from: None (uniform over the N points, GA.M) or, for
+    ``gene_sampling="moment"``, an inverse-CDF table of the distribution proportional to
+    m_i^2 (GENE_TABLE_SIZE quantiles; computed once per frame, one gather per draw)."""
     if structure.gene_sampling == "uniform":
         return None
-    w = jnp.where(jnp.arange(boundary.moments.shape[-1]) < boundary.count, jnp.square(boundary.moments), 0.0)
-    w = w + 1e-6 * jnp.max(w)  # every point stays reachable
-    w = jnp.where(jnp.arange(boundary.moments.shape[-1]) < boundary.count, w, 0.0)
-    cdf = jnp.cumsum(w)
-    return cdf / cdf[-1]
+    valid = jnp.arange(boundary.moments.shape[-1]) < boundary.count
+    cdf = jnp.cumsum(jnp.where(valid, jnp.square(boundary.moments), 0.0))
+    cdf = cdf / jnp.maximum(cdf[-1], 1e-30)
+    q = (jnp.arange(GENE_TABLE_SIZE, dtype=cdf.dtype) + 0.5) / GENE_TABLE_SIZE
+    return jnp.minimum(jnp.searchsorted(cdf, q, side="right"), boundary.count - 1).astype(jnp.int32)
 
 
-def draw_positions(u, count, gene_cdf=None):
-    """Uniforms in [0, 1) to point indices in [0, count): uniformly, or by ``gene_cdf``."""
-    if gene_cdf is None:
-        return jnp.minimum(jnp.floor(u * count).astype(jnp.int32), count - 1)
-    idx = jnp.searchsorted(gene_cdf, u, side="right", method="compare_all").astype(jnp.int32)
-    return jnp.minimum(idx, count - 1)
+def draw_positions(u, count, gene_table=None):
+    """Uniforms in [0, 1) to point indices in [0, count): uniformly, or (with a
+    ``gene_distribution`` table) from the table with probability 1 - GENE_UNIFORM_SHARE
+    and uniformly otherwise."""
+    uniform = jnp.minimum(jnp.floor(u * count).astype(jnp.int32), count - 1)
+    if gene_table is None:
+        return uniform
+    share = GENE_UNIFORM_SHARE
+    rescaled = jnp.where(u < share, u / share, (u - share) / (1 - share))
+    uniform = jnp.minimum(jnp.floor(rescaled * count).astype(jnp.int32), count - 1)
+    slot = jnp.minimum(jnp.floor(rescaled * GENE_TABLE_SIZE).astype(jnp.int32), GENE_TABLE_SIZE - 1)
+    return jnp.where(u < share, uniform, gene_table[slot])
 
 
 def draw_genomes(rng, n: int, count, structure: GAStructure, bucket: int) -> jax.Array:
@@ -366,7 +379,7 @@ def crossover(u, genomes, rate, count, structure: GAStructure) -> jax.Array:
     return jnp.concatenate([jnp.where(swap, b, a), jnp.where(swap, a, b)])
 
 
-def mutate(u, genomes, rate, count, structure: GAStructure, gene_cdf=None) -> jax.Array:
+def mutate(u, genomes, rate, count, structure: GAStructure, gene_table=None) -> jax.Array:
     """Mutation: every gene, with probability ``rate``, is redrawn uniformly in its range.
 
     ``positions``: each of the four indices is redrawn in [0, count) with ``rate``.
@@ -383,7 +396,7 @@ def mutate(u, genomes, rate, count, structure: GAStructure, gene_cdf=None) -> ja
       count: the boundary's point count.
     """
     do = u[0] < rate
-    new = draw_positions(u[1], count, gene_cdf)
+    new = draw_positions(u[1], count, gene_table)
     if structure.encoding == "positions":
         return jnp.where(do, new, genomes)
     lanes = jnp.arange(genomes.shape[-1])
@@ -516,7 +529,7 @@ def init_state(rng, boundary: Boundary, params: GAParams, structure: GAStructure
 
 
 def step(state: GAState, boundary: Boundary, params: GAParams, structure: GAStructure, table=None,
-         reference=None) -> GAState:
+         reference=None, gene_table=None) -> GAState:
     """One GA.M iteration: evaluate, elitism, gain and stall, stop test, reproduce."""
     m = structure.generation_size
     t = state.generation + 1
@@ -545,8 +558,7 @@ def step(state: GAState, boundary: Boundary, params: GAParams, structure: GAStru
     weights = selection_weights(keys, t, structure)
     parents = genomes[roulette(u_sel, weights)]
     children = crossover(u_cross, parents, params.crossover_rate, boundary.count, structure)
-    children = mutate(u_mut, children, params.mutation_rate, boundary.count, structure,
-                      gene_distribution(boundary, structure))
+    children = mutate(u_mut, children, params.mutation_rate, boundary.count, structure, gene_table)
     if structure.encoding == "positions":
         children = _sort4(children)
     if structure.elitism == "gordy":
@@ -575,6 +587,7 @@ def run_frame(rng, boundary, params, init, structure: GAStructure, history_lengt
       reference: None or (4, 2) points of the previous grasp (the travel term).
     """
     table = contact_table(boundary)
+    gene_table = gene_distribution(boundary, structure)
     state = init_state(rng, boundary, params, structure, init)
     hist = jnp.full((max(history_length, 1),), -jnp.inf, jnp.float32)
 
@@ -583,7 +596,7 @@ def run_frame(rng, boundary, params, init, structure: GAStructure, history_lengt
 
     def body(carry):
         s, h = carry
-        s = step(s, boundary, params, structure, table, reference)
+        s = step(s, boundary, params, structure, table, reference, gene_table)
         if history_length:
             h = h.at[jnp.minimum(s.generation - 1, history_length - 1)].set(s.best_key)
         return s, h
