@@ -27,8 +27,9 @@ from jaxgrasp.exhaustive import exhaustive  # noqa: E402
 
 VARIANTS = {
     "default (positions, feasible, pairs polish)": jg.GAConfig(),
-    "positions, feasible, no polish": jg.GAConfig(polish="none"),
-    "positions, feasible, single polish": jg.GAConfig(polish="single"),
+    "default without polish": jg.GAConfig(polish="none"),
+    "default with single-finger polish": jg.GAConfig(polish="single"),
+    "default without moment sampling (uniform genes)": jg.GAConfig(gene_sampling="uniform"),
     "paper: positions, GA.M roulette (-1e20), no polish": jg.GAConfig.paper(),
     "paper selection + pairs polish": jg.GAConfig.paper().replace(polish="pairs"),
     "bitstring, feasible, pairs polish": jg.GAConfig(encoding="bitstring"),
@@ -53,6 +54,9 @@ def main(argv=None):
     ap.add_argument("--spacing", type=float, default=1.0, help="boundary sampling (mm)")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="fewer variants and one seed")
+    ap.add_argument("--bitstring-shapes", type=int, default=20,
+                    help="bit-string variants run on the first N shapes only (a generation of a "
+                         "batch costs ~20x more than with positions)")
     args = ap.parse_args(argv)
 
     suite = jg.synthetic_suite(0, spacing_mm=args.spacing)
@@ -70,23 +74,26 @@ def main(argv=None):
     rows, gaps, histories = [], {}, {}
     for name, cfg in variants.items():
         fr01, fr1, gens, secs = [], [], [], []
+        n_shapes = args.bitstring_shapes if cfg.encoding == "bitstring" else len(opt)
+        sub = bs if n_shapes >= len(opt) else jax.tree_util.tree_map(lambda x: x[:n_shapes], bs)
         for s in range(seeds):
             t = time.perf_counter()
-            r = jg.solve_batch(bs, cfg, jax.random.key(s), history=(s == 0))
+            r = jg.solve_batch(sub, cfg, jax.random.key(s), history=(s == 0))
             jax.block_until_ready(r)
             secs.append(time.perf_counter() - t)
             f = np.asarray(r.objective, np.float64)
-            ok = opt > 0
-            ratio = np.where(ok, f / np.where(ok, opt, 1), 0)
+            o = opt[:n_shapes]
+            ok = o > 0
+            ratio = np.where(ok, f / np.where(ok, o, 1), 0)
             fr01.append(np.mean(ratio >= 1 - 1e-3))
             fr1.append(np.mean(ratio >= 1 - 1e-2))
             gens.append(np.median(np.asarray(r.generations)))
-            if s == 0:
+            if s == 0 and n_shapes == len(opt):
                 gaps[name] = (1 - ratio) * 100
                 histories[name] = np.asarray(r.history)
-            if np.any(f > opt * (1 + 1e-6) + 1e-3):
-                print(f"  !! {name}: GA above the exhaustive optimum on {int(np.sum(f > opt * (1 + 1e-6)))} shapes")
-        rows.append({"variant": name, "within_0.1%": float(np.mean(fr01)), "min_within_0.1%": float(np.min(fr01)),
+            if np.any(f > o * (1 + 1e-6) + 1e-3):
+                print(f"  !! {name}: GA above the exhaustive optimum on {int(np.sum(f > o * (1 + 1e-6)))} shapes")
+        rows.append({"variant": name, "shapes": n_shapes, "within_0.1%": float(np.mean(fr01)), "min_within_0.1%": float(np.min(fr01)),
                      "within_1%": float(np.mean(fr1)), "median_generations": float(np.median(gens)),
                      "batch_s (first seed incl. compile)": secs[0], "batch_s (median)": float(np.median(secs))})
         print(rows[-1], flush=True)
