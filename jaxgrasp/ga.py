@@ -39,11 +39,11 @@ import jax
 import jax.numpy as jnp
 
 from .boundary import Boundary
-from .closure import accessibility_closure, contact_table, epsilon_quality, gather_contacts
+from .closure import FORM_CLOSURE_TOL, accessibility_closure, contact_table, epsilon_quality, gather_contacts
 from .objective import ObjectiveTerms, _terms, penalized, ranking_key
 
 ENCODINGS = ("positions", "bitstring")
-SELECTIONS = ("paper", "feasible", "zero", "proportional")
+SELECTIONS = ("paper", "feasible", "zero")
 ELITISMS = ("paper", "gordy")
 
 #: ``stop_reason`` codes of a solve result.
@@ -77,13 +77,17 @@ class GAConfig:
       selection: ``paper``: roulette on (f - min f) ** (1 + ln(t) / 100) with the -1e20
         penalties, as in GA.M (every feasible genome then weighs the same in float);
         ``feasible``: the same roulette over the feasible genomes only, shifted by the
-        smallest feasible value, which keeps the pressure among feasible grasps.
+        smallest feasible value, which keeps the pressure among feasible grasps;
+        ``zero``: GA.M's roulette with 0 instead of -1e20 for infeasible genomes.
       min_separation_mm: the smallest distance between two fingertips (0 in the paper).
       polish: ``none``, ``single`` or ``pairs``: after the GA stops, move one finger or
         two at a time to their best placement while the key improves (see ``polish``).
       gene_sampling: ``uniform`` (GA.M: a redrawn gene is uniform over the N points) or
         ``moment`` (proportional to m_i^2: the objective sums |m_i|, so the points with
         large moments are where optima lie; every point keeps a non-zero chance).
+      restart_generations: beyond GA.M: after every this many generations without a gain,
+        all genomes but the best are redrawn (0, the default: never; measured no gain
+        on the synthetic suite, kept for sweeps).
       travel_weight: beyond the paper, when tracking: a feasible grasp's fitness is its
         value minus travel_weight x the fingers' total travel (mm) from the previous
         frame's grasp (fingers matched to minimise travel). 0 (the paper) by default.
@@ -329,8 +333,6 @@ def selection_weights(keys, generation, structure: GAStructure) -> jax.Array:
     elif structure.selection == "zero":
         f = jnp.where(keys > 0.5 * objective_floor(), keys, 0.0)
         shifted = f - jnp.min(f)
-    elif structure.selection == "proportional":
-        shifted = jnp.where(keys > 0.5 * objective_floor(), jnp.maximum(keys, 0.0), 0.0)
     else:
         feasible = keys > 0.5 * objective_floor()
         any_feasible = jnp.any(feasible)
@@ -471,7 +473,7 @@ def evaluate(boundary: Boundary, genomes, params: GAParams, structure: GAStructu
     """
     idx, bad_bits = decode(genomes, structure)
     con = gather_contacts(boundary, idx, table)
-    terms = _terms(con, boundary.rho, params.min_separation_mm, _tol())
+    terms = _terms(con, boundary.rho, params.min_separation_mm, FORM_CLOSURE_TOL)
     terms = terms._replace(violations=terms.violations + bad_bits.astype(jnp.int32))
     key = ranking_key(terms)
     if reference is not None:
@@ -497,12 +499,6 @@ def matched_travel(points, reference):
     perm = jnp.asarray(_PERMUTATIONS, jnp.int32)[best]  # (..., 4)
     per_finger = jnp.take_along_axis(d, perm[..., :, None], axis=-1)[..., 0]
     return per_finger, jnp.min(totals, axis=-1)
-
-
-def _tol():
-    from .closure import FORM_CLOSURE_TOL
-
-    return FORM_CLOSURE_TOL
 
 
 # ------------------------------------------------------------------ the run loop
@@ -616,7 +612,7 @@ def finalize(boundary: Boundary, state: GAState, params: GAParams, structure: GA
                            reference=reference)
         bad = jnp.bool_(False)  # polish works on positions: exactly four fingers
     con = gather_contacts(boundary, idx)
-    terms = _terms(con, boundary.rho, params.min_separation_mm, _tol())
+    terms = _terms(con, boundary.rho, params.min_separation_mm, FORM_CLOSURE_TOL)
     terms = terms._replace(violations=terms.violations + bad.astype(jnp.int32))
     return SolveResult(
         indices=idx,
