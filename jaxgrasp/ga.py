@@ -40,7 +40,7 @@ import jax.numpy as jnp
 
 from .boundary import Boundary
 from .closure import FORM_CLOSURE_TOL, accessibility_closure, contact_table, epsilon_quality, gather_contacts
-from .objective import ObjectiveTerms, _terms, penalized, ranking_key
+from .objective import ObjectiveTerms, _terms, is_feasible_key, penalized, ranking_key
 
 ENCODINGS = ("positions", "bitstring")
 SELECTIONS = ("paper", "feasible", "zero")
@@ -331,10 +331,10 @@ def selection_weights(keys, generation, structure: GAStructure) -> jax.Array:
     if structure.selection == "paper":
         shifted = keys - jnp.min(keys)
     elif structure.selection == "zero":
-        f = jnp.where(keys > 0.5 * objective_floor(), keys, 0.0)
+        f = jnp.where(is_feasible_key(keys), keys, 0.0)
         shifted = f - jnp.min(f)
     else:
-        feasible = keys > 0.5 * objective_floor()
+        feasible = is_feasible_key(keys)
         any_feasible = jnp.any(feasible)
         low = jnp.min(jnp.where(feasible, keys, jnp.inf))
         shifted = jnp.where(
@@ -457,11 +457,6 @@ def _sort4(x):
     b, d = jnp.minimum(b, d), jnp.maximum(b, d)
     b, c = jnp.minimum(b, c), jnp.maximum(b, c)
     return jnp.stack([a, b, c, d], axis=-1)
-
-
-def objective_floor():
-    """Ranking keys above half of this are feasible."""
-    return jnp.float32(0.0) - jnp.float32(1e20)
 
 
 # ------------------------------------------------------------------ evaluation

@@ -129,6 +129,12 @@ def penalized(terms: ObjectiveTerms) -> jax.Array:
     return jnp.where(terms.violations == 0, terms.value, terms.value + terms.violations * PAPER_PENALTY)
 
 
+def is_feasible_key(keys) -> jax.Array:
+    """Which ranking keys (``ranking_key``) belong to feasible grasps: infeasible keys
+    are at most one penalty, -1e20, feasible ones are values far above it."""
+    return keys > 0.5 * PAPER_PENALTY
+
+
 def ranking_key(terms: ObjectiveTerms) -> jax.Array:
     """A float32 key whose order is the exact lexicographic order (fewer violations,
     then larger value) for feasible grasps; infeasible grasps rank below all feasible

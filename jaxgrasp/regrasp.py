@@ -96,14 +96,13 @@ def map_contacts(prev: Boundary, indices, new: Boundary, mapping: str = "positio
     return jnp.argmin(jnp.where(valid, d2, jnp.inf), axis=-1).astype(jnp.int32)
 
 
-def warm_genomes(rng, mapped, count, m: int, n_mutants: int, radius) -> jax.Array:
+def warm_genomes(rng, mapped, count, n_mutants: int, radius) -> jax.Array:
     """The seeded part of a warm generation: the mapped grasp and its mutants.
 
     Args:
       rng: a jax.random key.
       mapped: (4,) the previous grasp on the new boundary.
       count: the new boundary's point count.
-      m: the generation size.
       n_mutants: how many mutated copies.
       radius: the largest finger offset, as a fraction of ``count``.
 
@@ -122,7 +121,7 @@ def _frame_step(carry: TrackCarry, b: Boundary, t, length, key, params: GAParams
     k_ga, k_mut = jax.random.split(jax.random.fold_in(key, t))
     mapped = map_contacts(carry.boundary, carry.indices, b, mapping)
     is_warm = carry.have_prev & is_warm
-    seeds = warm_genomes(k_mut, mapped, b.count, structure.generation_size, n_mutants, radius)
+    seeds = warm_genomes(k_mut, mapped, b.count, n_mutants, radius)
     rand = jax.random.randint(k_mut, seeds.shape, 0, b.count, jnp.int32)  # a cold frame's "seeds"
     init = jnp.where(is_warm, seeds, rand)
     reference = carry.points if use_travel else None
