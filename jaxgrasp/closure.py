@@ -201,14 +201,16 @@ def epsilon_quality(boundary: Boundary, indices, tol: float = FORM_CLOSURE_TOL) 
     con = gather_contacts(boundary, indices)
     cof = _cofactors(con, boundary.rho)
     closed = _closure_from_cofactors(cof, tol)
-    w = jnp.stack([jnp.stack(con.ax, -1), jnp.stack(con.ay, -1), jnp.stack(con.moment, -1) / boundary.rho], -1)
-    dists = []
+    w = [(con.ax[i], con.ay[i], con.moment[i] / boundary.rho) for i in range(4)]  # componentwise:
+    eps = None  # (stacked (..., 4, 3) wrenches and jnp.cross compiled 5x slower)
     for i in range(4):
         j, k, l = [t for t in range(4) if t != i]
-        normal = jnp.cross(w[..., k, :] - w[..., j, :], w[..., l, :] - w[..., j, :])
-        area2 = jnp.linalg.norm(normal, axis=-1)
-        dists.append(jnp.abs(cof[i]) / jnp.where(area2 > 0, area2, jnp.inf))
-    eps = jnp.min(jnp.stack(dists, axis=-1), axis=-1)
+        u = [w[k][c] - w[j][c] for c in range(3)]
+        v = [w[l][c] - w[j][c] for c in range(3)]
+        area2 = jnp.sqrt(jnp.square(u[1] * v[2] - u[2] * v[1]) + jnp.square(u[2] * v[0] - u[0] * v[2])
+                         + jnp.square(u[0] * v[1] - u[1] * v[0]))
+        dist = jnp.abs(cof[i]) / jnp.where(area2 > 0, area2, jnp.inf)
+        eps = dist if eps is None else jnp.minimum(eps, dist)
     return jnp.where(closed, eps, 0.0)
 
 

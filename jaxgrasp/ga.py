@@ -85,9 +85,6 @@ class GAConfig:
       gene_sampling: ``uniform`` (GA.M: a redrawn gene is uniform over the N points) or
         ``moment`` (proportional to m_i^2: the objective sums |m_i|, so the points with
         large moments are where optima lie; every point keeps a non-zero chance).
-      restart_generations: beyond GA.M: after every this many generations without a gain,
-        all genomes but the best are redrawn (0, the default: never; measured no gain
-        on the synthetic suite, kept for sweeps).
       travel_weight: beyond the paper, when tracking: a feasible grasp's fitness is its
         value minus travel_weight x the fingers' total travel (mm) from the previous
         frame's grasp (fingers matched to minimise travel). 0 (the paper) by default.
@@ -104,7 +101,6 @@ class GAConfig:
     selection: str = "feasible"
     min_separation_mm: float = 0.0
     travel_weight: float = 0.0
-    restart_generations: int = 0
     polish: str = "pairs"
     gene_sampling: str = "moment"
 
@@ -128,8 +124,6 @@ class GAConfig:
         tw = self.travel_weight
         if not isinstance(tw, (int, float)) or not math.isfinite(tw) or tw < 0:
             raise ValueError(f"travel_weight must be a finite number >= 0, got {tw!r}")
-        if not isinstance(self.restart_generations, int) or self.restart_generations < 0:
-            raise ValueError(f"restart_generations must be an integer >= 0, got {self.restart_generations!r}")
         for name, allowed in (("elitism", ELITISMS), ("encoding", ENCODINGS), ("selection", SELECTIONS),
                               ("polish", POLISHES), ("gene_sampling", GENE_SAMPLINGS)):
             if getattr(self, name) not in allowed:
@@ -182,7 +176,6 @@ class GAConfig:
             gain_tol=jnp.asarray(self.gain_tol, f32),
             min_separation_mm=jnp.asarray(self.min_separation_mm, f32),
             travel_weight=jnp.asarray(self.travel_weight, f32),
-            restart_generations=jnp.asarray(self.restart_generations, jnp.int32),
         )
 
 
@@ -207,7 +200,6 @@ class GAParams(NamedTuple):
     gain_tol: jax.Array
     min_separation_mm: jax.Array
     travel_weight: jax.Array
-    restart_generations: jax.Array
 
 
 class GAState(NamedTuple):
@@ -220,7 +212,7 @@ class GAState(NamedTuple):
     generation: jax.Array  # () int32, generations evaluated
     stall: jax.Array  # () int32, generations without a gain
     stop_reason: jax.Array  # () int32, STOP_* (0 while running)
-    seed: jax.Array  # (2,) uint32 words drawn from the frame's jax key (generation_uniforms)
+    seed: jax.Array  # (2,) uint32 seed words of the frame (uniform_stream)
 
 
 class SolveResult(NamedTuple):
@@ -274,15 +266,17 @@ def draw_positions(u, count, gene_table=None):
     return jnp.where(u < share, uniform, gene_table[slot])
 
 
-def draw_genomes(rng, n: int, count, structure: GAStructure, bucket: int) -> jax.Array:
-    """n genomes with every gene uniform in its range.
+def draw_genomes(seed, n: int, count, structure: GAStructure, bucket: int) -> jax.Array:
+    """n genomes with every gene uniform in its range, from word stream 0 of ``seed``
+    (``uniform_stream``; the generations use streams 1, 2, ...).
 
     ``positions``: four indices uniform in [0, count). ``bitstring``: four distinct bits
     set uniformly (a uniform draw of all N bits would almost never hold exactly four ones).
     """
     if structure.encoding == "positions":
-        return _sort4(jax.random.randint(rng, (n, 4), 0, count, jnp.int32))
-    u = jax.random.uniform(rng, (n, bucket))
+        u = uniform_stream(seed, 0, n * 4).reshape(n, 4)
+        return _sort4(jnp.minimum(jnp.floor(u * count).astype(jnp.int32), count - 1))
+    u = uniform_stream(seed, 0, n * bucket).reshape(n, bucket)
     u = jnp.where(jnp.arange(bucket) < count, u, 2.0)  # padded bits are never set
     fourth = jnp.sort(u, axis=-1)[:, 3:4]
     return u <= fourth
@@ -342,7 +336,8 @@ def selection_weights(keys, generation, structure: GAStructure) -> jax.Array:
             jnp.where(feasible, keys - low, 0.0),
             keys - jnp.min(keys),
         )
-    return jnp.power(jnp.maximum(shifted, 0.0), power)
+    # x ** p as exp(p log x) (0 ** p = 0): vectorised, where XLA's pow is not on the CPU
+    return jnp.exp(power * jnp.log(jnp.maximum(shifted, 0.0)))
 
 
 def roulette(u, weights) -> jax.Array:
@@ -354,11 +349,17 @@ def roulette(u, weights) -> jax.Array:
       weights: (m,) non-negative weights.
     """
     m = weights.shape[-1]
-    cum = jnp.cumsum(weights)
+    # the cumulative sum as a product with a triangular matrix and the search as a count
+    # of compares: one dot and one fused reduction (cumsum and searchsorted lower to
+    # reduce-windows, ~30% of a 200-frame generation on the CPU)
+    upper = jnp.arange(m)[:, None] <= jnp.arange(m)[None, :]
+    cum = jnp.dot(weights, upper.astype(weights.dtype), precision=jax.lax.Precision.HIGHEST)
     total = cum[-1]
     ok = (total > 0) & jnp.isfinite(total)
     cum = jnp.where(ok, cum, jnp.arange(1, m + 1, dtype=cum.dtype))
-    return jnp.minimum(jnp.searchsorted(cum, u * cum[-1], side="right", method="compare_all"), m - 1)
+    target = u * cum[-1]
+    below = sum((cum[j] <= target).astype(jnp.int32) for j in range(m))  # unrolled: fuses into one loop
+    return jnp.minimum(below, m - 1)
 
 
 def crossover(u, genomes, rate, count, structure: GAStructure) -> jax.Array:
@@ -418,26 +419,51 @@ def _mix32(x):
     return x ^ (x >> 16)
 
 
-def generation_uniforms(seed, generation, m: int, genome_length: int):
-    """All the uniforms one generation needs: selection (m,), crossover (2, m/2),
-    mutation (3, m, 4) (``genome_length`` is unused: mutation draws per slot).
+# Random numbers inside the compiled GA come from a counter-based hash of two seed words
+# per frame rather than from jax.random: threefry's randint alone took 0.6 s of the
+# ~2 s compile of a 200-frame batch, and five times more time per word than this hash.
+_GOLDEN = 0x9E3779B9
 
-    A counter-based stream: word j of generation t is mix(mix(seed0 ^ mix(t ^ seed1)) +
-    j * golden), with ``seed`` two words drawn once from the frame's jax key. Five times
-    cheaper per word than threefry, which dominated a generation of 200 frames on the CPU;
-    pure and deterministic, so the same key gives the same answer bit for bit.
-    """
-    n_sel, n_cross, n_mut = m, m, 3 * m * 4
-    t = jnp.asarray(generation, jnp.uint32)
-    base = _mix32(seed[0] ^ _mix32(t ^ seed[1]))
-    lanes = jnp.arange(n_sel + n_cross + n_mut, dtype=jnp.uint32)
-    bits = _mix32(base + lanes * jnp.uint32(0x9E3779B9))
-    u = (bits >> 8).astype(jnp.float32) * jnp.float32(2.0**-24)
-    return (
-        u[:n_sel],
-        u[n_sel : n_sel + n_cross].reshape(2, m // 2),
-        u[n_sel + n_cross :].reshape(3, m, 4),
-    )
+
+def seed_words(key) -> jax.Array:
+    """Two uint32 seed words of a jax.random key (its raw data, hashed), for
+    ``uniform_stream``. Pure and cheap to compile; different keys give different words."""
+    data = jax.random.key_data(key).reshape(-1).astype(jnp.uint32)
+    s0, s1 = jnp.uint32(0x243F6A88), jnp.uint32(0x85A308D3)
+    for j in range(data.shape[0]):
+        s0 = _mix32(s0 ^ data[j])
+        s1 = _mix32(s1 + data[j] * jnp.uint32(_GOLDEN))
+    return jnp.stack([s0, s1])
+
+
+def fold_seed(seed, n) -> jax.Array:
+    """Seed words for sub-stream ``n`` of ``seed`` (frame n of a sequence, say)."""
+    n = jnp.asarray(n, jnp.uint32)
+    return jnp.stack([_mix32(seed[0] ^ _mix32(n + jnp.uint32(_GOLDEN))), _mix32(seed[1] ^ _mix32(n ^ seed[0]))])
+
+
+def uniform_stream(seed, counter, n: int) -> jax.Array:
+    """n uniforms in [0, 1) (24 bits) of stream ``counter`` of ``seed``: word j is
+    mix(mix(seed0 ^ mix(counter ^ seed1)) + j * golden), mix the lowbias32 hash. Pure
+    and deterministic, so the same key gives the same answer bit for bit."""
+    c = jnp.asarray(counter, jnp.uint32)
+    base = _mix32(seed[0] ^ _mix32(c ^ seed[1]))
+    bits = _mix32(base + jnp.arange(n, dtype=jnp.uint32) * jnp.uint32(_GOLDEN))
+    return (bits >> 8).astype(jnp.float32) * jnp.float32(2.0**-24)
+
+
+def generation_uniforms(seed, generation, m: int):
+    """All the uniforms generation t's reproduction needs (stream t of ``seed``):
+    selection (m,), crossover (2, m/2), mutation (3, m, 4)."""
+    u = uniform_stream(seed, generation, 14 * m)
+    return u[:m], u[m : 2 * m].reshape(2, m // 2), u[2 * m :].reshape(3, m, 4)
+
+
+def _first_index(mask):
+    """The first True of a 1-d mask (its length when none): argmax/argmin as two plain
+    reductions (a variadic arg-reduce does not vectorise on the CPU)."""
+    n = mask.shape[-1]
+    return jnp.min(jnp.where(mask, jnp.arange(n), n), axis=-1)
 
 
 def _row(genomes, i):
@@ -497,13 +523,12 @@ def matched_travel(points, reference):
 
 
 # ------------------------------------------------------------------ the run loop
-def init_state(rng, boundary: Boundary, params: GAParams, structure: GAStructure, init=None) -> GAState:
+def init_state(seed, boundary: Boundary, params: GAParams, structure: GAStructure, init=None) -> GAState:
     """The first generation (drawn, or seeded with ``init`` (k, 4) indices), not yet
-    evaluated."""
+    evaluated; ``seed`` is the frame's two seed words (``seed_words``)."""
     m = structure.generation_size
     bucket = boundary.points.shape[-2]
-    k_draw, k_seed = jax.random.split(rng)
-    genomes = draw_genomes(k_draw, m, boundary.count, structure, bucket)
+    genomes = draw_genomes(seed, m, boundary.count, structure, bucket)
     if init is not None:
         seeds = encode(jnp.mod(init, boundary.count), structure, bucket)
         genomes = genomes.at[: seeds.shape[0]].set(seeds)
@@ -515,7 +540,7 @@ def init_state(rng, boundary: Boundary, params: GAParams, structure: GAStructure
         generation=jnp.int32(0),
         stall=jnp.int32(0),
         stop_reason=jnp.int32(STOP_RUNNING),
-        seed=jax.random.bits(k_seed, (2,), jnp.uint32),
+        seed=jnp.asarray(seed, jnp.uint32),
     )
 
 
@@ -524,16 +549,19 @@ def step(state: GAState, boundary: Boundary, params: GAParams, structure: GAStru
     """One GA.M iteration: evaluate, elitism, gain and stall, stop test, reproduce."""
     m = structure.generation_size
     t = state.generation + 1
-    _, keys = evaluate(boundary, state.genomes, params, structure, table, reference)
     genomes = state.genomes
+    if structure.encoding == "positions":  # children are sorted here, where they are
+        genomes = _sort4(genomes)          # materialised (sorted in the reproduction's fusion,
+        # every gene recomputed all four mutated genes and their uniforms: 2x a generation)
+    _, keys = evaluate(boundary, genomes, params, structure, table, reference)
     slots = jnp.arange(m)
     if structure.elitism == "paper":  # the worst of the new generation <- previous best
         # (masks rather than scatters: a vmapped scatter is slow on the CPU)
-        put = (slots == jnp.argmin(keys)) & (t > 1)
+        put = (slots == _first_index(keys == jnp.min(keys))) & (t > 1)
         genomes = jnp.where(put[:, None], state.best_genome[None], genomes)
         keys = jnp.where(put, state.best_key, keys)
-    gen_best = jnp.argmax(keys)
     gen_best_key = jnp.max(keys)
+    gen_best = _first_index(keys == gen_best_key)
     new_best_key = jnp.maximum(state.best_key, gen_best_key)
     gain = new_best_key - state.best_key
     improved = gen_best_key > state.best_key
@@ -545,31 +573,22 @@ def step(state: GAState, boundary: Boundary, params: GAParams, structure: GAStru
         jnp.where(t >= params.max_generations, STOP_MAX_GENERATIONS, STOP_RUNNING),
     ).astype(jnp.int32)
 
-    u_sel, u_cross, u_mut = generation_uniforms(state.seed, t, m, genomes.shape[-1])
+    u_sel, u_cross, u_mut = generation_uniforms(state.seed, t, m)
     weights = selection_weights(keys, t, structure)
     parents = genomes[roulette(u_sel, weights)]
     children = crossover(u_cross, parents, params.crossover_rate, boundary.count, structure)
     children = mutate(u_mut, children, params.mutation_rate, boundary.count, structure, gene_table)
-    if structure.encoding == "positions":
-        children = _sort4(children)
     if structure.elitism == "gordy":
         put = (slots == m - 1) & ((t % GORDY_ELITE_PERIOD) == 0)
         children = jnp.where(put[:, None], best_genome[None], children)
-    # restart: after every restart_generations without a gain, all but the best redrawn
-    every = params.restart_generations
-    restart = (every > 0) & (stall > 0) & (jnp.mod(stall, jnp.maximum(every, 1)) == 0)
-    fresh = jnp.minimum(jnp.floor(u_mut[2] * boundary.count).astype(jnp.int32), boundary.count - 1)
-    fresh = encode(fresh, structure, genomes.shape[-1])
-    fresh = jnp.where((slots == 0)[:, None], best_genome[None], fresh)
-    children = jnp.where(restart, fresh, children)
     return GAState(children, keys, best_genome, new_best_key, t, stall, stop, state.seed)
 
 
-def run_frame(rng, boundary, params, init, structure: GAStructure, history_length: int = 0, reference=None):
+def run_frame(seed, boundary, params, init, structure: GAStructure, history_length: int = 0, reference=None):
     """Run the GA on one frame to its stop; returns (final GAState, history or None).
 
     Args:
-      rng: a jax.random key.
+      seed: (2,) uint32 seed words (``seed_words`` of a jax.random key).
       boundary: one ``Boundary``.
       params: ``GAParams`` (scalars).
       init: None or (k, 4) indices seeding the first k genomes.
@@ -579,7 +598,7 @@ def run_frame(rng, boundary, params, init, structure: GAStructure, history_lengt
     """
     table = contact_table(boundary)
     gene_table = gene_distribution(boundary, structure)
-    state = init_state(rng, boundary, params, structure, init)
+    state = init_state(seed, boundary, params, structure, init)
     hist = jnp.full((max(history_length, 1),), -jnp.inf, jnp.float32)
 
     def cond(carry):
@@ -627,13 +646,15 @@ def finalize(boundary: Boundary, state: GAState, params: GAParams, structure: GA
 
 @partial(jax.jit, static_argnames=("structure", "history_length"))
 def _solve_batch_jit(boundaries, params, keys, init, structure: GAStructure, history_length: int):
+    n = boundaries.points.shape[0]
+    seeds = frame_seeds(keys, n)
+
     def one(b, k, i, p):
         return run_frame(k, b, p, i, structure, history_length)
 
     param_axes = GAParams(*(0 if jnp.ndim(v) else None for v in params))
     init_axis = None if init is None else 0
-    states, hists = jax.vmap(one, in_axes=(0, 0, init_axis, param_axes))(boundaries, keys, init, params)
-    n = boundaries.points.shape[0]
+    states, hists = jax.vmap(one, in_axes=(0, 0, init_axis, param_axes))(boundaries, seeds, init, params)
     per_frame = jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, (n,) + jnp.shape(v)), params)
 
     def fin(args):
@@ -659,7 +680,8 @@ def solve_batch(
     Args:
       boundaries: a batched ``Boundary`` (leading axis F), e.g. from ``pad_boundaries``.
       config: a ``GAConfig`` (default ``GAConfig()``).
-      keys: F jax.random keys (``jax.random.split(key, F)``), or one key to split.
+      keys: F jax.random keys, or one key (frame i then uses its seed words folded
+        with i, ``frame_seeds``).
       init: optional (F, k, 4) indices that seed the first k genomes of each frame.
       params: optional ``GAParams`` overriding the config's rates and limits; each field a
         scalar or an (F,) array (a per-frame sweep in one program).
@@ -705,14 +727,20 @@ def solve(boundary: Boundary, config: GAConfig | None = None, key=None, init=Non
 
 
 def _frame_keys(keys, n):
+    """Check ``keys``: one typed jax.random key, or n of them."""
     keys = jnp.asarray(keys)
-    if jnp.issubdtype(keys.dtype, jax.dtypes.prng_key):
-        if keys.ndim == 0:
-            return jax.random.split(keys, n)
-        if keys.shape[0] != n:
-            raise ValueError(f"need {n} keys, got {keys.shape[0]}")
-        return keys
-    raise ValueError("keys must be jax.random.key values (new-style typed keys)")
+    if not jnp.issubdtype(keys.dtype, jax.dtypes.prng_key):
+        raise ValueError("keys must be jax.random.key values (new-style typed keys)")
+    if keys.ndim not in (0, 1) or (keys.ndim == 1 and keys.shape[0] != n):
+        raise ValueError(f"need one key or {n} keys, got shape {keys.shape}")
+    return keys
+
+
+def frame_seeds(keys, n: int) -> jax.Array:
+    """(n, 2) seed words: of each of n keys, or of one key folded with 0..n-1."""
+    if keys.ndim == 0:
+        return jax.vmap(lambda i: fold_seed(seed_words(keys), i))(jnp.arange(n))
+    return jax.vmap(seed_words)(keys)
 
 
 # ------------------------------------------------------------------ local polish

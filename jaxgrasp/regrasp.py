@@ -33,6 +33,9 @@ from .ga import (
     GAStructure,
     SolveResult,
     _frame_keys,
+    fold_seed,
+    frame_seeds,
+    uniform_stream,
     finalize,
     matched_travel,
     run_frame,
@@ -96,11 +99,11 @@ def map_contacts(prev: Boundary, indices, new: Boundary, mapping: str = "positio
     return jnp.argmin(jnp.where(valid, d2, jnp.inf), axis=-1).astype(jnp.int32)
 
 
-def warm_genomes(rng, mapped, count, n_mutants: int, radius) -> jax.Array:
+def warm_genomes(u, mapped, count, n_mutants: int, radius) -> jax.Array:
     """The seeded part of a warm generation: the mapped grasp and its mutants.
 
     Args:
-      rng: a jax.random key.
+      u: (n_mutants, 4) uniforms in [0, 1) (the mutants' finger offsets).
       mapped: (4,) the previous grasp on the new boundary.
       count: the new boundary's point count.
       n_mutants: how many mutated copies.
@@ -110,24 +113,27 @@ def warm_genomes(rng, mapped, count, n_mutants: int, radius) -> jax.Array:
       (1 + n_mutants, 4) int32 indices.
     """
     reach = jnp.maximum(1, jnp.round(radius * count)).astype(jnp.int32)
-    offsets = jax.random.randint(rng, (n_mutants, 4), -reach, reach + 1)
+    offsets = jnp.minimum(jnp.floor(u * (2 * reach + 1)).astype(jnp.int32), 2 * reach) - reach
     mutants = jnp.mod(mapped[None] + offsets, count)
     return jnp.concatenate([mapped[None], mutants]).astype(jnp.int32)
 
 
-def _frame_step(carry: TrackCarry, b: Boundary, t, length, key, params: GAParams, structure: GAStructure,
+def _frame_step(carry: TrackCarry, b: Boundary, t, length, seed, params: GAParams, structure: GAStructure,
                 is_warm, mapping: str, n_mutants: int, radius, use_travel: bool):
-    """Solve one frame from the carried grasp; returns (new carry, per-frame outputs)."""
-    k_ga, k_mut = jax.random.split(jax.random.fold_in(key, t))
+    """Solve one frame from the carried grasp; returns (new carry, per-frame outputs).
+    ``seed``: the sequence's seed words, folded with the frame index t."""
+    frame_seed = fold_seed(seed, t)
+    seed_ga, seed_init = fold_seed(frame_seed, 0), fold_seed(frame_seed, 1)
     mapped = map_contacts(carry.boundary, carry.indices, b, mapping)
     is_warm = carry.have_prev & is_warm
-    seeds = warm_genomes(k_mut, mapped, b.count, n_mutants, radius)
-    rand = jax.random.randint(k_mut, seeds.shape, 0, b.count, jnp.int32)  # a cold frame's "seeds"
+    u = uniform_stream(seed_init, 0, 2 * (1 + n_mutants) * 4).reshape(2, 1 + n_mutants, 4)
+    seeds = warm_genomes(u[0, 1:], mapped, b.count, n_mutants, radius)
+    rand = jnp.minimum(jnp.floor(u[1] * b.count).astype(jnp.int32), b.count - 1)  # a cold frame's "seeds"
     init = jnp.where(is_warm, seeds, rand)
     reference = carry.points if use_travel else None
     if use_travel:
         params = params._replace(travel_weight=jnp.where(carry.have_prev, params.travel_weight, 0.0))
-    state, _ = run_frame(k_ga, b, params, init, structure, 0, reference)
+    state, _ = run_frame(seed_ga, b, params, init, structure, 0, reference)
     res = finalize(b, state, params, structure, reference=reference)
     per_finger, total = matched_travel(res.points, carry.points)
     per_finger = jnp.where(carry.have_prev, per_finger, 0.0)
@@ -141,7 +147,7 @@ def _frame_step(carry: TrackCarry, b: Boundary, t, length, key, params: GAParams
     return new_carry, (res, per_finger, total, mapped, valid)
 
 
-def _track_sequence(frames: Boundary, length, key, carry0, offset, cold_params: GAParams, warm_params: GAParams,
+def _track_sequence(frames: Boundary, length, seed, carry0, offset, cold_params: GAParams, warm_params: GAParams,
                     cold: GAStructure, warm: GAStructure | None, cold_first: bool, mapping: str,
                     n_mutants: int, radius, use_travel: bool):
     """One sequence: frame 0 cold when ``cold_first``, then the rest with the warm GA (or
@@ -153,7 +159,7 @@ def _track_sequence(frames: Boundary, length, key, carry0, offset, cold_params: 
     def scan(structure, params, is_warm, carry, frames_, ts):
         def body(c, xs):
             b, t = xs
-            return _frame_step(c, b, t + offset, length + offset, key, params, structure, is_warm, **common)
+            return _frame_step(c, b, t + offset, length + offset, seed, params, structure, is_warm, **common)
 
         return jax.lax.scan(body, carry, (frames_, ts))
 
@@ -163,7 +169,7 @@ def _track_sequence(frames: Boundary, length, key, carry0, offset, cold_params: 
         carry, outs = scan(warm, warm_params, True, carry0, frames, local)
     else:
         b0 = jax.tree_util.tree_map(lambda x: x[0], frames)
-        carry, first = _frame_step(carry0, b0, offset, length + offset, key, cold_params, cold, False, **common)
+        carry, first = _frame_step(carry0, b0, offset, length + offset, seed, cold_params, cold, False, **common)
         rest = jax.tree_util.tree_map(lambda x: x[1:], frames)
         carry, outs = scan(warm, warm_params, True, carry, rest, local[1:])
         outs = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b]), first, outs)
@@ -176,8 +182,9 @@ def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, r
                mapping, n_mutants, use_travel):
     fn = partial(_track_sequence, cold=cold, warm=warm, cold_first=cold_first, mapping=mapping,
                  n_mutants=n_mutants, use_travel=use_travel)
+    seeds = frame_seeds(keys, frames.points.shape[0])
     return jax.vmap(lambda f, n, k, c: fn(f, n, k, c, offset, cold_params, warm_params, radius=radius))(
-        frames, lengths, keys, carry)
+        frames, lengths, seeds, carry)
 
 
 def initial_carry(frames: Boundary) -> TrackCarry:

@@ -119,11 +119,21 @@ def test_paper_selection_loses_pressure_among_feasible():
 
 def test_uniforms_are_uniform_and_differ_between_generations():
     seed = jnp.array([1, 2], jnp.uint32)
-    a = ga.generation_uniforms(seed, jnp.int32(1), 60, 4)
-    b = ga.generation_uniforms(seed, jnp.int32(2), 60, 4)
+    a = ga.generation_uniforms(seed, jnp.int32(1), 60)
+    b = ga.generation_uniforms(seed, jnp.int32(2), 60)
     flat = np.concatenate([np.ravel(x) for x in a])
     assert 0 <= flat.min() and flat.max() < 1 and abs(flat.mean() - 0.5) < 0.05
     assert not np.array_equal(np.asarray(a[0]), np.asarray(b[0]))
+
+
+def test_seed_words_differ_between_keys_and_folds():
+    words = {tuple(np.asarray(ga.seed_words(jax.random.key(k))).tolist()) for k in range(50)}
+    assert len(words) == 50
+    s = ga.seed_words(jax.random.key(0))
+    folds = {tuple(np.asarray(ga.fold_seed(s, n)).tolist()) for n in range(50)}
+    assert len(folds) == 50
+    u = np.asarray(ga.uniform_stream(s, 0, 20000))
+    assert abs(u.mean() - 0.5) < 0.01 and abs(np.mean(u < 0.1) - 0.1) < 0.01
 
 
 def test_matched_travel_picks_the_best_assignment():
@@ -238,3 +248,4 @@ def test_solve_rejects_bad_arguments():
         jg.solve_batch(batch, FAST, jax.random.key(0), init=jnp.zeros((2, 3)))
     with pytest.raises(ValueError, match="keys"):
         jg.solve_batch(batch, FAST, jnp.zeros((2, 2), jnp.uint32))
+
