@@ -745,6 +745,16 @@ def frame_seeds(keys, n: int) -> jax.Array:
 
 # ------------------------------------------------------------------ local polish
 _PAIRS = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
+#: Trial grasps a pair-polish step evaluates at once.
+POLISH_CHUNK = 1 << 14
+
+
+def _unordered_pair(k):
+    """Pair number k of the y-major enumeration of {(x, y): 0 <= x <= y} as (k, 2)."""
+    y = jnp.floor((jnp.sqrt(8.0 * k.astype(jnp.float32) + 1.0) - 1.0) * 0.5).astype(jnp.int32)
+    y = jnp.where(y * (y + 1) // 2 > k, y - 1, y)  # float32 rounding, either way
+    y = jnp.where((y + 1) * (y + 2) // 2 <= k, y + 1, y)
+    return jnp.stack([k - y * (y + 1) // 2, y], -1)
 
 
 def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max_sweeps: int = 4,
@@ -774,32 +784,44 @@ def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max
         raise ValueError("moves must be 1 or 2")
     positions = GAStructure(4, "positions", "feasible", "paper")
     bucket = boundary.points.shape[-2]
-    cand = jnp.arange(bucket, dtype=jnp.int32)
     lanes = jnp.arange(4)
+    count = boundary.count
     if moves == 1:
         groups = [(f,) for f in range(4)]
-        grid = cand[:, None]  # (bucket, 1)
-        valid = cand < boundary.count
+        n_trials, chunk = count, bucket
     else:
         groups = list(_PAIRS)
-        grid = jnp.stack(jnp.meshgrid(cand, cand, indexing="ij"), -1).reshape(-1, 2)  # (bucket^2, 2)
-        valid = jnp.all(grid < boundary.count, axis=-1)
+        # the unordered placements {x <= y} of the two fingers, enumerated y-major: those
+        # on the count valid points are a prefix, so only that prefix is evaluated, in
+        # chunks (a shape of count N in a bucket B costs N^2 / 2 trials, not B^2)
+        n_trials, chunk = count * (count + 1) // 2, min(POLISH_CHUNK, bucket * (bucket + 1) // 2)
+    n_chunks = (n_trials + chunk - 1) // chunk
     indices = _sort4(jnp.asarray(indices, jnp.int32))
     _, key0 = evaluate(boundary, indices[None], params, positions, table, reference)
+
+    def best_move(idx, group):
+        def body(c, best):
+            k = c * chunk + jnp.arange(chunk, dtype=jnp.int32)
+            cand = k[:, None] if moves == 1 else _unordered_pair(k)
+            trial = jnp.broadcast_to(idx, (chunk, 4))
+            for slot, finger in enumerate(group):
+                trial = jnp.where(lanes == finger, cand[:, slot : slot + 1], trial)
+            _, keys = evaluate(boundary, trial, params, positions, table, reference)
+            keys = jnp.where(k < n_trials, keys, -jnp.inf)
+            j = jnp.argmax(keys)
+            better = keys[j] > best[0]
+            return jnp.where(better, keys[j], best[0]), jnp.where(better, trial[j], best[1])
+
+        return jax.lax.fori_loop(0, n_chunks, body, (jnp.float32(-jnp.inf), idx))
 
     def sweep(carry):
         idx, key, n, _ = carry
         moved = jnp.bool_(False)
         for group in groups:
-            trial = jnp.broadcast_to(idx, (grid.shape[0], 4))
-            for slot, finger in enumerate(group):
-                trial = jnp.where(lanes == finger, grid[:, slot : slot + 1], trial)
-            _, keys = evaluate(boundary, trial, params, positions, table, reference)
-            keys = jnp.where(valid, keys, -jnp.inf)
-            j = jnp.argmax(keys)
-            better = keys[j] > key
-            idx = jnp.where(better, trial[j], idx)
-            key = jnp.where(better, keys[j], key)
+            best_key, move = best_move(idx, group)
+            better = best_key > key
+            idx = jnp.where(better, move, idx)
+            key = jnp.where(better, best_key, key)
             moved = moved | better
         return _sort4(idx), key, n + 1, moved
 

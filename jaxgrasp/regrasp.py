@@ -118,10 +118,11 @@ def warm_genomes(u, mapped, count, n_mutants: int, radius) -> jax.Array:
     return jnp.concatenate([mapped[None], mutants]).astype(jnp.int32)
 
 
-def _frame_step(carry: TrackCarry, b: Boundary, t, length, seed, params: GAParams, structure: GAStructure,
-                is_warm, mapping: str, n_mutants: int, radius, use_travel: bool):
-    """Solve one frame from the carried grasp; returns (new carry, per-frame outputs).
-    ``seed``: the sequence's seed words, folded with the frame index t."""
+def _frame_ga(carry: TrackCarry, b: Boundary, t, seed, params: GAParams, structure: GAStructure, is_warm,
+              mapping: str, n_mutants: int, radius, use_travel: bool):
+    """The GA of one frame (one sequence) from the carried grasp: (final GA state, mapped
+    previous grasp, the frame's params, travel reference or None). ``seed``: the
+    sequence's seed words, folded with the frame index t."""
     frame_seed = fold_seed(seed, t)
     seed_ga, seed_init = fold_seed(frame_seed, 0), fold_seed(frame_seed, 1)
     mapped = map_contacts(carry.boundary, carry.indices, b, mapping)
@@ -134,57 +135,73 @@ def _frame_step(carry: TrackCarry, b: Boundary, t, length, seed, params: GAParam
     if use_travel:
         params = params._replace(travel_weight=jnp.where(carry.have_prev, params.travel_weight, 0.0))
     state, _ = run_frame(seed_ga, b, params, init, structure, 0, reference)
-    res = finalize(b, state, params, structure, reference=reference)
+    return state, mapped, params, reference
+
+
+def _frame_update(carry: TrackCarry, b: Boundary, res: SolveResult, valid):
+    """The carry after a frame and its finger travel from the previous grasp."""
     per_finger, total = matched_travel(res.points, carry.points)
     per_finger = jnp.where(carry.have_prev, per_finger, 0.0)
     total = jnp.where(carry.have_prev, total, 0.0)
-    valid = t < length
     new_carry = jax.tree_util.tree_map(
         lambda new, old: jnp.where(valid, new, old),
         TrackCarry(b, res.indices, res.points, jnp.bool_(True)),
         carry,
     )
-    return new_carry, (res, per_finger, total, mapped, valid)
+    return new_carry, per_finger, total
 
 
-def _track_sequence(frames: Boundary, length, seed, carry0, offset, cold_params: GAParams, warm_params: GAParams,
-                    cold: GAStructure, warm: GAStructure | None, cold_first: bool, mapping: str,
-                    n_mutants: int, radius, use_travel: bool):
-    """One sequence: frame 0 cold when ``cold_first``, then the rest with the warm GA (or
-    every frame cold when ``warm`` is None: Case I)."""
-    n_frames = frames.points.shape[0]
-    common = dict(mapping=mapping, n_mutants=n_mutants, radius=radius, use_travel=use_travel)
-    local = jnp.arange(n_frames)
+def _frames_step(carry: TrackCarry, frames: Boundary, t, lengths, seeds, params: GAParams, structure: GAStructure,
+                 is_warm, mapping: str, n_mutants: int, radius, use_travel: bool):
+    """Frame t of every sequence (leading axis S): the GAs vmapped over the sequences, then
+    their final polish one sequence after the other (``lax.map``: the pair polish
+    vmapped over sequences runs ~6x slower on the CPU, as in ``solve_batch``)."""
+    ga = partial(_frame_ga, t=t, params=params, structure=structure, is_warm=is_warm, mapping=mapping,
+                 n_mutants=n_mutants, radius=radius, use_travel=use_travel)
+    state, mapped, p, ref = jax.vmap(lambda c, b, s: ga(c, b, seed=s))(carry, frames, seeds)
 
-    def scan(structure, params, is_warm, carry, frames_, ts):
-        def body(c, xs):
-            b, t = xs
-            return _frame_step(c, b, t + offset, length + offset, seed, params, structure, is_warm, **common)
+    def fin(args):
+        b, st, pp, r = args
+        return finalize(b, st, pp, structure, reference=r)
 
-        return jax.lax.scan(body, carry, (frames_, ts))
-
-    if warm is None:
-        carry, outs = scan(cold, cold_params, False, carry0, frames, local)
-    elif not cold_first:
-        carry, outs = scan(warm, warm_params, True, carry0, frames, local)
-    else:
-        b0 = jax.tree_util.tree_map(lambda x: x[0], frames)
-        carry, first = _frame_step(carry0, b0, offset, length + offset, seed, cold_params, cold, False, **common)
-        rest = jax.tree_util.tree_map(lambda x: x[1:], frames)
-        carry, outs = scan(warm, warm_params, True, carry, rest, local[1:])
-        outs = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b]), first, outs)
-    res, per_finger, total, mapped, valid = outs
-    return TrackResult(res, per_finger, total, mapped, valid, carry)
+    args = (frames, state, p, ref)
+    res = jax.lax.map(fin, args) if structure.polish == "pairs" else jax.vmap(fin)(args)
+    valid = t < lengths
+    carry, per_finger, total = jax.vmap(_frame_update)(carry, frames, res, valid)
+    return carry, (res, per_finger, total, mapped, valid)
 
 
 @partial(jax.jit, static_argnames=("cold", "warm", "cold_first", "mapping", "n_mutants", "use_travel"))
 def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, radius, cold, warm, cold_first,
                mapping, n_mutants, use_travel):
-    fn = partial(_track_sequence, cold=cold, warm=warm, cold_first=cold_first, mapping=mapping,
-                 n_mutants=n_mutants, use_travel=use_travel)
-    seeds = frame_seeds(keys, frames.points.shape[0])
-    return jax.vmap(lambda f, n, k, c: fn(f, n, k, c, offset, cold_params, warm_params, radius=radius))(
-        frames, lengths, seeds, carry)
+    """All sequences: ``lax.scan`` over the frames (time-major), frame 0 cold when
+    ``cold_first``, then the rest with the warm GA (or every frame cold when ``warm`` is
+    None: Case I)."""
+    n_seq, n_frames = frames.points.shape[:2]
+    seeds = frame_seeds(keys, n_seq)
+    common = dict(mapping=mapping, n_mutants=n_mutants, radius=radius, use_travel=use_travel)
+    by_time = jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 1, 0), frames)  # (T, S, ...)
+    local = jnp.arange(n_frames, dtype=jnp.int32)
+
+    def scan(structure, params, is_warm, carry, frames_, ts):
+        def body(c, xs):
+            b, t = xs
+            return _frames_step(c, b, t + offset, lengths + offset, seeds, params, structure, is_warm, **common)
+
+        return jax.lax.scan(body, carry, (frames_, ts))
+
+    if warm is None:
+        carry, outs = scan(cold, cold_params, False, carry, by_time, local)
+    elif not cold_first:
+        carry, outs = scan(warm, warm_params, True, carry, by_time, local)
+    else:
+        b0 = jax.tree_util.tree_map(lambda x: x[0], by_time)
+        carry, first = _frames_step(carry, b0, offset, lengths + offset, seeds, cold_params, cold, False, **common)
+        rest = jax.tree_util.tree_map(lambda x: x[1:], by_time)
+        carry, outs = scan(warm, warm_params, True, carry, rest, local[1:])
+        outs = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b]), first, outs)
+    res, per_finger, total, mapped, valid = jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 0, 1), outs)
+    return TrackResult(res, per_finger, total, mapped, valid, carry)
 
 
 def initial_carry(frames: Boundary) -> TrackCarry:
