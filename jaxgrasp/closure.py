@@ -70,6 +70,23 @@ def wrap_indices(indices, count) -> jax.Array:
     return idx - q.astype(jnp.int32) * count
 
 
+class RowTable(NamedTuple):
+    """Rows of many frames' tables in one array: frame f's point i is row ``offset`` + i
+    (``offset`` = f x bucket). A vmapped computation that indexes one shared table with
+    per-frame offsets gathers as cheaply as from one frame's table, and frames can change
+    (``offset``) without copying their rows (the GA's work pool, ga.solve_batch)."""
+
+    rows: jax.Array
+    offset: jax.Array
+
+
+def take_rows(table, idx):
+    """``table[idx]`` for a per-frame table or a ``RowTable``."""
+    if isinstance(table, RowTable):
+        return table.rows[idx + table.offset]
+    return table[idx]
+
+
 #: Batches of at least this many quadruples gather into separate contiguous arrays
 #: before the maths (two loops, each vectorised: ~1.7x faster at 600,000 quadruples on
 #: a 2-core CPU); smaller ones gather rows of :func:`contact_table` inside one fused
@@ -83,14 +100,15 @@ def gather_contacts(boundary: Boundary, indices, table=None) -> Contacts:
     Args:
       boundary: one (unbatched) ``Boundary``.
       indices: integer array (..., 4).
-      table: ``contact_table(boundary)``, if already computed.
+      table: ``contact_table(boundary)``, if already computed, or a ``RowTable`` of
+        contact tables (then only ``boundary.count`` and ``boundary.rho`` are read).
 
     Returns:
       ``Contacts``: per field, four arrays of shape (...).
     """
     idx = wrap_indices(indices, boundary.count)
     cols = tuple(idx[..., j] for j in range(4))
-    if math.prod(idx.shape[:-1]) >= SPLIT_GATHER_MIN:
+    if math.prod(idx.shape[:-1]) >= SPLIT_GATHER_MIN and not isinstance(table, RowTable):
         columns = (boundary.points[:, 0], boundary.points[:, 1], boundary.normals[:, 0],
                    boundary.normals[:, 1], boundary.moments)
         fields = [tuple(col[c] for c in cols) for col in columns]
@@ -98,7 +116,7 @@ def gather_contacts(boundary: Boundary, indices, table=None) -> Contacts:
         return Contacts(*fields, cols)
     if table is None:
         table = contact_table(boundary)
-    rows = [table[c] for c in cols]
+    rows = [take_rows(table, c) for c in cols]
     field = lambda f: tuple(r[..., f] for r in rows)
     return Contacts(field(0), field(1), field(2), field(3), field(4), cols)
 

@@ -39,7 +39,8 @@ import jax
 import jax.numpy as jnp
 
 from .boundary import Boundary
-from .closure import FORM_CLOSURE_TOL, accessibility_closure, contact_table, epsilon_quality, gather_contacts
+from .closure import (FORM_CLOSURE_TOL, RowTable, accessibility_closure, contact_table, epsilon_quality, gather_contacts,
+                      take_rows)
 from .objective import ObjectiveTerms, _terms, is_feasible_key, penalized, ranking_key
 
 ENCODINGS = ("positions", "bitstring")
@@ -263,7 +264,7 @@ def draw_positions(u, count, gene_table=None):
     rescaled = jnp.where(u < share, u / share, (u - share) / (1 - share))
     uniform = jnp.minimum(jnp.floor(rescaled * count).astype(jnp.int32), count - 1)
     slot = jnp.minimum(jnp.floor(rescaled * GENE_TABLE_SIZE).astype(jnp.int32), GENE_TABLE_SIZE - 1)
-    return jnp.where(u < share, uniform, gene_table[slot])
+    return jnp.where(u < share, uniform, take_rows(gene_table, slot))
 
 
 def draw_genomes(seed, n: int, count, structure: GAStructure, bucket: int) -> jax.Array:
@@ -617,7 +618,8 @@ def run_frame(seed, boundary, params, init, structure: GAStructure, history_leng
 
 def finalize(boundary: Boundary, state: GAState, params: GAParams, structure: GAStructure, history=None,
              reference=None) -> SolveResult:
-    """The solve result of a finished state (one frame), after the config's polish."""
+    """The solve result of a finished state (one frame: a ``GAState``, or anything with its
+    ``best_genome``, ``generation`` and ``stop_reason``), after the config's polish."""
     idx, bad_bits = decode(state.best_genome[None], structure)
     idx = _sort4(jnp.mod(idx[0], boundary.count))
     bad = bad_bits[0]
@@ -644,17 +646,113 @@ def finalize(boundary: Boundary, state: GAState, params: GAParams, structure: GA
     )
 
 
-@partial(jax.jit, static_argnames=("structure", "history_length"))
-def _solve_batch_jit(boundaries, params, keys, init, structure: GAStructure, history_length: int):
+#: Frames a batch runs at once (``solve_batch``'s work pool). A frame that stops hands its
+#: slot to the next waiting frame, so a batch of F frames costs about sum(generations) /
+#: slots generations of ``slots`` frames, not max(generations) generations of all F (the
+#: GA's generations vary ~2.5x between frames). A generation's cost is linear in the
+#: frames down to ~64 on a 2-core CPU (experiments/bench_ga.py measures the pool).
+POOL_SLOTS = 64
+
+
+def _solve_pool(boundaries, params, seeds, init, structure: GAStructure, history_length: int, slots: int):
+    """The GA of F frames in a pool of ``slots`` (<= F) slots: one ``lax.while_loop`` over
+    generations; each iteration gives the free slots to the next frames in order, then
+    runs one generation of every busy slot (vmapped). Every frame runs exactly the
+    generations it runs alone (same seed words, same stop rule), so the answer does not
+    depend on ``slots``. Returns (per-frame ``_FrameRecord``, histories or None)."""
+    n, bucket = boundaries.points.shape[:2]
+    k = min(slots, n)
+    batched = GAParams(*(jnp.ndim(v) > 0 for v in params))
+    # every frame's contact rows (and gene tables) in one shared array: a slot indexes it
+    # with its frame's offset, so handing a slot to another frame copies nothing
+    table = contact_table(boundaries).reshape(n * bucket, -1)
+    genes = jax.vmap(lambda b: gene_distribution(b, structure))(boundaries)
+    genes = None if genes is None else genes.reshape(-1)
+
+    def frame(fid):  # what one slot's generation reads of its frame fid: (boundary, params, tables)
+        lite = _FrameScalars(boundaries.count[fid], boundaries.rho[fid])
+        p = GAParams(*(v[fid] if b else v for v, b in zip(params, batched)))
+        gene_table = None if genes is None else RowTable(genes, fid * GENE_TABLE_SIZE)
+        return lite, p, RowTable(table, fid * bucket), gene_table
+
+    def start(fid):
+        b = jax.tree_util.tree_map(lambda x: x[fid], boundaries)
+        p = GAParams(*(v[fid] if bb else v for v, bb in zip(params, batched)))
+        i = None if init is None else init[fid]
+        return init_state(seeds[fid], b, p, structure, i)
+
+    zeros = lambda tree: jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), tree)  # noqa: E731
+    no_frame = jnp.zeros((k,), jnp.int32)
+    state0 = zeros(jax.eval_shape(jax.vmap(start), no_frame))  # every slot free: filled in the loop
+    done = _FrameRecord(  # per frame, filled as frames stop: what finalize reads
+        jnp.zeros((n,) + state0.best_genome.shape[1:], state0.best_genome.dtype),
+        jnp.zeros((n,), jnp.int32), jnp.zeros((n,), jnp.int32))
+    hist = jnp.full((n, max(history_length, 1)), -jnp.inf, jnp.float32)
+    carry0 = (no_frame, jnp.zeros((k,), bool), state0, jnp.int32(0), done, hist)
+
+    def one_step(st, fid):
+        lite, p, tab, gene_table = frame(fid)
+        return step(st, lite, p, structure, tab, None, gene_table)
+
+    def body(carry):
+        fid, busy, state, next_fid, out, h = carry
+        # free slots take the next frames (a frame's first generation is drawn here)
+        free = ~busy
+        want = next_fid + jnp.cumsum(free.astype(jnp.int32)) - 1
+        refill = free & (want < n)
+
+        def give(args):
+            fid, state = args
+            fid = jnp.where(refill, want, fid)
+            fresh = jax.vmap(start)(fid)
+            return fid, jax.tree_util.tree_map(lambda a, b: jnp.where(_expand(refill, a), a, b), fresh, state)
+
+        fid, state = jax.lax.cond(jnp.any(refill), give, lambda a: a, (fid, state))
+        busy = busy | refill
+        next_fid = next_fid + jnp.sum(refill.astype(jnp.int32))
+        # one generation of every busy slot
+        new = jax.vmap(one_step)(state, fid)
+        new = jax.tree_util.tree_map(lambda a, b: jnp.where(_expand(busy, a), a, b), new, state)
+        if history_length:
+            at = jnp.where(busy, fid, n)  # free slots write nowhere
+            h = h.at[at, jnp.minimum(new.generation - 1, history_length - 1)].set(new.best_key, mode="drop")
+        stopped = busy & (new.stop_reason != STOP_RUNNING)
+        at = jnp.where(stopped, fid, n)
+        record = _FrameRecord(new.best_genome, new.generation, new.stop_reason)
+        out = jax.tree_util.tree_map(lambda o, v: o.at[at].set(v, mode="drop"), out, record)
+        return fid, busy & ~stopped, new, next_fid, out, h
+
+    carry = jax.lax.while_loop(lambda c: jnp.any(c[1]) | (c[3] < n), body, carry0)
+    return carry[4], (carry[5] if history_length else None)
+
+
+class _FrameScalars(NamedTuple):
+    """The parts of a ``Boundary`` a generation reads when its contact rows come from a
+    ``RowTable`` (closure.gather_contacts): a slot of the work pool carries only these."""
+
+    count: jax.Array
+    rho: jax.Array
+
+
+class _FrameRecord(NamedTuple):
+    """What ``finalize`` reads of a finished frame's ``GAState``."""
+
+    best_genome: jax.Array
+    generation: jax.Array
+    stop_reason: jax.Array
+
+
+def _expand(mask, like):
+    """A (k,) mask broadcastable against ``like`` (k, ...)."""
+    return mask.reshape(mask.shape + (1,) * (jnp.ndim(like) - 1))
+
+
+@partial(jax.jit, static_argnames=("structure", "history_length", "slots"))
+def _solve_batch_jit(boundaries, params, keys, init, structure: GAStructure, history_length: int,
+                     slots: int = POOL_SLOTS):
     n = boundaries.points.shape[0]
     seeds = frame_seeds(keys, n)
-
-    def one(b, k, i, p):
-        return run_frame(k, b, p, i, structure, history_length)
-
-    param_axes = GAParams(*(0 if jnp.ndim(v) else None for v in params))
-    init_axis = None if init is None else 0
-    states, hists = jax.vmap(one, in_axes=(0, 0, init_axis, param_axes))(boundaries, seeds, init, params)
+    states, hists = _solve_pool(boundaries, params, seeds, init, structure, history_length, slots)
     per_frame = jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, (n,) + jnp.shape(v)), params)
 
     def fin(args):
@@ -674,6 +772,7 @@ def solve_batch(
     *,
     params: GAParams | None = None,
     history: bool = False,
+    slots: int = POOL_SLOTS,
 ) -> SolveResult:
     """Solve a batch of frames with one compiled GA.
 
@@ -686,6 +785,9 @@ def solve_batch(
       params: optional ``GAParams`` overriding the config's rates and limits; each field a
         scalar or an (F,) array (a per-frame sweep in one program).
       history: also return the best ranking key of each generation, (F, max_generations).
+      slots: frames run at once (``POOL_SLOTS``); a stopped frame's slot goes to the next
+        frame. The answer does not depend on it, only the time (and its compile: a
+        different value compiles anew).
 
     Returns:
       A ``SolveResult`` with a leading axis F on every field.
@@ -705,7 +807,9 @@ def solve_batch(
             raise ValueError("init holds more genomes than the generation size")
     params = config.params() if params is None else params
     length = config.max_generations if history else 0
-    return _solve_batch_jit(boundaries, params, keys, init, config.structure(), length)
+    if not isinstance(slots, int) or isinstance(slots, bool) or slots < 1:
+        raise ValueError(f"slots must be a positive integer, got {slots!r}")
+    return _solve_batch_jit(boundaries, params, keys, init, config.structure(), length, min(slots, n))
 
 
 def solve(boundary: Boundary, config: GAConfig | None = None, key=None, init=None, **kwargs) -> SolveResult:

@@ -249,3 +249,18 @@ def test_solve_rejects_bad_arguments():
     with pytest.raises(ValueError, match="keys"):
         jg.solve_batch(batch, FAST, jnp.zeros((2, 2), jnp.uint32))
 
+
+
+def test_the_work_pool_gives_every_frame_its_own_answer():
+    """A batch larger than its slots hands stopped frames' slots to the next ones: the
+    answer is the same, bit for bit, for any number of slots (a sweep result must not
+    depend on how it was scheduled)."""
+    b = jg.pad_boundaries([rect(40 + 3 * i, 30 - i) for i in range(9)])
+    cfg = FAST.replace(stall_generations=40)
+    one = jg.solve_batch(b, cfg, jax.random.key(7), slots=9, history=True)
+    few = jg.solve_batch(b, cfg, jax.random.key(7), slots=2, history=True)
+    for name in ("indices", "objective", "generations", "stop_reason", "history"):
+        np.testing.assert_array_equal(np.asarray(getattr(one, name)), np.asarray(getattr(few, name)))
+    assert len(set(np.asarray(one.generations).tolist())) > 1  # frames stop at different generations
+    with pytest.raises(ValueError, match="slots"):
+        jg.solve_batch(b, cfg, jax.random.key(7), slots=0)
