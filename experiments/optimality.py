@@ -26,7 +26,8 @@ import jaxgrasp as jg  # noqa: E402
 from jaxgrasp.exhaustive import exhaustive  # noqa: E402
 
 VARIANTS = {
-    "default (positions, feasible, pairs polish)": jg.GAConfig(),
+    "default (positions, feasible, triples polish)": jg.GAConfig(),
+    "default with pairs polish": jg.GAConfig(polish="pairs"),
     "default without polish": jg.GAConfig(polish="none"),
     "default with single-finger polish": jg.GAConfig(polish="single"),
     "default without moment sampling (uniform genes)": jg.GAConfig(gene_sampling="uniform"),

@@ -10,7 +10,12 @@ Runs, on ``synthetic_suite(seed)`` (20 sequences x 10 frames):
 Writes results/table1.csv, results/table1.json, results/table1_bars.png and
 results/table1_panel.png (a Figure 4-style panel).
 
-    python experiments/table1.py [--quick] [--seed 0]
+Both cases run the same GA: ``GAConfig(polish=...)``, default the two-finger polish
+(``--polish pairs``): the default GAConfig's three-finger search (``triples``) costs ~20 ms
+a warm frame; ``--polish triples`` runs the experiment with it. Warm frames use a tenth of
+the stall limit (``track``'s default).
+
+    python experiments/table1.py [--quick] [--seed 0] [--polish pairs]
 """
 from __future__ import annotations
 
@@ -33,7 +38,8 @@ PAPER_TABLE1 = {"case1_s": [53, 75, 61, 67, 74, 73], "case2_s": [53, 37, 23, 31,
 
 def run_batched(frames, config, warm, key, **kw):
     t0 = time.perf_counter()
-    out = jg.track(frames, config, key, warm=warm, **kw)
+    out = jg.track(frames, config, key, warm=warm, warm_config=config.replace(
+        stall_generations=config.stall_generations // 10) if warm else None, **kw)
     jax.block_until_ready(out)
     return out, time.perf_counter() - t0
 
@@ -47,7 +53,8 @@ def per_frame_times(frames, config, warm, key, n_sequences):
         for t in range(seq.points.shape[1]):
             chunk = jax.tree_util.tree_map(lambda x: x[:, t : t + 1], seq)
             t0 = time.perf_counter()
-            out = jg.track(chunk, config, key, warm=warm, carry=carry, frame_offset=t)
+            out = jg.track(chunk, config, key, warm=warm, carry=carry, frame_offset=t,
+                           warm_config=config.replace(stall_generations=config.stall_generations // 10))
             jax.block_until_ready(out)
             times[s, t] = time.perf_counter() - t0
             carry = out.carry
@@ -139,11 +146,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="per-frame timing on 4 sequences only")
+    ap.add_argument("--polish", default="pairs", choices=jg.ga.POLISHES,
+                    help="the GA's polish in both cases (default pairs: the default GAConfig's "
+                         "three-finger search costs ~20 ms a warm frame)")
     args = ap.parse_args(argv)
 
     suite = jg.synthetic_suite(args.seed)
     frames = suite.sequence_boundaries()
-    config = jg.GAConfig()
+    config = jg.GAConfig(polish=args.polish)  # both cases: the same GA, warm frames per track's default
     key = jax.random.key(args.seed)
     n_seq = frames.points.shape[0]
 

@@ -146,8 +146,10 @@ def _config_from_dict(data: dict, source: str):
 
 
 def _warm_config(cfg: GAConfig, track: dict) -> GAConfig:
-    """The GA of warm frames: ``regrasp.track``'s default (a quarter of the stall limit,
-    single-finger polish when the config polishes), with the ``[track]`` overrides."""
+    """The GA of warm frames of ``jaxgrasp track``: a quarter of the stall limit and the
+    single-finger polish when the config polishes (cheaper than ``track``'s own default,
+    ``regrasp.default_warm_config``: the CLI aims at frame rate), with the ``[track]``
+    overrides."""
     changes = {"stall_generations": max(1, cfg.stall_generations // 4)}
     if hasattr(cfg, "polish"):
         changes["polish"] = "single" if cfg.polish != "none" else "none"

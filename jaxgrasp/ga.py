@@ -51,7 +51,12 @@ ELITISMS = ("paper", "gordy")
 STOP_RUNNING, STOP_STALL, STOP_MAX_GENERATIONS = 0, 1, 2
 STOP_REASONS = {STOP_RUNNING: "running", STOP_STALL: "stall", STOP_MAX_GENERATIONS: "max_generations"}
 GORDY_ELITE_PERIOD = 50
-POLISHES = ("none", "single", "pairs")
+POLISHES = ("none", "single", "pairs", "triples")
+#: Fingers a polish move places, by polish name.
+POLISH_MOVES = {"single": 1, "pairs": 2, "triples": 3}
+#: ``triples`` polish: two of the three moved fingers go to points among this many with
+#: the largest |m|.
+TRIPLE_TOP = 32
 GENE_SAMPLINGS = ("uniform", "moment")
 
 
@@ -59,8 +64,8 @@ GENE_SAMPLINGS = ("uniform", "moment")
 class GAConfig:
     """GA parameters. The defaults are the measured best variant (README, "GA"): the
     paper's numbers (section 4) except a mutation rate of 0.30, with the ``feasible``
-    roulette, genes redrawn in proportion to |m|^2, and a final two-finger polish.
-    ``GAConfig.paper()`` is the paper's GA.
+    roulette, genes redrawn in proportion to |m|^2, and a final polish by two- and
+    three-finger moves (``triples``). ``GAConfig.paper()`` is the paper's GA.
 
     Attributes:
       generation_size: m, the population size (even, >= 4). Static: changing it recompiles.
@@ -81,8 +86,9 @@ class GAConfig:
         smallest feasible value, which keeps the pressure among feasible grasps;
         ``zero``: GA.M's roulette with 0 instead of -1e20 for infeasible genomes.
       min_separation_mm: the smallest distance between two fingertips (0 in the paper).
-      polish: ``none``, ``single`` or ``pairs``: after the GA stops, move one finger or
-        two at a time to their best placement while the key improves (see ``polish``).
+      polish: ``none``, ``single``, ``pairs`` or ``triples``: after the GA stops, move one
+        finger, two, or two and three (two of the three among the TRIPLE_TOP largest |m|)
+        at a time to their best placement while the key improves (see ``polish``).
       gene_sampling: ``uniform`` (GA.M: a redrawn gene is uniform over the N points) or
         ``moment`` (proportional to m_i^2: the objective sums |m_i|, so the points with
         large moments are where optima lie; every point keeps a non-zero chance).
@@ -102,7 +108,7 @@ class GAConfig:
     selection: str = "feasible"
     min_separation_mm: float = 0.0
     travel_weight: float = 0.0
-    polish: str = "pairs"
+    polish: str = "triples"
     gene_sampling: str = "moment"
 
     def __post_init__(self):
@@ -624,7 +630,7 @@ def finalize(boundary: Boundary, state: GAState, params: GAParams, structure: GA
     idx = _sort4(jnp.mod(idx[0], boundary.count))
     bad = bad_bits[0]
     if structure.polish != "none":
-        idx, _, _ = polish(boundary, idx, params, moves=1 if structure.polish == "single" else 2,
+        idx, _, _ = polish(boundary, idx, params, moves=POLISH_MOVES[structure.polish],
                            reference=reference)
         bad = jnp.bool_(False)  # polish works on positions: exactly four fingers
     con = gather_contacts(boundary, idx)
@@ -759,7 +765,7 @@ def _solve_batch_jit(boundaries, params, keys, init, structure: GAStructure, his
         b, s, p, h = args
         return finalize(b, s, p, structure, h)
 
-    if structure.polish == "pairs":  # N^2 trial grasps per frame: frame by frame, in bounded memory
+    if structure.polish in ("pairs", "triples"):  # N^2 trials per frame: frame by frame, in bounded memory
         return jax.lax.map(fin, (boundaries, states, per_frame, hists))
     return jax.vmap(fin)((boundaries, states, per_frame, hists))
 
@@ -863,20 +869,25 @@ def _unordered_pair(k):
 
 def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max_sweeps: int = 4,
            reference=None, table=None):
-    """Exhaustive improvement of one grasp over all moves of one or two fingers.
+    """Exhaustive improvement of one grasp over all moves of one, two or three fingers.
 
-    A sweep tries, for every finger (``moves=1``) or every pair of fingers (``moves=2``),
-    all placements on the boundary with the other fingers held (4 N or 6 N^2
-    evaluations), and takes the best move whenever it raises the ranking key; sweeps
-    repeat until nothing moves or ``max_sweeps`` is reached. The GA's answer is usually
-    already optimal against single moves; two-finger moves are what jump between the
-    basins of form-closure grasps (README, "GA").
+    A sweep tries, for every finger (``moves=1``) or every pair of fingers (``moves=2``
+    and 3), all placements on the boundary with the other fingers held (4 N or 3 N^2
+    evaluations: unordered placements of the pair), and for ``moves=3`` also, for every
+    finger held, the other three at {u, v, w} with u, v two of the TRIPLE_TOP points of
+    largest |m| and w anywhere (4 x C(TRIPLE_TOP, 2) x N); it takes the best move
+    whenever it raises the ranking key, and sweeps repeat until nothing moves or
+    ``max_sweeps`` is reached. The GA's answer is usually already optimal against single
+    moves; two-finger moves jump between basins of form-closure grasps, and the
+    three-finger moves the rest (a grasp with two fingers in each of two corners against
+    an optimum with two in one; the objective sums |m_i|, so an optimum's larger fingers
+    sit among the largest |m|: README, "GA").
 
     Args:
       boundary: one ``Boundary``.
       indices: (4,) the grasp to improve.
       params: ``GAParams`` (min separation and travel weight apply).
-      moves: 1 or 2 fingers moved at a time.
+      moves: 1, 2 or 3 (pairs and three-finger moves) fingers moved at a time.
       max_sweeps: the most sweeps.
       reference: optional (4, 2) previous grasp points (travel term).
       table: optional ``contact_table(boundary)``.
@@ -884,8 +895,8 @@ def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max
     Returns:
       ((4,) sorted indices, their ranking key, sweeps run).
     """
-    if moves not in (1, 2):
-        raise ValueError("moves must be 1 or 2")
+    if moves not in (1, 2, 3):
+        raise ValueError("moves must be 1, 2 or 3")
     positions = GAStructure(4, "positions", "feasible", "paper")
     bucket = boundary.points.shape[-2]
     lanes = jnp.arange(4)
@@ -893,12 +904,14 @@ def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max
     if moves == 1:
         groups = [(f,) for f in range(4)]
         n_trials, chunk = count, bucket
+        pair_moves = 1
     else:
         groups = list(_PAIRS)
         # the unordered placements {x <= y} of the two fingers, enumerated y-major: those
         # on the count valid points are a prefix, so only that prefix is evaluated, in
         # chunks (a shape of count N in a bucket B costs N^2 / 2 trials, not B^2)
         n_trials, chunk = count * (count + 1) // 2, min(POLISH_CHUNK, bucket * (bucket + 1) // 2)
+        pair_moves = 2
     n_chunks = (n_trials + chunk - 1) // chunk
     indices = _sort4(jnp.asarray(indices, jnp.int32))
     _, key0 = evaluate(boundary, indices[None], params, positions, table, reference)
@@ -906,7 +919,7 @@ def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max
     def best_move(idx, group):
         def body(c, best):
             k = c * chunk + jnp.arange(chunk, dtype=jnp.int32)
-            cand = k[:, None] if moves == 1 else _unordered_pair(k)
+            cand = k[:, None] if pair_moves == 1 else _unordered_pair(k)
             trial = jnp.broadcast_to(idx, (chunk, 4))
             for slot, finger in enumerate(group):
                 trial = jnp.where(lanes == finger, cand[:, slot : slot + 1], trial)
@@ -918,11 +931,35 @@ def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max
 
         return jax.lax.fori_loop(0, n_chunks, body, (jnp.float32(-jnp.inf), idx))
 
+    if moves == 3:  # the K largest |m| of the valid points, and their unordered pairs
+        strength = jnp.where(jnp.arange(bucket) < count, jnp.abs(boundary.moments), -1.0)
+        top = jax.lax.top_k(strength, TRIPLE_TOP)[1].astype(jnp.int32)
+        first, second = zip(*itertools.combinations(range(TRIPLE_TOP), 2))
+        top_pairs = jnp.stack([top[jnp.asarray(first)], top[jnp.asarray(second)]], -1)  # (P, 2)
+
+    def best_triple(idx, kept):
+        """The best grasp (idx[kept], u, v, w): {u, v} among the top-|m| pairs, w anywhere
+        (one evaluation of all bucket x pairs trials: the split-gather kernel's size)."""
+        n_pairs = top_pairs.shape[0]
+        anywhere = jnp.arange(bucket, dtype=jnp.int32)
+        trial = jnp.concatenate([
+            jnp.broadcast_to(idx[kept], (bucket, n_pairs, 1)),
+            jnp.broadcast_to(top_pairs[None], (bucket, n_pairs, 2)),
+            jnp.broadcast_to(anywhere[:, None, None], (bucket, n_pairs, 1)),
+        ], -1).reshape(-1, 4)
+        _, keys = evaluate(boundary, trial, params, positions, table, reference)
+        keys = jnp.where(jnp.repeat(anywhere < count, n_pairs), keys, -jnp.inf)
+        j = jnp.argmax(keys)
+        return keys[j], trial[j]
+
     def sweep(carry):
         idx, key, n, _ = carry
         moved = jnp.bool_(False)
-        for group in groups:
-            best_key, move = best_move(idx, group)
+        searches = [partial(best_move, group=g) for g in groups]
+        if moves == 3:  # three-finger moves: what jumps between grasps with two fingers in
+            searches += [partial(best_triple, kept=f) for f in range(4)]  # each of two corners
+        for search in searches:
+            best_key, move = search(idx)
             better = best_key > key
             idx = jnp.where(better, move, idx)
             key = jnp.where(better, best_key, key)

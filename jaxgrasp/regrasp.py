@@ -165,7 +165,7 @@ def _frames_step(carry: TrackCarry, frames: Boundary, t, lengths, seeds, params:
         return finalize(b, st, pp, structure, reference=r)
 
     args = (frames, state, p, ref)
-    res = jax.lax.map(fin, args) if structure.polish == "pairs" else jax.vmap(fin)(args)
+    res = jax.lax.map(fin, args) if structure.polish in ("pairs", "triples") else jax.vmap(fin)(args)
     valid = t < lengths
     carry, per_finger, total = jax.vmap(_frame_update)(carry, frames, res, valid)
     return carry, (res, per_finger, total, mapped, valid)
@@ -204,6 +204,16 @@ def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, r
     return TrackResult(res, per_finger, total, mapped, valid, carry)
 
 
+def default_warm_config(config: GAConfig) -> GAConfig:
+    """The GA of warm frames for cold-frame ``config``: a tenth of its stall limit (a warm
+    start begins next to the previous optimum, so less patience suffices) and, for the
+    ``triples`` polish, ``pairs`` (the three-finger search costs ~20 ms a frame; a warm
+    frame inherits the previous frame's polished grasp). README "Tracking" has the
+    measured effect of both."""
+    polish = "pairs" if config.polish == "triples" else config.polish
+    return config.replace(stall_generations=max(1, config.stall_generations // 10), polish=polish)
+
+
 def initial_carry(frames: Boundary) -> TrackCarry:
     """The carry before any frame: no previous grasp (frames has leading axes (S, T))."""
     n_seq = frames.points.shape[0]
@@ -238,9 +248,7 @@ def track(
       config: the GA of cold frames (frame 0, and every frame when ``warm=False``).
       key: a jax.random key (split over sequences) or S keys.
       warm: Case II of the paper (True) or Case I (False: every frame from scratch).
-      warm_config: the GA of warm frames; default ``config`` with a tenth of its stall
-        limit (a warm start begins next to the optimum, so less patience suffices; the
-        polish still looks for a better basin; README "Tracking" has the measured effect).
+      warm_config: the GA of warm frames; default ``default_warm_config(config)``.
         Frame 0 of a chunk without a carried grasp is solved with ``config``, the other
         frames with ``warm_config``; a carry in which some sequences have no grasp yet
         makes frame 0 cold for all of them.
@@ -258,7 +266,7 @@ def track(
     """
     config = config or GAConfig()
     if warm_config is None:
-        warm_config = config.replace(stall_generations=max(1, config.stall_generations // 10))
+        warm_config = default_warm_config(config)
     if warm_config.encoding != config.encoding:
         raise ValueError("warm_config must use the same encoding as config")
     if mapping not in MAPPINGS:

@@ -34,7 +34,7 @@ def suite_small():
         (dict(selection="tournament"), "unknown selection"),
         (dict(encoding="gray"), "unknown encoding"),
         (dict(elitism="none"), "unknown elitism"),
-        (dict(polish="triples"), "unknown polish"),
+        (dict(polish="quads"), "unknown polish"),
         (dict(min_separation_mm=float("nan")), "min_separation_mm"),
     ],
 )
@@ -264,3 +264,19 @@ def test_the_work_pool_gives_every_frame_its_own_answer():
     assert len(set(np.asarray(one.generations).tolist())) > 1  # frames stop at different generations
     with pytest.raises(ValueError, match="slots"):
         jg.solve_batch(b, cfg, jax.random.key(7), slots=0)
+
+
+def test_triples_polish_finds_three_finger_moves_pairs_cannot():
+    """Shape 41 of the synthetic suite: the GA with the pair polish ends with two fingers in
+    each of two corners, 0.9% below the optimum, on every seed tried; the three-finger
+    search reaches the optimum (found by exhaustive enumeration, tests/test_exhaustive.py)."""
+    from jaxgrasp.exhaustive import exhaustive
+
+    b = jg.synthetic_suite(0, spacing_mm=1.0).boundaries().select(41)
+    p = jg.GAConfig().params()
+    start = jnp.array([3, 82, 88, 202])  # the pair-polished GA answer
+    idx2, key2, _ = ga.polish(b, start, p, moves=2)
+    idx3, key3, _ = ga.polish(b, start, p, moves=3)
+    best = float(exhaustive(b).objective)
+    assert float(key2) < best * (1 - 1e-3)
+    assert float(key3) >= best * (1 - 1e-6)
