@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import jax
@@ -131,7 +132,9 @@ def main(argv=None):
             h = np.where(np.isfinite(h) & (h > 0), h, np.nan) / opt[:, None]
             h = np.where(ok[:, None], h, np.nan)
             h = np.where(np.isnan(h), np.nan, h)
-            ax.plot(np.nanmedian(h, axis=0)[:3000], label=name, lw=1)
+            with np.errstate(all="ignore"), warnings.catch_warnings():  # generations no frame reached
+                warnings.simplefilter("ignore", RuntimeWarning)
+                ax.plot(np.nanmedian(h, axis=0)[:3000], label=name, lw=1)
         ax.set_xlabel("generation")
         ax.set_ylabel("best so far / optimum (median over shapes)")
         ax.set_ylim(0.5, 1.01)

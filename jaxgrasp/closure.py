@@ -216,10 +216,14 @@ def epsilon_quality(boundary: Boundary, indices, tol: float = FORM_CLOSURE_TOL) 
     Returns:
       float array (...).
     """
-    con = gather_contacts(boundary, indices)
-    cof = _cofactors(con, boundary.rho)
+    return epsilon_of_contacts(gather_contacts(boundary, indices), boundary.rho, tol)
+
+
+def epsilon_of_contacts(con: Contacts, rho, tol: float = FORM_CLOSURE_TOL) -> jax.Array:
+    """``epsilon_quality`` of already gathered contacts."""
+    cof = _cofactors(con, rho)
     closed = _closure_from_cofactors(cof, tol)
-    w = [(con.ax[i], con.ay[i], con.moment[i] / boundary.rho) for i in range(4)]  # componentwise:
+    w = [(con.ax[i], con.ay[i], con.moment[i] / rho) for i in range(4)]  # componentwise:
     eps = None  # (stacked (..., 4, 3) wrenches and jnp.cross compiled 5x slower)
     for i in range(4):
         j, k, l = [t for t in range(4) if t != i]

@@ -39,8 +39,8 @@ import jax
 import jax.numpy as jnp
 
 from .boundary import Boundary
-from .closure import (FORM_CLOSURE_TOL, RowTable, accessibility_closure, contact_table, epsilon_quality, gather_contacts,
-                      take_rows)
+from .closure import (FORM_CLOSURE_TOL, RowTable, accessibility_closure, contact_table, epsilon_of_contacts,
+                      gather_contacts, take_rows)
 from .objective import ObjectiveTerms, _terms, is_feasible_key, penalized, ranking_key
 
 ENCODINGS = ("positions", "bitstring")
@@ -643,7 +643,7 @@ def finalize(boundary: Boundary, state: GAState, params: GAParams, structure: GA
         objective=penalized(terms),
         value=terms.value,
         violations=terms.violations,
-        epsilon=epsilon_quality(boundary, idx),
+        epsilon=epsilon_of_contacts(con, boundary.rho),  # the contacts gathered once (compiles faster)
         form_closure=terms.form_closure,
         accessibility_closure=accessibility_closure(boundary, idx),
         generations=state.generation,
