@@ -3,8 +3,9 @@
 Frame t's GA starts from frame t-1's best grasp mapped onto the new boundary, plus
 mutated copies of it and random genomes; frame 0 (and every frame with ``warm=False``,
 the paper's Case I) starts from random genomes. One compiled program: ``lax.scan`` over
-the frames of a sequence, ``vmap`` over sequences; sequences of different lengths are
-padded (``lengths``), and padded frames neither run nor change the carried grasp.
+the frames, each step the GAs of all sequences vmapped and their polish one sequence
+after the other; sequences of different lengths are padded (``lengths``): a padded frame
+is computed (in lock step with the others) but changes nothing and is marked invalid.
 
 Initial generation of a warm frame (generation size m):
   * 1 genome: the previous grasp mapped onto the new boundary;
