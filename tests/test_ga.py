@@ -280,3 +280,10 @@ def test_triples_polish_finds_three_finger_moves_pairs_cannot():
     best = float(exhaustive(b).objective)
     assert float(key2) < best * (1 - 1e-3)
     assert float(key3) >= best * (1 - 1e-6)
+
+
+def test_unordered_pairs_enumerate_each_placement_once():
+    k = jnp.arange(0, 331 * 332 // 2, dtype=jnp.int32)
+    got = np.asarray(ga._unordered_pair(k))
+    want = np.array([(x, y) for y in range(331) for x in range(y + 1)])
+    np.testing.assert_array_equal(got, want)

@@ -99,3 +99,11 @@ def test_track_rejects_bad_arguments(frames):
         jg.track(frames, CFG, jax.random.key(0), lengths=[1, 2])
     with pytest.raises(ValueError, match="encoding"):
         jg.track(frames, CFG, jax.random.key(0), warm_config=CFG.replace(encoding="bitstring"))
+
+
+def test_default_warm_config_shortens_the_stall_and_keeps_a_cheap_polish():
+    cfg = jg.GAConfig()
+    warm = jg.default_warm_config(cfg)
+    assert warm.stall_generations == cfg.stall_generations // 10
+    assert (cfg.polish, warm.polish) == ("triples", "pairs")
+    assert jg.default_warm_config(jg.GAConfig.paper()).polish == "none"
