@@ -116,11 +116,7 @@ def figures(suite, frames, cold, warm, times1, times2, out_dir: Path):
     axes[1].set_ylabel("median generations")
     axes[1].legend()
     fig.suptitle("Table 1 over 200 synthetic shapes (20 sequences x 10 frames)")
-    fig.tight_layout()
-    p = out_dir / "table1_bars.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(_save(plt, fig, out_dir / "table1_bars.png"))
     # Figure 4: one sequence, frames a-f, contacts as filled circles with normals
     s = 0
     picks = np.linspace(0, frames.points.shape[1] - 1, 6).round().astype(int)
@@ -138,12 +134,15 @@ def figures(suite, frames, cold, warm, times1, times2, out_dir: Path):
         ax.set_title(f"({letter}) frame {t_i}: f = {float(warm.grasp.objective[s, t_i]):.0f}")
         ax.set_xlabel("x (mm)")
         ax.set_ylabel("y (mm)")
-    fig.tight_layout()
-    p = out_dir / "table1_panel.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(_save(plt, fig, out_dir / "table1_panel.png"))
     return paths
+
+
+def _save(plt, fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def main(argv=None):

@@ -675,17 +675,18 @@ def _solve_pool(boundaries, params, seeds, init, structure: GAStructure, history
     genes = jax.vmap(lambda b: gene_distribution(b, structure))(boundaries)
     genes = None if genes is None else genes.reshape(-1)
 
+    def params_of(fid):  # frame fid's rates and limits (scalars stay shared)
+        return GAParams(*(v[fid] if b else v for v, b in zip(params, batched)))
+
     def frame(fid):  # what one slot's generation reads of its frame fid: (boundary, params, tables)
         lite = _FrameScalars(boundaries.count[fid], boundaries.rho[fid])
-        p = GAParams(*(v[fid] if b else v for v, b in zip(params, batched)))
         gene_table = None if genes is None else RowTable(genes, fid * GENE_TABLE_SIZE)
-        return lite, p, RowTable(table, fid * bucket), gene_table
+        return lite, params_of(fid), RowTable(table, fid * bucket), gene_table
 
     def start(fid):
         b = jax.tree_util.tree_map(lambda x: x[fid], boundaries)
-        p = GAParams(*(v[fid] if bb else v for v, bb in zip(params, batched)))
         i = None if init is None else init[fid]
-        return init_state(seeds[fid], b, p, structure, i)
+        return init_state(seeds[fid], b, params_of(fid), structure, i)
 
     zeros = lambda tree: jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), tree)  # noqa: E731
     no_frame = jnp.zeros((k,), jnp.int32)
@@ -760,14 +761,19 @@ def _solve_batch_jit(boundaries, params, keys, init, structure: GAStructure, his
     seeds = frame_seeds(keys, n)
     states, hists = _solve_pool(boundaries, params, seeds, init, structure, history_length, slots)
     per_frame = jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, (n,) + jnp.shape(v)), params)
+    return finalize_frames(boundaries, states, per_frame, structure, hists)
 
+
+def finalize_frames(boundaries, states, params, structure: GAStructure, histories=None, references=None):
+    """``finalize`` of many frames (every argument with a leading frame axis): vmapped,
+    or frame by frame (``lax.map``) for the pair and triple polish, whose N^2 trials per
+    frame vmapped over frames run ~6x slower on the CPU and take memory per frame."""
     def fin(args):
-        b, s, p, h = args
-        return finalize(b, s, p, structure, h)
+        b, s, p, h, r = args
+        return finalize(b, s, p, structure, h, reference=r)
 
-    if structure.polish in ("pairs", "triples"):  # N^2 trials per frame: frame by frame, in bounded memory
-        return jax.lax.map(fin, (boundaries, states, per_frame, hists))
-    return jax.vmap(fin)((boundaries, states, per_frame, hists))
+    args = (boundaries, states, params, histories, references)
+    return jax.lax.map(fin, args) if structure.polish in ("pairs", "triples") else jax.vmap(fin)(args)
 
 
 def solve_batch(
@@ -904,14 +910,12 @@ def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max
     if moves == 1:
         groups = [(f,) for f in range(4)]
         n_trials, chunk = count, bucket
-        pair_moves = 1
     else:
         groups = list(_PAIRS)
         # the unordered placements {x <= y} of the two fingers, enumerated y-major: those
         # on the count valid points are a prefix, so only that prefix is evaluated, in
         # chunks (a shape of count N in a bucket B costs N^2 / 2 trials, not B^2)
         n_trials, chunk = count * (count + 1) // 2, min(POLISH_CHUNK, bucket * (bucket + 1) // 2)
-        pair_moves = 2
     n_chunks = (n_trials + chunk - 1) // chunk
     indices = _sort4(jnp.asarray(indices, jnp.int32))
     _, key0 = evaluate(boundary, indices[None], params, positions, table, reference)
@@ -919,7 +923,7 @@ def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max
     def best_move(idx, group):
         def body(c, best):
             k = c * chunk + jnp.arange(chunk, dtype=jnp.int32)
-            cand = k[:, None] if pair_moves == 1 else _unordered_pair(k)
+            cand = k[:, None] if moves == 1 else _unordered_pair(k)
             trial = jnp.broadcast_to(idx, (chunk, 4))
             for slot, finger in enumerate(group):
                 trial = jnp.where(lanes == finger, cand[:, slot : slot + 1], trial)

@@ -37,7 +37,7 @@ from .ga import (
     fold_seed,
     frame_seeds,
     uniform_stream,
-    finalize,
+    finalize_frames,
     matched_travel,
     run_frame,
 )
@@ -155,18 +155,11 @@ def _frame_update(carry: TrackCarry, b: Boundary, res: SolveResult, valid):
 def _frames_step(carry: TrackCarry, frames: Boundary, t, lengths, seeds, params: GAParams, structure: GAStructure,
                  is_warm, mapping: str, n_mutants: int, radius, use_travel: bool):
     """Frame t of every sequence (leading axis S): the GAs vmapped over the sequences, then
-    their final polish one sequence after the other (``lax.map``: the pair polish
-    vmapped over sequences runs ~6x slower on the CPU, as in ``solve_batch``)."""
+    their finalize and polish (``ga.finalize_frames``, as in ``solve_batch``)."""
     ga = partial(_frame_ga, t=t, params=params, structure=structure, is_warm=is_warm, mapping=mapping,
                  n_mutants=n_mutants, radius=radius, use_travel=use_travel)
     state, mapped, p, ref = jax.vmap(lambda c, b, s: ga(c, b, seed=s))(carry, frames, seeds)
-
-    def fin(args):
-        b, st, pp, r = args
-        return finalize(b, st, pp, structure, reference=r)
-
-    args = (frames, state, p, ref)
-    res = jax.lax.map(fin, args) if structure.polish in ("pairs", "triples") else jax.vmap(fin)(args)
+    res = finalize_frames(frames, state, p, structure, references=ref)
     valid = t < lengths
     carry, per_finger, total = jax.vmap(_frame_update)(carry, frames, res, valid)
     return carry, (res, per_finger, total, mapped, valid)

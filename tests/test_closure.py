@@ -449,13 +449,17 @@ _SETTINGS = settings(max_examples=40, deadline=None, derandomize=True,
                      suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
-@_SETTINGS
-@given(
-    data=st.data(),
-    angle=st.floats(0.0, 2 * np.pi),
-    shift=st.tuples(st.floats(-100.0, 100.0), st.floats(-100.0, 100.0)),
-    scale=st.floats(0.5, 2.0),
-)
+def _similarities(test):
+    """A shape of the pool (drawn in the test) and a rotation, shift and scale of it."""
+    return _SETTINGS(given(
+        data=st.data(),
+        angle=st.floats(0.0, 2 * np.pi),
+        shift=st.tuples(st.floats(-100.0, 100.0), st.floats(-100.0, 100.0)),
+        scale=st.floats(0.5, 2.0),
+    )(test))
+
+
+@_similarities
 def test_similarity_leaves_closure_and_epsilon_unchanged(pools, data, angle, shift, scale):
     pool = pools[data.draw(st.integers(0, len(pools) - 1), label="shape")]
     quads = pool["mixed"]
@@ -469,13 +473,7 @@ def test_similarity_leaves_closure_and_epsilon_unchanged(pools, data, angle, shi
     np.testing.assert_allclose(np.asarray(_eps(b1, jq)), np.asarray(_eps(b0, jq)), rtol=1e-4, atol=1e-6)
 
 
-@_SETTINGS
-@given(
-    data=st.data(),
-    angle=st.floats(0.0, 2 * np.pi),
-    shift=st.tuples(st.floats(-100.0, 100.0), st.floats(-100.0, 100.0)),
-    scale=st.floats(0.5, 2.0),
-)
+@_similarities
 def test_similarity_scales_the_feasible_paper_objective(pools, data, angle, shift, scale):
     pool = pools[data.draw(st.integers(0, len(pools) - 1), label="shape")]
     quads = jnp.asarray(pool["feasible"])
