@@ -5,6 +5,11 @@
    form-closure test alone and a vmapped batch of boundaries.
 2. How often the paper's accessibility test and the exact form-closure test disagree on
    random quadruples of the synthetic suite, with an example where they differ.
+3. The GA's evaluation of one pool generation (64 frames x 60 genomes of the synthetic
+   suite) inside a compiled loop, as ``solve_batch`` runs it, with the contact fields
+   gathered from a ``RowTable`` (one row gather per contact, fused with the maths) and
+   from a ``ColumnTable`` (a contiguous gather per field, then the maths): microseconds
+   per generation, median of repeated 200-generation loops.
 
 Prints tables and writes results/bench_kernels.json.
 
@@ -70,6 +75,47 @@ def throughput(repeats: int) -> list[dict]:
     return rows
 
 
+def pool_gather(repeats: int, slots: int = 64, generations: int = 200) -> list[dict]:
+    """Section 3: ``ga.evaluate`` of slots x 60 genomes a generation, in a fori_loop."""
+    from jaxgrasp import closure, ga
+
+    bs = jg.synthetic_suite(0).boundaries()
+    n, bucket = bs.points.shape[:2]
+    config = jg.GAConfig.paper()
+    structure, params = config.structure(), config.params()
+    frames = jnp.arange(slots, dtype=jnp.int32) * (n // slots)
+    rng = np.random.default_rng(2)
+    counts = np.asarray(bs.count)[np.asarray(frames)]
+    genomes = jnp.asarray((rng.random((slots, 60, 4)) * counts[:, None, None]).astype(np.int32))
+    tables = {"RowTable": closure.RowTable(closure.contact_table(bs).reshape(n * bucket, -1), None),
+              "ColumnTable": closure.ColumnTable(closure.contact_columns(bs), None)}
+
+    def loop(table):
+        def keys(g, f):  # one slot's genomes on frame f, as in the pool
+            lite = ga._FrameScalars(bs.count[f], bs.rho[f])
+            return ga.evaluate(lite, g, params, structure, table._replace(offset=f * bucket), in_range=True)[1]
+
+        def run(genomes):
+            def body(i, carry):
+                g, total = carry
+                g = jnp.where(g + 1 < counts[:, None, None], g + 1, 0)  # new genomes each generation
+                return g, total + jax.vmap(keys)(g, frames)
+            return jax.lax.fori_loop(0, generations, body, (genomes, jnp.zeros((slots, 60))))[1]
+        return jax.jit(run)
+
+    rows, out = [], {}
+    for name, table in tables.items():
+        fn = loop(table)
+        out[name] = np.asarray(fn(genomes))
+        times = _common.time_call(lambda: fn(genomes).block_until_ready(), repeats=max(3, repeats // 10),
+                                  warmup=1, min_seconds=0.5)
+        rows.append({"table": name, "genomes_per_generation": slots * 60,
+                     "us_per_generation": float(np.median(times)) / generations * 1e6})
+    assert np.array_equal(out["RowTable"], out["ColumnTable"]), "the two gathers disagree"
+    rows[1]["speedup_vs_RowTable"] = rows[0]["us_per_generation"] / rows[1]["us_per_generation"]
+    return rows
+
+
 def disagreement(n_per_shape: int = 5000) -> dict:
     suite = jg.synthetic_suite(0)
     bs = suite.boundaries()
@@ -114,7 +160,11 @@ def main(argv=None):
     print("\naccessibility (paper) vs exact form closure on random quadruples of the 200 synthetic shapes:")
     _common.print_table([{k: v for k, v in dis.items() if k != "example_accessibility_yes_exact_no"}])
     print("example:", dis["example_accessibility_yes_exact_no"])
-    path = _common.write_json("bench_kernels.json", {"throughput": rows, "accessibility_vs_exact": dis})
+    pool = pool_gather(args.repeats)
+    print("\nGA evaluation of one pool generation inside a compiled loop (solve_batch's gather):")
+    _common.print_table(pool, ["table", "genomes_per_generation", "us_per_generation", "speedup_vs_RowTable"])
+    path = _common.write_json("bench_kernels.json", {"throughput": rows, "accessibility_vs_exact": dis,
+                                                     "pool_gather": pool})
     print(f"wrote {path}")
 
 

@@ -52,14 +52,20 @@ class Contacts(NamedTuple):
     index: tuple  # index modulo count
 
 
+#: Columns of a ``contact_table`` row.
+TABLE_X, TABLE_Y, TABLE_AX, TABLE_AY, TABLE_MOMENT, TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH = range(7)
+
+
 def contact_table(boundary: Boundary) -> jax.Array:
-    """Per-point rows (x, y, a_x, a_y, m, 0, 0, 0): one 32-byte row gather per contact.
+    """Per-point rows (x, y, a_x, a_y, m, freedom start, freedom width, 0): one 32-byte
+    row gather per contact gives everything a grasp's report needs.
 
     Compute it once per boundary (it is loop-invariant in a GA) and pass it to
     :func:`gather_contacts`.
     """
-    pad = jnp.zeros(boundary.moments.shape + (3,), boundary.points.dtype)
-    return jnp.concatenate([boundary.points, boundary.normals, boundary.moments[..., None], pad], axis=-1)
+    pad = jnp.zeros(boundary.moments.shape + (1,), boundary.points.dtype)
+    return jnp.concatenate([boundary.points, boundary.normals, boundary.moments[..., None],
+                            boundary.freedom_start[..., None], boundary.freedom_width[..., None], pad], axis=-1)
 
 
 def wrap_indices(indices, count) -> jax.Array:
@@ -80,6 +86,27 @@ class RowTable(NamedTuple):
     offset: jax.Array
 
 
+class ColumnTable(NamedTuple):
+    """Many frames' contact fields as columns: ``columns`` (5, R) holds x, y, a_x, a_y, m
+    of every point of every frame (``contact_table(...)[..., :5]`` transposed), frame f's
+    point i at ``offset`` + i (``offset`` = f x bucket, as in ``RowTable``).
+
+    :func:`gather_contacts` gathers each field into its own contiguous array and keeps
+    the maths out of the gather's loop (an optimization barrier), so that the maths
+    vectorises: in a while loop (one GA generation of 64 x 60 genomes) this is 2.3x
+    faster than a row gather per contact fused with the maths (experiments/bench_kernels.py)."""
+
+    columns: jax.Array
+    offset: jax.Array
+
+
+def contact_columns(boundaries: Boundary) -> jax.Array:
+    """The (5, F x bucket) columns of a ``ColumnTable`` of a batch of F boundaries (or
+    (5, bucket) of one)."""
+    rows = contact_table(boundaries)[..., : TABLE_MOMENT + 1]
+    return rows.reshape(-1, TABLE_MOMENT + 1).T
+
+
 def take_rows(table, idx):
     """``table[idx]`` for a per-frame table or a ``RowTable``."""
     if isinstance(table, RowTable):
@@ -94,20 +121,27 @@ def take_rows(table, idx):
 SPLIT_GATHER_MIN = 1 << 16
 
 
-def gather_contacts(boundary: Boundary, indices, table=None) -> Contacts:
+def gather_contacts(boundary: Boundary, indices, table=None, *, in_range: bool = False) -> Contacts:
     """Gather the positions, normals and moments of contacts ``indices`` (mod count).
 
     Args:
       boundary: one (unbatched) ``Boundary``.
       indices: integer array (..., 4).
-      table: ``contact_table(boundary)``, if already computed, or a ``RowTable`` of
-        contact tables (then only ``boundary.count`` and ``boundary.rho`` are read).
+      table: ``contact_table(boundary)``, if already computed, or a ``RowTable`` or
+        ``ColumnTable`` of many frames' contact fields (then only ``boundary.count`` and
+        ``boundary.rho`` are read).
+      in_range: the caller guarantees 0 <= indices < count (the GA's genomes): the
+        modulo is skipped (in a GA generation it cost as much as a fifth of the gather).
 
     Returns:
       ``Contacts``: per field, four arrays of shape (...).
     """
-    idx = wrap_indices(indices, boundary.count)
+    idx = jnp.asarray(indices, jnp.int32) if in_range else wrap_indices(indices, boundary.count)
     cols = tuple(idx[..., j] for j in range(4))
+    if isinstance(table, ColumnTable):
+        fields = [tuple(table.columns[f].at[c + table.offset].get(mode="promise_in_bounds") for c in cols)
+                  for f in range(5)]
+        return Contacts(*jax.lax.optimization_barrier(fields), cols)
     if math.prod(idx.shape[:-1]) >= SPLIT_GATHER_MIN and not isinstance(table, RowTable):
         columns = (boundary.points[:, 0], boundary.points[:, 1], boundary.normals[:, 0],
                    boundary.normals[:, 1], boundary.moments)
@@ -116,9 +150,14 @@ def gather_contacts(boundary: Boundary, indices, table=None) -> Contacts:
         return Contacts(*fields, cols)
     if table is None:
         table = contact_table(boundary)
-    rows = [take_rows(table, c) for c in cols]
-    field = lambda f: tuple(r[..., f] for r in rows)
-    return Contacts(field(0), field(1), field(2), field(3), field(4), cols)
+    return contacts_of_rows([take_rows(table, c) for c in cols], cols)
+
+
+def contacts_of_rows(rows, cols) -> Contacts:
+    """``Contacts`` of the four contacts' ``contact_table`` rows (..., 8)."""
+    field = lambda f: tuple(r[..., f] for r in rows)  # noqa: E731
+    return Contacts(field(TABLE_X), field(TABLE_Y), field(TABLE_AX), field(TABLE_AY), field(TABLE_MOMENT),
+                    tuple(cols))
 
 
 def contact_wrenches(boundary: Boundary, indices) -> jax.Array:
@@ -266,11 +305,14 @@ def accessibility_closure(boundary: Boundary, indices, tol: float = ACCESSIBILIT
     True
     """
     idx = wrap_indices(indices, boundary.count)
-    start = boundary.freedom_start[idx]
-    width = boundary.freedom_width[idx]
-    escapes = jnp.zeros(idx.shape[:-1], bool)
+    return accessibility_of_arcs(boundary.freedom_start[idx], boundary.freedom_width[idx], tol)
+
+
+def accessibility_of_arcs(start, width, tol: float = ACCESSIBILITY_TOL) -> jax.Array:
+    """``accessibility_closure`` of already gathered freedom arcs (start, width (..., 4))."""
+    escapes = jnp.zeros(start.shape[:-1], bool)
     for j in range(4):
-        on_all = jnp.ones(idx.shape[:-1], bool)
+        on_all = jnp.ones(start.shape[:-1], bool)
         for i in range(4):
             on_all &= _in_arc(start[..., j], start[..., i], width[..., i], tol)
         escapes |= on_all

@@ -28,6 +28,7 @@ compiled program, and can be vmapped over for parameter sweeps.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import math
 import tomllib
@@ -37,9 +38,11 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .boundary import Boundary
-from .closure import (FORM_CLOSURE_TOL, RowTable, accessibility_closure, contact_table, epsilon_of_contacts,
+from .closure import (FORM_CLOSURE_TOL, TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH, ColumnTable, RowTable,
+                      accessibility_of_arcs, contact_columns, contact_table, contacts_of_rows, epsilon_of_contacts,
                       gather_contacts, take_rows)
 from .objective import ObjectiveTerms, _terms, is_feasible_key, penalized, ranking_key
 
@@ -330,18 +333,18 @@ def selection_weights(keys, generation, structure: GAStructure) -> jax.Array:
     """
     power = 1.0 + jnp.log(generation.astype(jnp.float32)) / 100.0
     if structure.selection == "paper":
-        shifted = keys - jnp.min(keys)
+        shifted = keys - _reduce_leading(jnp.min, keys)
     elif structure.selection == "zero":
         f = jnp.where(is_feasible_key(keys), keys, 0.0)
-        shifted = f - jnp.min(f)
+        shifted = f - _reduce_leading(jnp.min, f)
     else:
         feasible = is_feasible_key(keys)
-        any_feasible = jnp.any(feasible)
-        low = jnp.min(jnp.where(feasible, keys, jnp.inf))
+        any_feasible = _reduce_leading(jnp.any, feasible)
+        low = _reduce_leading(jnp.min, jnp.where(feasible, keys, jnp.inf))
         shifted = jnp.where(
             any_feasible,
             jnp.where(feasible, keys - low, 0.0),
-            keys - jnp.min(keys),
+            keys - _reduce_leading(jnp.min, keys),
         )
     # x ** p as exp(p log x) (0 ** p = 0): vectorised, where XLA's pow is not on the CPU
     return jnp.exp(power * jnp.log(jnp.maximum(shifted, 0.0)))
@@ -357,13 +360,16 @@ def roulette(u, weights) -> jax.Array:
     """
     m = weights.shape[-1]
     # the cumulative sum as a product with a triangular matrix and the search as a count
-    # of compares: one dot and one fused reduction (cumsum and searchsorted lower to
-    # reduce-windows, ~30% of a 200-frame generation on the CPU)
-    upper = jnp.arange(m)[:, None] <= jnp.arange(m)[None, :]
+    # of compares: one dot and one fused reduction over j of [cum_j <= target_i]
+    # (cumsum and searchsorted lower to reduce-windows, ~30% of a 200-frame generation on
+    # the CPU)
+    # (index vectors and masks here and below are numpy constants: a jnp.arange is one
+    # more compiled kernel, ~8 ms of compile each on a 2-core CPU)
+    upper = np.triu(np.ones((m, m), np.float32))
     cum = jnp.dot(weights, upper.astype(weights.dtype), precision=jax.lax.Precision.HIGHEST)
     total = cum[-1]
     ok = (total > 0) & jnp.isfinite(total)
-    cum = jnp.where(ok, cum, jnp.arange(1, m + 1, dtype=cum.dtype))
+    cum = jnp.where(ok, cum, np.arange(1, m + 1).astype(cum.dtype))
     target = u * cum[-1]
     below = sum((cum[j] <= target).astype(jnp.int32) for j in range(m))  # unrolled: fuses into one loop
     return jnp.minimum(below, m - 1)
@@ -455,7 +461,7 @@ def uniform_stream(seed, counter, n: int) -> jax.Array:
     and deterministic, so the same key gives the same answer bit for bit."""
     c = jnp.asarray(counter, jnp.uint32)
     base = _mix32(seed[0] ^ _mix32(c ^ seed[1]))
-    bits = _mix32(base + jnp.arange(n, dtype=jnp.uint32) * jnp.uint32(_GOLDEN))
+    bits = _mix32(base + np.arange(n, dtype=np.uint32) * np.uint32(_GOLDEN))  # (wraps mod 2^32)
     return (bits >> 8).astype(jnp.float32) * jnp.float32(2.0**-24)
 
 
@@ -466,19 +472,36 @@ def generation_uniforms(seed, generation, m: int):
     return u[:m], u[m : 2 * m].reshape(2, m // 2), u[2 * m :].reshape(3, m, 4)
 
 
+#: XLA's CPU backend splits a reduction over more than this many elements into a
+#: reduce-window and a reduce (two kernels, the first one slow).
+_REDUCE_BLOCK = 32
+
+
+def _reduce_leading(reduce, x):
+    """``reduce(x, axis=0)`` (jnp.min, max, sum or any; over the genomes, or the pool's
+    slots) as blocks of at most _REDUCE_BLOCK, reduced at once, and the block results
+    combined elementwise: one fused reduction where XLA would emit a reduce-window and a
+    reduce (for m = 60, ~1/6 of a pool generation's kernels)."""
+    m = x.shape[0]
+    block = max(d for d in range(1, _REDUCE_BLOCK + 1) if m % d == 0)
+    parts = reduce(x.reshape((m // block, block) + x.shape[1:]), axis=1)
+    combine = {jnp.min: jnp.minimum, jnp.max: jnp.maximum, jnp.sum: jnp.add, jnp.any: jnp.logical_or}[reduce]
+    return functools.reduce(combine, [parts[i] for i in range(m // block)])
+
+
 def _first_index(mask):
     """The first True of a 1-d mask (its length when none): argmax/argmin as two plain
     reductions (a variadic arg-reduce does not vectorise on the CPU)."""
     n = mask.shape[-1]
-    return jnp.min(jnp.where(mask, jnp.arange(n), n), axis=-1)
+    return _reduce_leading(jnp.min, jnp.where(mask, np.arange(n, dtype=np.int32), n))
 
 
 def _row(genomes, i):
     """genomes[i] as a masked sum (a one-row gather, cheaper batched on the CPU)."""
-    pick = jnp.arange(genomes.shape[0]) == i
+    pick = np.arange(genomes.shape[0], dtype=np.int32) == i
     if genomes.dtype == jnp.bool_:
-        return jnp.any(pick[:, None] & genomes, axis=0)
-    return jnp.sum(jnp.where(pick[:, None], genomes, 0), axis=0).astype(genomes.dtype)
+        return _reduce_leading(jnp.any, pick[:, None] & genomes)
+    return _reduce_leading(jnp.sum, jnp.where(pick[:, None], genomes, 0)).astype(genomes.dtype)
 
 
 def _sort4(x):
@@ -493,14 +516,17 @@ def _sort4(x):
 
 
 # ------------------------------------------------------------------ evaluation
-def evaluate(boundary: Boundary, genomes, params: GAParams, structure: GAStructure, table=None, reference=None):
+def evaluate(boundary: Boundary, genomes, params: GAParams, structure: GAStructure, table=None, reference=None,
+             *, in_range: bool = False):
     """Objective terms and ranking keys of genomes on one boundary.
 
     With ``reference`` (4, 2) points (the previous frame's grasp), a feasible genome's key
     is its value minus ``params.travel_weight`` times its matched finger travel (mm).
+    ``in_range``: every decoded index is in [0, count) (true of the GA's genomes: they are
+    drawn, mutated and seeded in range), so no modulo is taken.
     """
     idx, bad_bits = decode(genomes, structure)
-    con = gather_contacts(boundary, idx, table)
+    con = gather_contacts(boundary, idx, table, in_range=in_range)
     terms = _terms(con, boundary.rho, params.min_separation_mm, FORM_CLOSURE_TOL)
     terms = terms._replace(violations=terms.violations + bad_bits.astype(jnp.int32))
     key = ranking_key(terms)
@@ -530,14 +556,14 @@ def matched_travel(points, reference):
 
 
 # ------------------------------------------------------------------ the run loop
-def init_state(seed, boundary: Boundary, params: GAParams, structure: GAStructure, init=None) -> GAState:
+def init_state(seed, count, bucket: int, structure: GAStructure, init=None) -> GAState:
     """The first generation (drawn, or seeded with ``init`` (k, 4) indices), not yet
-    evaluated; ``seed`` is the frame's two seed words (``seed_words``)."""
+    evaluated, of a frame of ``count`` points padded to ``bucket``; ``seed`` is the
+    frame's two seed words (``seed_words``)."""
     m = structure.generation_size
-    bucket = boundary.points.shape[-2]
-    genomes = draw_genomes(seed, m, boundary.count, structure, bucket)
+    genomes = draw_genomes(seed, m, count, structure, bucket)
     if init is not None:
-        seeds = encode(jnp.mod(init, boundary.count), structure, bucket)
+        seeds = encode(jnp.mod(init, count), structure, bucket)
         genomes = genomes.at[: seeds.shape[0]].set(seeds)
     return GAState(
         genomes=genomes,
@@ -560,14 +586,14 @@ def step(state: GAState, boundary: Boundary, params: GAParams, structure: GAStru
     if structure.encoding == "positions":  # children are sorted here, where they are
         genomes = _sort4(genomes)          # materialised (sorted in the reproduction's fusion,
         # every gene recomputed all four mutated genes and their uniforms: 2x a generation)
-    _, keys = evaluate(boundary, genomes, params, structure, table, reference)
-    slots = jnp.arange(m)
+    _, keys = evaluate(boundary, genomes, params, structure, table, reference, in_range=True)
+    slots = np.arange(m, dtype=np.int32)
     if structure.elitism == "paper":  # the worst of the new generation <- previous best
         # (masks rather than scatters: a vmapped scatter is slow on the CPU)
-        put = (slots == _first_index(keys == jnp.min(keys))) & (t > 1)
+        put = (slots == _first_index(keys == _reduce_leading(jnp.min, keys))) & (t > 1)
         genomes = jnp.where(put[:, None], state.best_genome[None], genomes)
         keys = jnp.where(put, state.best_key, keys)
-    gen_best_key = jnp.max(keys)
+    gen_best_key = _reduce_leading(jnp.max, keys)
     gen_best = _first_index(keys == gen_best_key)
     new_best_key = jnp.maximum(state.best_key, gen_best_key)
     gain = new_best_key - state.best_key
@@ -603,9 +629,9 @@ def run_frame(seed, boundary, params, init, structure: GAStructure, history_leng
       history_length: record the best key of each of that many generations (0: none).
       reference: None or (4, 2) points of the previous grasp (the travel term).
     """
-    table = contact_table(boundary)
+    table = ColumnTable(contact_columns(boundary), 0)
     gene_table = gene_distribution(boundary, structure)
-    state = init_state(seed, boundary, params, structure, init)
+    state = init_state(seed, boundary.count, boundary.points.shape[-2], structure, init)
     hist = jnp.full((max(history_length, 1),), -jnp.inf, jnp.float32)
 
     def cond(carry):
@@ -622,36 +648,6 @@ def run_frame(seed, boundary, params, init, structure: GAStructure, history_leng
     return state, (hist if history_length else None)
 
 
-def finalize(boundary: Boundary, state: GAState, params: GAParams, structure: GAStructure, history=None,
-             reference=None) -> SolveResult:
-    """The solve result of a finished state (one frame: a ``GAState``, or anything with its
-    ``best_genome``, ``generation`` and ``stop_reason``), after the config's polish."""
-    idx, bad_bits = decode(state.best_genome[None], structure)
-    idx = _sort4(jnp.mod(idx[0], boundary.count))
-    bad = bad_bits[0]
-    if structure.polish != "none":
-        idx, _, _ = polish(boundary, idx, params, moves=POLISH_MOVES[structure.polish],
-                           reference=reference)
-        bad = jnp.bool_(False)  # polish works on positions: exactly four fingers
-    con = gather_contacts(boundary, idx)
-    terms = _terms(con, boundary.rho, params.min_separation_mm, FORM_CLOSURE_TOL)
-    terms = terms._replace(violations=terms.violations + bad.astype(jnp.int32))
-    return SolveResult(
-        indices=idx,
-        points=boundary.points[idx],
-        normals=boundary.normals[idx],
-        objective=penalized(terms),
-        value=terms.value,
-        violations=terms.violations,
-        epsilon=epsilon_of_contacts(con, boundary.rho),  # the contacts gathered once (compiles faster)
-        form_closure=terms.form_closure,
-        accessibility_closure=accessibility_closure(boundary, idx),
-        generations=state.generation,
-        stop_reason=state.stop_reason,
-        history=history,
-    )
-
-
 #: Frames a batch runs at once (``solve_batch``'s work pool). A frame that stops hands its
 #: slot to the next waiting frame, so a batch of F frames costs about sum(generations) /
 #: slots generations of ``slots`` frames, not max(generations) generations of all F (the
@@ -660,18 +656,33 @@ def finalize(boundary: Boundary, state: GAState, params: GAParams, structure: GA
 POOL_SLOTS = 64
 
 
-def _solve_pool(boundaries, params, seeds, init, structure: GAStructure, history_length: int, slots: int):
+def _pool_carry0(n: int, k: int, structure: GAStructure, bucket: int, history_length: int):
+    """The pool's first loop carry, in numpy: (slot frames, busy, slot states, next
+    frame, per-frame records, histories). It is an argument of the compiled program:
+    zeros made inside it are one compiled kernel per buffer (~8 ms of compile each on a
+    2-core CPU)."""
+    state0 = _free_slots(k, structure, bucket)  # every slot free: filled in the loop
+    done = _FrameRecord(  # per frame, filled as frames stop: what finalize_frames reads
+        np.zeros((n,) + state0.best_genome.shape[1:], state0.best_genome.dtype),
+        np.zeros((n,), np.int32), np.zeros((n,), np.int32))
+    hist = np.full((n, max(history_length, 1)), -np.inf, np.float32)
+    return np.zeros((k,), np.int32), np.zeros((k,), bool), state0, np.int32(0), done, hist
+
+
+def _solve_pool(boundaries, params, seeds, init, structure: GAStructure, history_length: int, slots: int,
+                carry0):
     """The GA of F frames in a pool of ``slots`` (<= F) slots: one ``lax.while_loop`` over
     generations; each iteration gives the free slots to the next frames in order, then
     runs one generation of every busy slot (vmapped). Every frame runs exactly the
     generations it runs alone (same seed words, same stop rule), so the answer does not
-    depend on ``slots``. Returns (per-frame ``_FrameRecord``, histories or None)."""
+    depend on ``slots``. ``carry0``: ``_pool_carry0``. Returns (per-frame
+    ``_FrameRecord``, histories or None)."""
     n, bucket = boundaries.points.shape[:2]
     k = min(slots, n)
     batched = GAParams(*(jnp.ndim(v) > 0 for v in params))
-    # every frame's contact rows (and gene tables) in one shared array: a slot indexes it
-    # with its frame's offset, so handing a slot to another frame copies nothing
-    table = contact_table(boundaries).reshape(n * bucket, -1)
+    # every frame's contact fields (and gene tables) in one shared array: a slot indexes
+    # it with its frame's offset, so handing a slot to another frame copies nothing
+    columns = contact_columns(boundaries)
     genes = jax.vmap(lambda b: gene_distribution(b, structure))(boundaries)
     genes = None if genes is None else genes.reshape(-1)
 
@@ -681,21 +692,12 @@ def _solve_pool(boundaries, params, seeds, init, structure: GAStructure, history
     def frame(fid):  # what one slot's generation reads of its frame fid: (boundary, params, tables)
         lite = _FrameScalars(boundaries.count[fid], boundaries.rho[fid])
         gene_table = None if genes is None else RowTable(genes, fid * GENE_TABLE_SIZE)
-        return lite, params_of(fid), RowTable(table, fid * bucket), gene_table
+        return lite, params_of(fid), ColumnTable(columns, fid * bucket), gene_table
 
     def start(fid):
-        b = jax.tree_util.tree_map(lambda x: x[fid], boundaries)
         i = None if init is None else init[fid]
-        return init_state(seeds[fid], b, params_of(fid), structure, i)
+        return init_state(seeds[fid], boundaries.count[fid], bucket, structure, i)
 
-    zeros = lambda tree: jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), tree)  # noqa: E731
-    no_frame = jnp.zeros((k,), jnp.int32)
-    state0 = zeros(jax.eval_shape(jax.vmap(start), no_frame))  # every slot free: filled in the loop
-    done = _FrameRecord(  # per frame, filled as frames stop: what finalize reads
-        jnp.zeros((n,) + state0.best_genome.shape[1:], state0.best_genome.dtype),
-        jnp.zeros((n,), jnp.int32), jnp.zeros((n,), jnp.int32))
-    hist = jnp.full((n, max(history_length, 1)), -jnp.inf, jnp.float32)
-    carry0 = (no_frame, jnp.zeros((k,), bool), state0, jnp.int32(0), done, hist)
 
     def one_step(st, fid):
         lite, p, tab, gene_table = frame(fid)
@@ -705,7 +707,10 @@ def _solve_pool(boundaries, params, seeds, init, structure: GAStructure, history
         fid, busy, state, next_fid, out, h = carry
         # free slots take the next frames (a frame's first generation is drawn here)
         free = ~busy
-        want = next_fid + jnp.cumsum(free.astype(jnp.int32)) - 1
+        slot = np.arange(k)
+        # want[s] = next_fid + (free slots up to s) - 1, a cumsum as a masked sum (XLA's
+        # CPU cumsum is five small kernels)
+        want = next_fid + _reduce_leading(jnp.sum, (free[:, None] & (slot[:, None] <= slot[None, :])).astype(jnp.int32)) - 1
         refill = free & (want < n)
 
         def give(args):
@@ -714,9 +719,9 @@ def _solve_pool(boundaries, params, seeds, init, structure: GAStructure, history
             fresh = jax.vmap(start)(fid)
             return fid, jax.tree_util.tree_map(lambda a, b: jnp.where(_expand(refill, a), a, b), fresh, state)
 
-        fid, state = jax.lax.cond(jnp.any(refill), give, lambda a: a, (fid, state))
+        fid, state = jax.lax.cond(_reduce_leading(jnp.any, refill), give, lambda a: a, (fid, state))
         busy = busy | refill
-        next_fid = next_fid + jnp.sum(refill.astype(jnp.int32))
+        next_fid = next_fid + _reduce_leading(jnp.sum, refill.astype(jnp.int32))
         # one generation of every busy slot
         new = jax.vmap(one_step)(state, fid)
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(_expand(busy, a), a, b), new, state)
@@ -729,8 +734,18 @@ def _solve_pool(boundaries, params, seeds, init, structure: GAStructure, history
         out = jax.tree_util.tree_map(lambda o, v: o.at[at].set(v, mode="drop"), out, record)
         return fid, busy & ~stopped, new, next_fid, out, h
 
-    carry = jax.lax.while_loop(lambda c: jnp.any(c[1]) | (c[3] < n), body, carry0)
+    carry = jax.lax.while_loop(lambda c: _reduce_leading(jnp.any, c[1]) | (c[3] < n), body, carry0)
     return carry[4], (carry[5] if history_length else None)
+
+
+def _free_slots(k: int, structure: GAStructure, bucket: int) -> GAState:
+    """k free slots' states (numpy zeros, the shapes and types ``init_state`` gives)."""
+    m = structure.generation_size
+    genome = (4, np.int32) if structure.encoding == "positions" else (bucket, np.bool_)
+    i32 = lambda *shape: np.zeros((k,) + shape, np.int32)  # noqa: E731
+    return GAState(genomes=np.zeros((k, m, genome[0]), genome[1]), key=np.zeros((k, m), np.float32),
+                   best_genome=np.zeros((k, genome[0]), genome[1]), best_key=np.zeros((k,), np.float32),
+                   generation=i32(), stall=i32(), stop_reason=i32(), seed=np.zeros((k, 2), np.uint32))
 
 
 class _FrameScalars(NamedTuple):
@@ -742,7 +757,7 @@ class _FrameScalars(NamedTuple):
 
 
 class _FrameRecord(NamedTuple):
-    """What ``finalize`` reads of a finished frame's ``GAState``."""
+    """What ``finalize_frames`` reads of a finished frame's ``GAState``."""
 
     best_genome: jax.Array
     generation: jax.Array
@@ -754,26 +769,67 @@ def _expand(mask, like):
     return mask.reshape(mask.shape + (1,) * (jnp.ndim(like) - 1))
 
 
-@partial(jax.jit, static_argnames=("structure", "history_length", "slots"))
-def _solve_batch_jit(boundaries, params, keys, init, structure: GAStructure, history_length: int,
-                     slots: int = POOL_SLOTS):
+#: XLA options of the GA's programs: LLVM at -O1 instead of -O2 compiles a 200-frame
+#: batch ~15% faster and runs it as fast (measured: README, "GA").
+COMPILER_OPTIONS = {"xla_backend_optimization_level": 1}
+
+
+@partial(jax.jit, static_argnames=("structure", "history_length", "slots"), compiler_options=COMPILER_OPTIONS)
+def _solve_batch_jit(boundaries, params, keys, init, carry0, structure: GAStructure, history_length: int,
+                     slots: int):
     n = boundaries.points.shape[0]
     seeds = frame_seeds(keys, n)
-    states, hists = _solve_pool(boundaries, params, seeds, init, structure, history_length, slots)
+    states, hists = _solve_pool(boundaries, params, seeds, init, structure, history_length, slots, carry0)
     per_frame = jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, (n,) + jnp.shape(v)), params)
     return finalize_frames(boundaries, states, per_frame, structure, hists)
 
 
-def finalize_frames(boundaries, states, params, structure: GAStructure, histories=None, references=None):
-    """``finalize`` of many frames (every argument with a leading frame axis): vmapped,
-    or frame by frame (``lax.map``) for the pair and triple polish, whose N^2 trials per
-    frame vmapped over frames run ~6x slower on the CPU and take memory per frame."""
-    def fin(args):
-        b, s, p, h, r = args
-        return finalize(b, s, p, structure, h, reference=r)
+def finalize_frames(boundaries, states, params, structure: GAStructure, histories=None, references=None,
+                    table=None) -> SolveResult:
+    """The solve results of finished frames (every argument with a leading frame axis F;
+    ``states`` a ``GAState`` or anything with its ``best_genome``, ``generation`` and
+    ``stop_reason``), after the config's polish.
 
-    args = (boundaries, states, params, histories, references)
-    return jax.lax.map(fin, args) if structure.polish in ("pairs", "triples") else jax.vmap(fin)(args)
+    The polish runs frame by frame (vmapped, or ``lax.map`` for the pair and triple
+    polish, whose N^2 trials per frame vmapped over frames run ~6x slower on the CPU and
+    take memory per frame); the results are then gathered for all frames at once from
+    one table of contact rows (``table``: ``contact_table(boundaries)`` as (F x bucket,
+    8) rows, computed when not given), not vmapped: a vmapped gather compiles to several
+    kernels per field.
+    """
+    n, bucket = boundaries.points.shape[:2]
+    idx, bad = decode(states.best_genome, structure)  # the F best genomes, decoded at once
+    idx = _sort4(idx)  # (genomes are in [0, count): see evaluate)
+    if structure.polish != "none":
+        def polish_one(args):
+            b, i, p, r = args
+            return polish(b, i, p, moves=POLISH_MOVES[structure.polish], reference=r)[0]
+
+        args = (boundaries, idx, params, references)
+        idx = jax.lax.map(polish_one, args) if structure.polish in ("pairs", "triples") else jax.vmap(polish_one)(args)
+        bad = jnp.zeros_like(bad)  # polish works on positions: exactly four fingers
+    if table is None:
+        table = contact_table(boundaries).reshape(n * bucket, -1)
+    cols = [idx[:, j] for j in range(4)]
+    rows = [take_rows(RowTable(table, np.arange(n, dtype=np.int32) * bucket), c) for c in cols]  # (F, 8)
+    con = contacts_of_rows(rows, cols)
+    terms = _terms(con, boundaries.rho, params.min_separation_mm, FORM_CLOSURE_TOL)
+    terms = terms._replace(violations=terms.violations + bad.astype(jnp.int32))
+    arcs = [jnp.stack([r[:, column] for r in rows], -1) for column in (TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH)]
+    return SolveResult(
+        indices=idx,
+        points=jnp.stack([jnp.stack(con.px, -1), jnp.stack(con.py, -1)], -1),
+        normals=jnp.stack([jnp.stack(con.ax, -1), jnp.stack(con.ay, -1)], -1),
+        objective=penalized(terms),
+        value=terms.value,
+        violations=terms.violations,
+        epsilon=epsilon_of_contacts(con, boundaries.rho),
+        form_closure=terms.form_closure,
+        accessibility_closure=accessibility_of_arcs(*arcs),
+        generations=states.generation,
+        stop_reason=states.stop_reason,
+        history=histories,
+    )
 
 
 def solve_batch(
@@ -821,7 +877,9 @@ def solve_batch(
     length = config.max_generations if history else 0
     if not isinstance(slots, int) or isinstance(slots, bool) or slots < 1:
         raise ValueError(f"slots must be a positive integer, got {slots!r}")
-    return _solve_batch_jit(boundaries, params, keys, init, config.structure(), length, min(slots, n))
+    slots = min(slots, n)
+    carry0 = _pool_carry0(n, slots, config.structure(), boundaries.points.shape[1], length)
+    return _solve_batch_jit(boundaries, params, keys, init, carry0, config.structure(), length, slots)
 
 
 def solve(boundary: Boundary, config: GAConfig | None = None, key=None, init=None, **kwargs) -> SolveResult:

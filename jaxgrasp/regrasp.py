@@ -29,6 +29,7 @@ import numpy as np
 
 from .boundary import Boundary
 from .ga import (
+    COMPILER_OPTIONS,
     GAConfig,
     GAParams,
     GAStructure,
@@ -165,7 +166,8 @@ def _frames_step(carry: TrackCarry, frames: Boundary, t, lengths, seeds, params:
     return carry, (res, per_finger, total, mapped, valid)
 
 
-@partial(jax.jit, static_argnames=("cold", "warm", "cold_first", "mapping", "n_mutants", "use_travel"))
+@partial(jax.jit, static_argnames=("cold", "warm", "cold_first", "mapping", "n_mutants", "use_travel"),
+         compiler_options=COMPILER_OPTIONS)
 def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, radius, cold, warm, cold_first,
                mapping, n_mutants, use_travel):
     """All sequences: ``lax.scan`` over the frames (time-major), frame 0 cold when

@@ -557,3 +557,39 @@ def test_vmap_over_padded_boundaries_matches_one_by_one(suite):
 
 
 KERNELS = {"fc": form_closure, "eps": epsilon_quality, "acc": accessibility_closure, "obj": paper_objective}
+
+
+def test_row_and_column_tables_gather_the_same_contacts(suite):
+    """The GA's shared tables (one array for many frames, each frame at its offset) give
+    the contacts ``gather_contacts`` gives on each frame alone, bit for bit; the table's
+    spare columns hold the freedom arcs that a grasp's report reads."""
+    from jaxgrasp.closure import (TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH, ColumnTable, RowTable, contact_columns,
+                                  contact_table, gather_contacts)
+
+    batch = suite.boundaries()
+    frames = np.array([0, 7, 99, 199])
+    n, bucket = batch.points.shape[:2]
+    rng = np.random.default_rng(5)
+    counts = np.asarray(batch.count)[frames]
+    quads = jnp.asarray((rng.random((len(frames), 50, 4)) * counts[:, None, None]).astype(np.int32))
+    rows = contact_table(batch).reshape(n * bucket, -1)
+    tables = {"rows": RowTable(rows, None), "columns": ColumnTable(contact_columns(batch), None)}
+    for name, table in tables.items():
+        @jax.jit
+        def gathered(q, table=table):
+            def one(f, q):
+                lite = batch.select(f)
+                return gather_contacts(lite, q, table._replace(offset=f * bucket), in_range=True)
+            return jax.vmap(one)(jnp.asarray(frames), q)
+
+        got = gathered(quads)
+        for k, f in enumerate(frames):
+            want = gather_contacts(batch.select(int(f)), quads[k])
+            for field in ("px", "py", "ax", "ay", "moment", "index"):
+                for j in range(4):
+                    np.testing.assert_array_equal(np.asarray(getattr(got, field)[j][k]),
+                                                  np.asarray(getattr(want, field)[j]), err_msg=f"{name} {field}")
+    np.testing.assert_array_equal(np.asarray(rows[:, TABLE_FREEDOM_START]).reshape(n, bucket),
+                                  np.asarray(batch.freedom_start))
+    np.testing.assert_array_equal(np.asarray(rows[:, TABLE_FREEDOM_WIDTH]).reshape(n, bucket),
+                                  np.asarray(batch.freedom_width))

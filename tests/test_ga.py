@@ -287,3 +287,36 @@ def test_unordered_pairs_enumerate_each_placement_once():
     got = np.asarray(ga._unordered_pair(k))
     want = np.array([(x, y) for y in range(331) for x in range(y + 1)])
     np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("m", [4, 6, 60, 64, 74, 100])
+def test_reductions_over_the_genomes_match_numpy(m):
+    """``_reduce_leading`` (blocks of at most 32, then combined) is the plain reduction."""
+    x = np.random.default_rng(m).normal(size=(m, 3, 5)).astype(np.float32)
+    for reduce, ref in ((jnp.min, np.min), (jnp.max, np.max)):
+        np.testing.assert_array_equal(np.asarray(ga._reduce_leading(reduce, jnp.asarray(x))), ref(x, axis=0))
+    ints = (x * 100).astype(np.int32)
+    np.testing.assert_array_equal(np.asarray(ga._reduce_leading(jnp.sum, jnp.asarray(ints))), ints.sum(axis=0))
+    mask = x > 1.5
+    np.testing.assert_array_equal(np.asarray(ga._reduce_leading(jnp.any, jnp.asarray(mask))), mask.any(axis=0))
+    assert int(ga._first_index(jnp.asarray(np.arange(m) == m - 2))) == m - 2
+    assert int(ga._first_index(jnp.zeros(m, bool))) == m
+
+
+def test_batch_results_are_the_kernels_of_the_chosen_grasps(suite_small):
+    """Every field of a batch result is what the public kernels give for its grasp on its
+    own frame (the results are gathered for all frames at once from one table)."""
+    b = suite_small.boundaries()
+    r = jg.solve_batch(b, FAST, jax.random.key(3))
+    n = b.points.shape[0]
+    assert n > 2
+    for f in range(n):
+        one, idx = b.select(f), r.indices[f]
+        terms = jg.paper_terms(one, idx)
+        np.testing.assert_array_equal(np.asarray(r.points[f]), np.asarray(one.points[idx]))
+        np.testing.assert_array_equal(np.asarray(r.normals[f]), np.asarray(one.normals[idx]))
+        assert float(r.value[f]) == float(terms.value) and int(r.violations[f]) == int(terms.violations)
+        assert float(r.objective[f]) == float(jg.paper_objective(one, idx))
+        assert bool(r.form_closure[f]) == bool(jg.form_closure(one, idx))
+        assert bool(r.accessibility_closure[f]) == bool(jg.accessibility_closure(one, idx))
+        np.testing.assert_allclose(float(r.epsilon[f]), float(jg.epsilon_quality(one, idx)), rtol=1e-6, atol=1e-7)
