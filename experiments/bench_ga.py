@@ -12,10 +12,10 @@ shapes, ~150-300 points each, all on one bucket):
   - 200 frames: ``solve_batch`` on ``synthetic_suite(0).boundaries()``: the first call
     (compilation included), the time JAX itself reports compiling (tracing, lowering and
     XLA compilation, through ``jax.monitoring``), and calls after compilation (with new
-    keys). The frames run in lock step until the last one stops, so the batch time is set
-    by the slowest frame. For ``GAConfig.paper()`` the batch takes minutes on a small CPU,
-    so by default its after-compile time is the first call minus the measured compile
-    time (``--paper-batch-repeats 1`` times a real second call);
+    keys). The frames run in ``solve_batch``'s work pool (64 slots: a stopped frame's slot
+    takes the next frame). By default the after-compile time of the ``GAConfig.paper()``
+    batch is the first call minus the measured compile time (``--paper-batch-repeats 1``
+    times a real second call);
 * PyGAD and DEAP (experiments/_baselines.py: the paper's GA as close as each library
   allows, the objective in vectorised float64 numpy for the whole population each
   generation), per frame on a subset of the shapes, each run up to 5000 generations,

@@ -93,8 +93,9 @@ class ColumnTable(NamedTuple):
 
     :func:`gather_contacts` gathers each field into its own contiguous array and keeps
     the maths out of the gather's loop (an optimization barrier), so that the maths
-    vectorises: in a while loop (one GA generation of 64 x 60 genomes) this is 2.3x
-    faster than a row gather per contact fused with the maths (experiments/bench_kernels.py)."""
+    vectorises: in a while loop (one GA generation of 64 x 60 genomes) this is 2.5x
+    faster than a row gather per contact fused with the maths (experiments/bench_kernels.py,
+    section 3)."""
 
     columns: jax.Array
     offset: jax.Array

@@ -701,7 +701,7 @@ def _solve_pool(boundaries, params, seeds, init, structure: GAStructure, history
 
     def one_step(st, fid):
         lite, p, tab, gene_table = frame(fid)
-        return step(st, lite, p, structure, tab, None, gene_table)
+        return step(st, lite, p, structure, tab, None, gene_table)._replace(key=None)
 
     def body(carry):
         fid, busy, state, next_fid, out, h = carry
@@ -716,7 +716,7 @@ def _solve_pool(boundaries, params, seeds, init, structure: GAStructure, history
         def give(args):
             fid, state = args
             fid = jnp.where(refill, want, fid)
-            fresh = jax.vmap(start)(fid)
+            fresh = jax.vmap(start)(fid)._replace(key=None)
             return fid, jax.tree_util.tree_map(lambda a, b: jnp.where(_expand(refill, a), a, b), fresh, state)
 
         fid, state = jax.lax.cond(_reduce_leading(jnp.any, refill), give, lambda a: a, (fid, state))
@@ -739,11 +739,12 @@ def _solve_pool(boundaries, params, seeds, init, structure: GAStructure, history
 
 
 def _free_slots(k: int, structure: GAStructure, bucket: int) -> GAState:
-    """k free slots' states (numpy zeros, the shapes and types ``init_state`` gives)."""
+    """k free slots' states (numpy zeros, the shapes and types ``init_state`` gives; no
+    ``key``: the pool does not carry the last generation's keys, which nothing reads)."""
     m = structure.generation_size
     genome = (4, np.int32) if structure.encoding == "positions" else (bucket, np.bool_)
     i32 = lambda *shape: np.zeros((k,) + shape, np.int32)  # noqa: E731
-    return GAState(genomes=np.zeros((k, m, genome[0]), genome[1]), key=np.zeros((k, m), np.float32),
+    return GAState(genomes=np.zeros((k, m, genome[0]), genome[1]), key=None,
                    best_genome=np.zeros((k, genome[0]), genome[1]), best_key=np.zeros((k,), np.float32),
                    generation=i32(), stall=i32(), stop_reason=i32(), seed=np.zeros((k, 2), np.uint32))
 
