@@ -177,15 +177,17 @@ class GAConfig:
                            self.gene_sampling)
 
     def params(self) -> "GAParams":
-        f32 = jnp.float32
+        """The traced part, as 0-d numpy arrays (they go to the device with the call; seven
+        jnp.asarray calls cost ~20 ms of small compiles on the first call)."""
+        f32 = np.float32
         return GAParams(
-            crossover_rate=jnp.asarray(self.crossover_rate, f32),
-            mutation_rate=jnp.asarray(self.mutation_rate, f32),
-            max_generations=jnp.asarray(self.max_generations, jnp.int32),
-            stall_generations=jnp.asarray(self.stall_generations, jnp.int32),
-            gain_tol=jnp.asarray(self.gain_tol, f32),
-            min_separation_mm=jnp.asarray(self.min_separation_mm, f32),
-            travel_weight=jnp.asarray(self.travel_weight, f32),
+            crossover_rate=np.asarray(self.crossover_rate, f32),
+            mutation_rate=np.asarray(self.mutation_rate, f32),
+            max_generations=np.asarray(self.max_generations, np.int32),
+            stall_generations=np.asarray(self.stall_generations, np.int32),
+            gain_tol=np.asarray(self.gain_tol, f32),
+            min_separation_mm=np.asarray(self.min_separation_mm, f32),
+            travel_weight=np.asarray(self.travel_weight, f32),
         )
 
 
