@@ -362,11 +362,10 @@ def roulette(u, weights) -> jax.Array:
     """
     m = weights.shape[-1]
     # the cumulative sum as a product with a triangular matrix and the search as a count
-    # of compares: one dot and one fused reduction over j of [cum_j <= target_i]
-    # (cumsum and searchsorted lower to reduce-windows, ~30% of a 200-frame generation on
-    # the CPU)
-    # (index vectors and masks here and below are numpy constants: a jnp.arange is one
-    # more compiled kernel, ~8 ms of compile each on a 2-core CPU)
+    # of compares: one dot and one fused reduction (cumsum and searchsorted lower to
+    # reduce-windows, ~30% of a 200-frame generation on the CPU). Index vectors and masks
+    # here and below are numpy constants: a jnp.arange is one more compiled kernel, ~8 ms
+    # of compile each on a 2-core CPU.
     upper = np.triu(np.ones((m, m), np.float32))
     cum = jnp.dot(weights, upper.astype(weights.dtype), precision=jax.lax.Precision.HIGHEST)
     total = cum[-1]
@@ -787,8 +786,8 @@ def _solve_batch_jit(boundaries, params, keys, init, carry0, structure: GAStruct
     return finalize_frames(boundaries, states, per_frame, structure, hists)
 
 
-def finalize_frames(boundaries, states, params, structure: GAStructure, histories=None, references=None,
-                    table=None) -> SolveResult:
+def finalize_frames(boundaries, states, params, structure: GAStructure, histories=None,
+                    references=None) -> SolveResult:
     """The solve results of finished frames (every argument with a leading frame axis F;
     ``states`` a ``GAState`` or anything with its ``best_genome``, ``generation`` and
     ``stop_reason``), after the config's polish.
@@ -796,9 +795,8 @@ def finalize_frames(boundaries, states, params, structure: GAStructure, historie
     The polish runs frame by frame (vmapped, or ``lax.map`` for the pair and triple
     polish, whose N^2 trials per frame vmapped over frames run ~6x slower on the CPU and
     take memory per frame); the results are then gathered for all frames at once from
-    one table of contact rows (``table``: ``contact_table(boundaries)`` as (F x bucket,
-    8) rows, computed when not given), not vmapped: a vmapped gather compiles to several
-    kernels per field.
+    one table of contact rows (``contact_table`` of all frames, (F x bucket, 8)), not
+    vmapped: a vmapped gather compiles to several kernels per field.
     """
     n, bucket = boundaries.points.shape[:2]
     idx, bad = decode(states.best_genome, structure)  # the F best genomes, decoded at once
@@ -811,8 +809,7 @@ def finalize_frames(boundaries, states, params, structure: GAStructure, historie
         args = (boundaries, idx, params, references)
         idx = jax.lax.map(polish_one, args) if structure.polish in ("pairs", "triples") else jax.vmap(polish_one)(args)
         bad = jnp.zeros_like(bad)  # polish works on positions: exactly four fingers
-    if table is None:
-        table = contact_table(boundaries).reshape(n * bucket, -1)
+    table = contact_table(boundaries).reshape(n * bucket, -1)
     cols = [idx[:, j] for j in range(4)]
     rows = [take_rows(RowTable(table, np.arange(n, dtype=np.int32) * bucket), c) for c in cols]  # (F, 8)
     con = contacts_of_rows(rows, cols)
