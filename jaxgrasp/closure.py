@@ -139,16 +139,12 @@ def gather_contacts(boundary: Boundary, indices, table=None, *, in_range: bool =
     """
     idx = jnp.asarray(indices, jnp.int32) if in_range else wrap_indices(indices, boundary.count)
     cols = tuple(idx[..., j] for j in range(4))
+    if math.prod(idx.shape[:-1]) >= SPLIT_GATHER_MIN and not isinstance(table, (RowTable, ColumnTable)):
+        table = ColumnTable(contact_columns(boundary), 0)  # a large batch of one frame: split
     if isinstance(table, ColumnTable):
         fields = [tuple(table.columns[f].at[c + table.offset].get(mode="promise_in_bounds") for c in cols)
                   for f in range(5)]
         return Contacts(*jax.lax.optimization_barrier(fields), cols)
-    if math.prod(idx.shape[:-1]) >= SPLIT_GATHER_MIN and not isinstance(table, RowTable):
-        columns = (boundary.points[:, 0], boundary.points[:, 1], boundary.normals[:, 0],
-                   boundary.normals[:, 1], boundary.moments)
-        fields = [tuple(col[c] for c in cols) for col in columns]
-        fields = jax.lax.optimization_barrier(fields)
-        return Contacts(*fields, cols)
     if table is None:
         table = contact_table(boundary)
     return contacts_of_rows([take_rows(table, c) for c in cols], cols)

@@ -711,7 +711,8 @@ def _solve_pool(boundaries, params, seeds, init, structure: GAStructure, history
         slot = np.arange(k)
         # want[s] = next_fid + (free slots up to s) - 1, a cumsum as a masked sum (XLA's
         # CPU cumsum is five small kernels)
-        want = next_fid + _reduce_leading(jnp.sum, (free[:, None] & (slot[:, None] <= slot[None, :])).astype(jnp.int32)) - 1
+        up_to = (free[:, None] & (slot[:, None] <= slot[None, :])).astype(jnp.int32)
+        want = next_fid + _reduce_leading(jnp.sum, up_to) - 1
         refill = free & (want < n)
 
         def give(args):
@@ -751,8 +752,9 @@ def _free_slots(k: int, structure: GAStructure, bucket: int) -> GAState:
 
 
 class _FrameScalars(NamedTuple):
-    """The parts of a ``Boundary`` a generation reads when its contact rows come from a
-    ``RowTable`` (closure.gather_contacts): a slot of the work pool carries only these."""
+    """The parts of a ``Boundary`` a generation reads when its contact fields come from a
+    shared ``ColumnTable`` (closure.gather_contacts): a slot of the work pool carries only
+    these."""
 
     count: jax.Array
     rho: jax.Array

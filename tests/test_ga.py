@@ -320,3 +320,19 @@ def test_batch_results_are_the_kernels_of_the_chosen_grasps(suite_small):
         assert bool(r.form_closure[f]) == bool(jg.form_closure(one, idx))
         assert bool(r.accessibility_closure[f]) == bool(jg.accessibility_closure(one, idx))
         np.testing.assert_allclose(float(r.epsilon[f]), float(jg.epsilon_quality(one, idx)), rtol=1e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("encoding", ["positions", "bitstring"])
+def test_free_pool_slots_have_the_shapes_of_a_started_frame(encoding):
+    """The pool's free slots (numpy zeros, written out by hand) match what ``init_state``
+    gives a frame, field by field, with the slot axis in front (and no last keys)."""
+    structure = jg.GAConfig(encoding=encoding).structure()
+    k, bucket = 3, 64
+    free = ga._free_slots(k, structure, bucket)
+    started = jax.eval_shape(lambda s: ga.init_state(s, jnp.int32(50), bucket, structure), jnp.zeros(2, jnp.uint32))
+    for name in ga.GAState._fields:
+        if name == "key":
+            assert free.key is None
+            continue
+        want, got = getattr(started, name), getattr(free, name)
+        assert got.shape == (k,) + want.shape and got.dtype == want.dtype, name
