@@ -313,6 +313,11 @@ def test_deform_chain_stays_valid(seed, kind):
     rng = np.random.default_rng(seed)
     v = starting_polygon(rng, kind)
     for _ in range(6):
+        sides = np.linalg.norm(np.roll(v, -1, axis=0) - v, axis=1)
+        if sides.max() < 15.0:  # nothing left to split: the documented end of a chain
+            with pytest.raises(ValueError, match="no side"):
+                deform_step(rng, v)
+            break
         new = deform_step(rng, v)
         assert len(new) > len(v)
         assert brute_force_simple(new) and signed_area(new) > signed_area(v) > 0
