@@ -1,0 +1,158 @@
+"""Fingerprints of the answers: what a restructuring or a speed change must not alter.
+
+For the 200 synthetic shapes (seed 0) under ``GAConfig()``, ``GAConfig.paper()``, the
+default without polish and with Gordy's elitism, and 40 of them with the bit string
+(``solve_batch``), ``track`` of the suite's 20 sequences with both configs, the certified
+optimum of every shape (``exhaustive``), ``jaxgrasp demo`` and ``jaxgrasp track`` of the
+demo's video with the default and the paper config (the CLI end to end), it records per
+frame the indices, the bits of the objective and of epsilon, the generations and the stop
+reason, and a SHA-256 of each section. ``--cpu-devices 2`` runs the batches split over two
+CPU devices (the answers must not change).
+
+    python experiments/fingerprints.py --out results/fingerprints.json
+    python experiments/fingerprints.py --compare OLD.json NEW.json
+
+Only public names are used, so the script runs unchanged on older commits
+(``PYTHONPATH=<checkout> python experiments/fingerprints.py ...``).
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _bits(x) -> list[int]:
+    return np.asarray(x, np.float32).reshape(-1).view(np.uint32).tolist()
+
+
+def _frames(res) -> list:
+    n = int(np.asarray(res.indices).shape[0])
+    idx = np.asarray(res.indices).reshape(n, 4).tolist()
+    obj, eps = _bits(res.objective), _bits(res.epsilon)
+    gens = np.asarray(res.generations).reshape(-1).tolist()
+    stop = np.asarray(res.stop_reason).reshape(-1).tolist()
+    return [[idx[i], obj[i], eps[i], gens[i], stop[i]] for i in range(n)]
+
+
+def _flat(tree):
+    import jax
+
+    return jax.tree_util.tree_map(lambda x: np.asarray(x).reshape((-1,) + np.shape(x)[2:]), tree)
+
+
+def compute(skip_cli: bool = False) -> dict:
+    import jax
+
+    import jaxgrasp as jg
+
+    suite = jg.synthetic_suite(0)
+    batch = suite.boundaries()
+    sections = {}
+    configs = {"default": jg.GAConfig(), "paper": jg.GAConfig.paper()}
+    variants = {**configs, "no-polish": jg.GAConfig(polish="none"), "gordy": jg.GAConfig(elitism="gordy"),
+                "bitstring": jg.GAConfig(encoding="bitstring", polish="pairs")}
+    for name, cfg in variants.items():
+        t0 = time.perf_counter()
+        frames = batch if name != "bitstring" else batch.select(slice(0, 40))  # (20x slower a generation)
+        sections[f"solve_batch/{name}"] = _frames(jg.solve_batch(frames, cfg, jax.random.key(0)))
+        print(f"solve_batch {name}: {time.perf_counter() - t0:.1f} s", flush=True)
+    seqs = suite.sequence_boundaries()
+    for name, cfg in configs.items():
+        t0 = time.perf_counter()
+        tr = jg.track(seqs, cfg, jax.random.key(1))
+        rows = _frames(_flat(tr.grasp))
+        travel = _bits(np.asarray(tr.total_travel))
+        sections[f"track/{name}"] = [r + [t] for r, t in zip(rows, travel)]
+        print(f"track {name}: {time.perf_counter() - t0:.1f} s", flush=True)
+    t0 = time.perf_counter()
+    ex = []
+    for i in range(batch.points.shape[0]):
+        r = jg.exhaustive(batch.select(i))
+        ex.append([np.asarray(r.indices).tolist(), _bits(r.objective)[0], _bits(r.epsilon)[0], int(r.n_feasible),
+                   int(r.n_within_1pct)])
+    sections["exhaustive"] = ex
+    print(f"exhaustive: {time.perf_counter() - t0:.1f} s", flush=True)
+    if not skip_cli:
+        sections.update(cli_runs())
+    return {"sections": sections, "sha256": {k: _digest(v) for k, v in sections.items()}}
+
+
+def cli_runs() -> dict:
+    """``jaxgrasp demo``, then ``jaxgrasp track`` of its video with the default and the paper
+    config, each in a subprocess: the records without their timings."""
+    sections = {}
+    with tempfile.TemporaryDirectory() as d:
+        runs = {"cli/demo": ["demo", "--out", f"{d}/demo"]}
+        for config in ("default", "paper"):
+            runs[f"cli/track-{config}"] = ["track", f"{d}/demo/input.mp4", "--out", f"{d}/{config}",
+                                           "--config", config, "-q"]
+        for name, args in runs.items():
+            t0 = time.perf_counter()
+            cmd = [sys.executable, "-c", "import sys; from jaxgrasp.cli import main; sys.exit(main(sys.argv[1:]))"]
+            subprocess.run(cmd + args, check=True, stdout=subprocess.DEVNULL)
+            print(f"{name}: {time.perf_counter() - t0:.1f} s", flush=True)
+            sections[name] = [_record_row(json.loads(line))
+                              for line in Path(args[args.index("--out") + 1], "grasps.jsonl").read_text().splitlines()]
+    return sections
+
+
+def _record_row(r: dict) -> list:
+    return [r["frame"], r["status"], r.get("indices"), r["contacts_px"], r["objective"], r["epsilon"],
+            r["form_closure"], r["accessibility_closure"], r["generations"], r.get("stop_reason"),
+            r.get("travel_mm"), r.get("warm")]
+
+
+def _digest(rows) -> str:
+    return hashlib.sha256(json.dumps(rows, separators=(",", ":")).encode()).hexdigest()
+
+
+def compare(old_path: str, new_path: str) -> int:
+    old, new = (json.loads(Path(p).read_text()) for p in (old_path, new_path))
+    bad = 0
+    for name in sorted(set(old["sha256"]) | set(new["sha256"])):
+        a, b = old["sha256"].get(name), new["sha256"].get(name)
+        if a is None or b is None:
+            print(f"{name:<22} only in {'new' if a is None else 'old'}")
+            continue
+        same = a == b
+        n = len(old["sections"][name])
+        diff = "" if same else \
+            f" ({sum(x != y for x, y in zip(old['sections'][name], new['sections'][name]))} of {n} rows differ)"
+        print(f"{name:<22} {n:>4} rows  {'identical' if same else 'DIFFERENT'}{diff}")
+        bad += not same
+    return 1 if bad else 0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default=None, help="write the fingerprints here (JSON)")
+    ap.add_argument("--compare", nargs=2, metavar=("OLD", "NEW"), help="compare two fingerprint files")
+    ap.add_argument("--skip-cli", action="store_true", help="leave out the CLI runs")
+    ap.add_argument("--cpu-devices", type=int, default=0, help="show JAX this many CPU devices (0: its default)")
+    args = ap.parse_args()
+    if args.cpu_devices:
+        import jaxgrasp as jg
+
+        jg.use_cpu_cores(args.cpu_devices)
+    if args.compare:
+        return compare(*args.compare)
+    fp = compute(args.skip_cli)
+    for name, digest in fp["sha256"].items():
+        print(f"{name:<22} {len(fp['sections'][name]):>4} rows  {digest[:16]}")
+    out = Path(args.out or Path(__file__).resolve().parents[1] / "results" / "fingerprints.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(fp))
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
