@@ -1,4 +1,4 @@
-"""Benchmark of jaxgrasp.exhaustive: the global optimum over all C(N, 4) quadruples.
+"""Benchmark of jaxgrasp.exhaustive (jaxgrasp.exact): the global optimum over all C(N, 4) quadruples.
 
 For N = 64, 128, 192, 256, 512 points (three synthetic suite shapes, resampled by arc
 length to exactly N points), both objectives: compile time, the median and best wall time
@@ -28,7 +28,7 @@ import numpy as np
 from _common import print_table, time_call, write_json
 from jaxgrasp.boundary import Boundary
 from jaxgrasp.closure import FORM_CLOSURE_TOL
-from jaxgrasp.exhaustive import DEFAULT_TILE, _exhaustive_jit, exhaustive
+from jaxgrasp.exact import DEFAULT_TILE, exhaustive, exhaustive_program
 from jaxgrasp.objective import COLLINEAR_RTOL, PAPER_EPS, paper_objective
 from jaxgrasp.shapes import synthetic_suite
 
@@ -121,7 +121,7 @@ def main() -> None:
                 first = exhaustive(b, objective)
                 compile_s = time.perf_counter() - t0
                 run = lambda: jax.block_until_ready(
-                    _exhaustive_jit(b, jnp.float32(0.0), DEFAULT_TILE, objective, 1))
+                    exhaustive_program(b, jnp.float32(0.0), DEFAULT_TILE, objective, 1))
                 times = time_call(run, repeats=args.repeats, warmup=1)
                 med = float(np.median(times))
                 stats = jax.device_get(run())

@@ -26,7 +26,7 @@ shapes, ~150-300 points each, all on one bucket):
   allows, the objective in vectorised float64 numpy for the whole population each
   generation), per frame on a subset of the shapes, each run up to 5000 generations,
   with the paper's -1e20 penalties and with infeasible fitness 0;
-* the exhaustive optimum (``jaxgrasp.exhaustive.exhaustive``, when that module exists)
+* the exhaustive optimum (``jaxgrasp.exhaustive``)
   of every benchmarked shape, so that each method's value can be read as a fraction of
   the best possible one.
 
@@ -66,10 +66,6 @@ import jaxgrasp as jg  # noqa: E402
 import _baselines as BL  # noqa: E402
 from _common import print_table, write_json  # noqa: E402
 
-try:  # being written alongside; optional
-    from jaxgrasp.exhaustive import exhaustive as _exhaustive
-except ImportError:  # pragma: no cover
-    _exhaustive = None
 
 #: The issue's targets (do not tune them to a machine).
 TARGETS = {
@@ -226,28 +222,23 @@ def bench_fresh(count: int, devices: int) -> dict:
 
 
 def bench_exhaustive(boundaries, shape_ids) -> dict:
-    if _exhaustive is None:
-        return dict(available=False, reason="jaxgrasp.exhaustive not importable")
     out = dict(available=True, per_shape={})
-    try:
-        first = None
-        for i in shape_ids:
-            b = _block(boundaries.select(i))
-            r = _exhaustive(b)
-            if first is None:
-                first = r.seconds  # compilation included
-                r = _exhaustive(b)
-            nb = BL.NumpyBoundary.from_boundary(b)
-            check = BL.paper_terms_np(nb, np.asarray(r.indices)[None])
-            out["per_shape"][int(i)] = dict(
-                value=float(r.value), violations=int(r.violations), seconds=float(r.seconds),
-                indices=[int(v) for v in r.indices], n_quadruples=int(r.n_quadruples),
-                n_feasible=int(r.n_feasible), numpy_value=float(check.value[0]),
-                numpy_violations=int(check.violations[0]),
-            )
-        out["first_call_s"] = first
-    except Exception as err:  # an API still in flux: report, do not fail the benchmark
-        out.update(available=False, reason=f"{type(err).__name__}: {err}")
+    first = None
+    for i in shape_ids:
+        b = _block(boundaries.select(i))
+        r = jg.exhaustive(b)
+        if first is None:
+            first = r.seconds  # compilation included
+            r = jg.exhaustive(b)
+        nb = BL.NumpyBoundary.from_boundary(b)
+        check = BL.paper_terms_np(nb, np.asarray(r.indices)[None])
+        out["per_shape"][int(i)] = dict(
+            value=float(r.value), violations=int(r.violations), seconds=float(r.seconds),
+            indices=[int(v) for v in r.indices], n_quadruples=int(r.n_quadruples),
+            n_feasible=int(r.n_feasible), numpy_value=float(check.value[0]),
+            numpy_violations=int(check.violations[0]),
+        )
+    out["first_call_s"] = first
     return out
 
 

@@ -77,7 +77,7 @@ def throughput(repeats: int) -> list[dict]:
 
 def pool_gather(repeats: int, slots: int = 64, generations: int = 200) -> list[dict]:
     """Section 3: ``ga.evaluate`` of slots x 60 genomes a generation, in a fori_loop."""
-    from jaxgrasp import closure, ga
+    from jaxgrasp import contacts, ga
 
     bs = jg.synthetic_suite(0).boundaries()
     n, bucket = bs.points.shape[:2]
@@ -87,19 +87,19 @@ def pool_gather(repeats: int, slots: int = 64, generations: int = 200) -> list[d
     rng = np.random.default_rng(2)
     counts = np.asarray(bs.count)[np.asarray(frames)]
     genomes = jnp.asarray((rng.random((slots, 60, 4)) * counts[:, None, None]).astype(np.int32))
-    tables = {"RowTable": closure.RowTable(closure.contact_table(bs).reshape(n * bucket, -1), None),
-              "ColumnTable": closure.ColumnTable(closure.contact_columns(bs), None)}
+    tables = {"RowTable": contacts.RowTable(contacts.contact_table(bs).reshape(n * bucket, -1), None),
+              "ColumnTable": contacts.ColumnTable(contacts.contact_columns(bs), None)}
 
     def loop(table):
-        def keys(g, f):  # one slot's genomes on frame f, as in the pool
-            lite = ga._FrameScalars(bs.count[f], bs.rho[f])
-            return ga.evaluate(lite, g, params, structure, table._replace(offset=f * bucket), in_range=True)[1]
+        def fitness(g, f):  # one slot's genomes on frame f, as in the pool
+            frame = contacts.BoundaryScalars(bs.count[f], bs.rho[f])
+            return ga.evaluate(frame, g, params, structure, table._replace(offset=f * bucket), in_range=True)[1]
 
         def run(genomes):
             def body(i, carry):
                 g, total = carry
                 g = jnp.where(g + 1 < counts[:, None, None], g + 1, 0)  # new genomes each generation
-                return g, total + jax.vmap(keys)(g, frames)
+                return g, total + jax.vmap(fitness)(g, frames)
             return jax.lax.fori_loop(0, generations, body, (genomes, jnp.zeros((slots, 60))))[1]
         return jax.jit(run)
 

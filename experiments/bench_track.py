@@ -1,7 +1,7 @@
 """Benchmark ``jaxgrasp track`` end to end: frames per second, batching, memory.
 
 Three measurements, all on 100x100 grey videos of the demo's slowly deforming dark blob
-(``cli.render_demo_frames``: the paper's camera size, noise and blur), every output
+(``render.render_demo_frames``: the paper's camera size, noise and blur), every output
 written (grasps.jsonl, grasps.csv, annotated/NNNNN.png, annotated.mp4, summary.json):
 
 1. Frames per second of ``jaxgrasp track`` per GA config (realtime, paper, default):
@@ -39,6 +39,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import print_table, write_json  # noqa: E402
 
 from jaxgrasp import cli  # noqa: E402
+from jaxgrasp.annotate import write_video  # noqa: E402
+from jaxgrasp.render import iter_demo_frames  # noqa: E402
 
 TARGET_FPS = 30.0
 MEMORY_LIMIT_GIB = 1.5
@@ -55,7 +57,7 @@ def _track(inputs, out, config, extra=()):
 
 
 def fps_per_config(tmp: Path, frames: int, configs) -> list[dict]:
-    video = cli.write_video(tmp / "blob.mp4", cli.iter_demo_frames(frames), fps=30)
+    video = write_video(tmp / "blob.mp4", iter_demo_frames(frames), fps=30)
     rows = []
     for name in configs:
         out = tmp / f"out_{name}"
@@ -76,7 +78,7 @@ def fps_per_config(tmp: Path, frames: int, configs) -> list[dict]:
 
 
 def batch_vs_single(tmp: Path, n_rec: int, frames: int, config: str) -> dict:
-    videos = [cli.write_video(tmp / f"rec{i}.mp4", cli.iter_demo_frames(frames, seed=10 + i), fps=30)
+    videos = [write_video(tmp / f"rec{i}.mp4", iter_demo_frames(frames, seed=10 + i), fps=30)
               for i in range(n_rec)]
     # warm-ups (compile both shapes)
     _track(videos, tmp / "batch", config)
@@ -112,7 +114,7 @@ print(json.dumps({"rc": rc, "wall_s": wall, "frames": s["frames"], "ok": s["ok"]
 def memory(tmp: Path, lengths, config: str) -> list[dict]:
     rows = []
     for n in lengths:
-        video = cli.write_video(tmp / f"long{n}.mp4", cli.iter_demo_frames(n, seed=3), fps=30)
+        video = write_video(tmp / f"long{n}.mp4", iter_demo_frames(n, seed=3), fps=30)
         out = tmp / f"mem{n}"
         p = subprocess.run([sys.executable, "-c", _CHILD, str(video), str(out), config],
                            capture_output=True, text=True, cwd=str(ROOT))

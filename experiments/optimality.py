@@ -24,7 +24,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402
 
 import jaxgrasp as jg  # noqa: E402
-from jaxgrasp.exhaustive import exhaustive  # noqa: E402
 
 VARIANTS = {
     "default (positions, feasible, triples polish)": jg.GAConfig(),
@@ -34,7 +33,7 @@ VARIANTS = {
     "default without moment sampling (uniform genes)": jg.GAConfig(gene_sampling="uniform"),
     "paper: positions, GA.M roulette (-1e20), no polish": jg.GAConfig.paper(),
     "paper selection + pairs polish": jg.GAConfig.paper().replace(polish="pairs"),
-    "bitstring, feasible, pairs polish": jg.GAConfig(encoding="bitstring"),
+    "bitstring, feasible, pairs polish": jg.GAConfig(encoding="bitstring", polish="pairs"),
     "bitstring, feasible, no polish": jg.GAConfig(encoding="bitstring", polish="none"),
     "paper literal: bitstring, GA.M roulette, no polish": jg.GAConfig.paper().replace(encoding="bitstring"),
 }
@@ -43,7 +42,7 @@ VARIANTS = {
 def optima(bs, min_sep=0.0):
     vals, idx, secs, within = [], [], [], []
     for i in range(bs.points.shape[0]):
-        r = exhaustive(bs.select(i), min_separation_mm=min_sep)
+        r = jg.exhaustive(bs.select(i), min_separation_mm=min_sep)
         vals.append(float(r.objective))
         idx.append(np.asarray(r.indices))
         secs.append(float(r.seconds))

@@ -36,15 +36,15 @@ import jaxgrasp as jg  # noqa: E402
 PAPER_TABLE1 = {"case1_s": [53, 75, 61, 67, 74, 73], "case2_s": [53, 37, 23, 31, 21, 24]}
 
 
-def warm_config(config):
-    """Warm frames: ``config`` with a tenth of its stall limit and the same polish (both
-    cases run the same GA)."""
-    return config.replace(stall_generations=max(1, config.stall_generations // 10))
+def tracking(config, **changes):
+    """Warm frames: ``config`` with the default tenth of its stall limit and the same polish
+    (both cases run the same GA)."""
+    return jg.TrackConfig(warm_polish=config.polish, **changes)
 
 
-def run_batched(frames, config, warm, key, **kw):
+def run_batched(frames, config, warm, key, **changes):
     t0 = time.perf_counter()
-    out = jg.track(frames, config, key, warm=warm, warm_config=warm_config(config) if warm else None, **kw)
+    out = jg.track(frames, config, key, warm=warm, tracking=tracking(config, **changes))
     jax.block_until_ready(out)
     return out, time.perf_counter() - t0
 
@@ -58,7 +58,7 @@ def per_frame_times(frames, config, warm, key, n_sequences):
         for t in range(seq.points.shape[1]):
             chunk = jax.tree_util.tree_map(lambda x: x[:, t : t + 1], seq)
             t0 = time.perf_counter()
-            out = jg.track(chunk, config, key, warm=warm, carry=carry, frame_offset=t, warm_config=warm_config(config))
+            out = jg.track(chunk, config, key, warm=warm, carry=carry, frame_offset=t, tracking=tracking(config))
             jax.block_until_ready(out)
             times[s, t] = time.perf_counter() - t0
             carry = out.carry

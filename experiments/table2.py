@@ -3,7 +3,7 @@
 The paper tracked a piece of black cloth filmed by a 100x100 camera: frame (a) solved
 from random genomes took 46 s, frames (b)-(d), each warm-started from the previous
 frame's grasp, 22, 27 and 25 s (MATLAB on a 1.86 GHz laptop). Here, with the paper's GA
-(``configs/paper.toml``: 60, 0.80, 0.12, 5000 iterations, stop after 1000 without a gain):
+(``jaxgrasp/configs/paper.toml``: 60, 0.80, 0.12, 5000 iterations, stop after 1000 without a gain):
 
 * ``ctc``: the Cell Tracking Challenge U373 cell (``ctc-u373/masks_02_ST_cell3_crop128``,
   a black cell on white, 128x128, 1 px = 1 mm): all 115 frames (``--frames`` to cut);
@@ -44,8 +44,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402
 
 import jaxgrasp as jg  # noqa: E402
-from jaxgrasp import cli, datasets, vision  # noqa: E402
-from jaxgrasp.boundary import bucket_for  # noqa: E402
+from jaxgrasp import datasets, vision  # noqa: E402
+from jaxgrasp.boundary import bucket_for, pad_boundaries  # noqa: E402
+from jaxgrasp.configs import load_config  # noqa: E402
+from jaxgrasp.pipeline import cli_track_config  # noqa: E402
 
 PAPER_TABLE2_S = {"a": 46, "b": 22, "c": 27, "d": 25}
 DAVIS_WIDTH = 100
@@ -73,17 +75,13 @@ def load_sequences(n_frames: int | None):
     return out
 
 
-def _one(b, bucket):
-    return cli._stack([b], bucket, (1, 1))
-
-
-def per_frame(boundaries, cfg, warm_cfg, key, bucket, warm: bool):
-    """Every frame its own track call; returns (rows of per-frame results, last carry)."""
+def per_frame(boundaries, cfg, tracking, key, bucket, warm: bool):
+    """Every frame its own track call; returns the rows of per-frame results."""
     rows, carry = [], None
     for t, b in enumerate(boundaries):
-        chunk = _one(b, bucket)
+        chunk = pad_boundaries([b], bucket=bucket, shape=(1, 1))
         t0 = time.perf_counter()
-        out = jg.track(chunk, cfg, key, warm=warm, warm_config=warm_cfg, carry=carry if warm else None,
+        out = jg.track(chunk, cfg, key, warm=warm, tracking=tracking, carry=carry if warm else None,
                        frame_offset=t)
         jax.block_until_ready(out)
         dt = time.perf_counter() - t0
@@ -97,27 +95,27 @@ def per_frame(boundaries, cfg, warm_cfg, key, bucket, warm: bool):
     return rows
 
 
-def warm_up(boundaries, cfg, warm_cfg, key, bucket):
+def warm_up(boundaries, cfg, tracking, key, bucket):
     """Compile the three programs (cold; warm first frame; warm later frames) on one-generation runs."""
-    one = dict(max_generations=1, stall_generations=1)
-    c1, w1 = cfg.replace(**one), warm_cfg.replace(**one)
+    c1 = cfg.replace(max_generations=1, stall_generations=1)
+    t1 = tracking.replace(warm_max_generations=1, warm_stall_generations=1)
     t0 = time.perf_counter()
-    per_frame(boundaries[:2], c1, w1, key, bucket, warm=False)
-    per_frame(boundaries[:2], c1, w1, key, bucket, warm=True)
+    per_frame(boundaries[:2], c1, t1, key, bucket, warm=False)
+    per_frame(boundaries[:2], c1, t1, key, bucket, warm=True)
     return time.perf_counter() - t0
 
 
-def run_sequence(name, frames, fbs, cfg, warm_cfg, seed):
+def run_sequence(name, frames, fbs, cfg, tracking, seed):
     ok = [fb for fb in fbs if fb.ok]
     failed = [(fb.index, fb.reason) for fb in fbs if not fb.ok]
     boundaries = [fb.boundary for fb in ok]
     bucket = bucket_for(max(int(b.count) for b in boundaries))
     key = jax.random.key(seed)
-    compile_s = warm_up(boundaries, cfg, warm_cfg, key, bucket)
-    case1 = per_frame(boundaries, cfg, warm_cfg, key, bucket, warm=False)
-    case2 = per_frame(boundaries, cfg, warm_cfg, key, bucket, warm=True)
+    compile_s = warm_up(boundaries, cfg, tracking, key, bucket)
+    case1 = per_frame(boundaries, cfg, tracking, key, bucket, warm=False)
+    case2 = per_frame(boundaries, cfg, tracking, key, bucket, warm=True)
     picks = np.linspace(0, len(boundaries) - 1, 4).round().astype(int)
-    sparse = per_frame([boundaries[i] for i in picks], cfg, warm_cfg, key, bucket, warm=True)
+    sparse = per_frame([boundaries[i] for i in picks], cfg, tracking, key, bucket, warm=True)
     return {"name": name, "ok": ok, "failed": failed, "bucket": bucket, "compile_s": compile_s,
             "case1": case1, "case2": case2, "picks": picks, "sparse": sparse}
 
@@ -193,13 +191,15 @@ def main(argv=None):
     except datasets.DataNotFoundError as err:
         print(f"table2: skipped: {err}")
         return 0
-    cfg, track_opts, source = cli.load_config(args.config)
-    warm_cfg = cli._warm_config(cfg, track_opts)
+    loaded = load_config(args.config)
+    cfg, source = loaded.ga, loaded.source
+    tracking = cli_track_config(cfg, loaded.track)  # the warm frames of `jaxgrasp track`
+    warm_cfg = tracking.warm_config(cfg)
     print(f"GA: {source}; warm frames: stall {warm_cfg.stall_generations}, max {warm_cfg.max_generations}")
     runs, summaries, rows = {}, {}, []
     for name, (frames, fbs, desc) in seqs.items():
         print(f"{name}: {desc} ...", flush=True)
-        r = run_sequence(name, frames, fbs, cfg, warm_cfg, args.seed)
+        r = run_sequence(name, frames, fbs, cfg, tracking, args.seed)
         runs[name] = r
         summaries[name] = {"description": desc, **summarize(r)}
         for fb, a, b in zip(r["ok"], r["case1"], r["case2"]):

@@ -3,20 +3,58 @@
 The reference implementation of Dutta, Obinata and Terachi (2007): four frictionless
 fingertip contacts in exact form closure, chosen by a genetic algorithm that runs as one
 jit-compiled program over genomes and frames.
+
+    import jax, jaxgrasp as jg
+    b = jg.Boundary.from_points(points_mm)
+    r = jg.solve(b, jg.GAConfig(), jax.random.key(0))
+
+The layers, in the direction of their imports (docs/design.md):
+
+    boundary -> contacts -> closure -> objective -> ga -> regrasp, exact -> pipeline -> cli
+    vision, datasets (frames and files -> Boundary); results, annotate, plot (output)
+
+Names are imported on first use, so ``import jaxgrasp`` is cheap and the I/O layers that
+need no JAX (``jaxgrasp.results``, ``jaxgrasp.ga.config``) do not start it.
 """
-from .boundary import Boundary, bucket_for, pad_boundaries, stack_boundaries
-from .closure import (
-    FORM_CLOSURE_TOL,
-    accessibility_closure,
-    closure_cofactors,
-    contact_wrenches,
-    epsilon_quality,
-    form_closure,
-)
-from .objective import ObjectiveTerms, paper_objective, paper_terms
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
-from .ga import GAConfig, GAParams, GAState, SolveResult, solve, solve_batch, STOP_REASONS, use_cpu_cores
-from .shapes import synthetic_suite
-from .regrasp import TrackCarry, TrackResult, default_warm_config, map_contacts, track
-from .exhaustive import ExhaustiveResult, exhaustive
+
+#: The public API: each name and the module it lives in.
+_EXPORTS = {
+    **dict.fromkeys(["Boundary", "bucket_for", "pad_boundaries", "BUCKET_MULTIPLE", "MAX_BUCKET"], "boundary"),
+    **dict.fromkeys(["Contacts", "BoundaryScalars", "gather_contacts"], "contacts"),
+    **dict.fromkeys(["FORM_CLOSURE_TOL", "form_closure", "accessibility_closure", "epsilon_quality",
+                     "contact_wrenches", "closure_cofactors", "cofactors_of_contacts", "closure_of_cofactors",
+                     "epsilon_of_contacts", "accessibility_of_arcs"], "closure"),
+    **dict.fromkeys(["ObjectiveTerms", "paper_objective", "paper_terms", "terms_of_contacts", "fitness",
+                     "penalized"], "objective"),
+    **dict.fromkeys(["GAConfig", "GAParams", "GAStructure", "GAState", "SolveResult", "solve", "solve_batch",
+                     "polish", "STOP_REASONS", "use_cpu_cores"], "ga"),
+    **dict.fromkeys(["TrackConfig", "TrackCarry", "TrackResult", "map_contacts", "track"], "regrasp"),
+    **dict.fromkeys(["ExhaustiveResult", "exhaustive"], "exact"),
+    **dict.fromkeys(["SyntheticSuite", "synthetic_suite"], "shapes"),
+    **dict.fromkeys(["load_config"], "configs"),
+}
+#: Subpackages and modules reachable as attributes (``jg.vision``, ``jg.datasets``, ...).
+_MODULES = ("boundary", "contacts", "closure", "objective", "ga", "regrasp", "exact", "shapes", "vision", "datasets",
+            "configs", "results", "annotate", "render", "pipeline", "progress", "demo", "plot", "cli")
+
+__all__ = sorted(_EXPORTS) + ["__version__"]
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    elif name in _MODULES:
+        value = importlib.import_module(f".{name}", __name__)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__) | set(_MODULES))

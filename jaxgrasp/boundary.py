@@ -14,17 +14,21 @@ and raises ``ValueError``); the result holds ``jax`` arrays.
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple, Sequence
 
 import jax
-import jax.numpy as jnp
+
 import numpy as np
 
 BUCKET_MULTIPLE = 64
 #: The largest bucket allowed by default (points per boundary).
 MAX_BUCKET = 4096
-#: Default normal smoothing window k (see README "Normals": measured on pixel circles).
+#: Default normal smoothing window k (measured on pixel boundaries: docs/performance.md,
+#: "Normals").
 DEFAULT_WINDOW = 3
+#: The fields with one entry per point (padded to the bucket); the others are per boundary.
+PER_POINT_FIELDS = frozenset({"points", "normals", "moments", "arclength", "freedom_start", "freedom_width"})
 
 
 def bucket_for(n: int, multiple: int = BUCKET_MULTIPLE) -> int:
@@ -85,7 +89,7 @@ class Boundary(NamedTuple):
         Args:
           points_mm: (N, 2) array-like of x, y in mm, in order along the boundary.
           window: the normal smoothing window k >= 1: a_i is the left normal of
-            x[i+k] - x[i-k]. Pixel boundaries need k > 1 (README, "Normals").
+            x[i+k] - x[i-k]. Pixel boundaries need k > 1 (docs/performance.md, "Normals").
           bucket: the padded length; default the smallest multiple of 64 >= N.
           max_bucket: the largest bucket allowed.
 
@@ -141,7 +145,8 @@ class Boundary(NamedTuple):
 
     @property
     def is_batched(self) -> bool:
-        return self.points.ndim == 3
+        """Whether the fields carry leading batch axes."""
+        return self.points.ndim > 2
 
     def valid_points(self) -> np.ndarray:
         """The N real points of an unbatched boundary, as a numpy array (host)."""
@@ -150,20 +155,38 @@ class Boundary(NamedTuple):
         return np.asarray(self.points)[: int(self.count)]
 
     def repad(self, bucket: int) -> "Boundary":
-        """The same boundary in another bucket (host-side; unbatched only)."""
-        if self.is_batched:
-            raise ValueError("repad() takes one boundary; index the batch first")
-        n = int(self.count)
-        if bucket % BUCKET_MULTIPLE or bucket < n:
-            raise ValueError(f"bucket {bucket} is not a multiple of {BUCKET_MULTIPLE} holding {n} points")
-        idx = np.arange(bucket) % n
-        per_point = {"points", "normals", "moments", "arclength", "freedom_start", "freedom_width"}
+        """The same boundary (or batch, any leading axes) in another bucket.
+
+        Padded slots hold point ``j mod count`` again. Host arrays stay on the host and
+        device arrays come back as device arrays.
+
+        >>> b = Boundary.from_points([[0, 0], [10, 0], [10, 10], [0, 10]], window=1)
+        >>> b.repad(128).points.shape, pad_boundaries([b, b]).repad(128).points.shape
+        ((128, 2), (2, 128, 2))
+        """
+        counts = np.asarray(self.count)
+        if bucket % BUCKET_MULTIPLE or bucket <= 0 or bucket < int(counts.max()):
+            raise ValueError(f"bucket {bucket} is not a multiple of {BUCKET_MULTIPLE} holding "
+                             f"{int(counts.max())} points")
+        if bucket == self.bucket:
+            return self
+        lead = counts.shape
+        idx = np.arange(bucket) % counts[..., None]  # (..., bucket)
         on_host = isinstance(self.points, np.ndarray)
-        return Boundary(**{
-            name: ((np.asarray(val)[idx] if on_host else jnp.asarray(np.asarray(val)[idx]))
-                   if name in per_point else val)
-            for name, val in self._asdict().items()
-        })
+
+        def take(val, name):
+            val = np.asarray(val)
+            if name not in PER_POINT_FIELDS:
+                return val
+            per = idx.reshape(lead + (bucket,) + (1,) * (val.ndim - len(lead) - 1))
+            return np.take_along_axis(val, per, axis=len(lead))
+
+        out = Boundary(**{name: take(val, name) for name, val in self._asdict().items()})
+        return out if on_host else jax.device_put(out)
+
+    def to_host(self) -> "Boundary":
+        """The boundary with numpy arrays (cheap to index and edit on the host)."""
+        return jax.tree_util.tree_map(np.asarray, self)
 
     def select(self, i) -> "Boundary":
         """Boundary ``i`` (or a sub-batch for a slice/array) of a batch."""
@@ -174,29 +197,34 @@ class Boundary(NamedTuple):
     @property
     def batch_size(self) -> int:
         """The number of boundaries in a batch (1 for an unbatched boundary)."""
-        return int(self.points.shape[0]) if self.is_batched else 1
+        return math.prod(self.points.shape[:-2])
 
 
-def pad_boundaries(boundaries: Sequence, *, bucket: int | None = None, **kwargs) -> Boundary:
+def pad_boundaries(boundaries: Sequence, *, bucket: int | None = None, shape: tuple | None = None,
+                   **kwargs) -> Boundary:
     """Stack boundaries of different lengths into one batch on one bucket.
 
     Args:
-      boundaries: ``Boundary`` objects or (N, 2) point arrays in mm (those are built with
-        ``Boundary.from_points(points, **kwargs)``).
+      boundaries: ``Boundary`` objects (unbatched) or (N, 2) point arrays in mm (those are
+        built with ``Boundary.from_points(points, **kwargs)``).
       bucket: the common bucket; default the largest bucket among them.
+      shape: the batch's leading axes (default ``(len(boundaries),)``), e.g. (S, T) for S
+        sequences of T frames (``track``).
 
     Returns:
-      A batched ``Boundary``: every field has a leading axis of len(boundaries).
+      A batched ``Boundary``: every field has the leading axes ``shape``.
 
     >>> sq = [[0, 0], [10, 0], [10, 10], [0, 10]]
     >>> batch = pad_boundaries([sq, [[0, 0], [20, 0], [20, 5], [10, 9], [0, 5]]], window=1)
     >>> batch.points.shape, [int(c) for c in batch.count]
     ((2, 64, 2), [4, 5])
+    >>> pad_boundaries([sq] * 6, shape=(2, 3), bucket=128, window=1).points.shape
+    (2, 3, 128, 2)
     """
     if len(boundaries) == 0:
         raise ValueError("pad_boundaries needs at least one boundary")
     built = [
-        jax.tree_util.tree_map(np.asarray, b) if isinstance(b, Boundary)
+        b.to_host() if isinstance(b, Boundary)
         else Boundary.from_points(b, _host=True, **kwargs)
         for b in boundaries
     ]
@@ -204,13 +232,12 @@ def pad_boundaries(boundaries: Sequence, *, bucket: int | None = None, **kwargs)
         if b.is_batched:
             raise ValueError("pad_boundaries takes unbatched boundaries")
     target = bucket if bucket is not None else max(b.bucket for b in built)
-    built = [b if b.bucket == target else b.repad(target) for b in built]
-    return jax.device_put(jax.tree_util.tree_map(lambda *xs: np.stack(xs), *built))
-
-
-def stack_boundaries(boundaries: Sequence[Boundary]) -> Boundary:
-    """Stack boundaries that already share a bucket (no re-padding)."""
-    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *boundaries)
+    built = [b.repad(target) for b in built]
+    lead = (len(built),) if shape is None else tuple(shape)
+    if math.prod(lead) != len(built):
+        raise ValueError(f"shape {lead} does not hold {len(built)} boundaries")
+    stacked = jax.tree_util.tree_map(lambda *xs: np.stack(xs).reshape(lead + xs[0].shape), *built)
+    return jax.device_put(stacked)
 
 
 # ---------------------------------------------------------------------- host maths

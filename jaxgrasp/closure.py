@@ -19,142 +19,19 @@ relative to the Hadamard bound prod |w_j| <= 2^(3/2) of each 3x3 minor.
 """
 from __future__ import annotations
 
-import math
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 
 from .boundary import Boundary
+from .contacts import Contacts, gather_contacts, wrap_indices
 
 #: |c_i| <= FORM_CLOSURE_TOL counts as zero. float32 rounding of a cofactor of unit
 #: wrenches is about 1e-7 (a few ulp of the 2x2 minors); 1e-5 sits two orders of
 #: magnitude above that noise, and grasps rejected by it have epsilon < 1e-5 (useless).
-#: Measured against an LP oracle in tests/test_closure.py and experiments/bench_kernels.py.
+#: Checked against an LP oracle in tests/test_closure.py (docs/performance.md, "Kernels").
 FORM_CLOSURE_TOL = 1e-5
 #: Angular tolerance (rad) of the accessibility-arc membership test.
 ACCESSIBILITY_TOL = 1e-6
-
-
-class Contacts(NamedTuple):
-    """The four contacts in structure-of-arrays form.
-
-    Each field is a tuple of four arrays of shape (...), one per contact: the kernels
-    are written contact by contact, which XLA fuses into one loop without the strided
-    (..., 4) slices that a stacked layout costs.
-    """
-
-    px: tuple
-    py: tuple
-    ax: tuple
-    ay: tuple
-    moment: tuple  # m_i in mm
-    index: tuple  # index modulo count
-
-
-#: Columns of a ``contact_table`` row.
-TABLE_X, TABLE_Y, TABLE_AX, TABLE_AY, TABLE_MOMENT, TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH = range(7)
-
-
-def contact_table(boundary: Boundary) -> jax.Array:
-    """Per-point rows (x, y, a_x, a_y, m, freedom start, freedom width, 0): one 32-byte
-    row gather per contact gives everything a grasp's report needs.
-
-    Compute it once per boundary (it is loop-invariant in a GA) and pass it to
-    :func:`gather_contacts`.
-    """
-    pad = jnp.zeros(boundary.moments.shape + (1,), boundary.points.dtype)
-    return jnp.concatenate([boundary.points, boundary.normals, boundary.moments[..., None],
-                            boundary.freedom_start[..., None], boundary.freedom_width[..., None], pad], axis=-1)
-
-
-def wrap_indices(indices, count) -> jax.Array:
-    """``indices mod count`` for |indices| < 2^22, computed in float32 (x86 has no
-    vector integer division; this is exact in that range)."""
-    idx = jnp.asarray(indices, jnp.int32)
-    q = jnp.floor((idx.astype(jnp.float32) + 0.5) / count.astype(jnp.float32))
-    return idx - q.astype(jnp.int32) * count
-
-
-class RowTable(NamedTuple):
-    """Rows of many frames' tables in one array: frame f's point i is row ``offset`` + i
-    (``offset`` = f x bucket). A vmapped computation that indexes one shared table with
-    per-frame offsets gathers as cheaply as from one frame's table, and frames can change
-    (``offset``) without copying their rows (the GA's work pool, ga.solve_batch)."""
-
-    rows: jax.Array
-    offset: jax.Array
-
-
-class ColumnTable(NamedTuple):
-    """Many frames' contact fields as columns: ``columns`` (5, R) holds x, y, a_x, a_y, m
-    of every point of every frame (``contact_table(...)[..., :5]`` transposed), frame f's
-    point i at ``offset`` + i (``offset`` = f x bucket, as in ``RowTable``).
-
-    :func:`gather_contacts` gathers each field into its own contiguous array and keeps
-    the maths out of the gather's loop (an optimization barrier), so that the maths
-    vectorises: in a while loop (one GA generation of 64 x 60 genomes) this is 2.5x
-    faster than a row gather per contact fused with the maths (experiments/bench_kernels.py,
-    section 3)."""
-
-    columns: jax.Array
-    offset: jax.Array
-
-
-def contact_columns(boundaries: Boundary) -> jax.Array:
-    """The (5, F x bucket) columns of a ``ColumnTable`` of a batch of F boundaries (or
-    (5, bucket) of one)."""
-    rows = contact_table(boundaries)[..., : TABLE_MOMENT + 1]
-    return rows.reshape(-1, TABLE_MOMENT + 1).T
-
-
-def take_rows(table, idx):
-    """``table[idx]`` for a per-frame table or a ``RowTable``."""
-    if isinstance(table, RowTable):
-        return table.rows[idx + table.offset]
-    return table[idx]
-
-
-#: Batches of at least this many quadruples gather into separate contiguous arrays
-#: before the maths (two loops, each vectorised: ~1.7x faster at 600,000 quadruples on
-#: a 2-core CPU); smaller ones gather rows of :func:`contact_table` inside one fused
-#: loop (fewer kernel launches: ~1.6x faster at 6,000). See experiments/bench_kernels.py.
-SPLIT_GATHER_MIN = 1 << 16
-
-
-def gather_contacts(boundary: Boundary, indices, table=None, *, in_range: bool = False) -> Contacts:
-    """Gather the positions, normals and moments of contacts ``indices`` (mod count).
-
-    Args:
-      boundary: one (unbatched) ``Boundary``.
-      indices: integer array (..., 4).
-      table: ``contact_table(boundary)``, if already computed, or a ``RowTable`` or
-        ``ColumnTable`` of many frames' contact fields (then only ``boundary.count`` and
-        ``boundary.rho`` are read).
-      in_range: the caller guarantees 0 <= indices < count (the GA's genomes): the
-        modulo is skipped (in a GA generation it cost as much as a fifth of the gather).
-
-    Returns:
-      ``Contacts``: per field, four arrays of shape (...).
-    """
-    idx = jnp.asarray(indices, jnp.int32) if in_range else wrap_indices(indices, boundary.count)
-    cols = tuple(idx[..., j] for j in range(4))
-    if math.prod(idx.shape[:-1]) >= SPLIT_GATHER_MIN and not isinstance(table, (RowTable, ColumnTable)):
-        table = ColumnTable(contact_columns(boundary), 0)  # a large batch of one frame: split
-    if isinstance(table, ColumnTable):
-        fields = [tuple(table.columns[f].at[c + table.offset].get(mode="promise_in_bounds") for c in cols)
-                  for f in range(5)]
-        return Contacts(*jax.lax.optimization_barrier(fields), cols)
-    if table is None:
-        table = contact_table(boundary)
-    return contacts_of_rows([take_rows(table, c) for c in cols], cols)
-
-
-def contacts_of_rows(rows, cols) -> Contacts:
-    """``Contacts`` of the four contacts' ``contact_table`` rows (..., 8)."""
-    field = lambda f: tuple(r[..., f] for r in rows)  # noqa: E731
-    return Contacts(field(TABLE_X), field(TABLE_Y), field(TABLE_AX), field(TABLE_AY), field(TABLE_MOMENT),
-                    tuple(cols))
 
 
 def contact_wrenches(boundary: Boundary, indices) -> jax.Array:
@@ -176,8 +53,21 @@ def contact_wrenches(boundary: Boundary, indices) -> jax.Array:
     return jnp.stack([jnp.stack(con.ax, -1), jnp.stack(con.ay, -1), jnp.stack(con.moment, -1) / boundary.rho], -1)
 
 
-def _cofactors(con: Contacts, rho) -> tuple[jax.Array, ...]:
-    """c_1..c_4 from 2x2 minors of the force rows (expanded along the moment row)."""
+def cofactors_of_contacts(con: Contacts, rho) -> tuple[jax.Array, ...]:
+    """The cofactors c_1..c_4 of gathered contacts, as four arrays (...).
+
+    Expanded along the moment row: with r = m / rho and d_jk = a_x,j a_y,k - a_y,j a_x,k
+    the 2x2 minors of the force rows, c_1 = r_2 d_34 - r_3 d_24 + r_4 d_23 and so on; each
+    c_i depends on the three contacts other than i. This float32 expression is the one
+    every closure test of the project evaluates (``exhaustive`` included).
+
+    Args:
+      con: ``Contacts`` (``contacts.gather_contacts``).
+      rho: the boundary's torque arm (``Boundary.rho``).
+
+    Returns:
+      A tuple (c_1, c_2, c_3, c_4) of arrays (...).
+    """
     ax, ay = con.ax, con.ay
     inv_rho = 1.0 / rho
     r = [m * inv_rho for m in con.moment]
@@ -204,10 +94,19 @@ def closure_cofactors(boundary: Boundary, indices) -> jax.Array:
     Returns:
       (..., 4) array.
     """
-    return jnp.stack(_cofactors(gather_contacts(boundary, indices), boundary.rho), axis=-1)
+    return jnp.stack(cofactors_of_contacts(gather_contacts(boundary, indices), boundary.rho), axis=-1)
 
 
-def _closure_from_cofactors(c, tol):
+def closure_of_cofactors(c, tol: float = FORM_CLOSURE_TOL) -> jax.Array:
+    """Form closure from the four cofactors: all beyond ``tol`` in magnitude, one sign.
+
+    Args:
+      c: (c_1, c_2, c_3, c_4), four arrays (...) (``cofactors_of_contacts``).
+      tol: the threshold below which |c_i| counts as zero.
+
+    Returns:
+      bool array (...).
+    """
     c0, c1, c2, c3 = c
     pos = (c0 > tol) & (c1 > tol) & (c2 > tol) & (c3 > tol)
     neg = (c0 < -tol) & (c1 < -tol) & (c2 < -tol) & (c3 < -tol)
@@ -234,7 +133,7 @@ def form_closure(boundary: Boundary, indices, tol: float = FORM_CLOSURE_TOL) -> 
     False
     """
     con = gather_contacts(boundary, indices)
-    return _closure_from_cofactors(_cofactors(con, boundary.rho), tol)
+    return closure_of_cofactors(cofactors_of_contacts(con, boundary.rho), tol)
 
 
 def epsilon_quality(boundary: Boundary, indices, tol: float = FORM_CLOSURE_TOL) -> jax.Array:
@@ -256,11 +155,11 @@ def epsilon_quality(boundary: Boundary, indices, tol: float = FORM_CLOSURE_TOL) 
 
 
 def epsilon_of_contacts(con: Contacts, rho, tol: float = FORM_CLOSURE_TOL) -> jax.Array:
-    """``epsilon_quality`` of already gathered contacts."""
-    cof = _cofactors(con, rho)
-    closed = _closure_from_cofactors(cof, tol)
-    w = [(con.ax[i], con.ay[i], con.moment[i] / rho) for i in range(4)]  # componentwise:
-    eps = None  # (stacked (..., 4, 3) wrenches and jnp.cross compiled 5x slower)
+    """``epsilon_quality`` of gathered contacts (``contacts.gather_contacts``), (...)."""
+    cof = cofactors_of_contacts(con, rho)
+    closed = closure_of_cofactors(cof, tol)
+    w = [(con.ax[i], con.ay[i], con.moment[i] / rho) for i in range(4)]
+    eps = None  # componentwise: stacked wrenches and jnp.cross compile much slower
     for i in range(4):
         j, k, l = [t for t in range(4) if t != i]
         u = [w[k][c] - w[j][c] for c in range(3)]

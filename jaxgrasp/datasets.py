@@ -15,7 +15,7 @@ Formats:
     (255) on black (``object="light"``); the derived ``masks_02_ST_cell3_crop128`` are a
     black object on white (``object="dark"``), like the paper's black cloth.
   * MPEG-7 CE-Shape-1 part B: ``<Class>-<n>.gif`` silhouettes, white object on black,
-    read with ``cv2.imread(path, cv2.IMREAD_GRAYSCALE)``.
+    read as grey images.
 """
 from __future__ import annotations
 
@@ -24,17 +24,16 @@ import re
 from pathlib import Path
 from typing import Iterable, NamedTuple, Sequence
 
-import cv2
 import numpy as np
 
 from .boundary import DEFAULT_WINDOW, MAX_BUCKET
 from .vision import (
     FrameBoundary,
-    VisionError,
-    _natural_key,
     boundaries_from_frames,
     boundary_from_contour,
     load_frames,
+    natural_key,
+    read_image,
 )
 
 __all__ = [
@@ -334,14 +333,14 @@ def mpeg7_paths(classes: str | Sequence[str] | None = None, *, data_dir=None) ->
         found = {p.stem.rsplit("-", 1)[0].lower() for p in files}
         if wanted - found:
             raise DataNotFoundError(f"no MPEG-7 files for class(es) {sorted(wanted - found)} in {root}")
-    return sorted(files, key=_natural_key)
+    return sorted(files, key=natural_key)
 
 
 def read_silhouette(path: str | os.PathLike, *, object: str = "light", threshold: int = 127) -> np.ndarray:
     """One silhouette image (MPEG-7 GIF, Kimia PNG) as a bool mask, object = True.
 
     Args:
-      path: the image, read with ``cv2.imread(path, cv2.IMREAD_GRAYSCALE)``.
+      path: the image, read as grey (:func:`jaxgrasp.vision.read_image`).
       object: ``"light"`` (white object on black, the default) or ``"dark"``.
       threshold: the grey level between object and background.
 
@@ -354,9 +353,7 @@ def read_silhouette(path: str | os.PathLike, *, object: str = "light", threshold
     path = Path(path)
     if not path.is_file():
         raise DataNotFoundError(f"no such silhouette file: {path}")
-    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise VisionError(f"cannot decode silhouette image {path}")
+    img = read_image(path)
     return img > threshold if object == "light" else img <= threshold
 
 

@@ -26,7 +26,8 @@ import jax
 import jax.numpy as jnp
 
 from .boundary import Boundary
-from .closure import FORM_CLOSURE_TOL, _closure_from_cofactors, _cofactors, gather_contacts
+from .closure import FORM_CLOSURE_TOL, closure_of_cofactors, cofactors_of_contacts
+from .contacts import Contacts, gather_contacts
 
 PAPER_EPS = 0.01
 PAPER_PENALTY = -1e20
@@ -42,11 +43,31 @@ class ObjectiveTerms(NamedTuple):
     form_closure: jax.Array  # bool, u4 == 0
 
 
-def _pairs():
-    return [(i, j) for i in range(4) for j in range(i + 1, 4)]
+#: The six pairs and the four triples of a grasp's contacts.
+CONTACT_PAIRS = tuple((i, j) for i in range(4) for j in range(i + 1, 4))
+CONTACT_TRIPLES = ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3))
 
 
-def _terms(con, rho, min_separation_mm, tol):
+def terms_of_contacts(con: Contacts, rho, min_separation_mm=0.0, tol: float = FORM_CLOSURE_TOL) -> ObjectiveTerms:
+    """The paper's objective as exact terms, on gathered contacts: the kernel every
+    objective of the project evaluates (``paper_terms``, the GA, the polish, ``exhaustive``).
+
+    Args:
+      con: ``Contacts`` (``contacts.gather_contacts``); their ``index`` fields must be
+        modulo count (u1 compares them).
+      rho: the boundary's torque arm (``Boundary.rho``).
+      min_separation_mm: the smallest allowed distance between two contacts (u1).
+      tol: the form-closure threshold (u4).
+
+    Returns:
+      ``ObjectiveTerms`` of arrays (...).
+
+    >>> from jaxgrasp.boundary import Boundary
+    >>> sq = Boundary.from_points([[0, 0], [2, 0], [4, 0], [4, 2], [4, 4], [2, 4], [0, 4], [0, 2]], window=1)
+    >>> t = terms_of_contacts(gather_contacts(sq, jnp.array([0, 2, 4, 6])), sq.rho)  # the corners
+    >>> float(t.value), int(t.violations), bool(t.form_closure)
+    (0.0, 2, False)
+    """
     m = con.moment
     dtype = m[0].dtype
     n_cw = sum((mi < 0).astype(dtype) for mi in m)
@@ -57,7 +78,7 @@ def _terms(con, rho, min_separation_mm, tol):
     min_sep2 = jnp.square(jnp.asarray(min_separation_mm, dtype))
     distinct = None
     max_d2 = None
-    for i, j in _pairs():
+    for i, j in CONTACT_PAIRS:
         d2 = jnp.square(con.px[i] - con.px[j]) + jnp.square(con.py[i] - con.py[j])
         ok = (con.index[i] != con.index[j]) & (d2 >= min_sep2)
         distinct = ok if distinct is None else distinct & ok
@@ -65,7 +86,7 @@ def _terms(con, rho, min_separation_mm, tol):
     u1 = ~distinct
 
     collinear = None
-    for i, j, k in [(0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)]:
+    for i, j, k in CONTACT_TRIPLES:
         cross = (con.px[j] - con.px[i]) * (con.py[k] - con.py[i]) - (con.py[j] - con.py[i]) * (
             con.px[k] - con.px[i]
         )
@@ -73,7 +94,7 @@ def _terms(con, rho, min_separation_mm, tol):
         collinear = flat if collinear is None else collinear & flat
     u2 = collinear
     u3 = (n_cw == 0) | (n_ccw == 0)
-    closed = _closure_from_cofactors(_cofactors(con, rho), tol)
+    closed = closure_of_cofactors(cofactors_of_contacts(con, rho), tol)
     u4 = ~closed
     violations = u1.astype(jnp.int32) + u2.astype(jnp.int32) + u3.astype(jnp.int32) + u4.astype(jnp.int32)
     return ObjectiveTerms(value, violations, closed)
@@ -95,7 +116,7 @@ def paper_terms(
       ``ObjectiveTerms`` of arrays (...).
     """
     con = gather_contacts(boundary, indices)
-    return _terms(con, boundary.rho, min_separation_mm, tol)
+    return terms_of_contacts(con, boundary.rho, min_separation_mm, tol)
 
 
 def paper_objective(
@@ -129,14 +150,19 @@ def penalized(terms: ObjectiveTerms) -> jax.Array:
     return jnp.where(terms.violations == 0, terms.value, terms.value + terms.violations * PAPER_PENALTY)
 
 
-def is_feasible_key(keys) -> jax.Array:
-    """Which ranking keys (``ranking_key``) belong to feasible grasps: infeasible keys
-    are at most one penalty, -1e20, feasible ones are values far above it."""
-    return keys > 0.5 * PAPER_PENALTY
+def fitness(terms: ObjectiveTerms) -> jax.Array:
+    """The GA's fitness: a float32 whose order is the exact lexicographic order (fewer
+    violations, then the larger value): a feasible grasp's value, else -1e20 times its
+    number of violations (below every feasible grasp).
 
-
-def ranking_key(terms: ObjectiveTerms) -> jax.Array:
-    """A float32 key whose order is the exact lexicographic order (fewer violations,
-    then larger value) for feasible grasps; infeasible grasps rank below all feasible
-    ones, by their number of violations."""
+    >>> t = ObjectiveTerms(jnp.array([6500.0, 6500.0, 10.0]), jnp.array([0, 2, 1]), jnp.array([True, False, False]))
+    >>> fitness(t).tolist()
+    [6500.0, -2.0000000400817547e+20, -1.0000000200408773e+20]
+    """
     return jnp.where(terms.violations == 0, terms.value, PAPER_PENALTY * terms.violations)
+
+
+def is_feasible_fitness(values) -> jax.Array:
+    """Which fitness values (``fitness``) belong to feasible grasps: infeasible ones are at
+    most one penalty, -1e20; feasible ones are values far above it."""
+    return values > 0.5 * PAPER_PENALTY

@@ -20,6 +20,8 @@ point (mm); ``arclength`` keeps the contact's fraction of the perimeter from poi
 """
 from __future__ import annotations
 
+import dataclasses
+import math
 from functools import partial
 from typing import NamedTuple
 
@@ -28,22 +30,111 @@ import jax.numpy as jnp
 import numpy as np
 
 from .boundary import Boundary
-from .ga import (
-    COMPILER_OPTIONS,
-    GAConfig,
-    GAParams,
-    GAStructure,
-    SolveResult,
-    _frame_keys,
-    fold_seed,
-    frame_seeds,
-    uniform_stream,
-    finalize_frames,
-    matched_travel,
-    run_frame,
-)
+from .ga.config import POLISHES, GAConfig, GAParams, GAStructure
+from .ga.fitness import matched_travel
+from .ga.loop import run_frame
+from .ga.rng import check_keys, fold_seed, frame_seeds, uniform_stream
+from .ga.batch import COMPILER_OPTIONS, SolveResult, finalize_frames
 
 MAPPINGS = ("position", "arclength")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackConfig:
+    """How a sequence is tracked: the GA of its warm frames and how a previous grasp seeds
+    them. The one warm-frame policy of the project: ``track`` and ``jaxgrasp track`` (the
+    ``[track]`` table of a config file) both use it.
+
+    A warm frame starts next to the previous optimum, so it needs less patience than a cold
+    one; its GA is the cold frames' ``GAConfig`` with the ``warm_*`` fields applied
+    (``warm_config``). None keeps the default.
+
+    Attributes:
+      warm_stall_generations: the warm frames' stall limit (default a tenth of the cold one).
+      warm_max_generations: their generation limit (default the cold one).
+      warm_mutation_rate: their mutation rate (default the cold one).
+      warm_polish: their polish (default the cold one, except ``pairs`` for ``triples``:
+        the three-finger search is the dearest part of a frame, and a warm frame inherits
+        the previous frame's polished grasp).
+      mapping: how the previous grasp is carried onto the new boundary: ``position`` (the
+        nearest new point, mm) or ``arclength`` (the same fraction of the perimeter).
+      n_mutants: mutated copies of the mapped grasp in a warm frame's first generation
+        (default m/2 - 1).
+      mutant_radius: the largest finger offset of a mutant, as a fraction of the points.
+    """
+
+    warm_stall_generations: int | None = None
+    warm_max_generations: int | None = None
+    warm_mutation_rate: float | None = None
+    warm_polish: str | None = None
+    mapping: str = "position"
+    n_mutants: int | None = None
+    mutant_radius: float = 0.05
+
+    def __post_init__(self):
+        for name in ("warm_stall_generations", "warm_max_generations"):
+            v = getattr(self, name)
+            if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v <= 0):
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        rate = self.warm_mutation_rate
+        if rate is not None and (not isinstance(rate, (int, float)) or not 0.0 <= float(rate) <= 1.0):
+            raise ValueError(f"warm_mutation_rate must be in [0, 1], got {rate!r}")
+        if self.warm_polish is not None and self.warm_polish not in POLISHES:
+            raise ValueError(f"unknown warm_polish {self.warm_polish!r}; choose one of {POLISHES}")
+        if self.mapping not in MAPPINGS:
+            raise ValueError(f"unknown mapping {self.mapping!r}; choose one of {MAPPINGS}")
+        n = self.n_mutants
+        if n is not None and (not isinstance(n, int) or isinstance(n, bool) or n < 0):
+            raise ValueError(f"n_mutants must be an integer >= 0, got {n!r}")
+        r = self.mutant_radius
+        if not isinstance(r, (int, float)) or not math.isfinite(r) or r < 0:
+            raise ValueError(f"mutant_radius must be a finite number >= 0, got {r!r}")
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "config") -> "TrackConfig":
+        """A tracking config from a dict of its fields (a ``[track]`` table).
+
+        Raises:
+          ValueError: unknown keys, or values of the wrong type or out of range (the
+            message starts with ``source``).
+        """
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"{source}: unknown [track] key(s) {unknown}; known keys: {sorted(names)}")
+        try:
+            return cls(**data)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{source}: [track]: {err}") from None
+
+    def replace(self, **changes) -> "TrackConfig":
+        """A copy with some fields changed (validated like a new config)."""
+        return dataclasses.replace(self, **changes)
+
+    def warm_config(self, config: GAConfig) -> GAConfig:
+        """The GA of warm frames for cold-frame ``config``.
+
+        >>> TrackConfig().warm_config(GAConfig()).stall_generations, TrackConfig().warm_config(GAConfig()).polish
+        (100, 'pairs')
+        """
+        polish = self.warm_polish
+        if polish is None:
+            polish = "pairs" if config.polish == "triples" else config.polish
+        changes = dict(stall_generations=self.warm_stall_generations or max(1, config.stall_generations // 10),
+                       polish=polish)
+        if self.warm_max_generations is not None:
+            changes["max_generations"] = self.warm_max_generations
+        if self.warm_mutation_rate is not None:
+            changes["mutation_rate"] = self.warm_mutation_rate
+        return config.replace(**changes)
+
+    def mutants(self, config: GAConfig) -> int:
+        """The number of mutated copies of the mapped grasp for generation size m."""
+        m = config.generation_size
+        n = m // 2 - 1 if self.n_mutants is None else self.n_mutants
+        if not 0 <= n <= m - 1:
+            raise ValueError(f"n_mutants must be in [0, {m - 1}] for a generation of {m}, got {n}")
+        return n
 
 
 class TrackCarry(NamedTuple):
@@ -136,7 +227,7 @@ def _frame_ga(carry: TrackCarry, b: Boundary, t, seed, params: GAParams, structu
     reference = carry.points if use_travel else None
     if use_travel:
         params = params._replace(travel_weight=jnp.where(carry.have_prev, params.travel_weight, 0.0))
-    state, _ = run_frame(seed_ga, b, params, init, structure, 0, reference)
+    state = run_frame(seed_ga, b, params, init, structure, reference)
     return state, mapped, params, reference
 
 
@@ -200,16 +291,6 @@ def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, r
     return TrackResult(res, per_finger, total, mapped, valid, carry)
 
 
-def default_warm_config(config: GAConfig) -> GAConfig:
-    """The GA of warm frames for cold-frame ``config``: a tenth of its stall limit (a warm
-    start begins next to the previous optimum, so less patience suffices) and, for the
-    ``triples`` polish, ``pairs`` (the three-finger search costs ~20 ms a frame; a warm
-    frame inherits the previous frame's polished grasp). README "Tracking" has the
-    measured effect of both."""
-    polish = "pairs" if config.polish == "triples" else config.polish
-    return config.replace(stall_generations=max(1, config.stall_generations // 10), polish=polish)
-
-
 def initial_carry(frames: Boundary) -> TrackCarry:
     """The carry before any frame: no previous grasp (frames has leading axes (S, T))."""
     n_seq = frames.points.shape[0]
@@ -228,11 +309,8 @@ def track(
     key=None,
     *,
     warm: bool = True,
-    warm_config: GAConfig | None = None,
-    mapping: str = "position",
+    tracking: TrackConfig | None = None,
     lengths=None,
-    n_mutants: int | None = None,
-    mutant_radius: float = 0.05,
     carry: TrackCarry | None = None,
     frame_offset: int = 0,
 ) -> TrackResult:
@@ -244,14 +322,11 @@ def track(
       config: the GA of cold frames (frame 0, and every frame when ``warm=False``).
       key: a jax.random key (split over sequences) or S keys.
       warm: Case II of the paper (True) or Case I (False: every frame from scratch).
-      warm_config: the GA of warm frames; default ``default_warm_config(config)``.
-        Frame 0 of a chunk without a carried grasp is solved with ``config``, the other
-        frames with ``warm_config``; a carry in which some sequences have no grasp yet
-        makes frame 0 cold for all of them.
-      mapping: ``position`` or ``arclength`` (see ``map_contacts``).
+      tracking: the warm-frame policy (``TrackConfig()`` by default): the GA of warm frames
+        (``tracking.warm_config(config)``), the mapping and the mutants. Frame 0 of a chunk
+        without a carried grasp is solved with ``config``, the other frames with the warm
+        GA; a carry in which some sequences have no grasp yet makes frame 0 cold for all.
       lengths: (S,) number of valid frames per sequence (default: all T).
-      n_mutants: mutated copies of the mapped grasp (default m/2 - 1).
-      mutant_radius: the largest mutant finger offset, as a fraction of the points.
       carry: ``TrackResult.carry`` of the previous chunk, to continue the sequences (its
         boundaries must share this chunk's bucket).
       frame_offset: the index of this chunk's first frame (keys are folded with the frame
@@ -261,12 +336,10 @@ def track(
       ``TrackResult`` with leading axes (S, T) (a single sequence keeps S = 1).
     """
     config = config or GAConfig()
-    if warm_config is None:
-        warm_config = default_warm_config(config)
-    if warm_config.encoding != config.encoding:
-        raise ValueError("warm_config must use the same encoding as config")
-    if mapping not in MAPPINGS:
-        raise ValueError(f"unknown mapping {mapping!r}; choose one of {MAPPINGS}")
+    tracking = tracking or TrackConfig()
+    if not isinstance(config, GAConfig) or not isinstance(tracking, TrackConfig):
+        raise TypeError("track takes a GAConfig (config) and a TrackConfig (tracking)")
+    warm_config = tracking.warm_config(config)
     if not isinstance(frames, Boundary) or frames.points.ndim not in (3, 4):
         raise ValueError("track takes a Boundary batch with leading axes (T,) or (S, T)")
     if frames.points.ndim == 3:
@@ -274,20 +347,17 @@ def track(
     n_seq, n_frames = frames.points.shape[:2]
     if key is None:
         raise ValueError("track needs a key: pass jax.random.key(seed)")
-    keys = _frame_keys(key, n_seq)
+    keys = check_keys(key, n_seq, "track")
     if lengths is None:
         lengths = jnp.full((n_seq,), n_frames, jnp.int32)
     lengths = jnp.asarray(lengths, jnp.int32)
     if lengths.shape != (n_seq,):
         raise ValueError(f"lengths must have shape ({n_seq},), got {lengths.shape}")
-    m = config.generation_size
-    n_mutants = m // 2 - 1 if n_mutants is None else int(n_mutants)
-    if not 0 <= n_mutants <= m - 1:
-        raise ValueError(f"n_mutants must be in [0, {m - 1}]")
+    n_mutants = tracking.mutants(config)
     use_travel = config.travel_weight > 0 or warm_config.travel_weight > 0
     if carry is None:
         carry = initial_carry(frames)
     cold_first = bool(warm) and not bool(np.all(np.asarray(carry.have_prev)))
     return _track_jit(frames, lengths, keys, carry, jnp.int32(frame_offset), config.params(), warm_config.params(),
-                      jnp.float32(mutant_radius), config.structure(), warm_config.structure() if warm else None,
-                      cold_first, mapping, n_mutants, use_travel)
+                      jnp.float32(tracking.mutant_radius), config.structure(),
+                      warm_config.structure() if warm else None, cold_first, tracking.mapping, n_mutants, use_travel)

@@ -1,4 +1,4 @@
-"""Grasp records and their writers: JSONL, CSV, ``summary.json``, annotated frames and video.
+"""Grasp records and their writers: JSONL, CSV and ``summary.json``.
 
 One record (a ``dict``, one line of ``grasps.jsonl``) per frame, with the keys of
 DESIGN.md (:data:`RECORD_KEYS`)::
@@ -15,7 +15,7 @@ DESIGN.md (:data:`RECORD_KEYS`)::
     form_closure           bool, the exact test
     accessibility_closure  bool, the paper's translational test
     generations            GA iterations run for this frame
-    seconds                the frame's time: segmentation + its share of the GA (see cli)
+    seconds                the frame's time: segmentation + its share of the GA (see pipeline)
 
 and extras (:data:`EXTRA_KEYS`): ``indices`` (boundary point indices), ``points`` (the
 boundary's point count), ``value``, ``violations``, ``stop_reason`` (a name of
@@ -26,12 +26,12 @@ the frame, for image folders) and ``notes``.
 
 Writers stream: :class:`JsonlWriter` appends and flushes every record as its frame
 finishes (an interrupted run keeps what it did; :func:`finished_frames` lists it for
-``--resume``), :func:`write_csv` and :class:`SummaryAccumulator` read records one at a
-time, and :class:`AnnotatedWriter` writes ``annotated/NNNNN.png`` and ``annotated.mp4``
-frame by frame. Nothing here holds a whole run in memory.
+``--resume``), and :func:`write_csv` and :class:`SummaryAccumulator` read records one at
+a time. Nothing here holds a whole run in memory. Annotated frames and videos are in
+``jaxgrasp.annotate``.
 
-This is an I/O layer (like ``vision``): it uses OpenCV and the file system; the kernels
-never import it.
+This module imports neither JAX nor OpenCV: records can be read and summarised where
+neither is installed or wanted.
 """
 from __future__ import annotations
 
@@ -39,17 +39,15 @@ import csv
 import json
 import math
 import os
-import re
 import warnings
 from array import array
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping
 
-import cv2
 import numpy as np
 
-from .ga import STOP_REASONS
-from .vision import mm_to_pixels
+from .ga.config import STOP_REASONS
+from .vision.units import mm_to_pixels
 
 __all__ = [
     "RECORD_KEYS",
@@ -67,10 +65,7 @@ __all__ = [
     "SummaryAccumulator",
     "summarize",
     "write_summary",
-    "annotate_frame",
-    "annotation_scale",
-    "AnnotatedWriter",
-    "frame_name",
+    "failure_kind",
 ]
 
 #: The keys every record has (DESIGN.md), in file order.
@@ -97,7 +92,8 @@ CSV_COLUMNS = (
 
 
 class ResultsWarning(UserWarning):
-    """Something in a results file was skipped or repaired (a truncated last line)."""
+    """Something in an output file was skipped or repaired (a truncated last line, a
+    video codec that is not available)."""
 
 
 # ========================================================================== records
@@ -391,8 +387,12 @@ def _stats(values: array) -> dict | None:
             "max": float(v.max()), "p90": float(np.percentile(v, 90))}
 
 
-def _reason_kind(reason: str) -> str:
-    """The kind of a failure: the text before the first colon ("no object", ...)."""
+def failure_kind(reason: str) -> str:
+    """The kind of a failure: the text before the first colon.
+
+    >>> failure_kind("no object: contrast 3.1 grey levels < min_contrast 20")
+    'no object'
+    """
     return reason.split(":", 1)[0].strip() or reason
 
 
@@ -429,7 +429,7 @@ class SummaryAccumulator:
         if rec.get("status") != "ok":
             self.failed += 1
             reason = str(rec.get("reason") or "failed")
-            kind = _reason_kind(reason)
+            kind = failure_kind(reason)
             self.kinds[kind] = self.kinds.get(kind, 0) + 1
             if len(self.failures) < self.MAX_LISTED_FAILURES:
                 self.failures.append({"frame": int(rec["frame"]), "reason": reason})
@@ -519,224 +519,3 @@ def _json_safe(x):
     if isinstance(x, np.bool_):
         return bool(x)
     return x
-
-
-# ======================================================================== annotation
-#: BGR colours of the annotation.
-BOUNDARY_BGR = (60, 200, 60)
-CONTACT_BGR = (40, 40, 230)
-NORMAL_BGR = (230, 150, 30)
-TEXT_BGR = (20, 220, 255)
-FAILED_BGR = (40, 40, 230)
-BORDER_BGR = (0, 165, 255)
-_SHIFT = 4  # sub-pixel bits of cv2 drawing
-_ONE = 1 << _SHIFT
-
-
-def annotation_scale(image_shape, target: int = 400, max_scale: int = 4) -> int:
-    """The integer upscaling that makes a frame about ``target`` pixels on its long side
-    (a 100x100 camera frame is drawn at 4x, so contacts and arrows are legible).
-
-    >>> annotation_scale((100, 100)), annotation_scale((480, 854))
-    (4, 1)
-    """
-    return int(max(1, min(max_scale, target // max(1, max(image_shape[:2])))))
-
-
-def _to_canvas(gray, scale: int) -> np.ndarray:
-    g = np.asarray(gray)
-    if g.ndim == 3:
-        img = g if g.shape[2] == 3 else cv2.cvtColor(g, cv2.COLOR_BGRA2BGR)
-    else:
-        img = cv2.cvtColor(g, cv2.COLOR_GRAY2BGR)
-    if scale != 1:
-        img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
-    return np.ascontiguousarray(img)
-
-
-def _canvas_px(px, scale: int) -> np.ndarray:
-    """Pixel (column, row) centres -> fixed-point canvas coordinates."""
-    p = (np.asarray(px, np.float64) + 0.5) * scale - 0.5
-    return np.rint(p * _ONE).astype(np.int32)
-
-
-def annotate_frame(gray, record: Mapping[str, Any] | None = None, *, contour_px=None,
-                   scale: int | None = None, mm_per_px=1.0, arrow_px: float | None = None,
-                   label: str | None = None) -> np.ndarray:
-    """Draw a frame's grasp: the grey frame in colour, the boundary, the four contacts as
-    filled circles and their inward normals as arrows, and a one-line caption.
-
-    Args:
-      gray: the (H, W) grey frame (or a BGR image).
-      record: the frame's record (:func:`grasp_record` / :func:`failed_record`); None
-        draws only the frame and the boundary.
-      contour_px: (N, 2) (column, row) boundary pixels to draw (optional).
-      scale: integer upscaling (default :func:`annotation_scale`).
-      mm_per_px: the scale of the record's normals (mm frame, y up) -> pixel directions.
-      arrow_px: arrow length in frame pixels (default 12% of the smaller side).
-      label: caption prefix (default ``"frame N"``).
-
-    Returns:
-      (H * scale, W * scale, 3) uint8 BGR image.
-
-    >>> img = annotate_frame(np.full((20, 30), 200, np.uint8), failed_record(0, "no object"))
-    >>> img.shape
-    (80, 120, 3)
-    """
-    g = np.asarray(gray)
-    h, w = g.shape[:2]
-    scale = annotation_scale((h, w)) if scale is None else int(scale)
-    img = _to_canvas(g, scale)
-    thick = max(1, scale // 2)
-    if contour_px is not None and len(contour_px) > 1:
-        cv2.polylines(img, [_canvas_px(contour_px, scale).reshape(-1, 1, 2)], True, BOUNDARY_BGR,
-                      thick, cv2.LINE_AA, _SHIFT)
-    ok = record is not None and record.get("status") == "ok" and record.get("contacts_px") is not None
-    if ok:
-        px = np.asarray(record["contacts_px"], np.float64)
-        s = np.broadcast_to(np.asarray(mm_per_px, np.float64), (2,))
-        normals = record.get("normals")
-        length = (0.12 * min(h, w) if arrow_px is None else float(arrow_px)) * scale
-        if normals is not None:
-            n = np.asarray(normals, np.float64)
-            d = np.stack([n[:, 0] / s[0], -n[:, 1] / s[1]], axis=1)  # y up -> rows down
-            d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
-            start = (px + 0.5) * scale - 0.5
-            for p0, di in zip(start, d):
-                p1 = p0 + di * length
-                cv2.arrowedLine(img, tuple(np.rint(p0 * _ONE).astype(int)), tuple(np.rint(p1 * _ONE).astype(int)),
-                                NORMAL_BGR, thick, cv2.LINE_AA, _SHIFT, 0.25)
-        radius = int(round(max(2.0, 1.4 * scale) * _ONE))
-        for c in _canvas_px(px, scale):
-            cv2.circle(img, (int(c[0]), int(c[1])), radius, CONTACT_BGR, -1, cv2.LINE_AA, _SHIFT)
-    # caption
-    if record is not None:
-        head = label if label is not None else f"frame {record.get('frame')}"
-        if ok:
-            fc = "FC" if record.get("form_closure") else "no FC"
-            obj = record.get("objective")
-            obj_s = "-" if obj is None else (f"{obj:.4g}" if abs(obj) < 1e15 else f"{obj:.1e}")
-            text, colour = f"{head}  f={obj_s}  eps={record.get('epsilon') or 0:.3f}  {fc}", TEXT_BGR
-        else:
-            text, colour = f"{head}  FAILED: {_reason_kind(str(record.get('reason', '')))}", FAILED_BGR
-        font = max(0.3, 0.0011 * img.shape[1])
-        cv2.putText(img, text, (4, int(14 * font / 0.45)), cv2.FONT_HERSHEY_SIMPLEX, font, (0, 0, 0),
-                    3, cv2.LINE_AA)
-        cv2.putText(img, text, (4, int(14 * font / 0.45)), cv2.FONT_HERSHEY_SIMPLEX, font, colour, 1,
-                    cv2.LINE_AA)
-        if record.get("touches_border"):
-            y = img.shape[0] - 6
-            cv2.putText(img, "touches border", (4, y), cv2.FONT_HERSHEY_SIMPLEX, font, (0, 0, 0), 3, cv2.LINE_AA)
-            cv2.putText(img, "touches border", (4, y), cv2.FONT_HERSHEY_SIMPLEX, font, BORDER_BGR, 1, cv2.LINE_AA)
-    return img
-
-
-def frame_name(frame: int) -> str:
-    """The file name of an annotated frame: ``NNNNN.png`` (zero-padded to 5 digits).
-
-    >>> frame_name(7)
-    '00007.png'
-    """
-    return f"{int(frame):05d}.png"
-
-
-_FRAME_PNG = re.compile(r"^\d{5,}\.png$")
-
-
-class AnnotatedWriter:
-    """Write annotated frames as ``DIR/annotated/NNNNN.png`` and one video
-    ``DIR/annotated.mp4`` (OpenCV ``mp4v``).
-
-    When OpenCV cannot open an ``mp4v`` writer (a build without that encoder), the video
-    falls back to ``annotated.avi`` with Motion-JPEG and a warning says so
-    (:attr:`video_note`). The video takes its size from the first frame; later frames of
-    another size are resized into it.
-
-    Args:
-      out_dir: the output folder (``annotated/`` is created in it).
-      fps: frames per second of the video.
-      pngs: write the PNG files.
-      video: write the video.
-      png_compression: zlib level 0-9 of the PNGs (1: fast, the default).
-      clear: remove old ``annotated/NNNNN.png`` files first (a fresh run).
-
-    Attributes:
-      video_path: the video written (None before the first frame or without video).
-      video_codec: "mp4v" or "MJPG".
-      video_note: "" or the fallback message.
-      frames: frames written.
-    """
-
-    def __init__(self, out_dir, *, fps: float = 30.0, pngs: bool = True, video: bool = True,
-                 png_compression: int = 1, clear: bool = False):
-        self.out_dir = Path(out_dir)
-        self.png_dir = self.out_dir / "annotated"
-        self.fps = float(fps) if fps and fps > 0 else 30.0
-        self.pngs, self.video = bool(pngs), bool(video)
-        self._png_params = [cv2.IMWRITE_PNG_COMPRESSION, int(png_compression)]
-        if self.pngs:
-            self.png_dir.mkdir(parents=True, exist_ok=True)
-            if clear:
-                for p in self.png_dir.iterdir():
-                    if _FRAME_PNG.match(p.name):
-                        p.unlink()
-        self._vw = None
-        self._size = None
-        self.video_path = None
-        self.video_codec = None
-        self.video_note = ""
-        self.frames = 0
-
-    def png_path(self, frame: int) -> Path:
-        """Where frame ``frame``'s PNG goes."""
-        return self.png_dir / frame_name(frame)
-
-    def _open(self, size) -> None:
-        w, h = size
-        for name, codec in (("annotated.mp4", "mp4v"), ("annotated.avi", "MJPG")):
-            path = self.out_dir / name
-            vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), self.fps, (w, h))
-            if vw.isOpened():
-                self._vw, self.video_path, self.video_codec = vw, path, codec
-                if codec != "mp4v":
-                    self.video_note = (f"OpenCV cannot write mp4v video here; wrote {path.name} "
-                                       "(Motion-JPEG) instead")
-                    warnings.warn(self.video_note, ResultsWarning, stacklevel=3)
-                return
-            vw.release()
-            try:
-                path.unlink()
-            except OSError:
-                pass
-        self.video = False
-        self.video_note = "OpenCV could open no video writer (mp4v, MJPG): no video written"
-        warnings.warn(self.video_note, ResultsWarning, stacklevel=3)
-
-    def write(self, frame: int, image: np.ndarray, *, png: bool | None = None) -> None:
-        """Add one annotated image (BGR): its PNG (unless ``png`` is False) and a video frame."""
-        if self.pngs and (png is None or png):
-            if not cv2.imwrite(str(self.png_path(frame)), image, self._png_params):
-                raise OSError(f"cannot write {self.png_path(frame)}")
-        if self.video:
-            if self._vw is None:
-                self._size = (image.shape[1], image.shape[0])
-                self._open(self._size)
-            if self._vw is not None:
-                if (image.shape[1], image.shape[0]) != self._size:
-                    image = cv2.resize(image, self._size, interpolation=cv2.INTER_AREA)
-                self._vw.write(image)
-        self.frames += 1
-
-    def close(self) -> dict:
-        """Finish the video; returns ``{"video", "codec", "note", "frames"}``."""
-        if self._vw is not None:
-            self._vw.release()
-            self._vw = None
-        return {"video": None if self.video_path is None else str(self.video_path),
-                "codec": self.video_codec, "note": self.video_note, "frames": self.frames}
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()

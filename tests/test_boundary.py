@@ -285,5 +285,13 @@ def test_repad():
         b.repad(64 * (n // 64) if n % 64 else n - 64)  # too small for n points
     with pytest.raises(ValueError):
         b.repad(b.bucket + 1)
-    with pytest.raises(ValueError):
-        pad_boundaries([b, b]).repad(512)
+    # a batch (any leading axes) re-pads every boundary on its own count; host stays host
+    other = Boundary.from_points(circle(n=50))
+    batch = pad_boundaries([b, other, other, b], shape=(2, 2)).repad(512)
+    assert batch.points.shape == (2, 2, 512, 2)
+    np.testing.assert_array_equal(np.asarray(batch.moments[1, 1]), np.asarray(big.moments))
+    np.testing.assert_array_equal(np.asarray(batch.points[0, 1]), np.asarray(other.repad(512).points))
+    host = pad_boundaries([b, other]).to_host().repad(512)
+    assert isinstance(host.points, np.ndarray) and host.points.shape == (2, 512, 2)
+    with pytest.raises(ValueError, match="shape"):
+        pad_boundaries([b, other], shape=(3,))

@@ -1,7 +1,8 @@
 """Tests of the ``jaxgrasp`` command (jaxgrasp.cli) on tiny synthetic recordings made here.
 
 Every run uses one tiny GA (written to a TOML), ``--chunk 4`` and ``--bucket 128`` with
-at least 4 frames to track, so that the runs share one compiled program.
+at least 4 frames to track, so that the runs share one compiled program. The runs that
+track frames are marked slow; the input and usage errors stop before any tracking.
 """
 from __future__ import annotations
 
@@ -15,8 +16,11 @@ import cv2
 import numpy as np
 import pytest
 
+from jaxgrasp import annotate as A
 from jaxgrasp import cli
 from jaxgrasp import results as R
+from jaxgrasp.configs import load_config
+from jaxgrasp.render import render_demo_frames
 
 SIZE = 64
 
@@ -45,7 +49,7 @@ def run(config, tmp_path, capsys):
 
 
 def frames(n, seed=0):
-    return cli.render_demo_frames(n, size=SIZE, seed=seed)
+    return render_demo_frames(n, size=SIZE, seed=seed)
 
 
 def image_folder(path: Path, imgs, start=0):
@@ -64,8 +68,9 @@ def no_traceback(err: str):
 
 
 # ============================================================================= runs
+@pytest.mark.slow
 def test_video_track_writes_every_output(run, tmp_path):
-    video = cli.write_video(tmp_path / "rec.mp4", frames(6))
+    video = A.write_video(tmp_path / "rec.mp4", frames(6))
     rc, out, stdout, err = run(video)
     assert rc == 0, err
     recs = records(out)
@@ -81,7 +86,7 @@ def test_video_track_writes_every_output(run, tmp_path):
         assert tuple(fh.readline().strip().split(",")) == R.CSV_COLUMNS
     assert len(R.read_csv(out / "grasps.csv")) == 6
     # annotated frames and video
-    assert sorted(p.name for p in (out / "annotated").iterdir()) == [R.frame_name(i) for i in range(6)]
+    assert sorted(p.name for p in (out / "annotated").iterdir()) == [A.frame_name(i) for i in range(6)]
     video_out = out / "annotated.mp4" if (out / "annotated.mp4").exists() else out / "annotated.avi"
     cap = cv2.VideoCapture(str(video_out))
     n = 0
@@ -94,43 +99,7 @@ def test_video_track_writes_every_output(run, tmp_path):
     assert "results in" in stdout
 
 
-def test_records_are_appended_as_frames_finish(config, tmp_path):
-    folder = image_folder(tmp_path / "seq", frames(5))
-    out = tmp_path / "out"
-    seen = []
-
-    def check(rec, fb):
-        # every finished frame is on disk before the next one is written
-        seen.append(len((out / "grasps.jsonl").read_text().splitlines()))
-
-    cfg, track, src = cli.load_config(config)
-    opts = cli.TrackOptions(config=cfg, track=track, config_source=src, chunk=4, bucket=128, quiet=True)
-    cli.run_tracking(cli.resolve_inputs([str(folder)]), out, opts, on_record=check)
-    assert seen == [1, 2, 3, 4, 5]
-
-
-def test_interrupted_run_keeps_finished_frames(config, tmp_path):
-    folder = image_folder(tmp_path / "seq", frames(8))
-    out = tmp_path / "out"
-    cfg, track, src = cli.load_config(config)
-    opts = cli.TrackOptions(config=cfg, track=track, config_source=src, chunk=4, bucket=128, quiet=True)
-
-    def stop(rec, fb):
-        if rec["frame"] == 3:
-            raise KeyboardInterrupt  # Ctrl-C while frame 3 is being written
-
-    with pytest.raises(KeyboardInterrupt):
-        cli.run_tracking(cli.resolve_inputs([str(folder)]), out, opts, on_record=stop)
-    assert [r["frame"] for r in records(out)] == [0, 1, 2, 3]
-    s = json.loads((out / "summary.json").read_text())
-    assert s["interrupted"] is True and s["frames"] == 4
-    assert len(R.read_csv(out / "grasps.csv")) == 4
-    # --resume finishes the job
-    opts.resume = True
-    cli.run_tracking(cli.resolve_inputs([str(folder)]), out, opts)
-    assert [r["frame"] for r in records(out)] == list(range(8))
-
-
+@pytest.mark.slow
 def test_resume_skips_finished_frames_and_starts_warm(run, tmp_path):
     imgs = frames(8)
     folder = image_folder(tmp_path / "seq", imgs[:4])
@@ -155,10 +124,11 @@ def test_resume_skips_finished_frames_and_starts_warm(run, tmp_path):
     assert rc == 0 and json.loads((out / "summary.json").read_text())["frames_this_run"] == 0
 
 
+@pytest.mark.slow
 def test_several_recordings_batched_into_subfolders(run, tmp_path):
-    a = cli.write_video(tmp_path / "a.mp4", frames(4, seed=1))
+    a = A.write_video(tmp_path / "a.mp4", frames(4, seed=1))
     b = image_folder(tmp_path / "b", frames(3, seed=2))  # shorter: padded with lengths
-    c = cli.write_video(tmp_path / "sub" / "a.mp4", frames(4, seed=3))  # same name: made unique
+    c = A.write_video(tmp_path / "sub" / "a.mp4", frames(4, seed=3))  # same name: made unique
     rc, out, _, err = run(a, b, c)
     assert rc == 0, err
     s = json.loads((out / "summary.json").read_text())
@@ -173,10 +143,11 @@ def test_several_recordings_batched_into_subfolders(run, tmp_path):
     assert not (out / "grasps.jsonl").exists()
 
 
+@pytest.mark.slow
 def test_folder_of_recordings(run, tmp_path):
     root = tmp_path / "recordings"
     image_folder(root / "one", frames(4, seed=4))
-    cli.write_video(root / "two.mp4", frames(4, seed=5))
+    A.write_video(root / "two.mp4", frames(4, seed=5))
     image_folder(root / "three", frames(3, seed=6))
     (root / "notes.txt").write_text("not a recording")
     rc, out, _, err = run(root)
@@ -187,6 +158,7 @@ def test_folder_of_recordings(run, tmp_path):
     assert all((out / n / "grasps.jsonl").exists() for n in ("one", "two", "three"))
 
 
+@pytest.mark.slow
 def test_bucket_grows_when_a_boundary_does_not_fit(run, tmp_path):
     folder = image_folder(tmp_path / "seq", frames(4))
     rc, out, _, err = run(folder, extra=["--bucket", "64"])
@@ -194,6 +166,7 @@ def test_bucket_grows_when_a_boundary_does_not_fit(run, tmp_path):
     assert json.loads((out / "summary.json").read_text())["bucket"] == 128
 
 
+@pytest.mark.slow
 def test_glob_input(run, tmp_path):
     folder = image_folder(tmp_path / "seq", frames(4))
     cv2.imwrite(str(folder / "other.jpg"), frames(1)[0])  # not matched by the pattern
@@ -202,6 +175,7 @@ def test_glob_input(run, tmp_path):
     assert [r["source"] for r in records(out)] == [f"t{i:03d}.png" for i in range(4)]
 
 
+@pytest.mark.slow
 def test_cold_and_seed_options(run, tmp_path):
     folder = image_folder(tmp_path / "seq", frames(4))
     rc, out, _, err = run(folder, extra=["--cold", "--seed", "3", "--progress"])
@@ -252,6 +226,7 @@ def test_zero_frames_is_an_input_error(run, tmp_path):
     no_traceback(err)
 
 
+@pytest.mark.slow
 def test_non_image_files_are_skipped_with_a_warning(run, tmp_path):
     folder = image_folder(tmp_path / "seq", frames(4))
     (folder / "README.txt").write_text("notes")
@@ -262,6 +237,7 @@ def test_non_image_files_are_skipped_with_a_warning(run, tmp_path):
     assert len(records(out)) == 4
 
 
+@pytest.mark.slow
 def test_frame_without_object_fails_and_the_run_goes_on(run, tmp_path):
     imgs = frames(5)
     imgs[2] = np.clip(np.random.default_rng(0).normal(200, 5, imgs[2].shape), 0, 255).astype(np.uint8)
@@ -279,6 +255,7 @@ def test_frame_without_object_fails_and_the_run_goes_on(run, tmp_path):
     no_traceback(err)
 
 
+@pytest.mark.slow
 def test_object_touching_the_border_is_flagged(run, tmp_path):
     imgs = frames(4)
     imgs[1] = np.roll(imgs[1], 30, axis=1)  # pushed out over the right edge
@@ -292,6 +269,7 @@ def test_object_touching_the_border_is_flagged(run, tmp_path):
     assert json.loads((out / "summary.json").read_text())["touches_border"] == 1
 
 
+@pytest.mark.slow
 def test_boundary_too_small_fails(run, tmp_path):
     imgs = frames(5)
     imgs[3] = np.full_like(imgs[3], 200)
@@ -303,6 +281,7 @@ def test_boundary_too_small_fails(run, tmp_path):
     assert rec["status"] == "failed" and rec["reason"].startswith("boundary too small")
 
 
+@pytest.mark.slow
 def test_frames_of_different_sizes_fail_with_a_reason(run, tmp_path):
     imgs = list(frames(5))
     imgs[2] = cv2.resize(imgs[2], (80, 72))
@@ -314,6 +293,7 @@ def test_frames_of_different_sizes_fail_with_a_reason(run, tmp_path):
     assert "frame size differs: 80x72" in recs[2]["reason"] and "64x64" in recs[2]["reason"]
 
 
+@pytest.mark.slow
 def test_corrupt_image_inside_a_folder_fails_that_frame(run, tmp_path):
     folder = image_folder(tmp_path / "seq", frames(5))
     (folder / "t002.png").write_bytes(b"garbage")
@@ -350,16 +330,15 @@ def test_bad_config_is_an_input_error(tmp_path, capsys):
 
 
 def test_named_configs_load():
-    cfg, track, src = cli.load_config("realtime")
-    assert cfg.max_generations == 1000 and track["warm_stall_generations"] == 50 and "realtime" in src
-    # the built-in copy matches configs/realtime.toml
-    builtin, btrack, _ = cli._config_from_dict(cli.REALTIME, "builtin")
-    assert builtin == cfg and btrack == track
-    paper, _, _ = cli.load_config("paper")
+    realtime = load_config("realtime")
+    assert realtime.ga.max_generations == 1000 and realtime.track.warm_stall_generations == 50
+    assert "realtime" in realtime.source
+    paper = load_config("paper").ga
     assert paper.max_generations == 5000 and paper.stall_generations == 1000 and paper.selection == "paper"
 
 
 # ============================================================================= demo
+@pytest.mark.slow
 def test_demo_runs(tmp_path, capsys):
     out = tmp_path / "demo"
     rc = cli.main(["demo", "--out", str(out), "--frames", "6", "--chunk", "6"])
@@ -373,6 +352,7 @@ def test_demo_runs(tmp_path, capsys):
     assert len([line for line in stdout.splitlines() if line.strip()[:1].isdigit()]) >= 6
 
 
+@pytest.mark.slow
 def test_console_script_subprocess(tmp_path):
     exe = Path(sys.executable).with_name("jaxgrasp")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "jaxgrasp.cli"]

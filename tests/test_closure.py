@@ -223,6 +223,7 @@ def oracle_data(suite):
 
 
 # ---------------------------------------------------------------- the LP oracle
+@pytest.mark.slow
 def test_form_closure_agrees_with_lp_oracle(oracle_data, suite):
     rows = oracle_data
     assert len(rows) >= 10_000 and len({r["shape"] for r in rows}) >= 20
@@ -255,6 +256,7 @@ def test_form_closure_agrees_with_lp_oracle(oracle_data, suite):
     assert ratio_cut >= 5  # and so was the force-ratio bound
 
 
+@pytest.mark.slow
 def test_repeated_contacts_are_never_form_closure(oracle_data):
     rep = [r for r in oracle_data if len(set(r["quad"].tolist())) < 4]
     assert len(rep) >= 24 * 40
@@ -262,6 +264,7 @@ def test_repeated_contacts_are_never_form_closure(oracle_data):
     assert all(r["eps"] == 0.0 for r in rep)
 
 
+@pytest.mark.slow
 def test_epsilon_matches_convex_hull(oracle_data):
     closed = [r for r in oracle_data if r["fc"] and not in_band(r["cof"])]
     assert len(closed) >= 300
@@ -370,6 +373,7 @@ def test_accessibility_on_a_rotated_square(angle):
     np.testing.assert_array_equal(np.asarray(_fc(b, quads)), [False, False, False, False, True])
 
 
+@pytest.mark.slow
 def test_accessibility_disagreement_rate(oracle_data, suite):
     uni = [r for r in oracle_data if r["kind"] == "uniform"]
     acc = np.array([r["acc"] for r in uni])
@@ -388,6 +392,7 @@ def test_accessibility_disagreement_rate(oracle_data, suite):
     assert len(acc_only) > len(fc_only)
 
 
+@pytest.mark.slow
 def test_exact_closure_implies_no_translation_escape_away_from_corners(oracle_data, suite):
     """Where all four contacts are more than k points from a polygon vertex (their normal
     and freedom arc both come from one straight side), form closure implies that no
@@ -500,7 +505,7 @@ def test_permuting_the_contacts_changes_nothing(pools, data, perm):
 
 
 # ---------------------------------------------------------------- jit and vmap
-def test_no_recompilation_for_a_new_boundary_in_the_same_bucket(suite):
+def test_no_recompilation_for_a_new_boundary_in_the_same_bucket(suite, compiles):
     shapes = suite.shapes()
     b1, b2 = Boundary.from_points(shapes[0]), Boundary.from_points(shapes[9])
     assert b1.bucket == b2.bucket and int(b1.count) != int(b2.count)
@@ -514,16 +519,19 @@ def test_no_recompilation_for_a_new_boundary_in_the_same_bucket(suite):
     for fn in (form_closure, paper_objective, epsilon_quality, accessibility_closure):
         # a fresh function: jax.jit(fn) would share its cache with the module's _fc etc.
         jitted = jax.jit(lambda b, q, fn=fn: fn(b, q))
-        r1 = jitted(b1, quads)
-        assert jitted._cache_size() == 1, fn.__name__
-        r2 = jitted(b2, quads)
-        assert jitted._cache_size() == 1, fn.__name__
+        with compiles() as compiled:
+            r1 = jitted(b1, quads)
+        assert len(compiled) == 1, fn.__name__
+        with compiles() as compiled:
+            r2 = jitted(b2, quads)
+        assert len(compiled) == 0, fn.__name__
         assert not np.array_equal(np.asarray(r1), np.asarray(r2)) or fn is accessibility_closure
     jc = jax.jit(counted)
     jc(b1, quads), jc(b2, quads), jc(b1, quads + 1)
     assert len(traces) == 1
 
 
+@pytest.mark.slow
 def test_vmap_over_padded_boundaries_matches_one_by_one(suite):
     shapes = [suite.shapes()[s] for s in (0, 31, 62, 113, 164, 199)]
     counts = [len(p) for p in shapes]
@@ -559,12 +567,13 @@ def test_vmap_over_padded_boundaries_matches_one_by_one(suite):
 KERNELS = {"fc": form_closure, "eps": epsilon_quality, "acc": accessibility_closure, "obj": paper_objective}
 
 
+@pytest.mark.slow
 def test_row_and_column_tables_gather_the_same_contacts(suite):
     """The GA's shared tables (one array for many frames, each frame at its offset) give
     the contacts ``gather_contacts`` gives on each frame alone, bit for bit; the table's
     spare columns hold the freedom arcs that a grasp's report reads."""
-    from jaxgrasp.closure import (TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH, ColumnTable, RowTable, contact_columns,
-                                  contact_table, gather_contacts)
+    from jaxgrasp.contacts import (TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH, BoundaryScalars, ColumnTable, RowTable,
+                                   contact_columns, contact_table, gather_contacts)
 
     batch = suite.boundaries()
     frames = np.array([0, 7, 99, 199])
@@ -578,8 +587,8 @@ def test_row_and_column_tables_gather_the_same_contacts(suite):
         @jax.jit
         def gathered(q, table=table):
             def one(f, q):
-                lite = batch.select(f)
-                return gather_contacts(lite, q, table._replace(offset=f * bucket), in_range=True)
+                scalars = BoundaryScalars(batch.count[f], batch.rho[f])
+                return gather_contacts(scalars, q, table._replace(offset=f * bucket), in_range=True)
             return jax.vmap(one)(jnp.asarray(frames), q)
 
         got = gathered(quads)

@@ -1,9 +1,9 @@
-"""Tests for jaxgrasp.exhaustive: the global optimum over all quadruples.
+"""Tests for jaxgrasp.exact (``exhaustive``): the global optimum over all quadruples.
 
 The reference is brute force: every combination i < j < k < l from itertools (which are in
 lexicographic order, so the first maximum is the lexicographically smallest), evaluated by
-``objective.paper_terms`` (the GA's own objective) and ranked by ``ranking_key``; epsilon by
-``closure.epsilon_quality``.
+``objective.paper_terms`` (the GA's own objective) and ranked by ``objective.fitness``;
+epsilon by ``closure.epsilon_quality``.
 """
 from __future__ import annotations
 
@@ -17,8 +17,9 @@ import pytest
 
 from jaxgrasp.boundary import Boundary, pad_boundaries
 from jaxgrasp.closure import epsilon_quality
-from jaxgrasp.exhaustive import ExhaustiveResult, _add_count, _exhaustive_jit, _u64, exhaustive
-from jaxgrasp.objective import paper_terms, penalized, ranking_key
+from jaxgrasp.exact import ExhaustiveResult, exhaustive, exhaustive_program
+from jaxgrasp.exact.tiles import add_count, u64
+from jaxgrasp.objective import fitness, paper_terms, penalized
 from jaxgrasp.shapes import synthetic_suite
 
 _terms = jax.jit(lambda b, q, ms: paper_terms(b, q, min_separation_mm=ms))
@@ -43,7 +44,7 @@ def brute_force(b: Boundary, min_sep: float = 0.0, objective: str = "paper") -> 
     quads = all_quadruples(int(b.count))
     terms = _padded(_terms, b, quads, jnp.float32(min_sep))
     feasible = terms.violations == 0
-    rank = np.asarray(ranking_key(terms))
+    rank = np.asarray(fitness(terms))
     key = rank if objective == "paper" else np.where(feasible, _padded(_eps, b, quads), rank)
     best = int(np.argmax(key))  # the first maximum: the lexicographically smallest
     opt = key[best]
@@ -99,6 +100,7 @@ def check(result: ExhaustiveResult, ref: dict, n: int):
 
 
 # ---------------------------------------------------------------- the optimum
+@pytest.mark.slow
 @pytest.mark.parametrize("min_sep", [0.0, 8.0])
 def test_matches_brute_force(shapes, min_sep):
     for b in shapes:
@@ -108,9 +110,10 @@ def test_matches_brute_force(shapes, min_sep):
         assert r.violations == 0 and r.form_closure
         assert r.value == ref["opt"]  # bit for bit: the same float32 expressions
         assert r.objective == r.value
-        assert r.top_keys[0] == r.value and r.top_indices[0].tolist() == r.indices.tolist()
+        assert r.top_fitness[0] == r.value and r.top_indices[0].tolist() == r.indices.tolist()
 
 
+@pytest.mark.slow
 def test_min_separation_is_respected(shapes):
     b = shapes[0]
     loose, tight = exhaustive(b), exhaustive(b, min_separation_mm=20.0)
@@ -120,14 +123,16 @@ def test_min_separation_is_respected(shapes):
     assert d.min() >= 20.0
 
 
-def test_chunk_sizes_agree(shapes):
+@pytest.mark.slow
+def test_tiles_agree(shapes):
     b = shapes[1]  # 63 points: tiles of 5 do not divide it (T = 32: test_top_k)
     ref = brute_force(b, 4.0)
-    r = exhaustive(b, min_separation_mm=4.0, chunk_size=5)
+    r = exhaustive(b, min_separation_mm=4.0, tile=5)
     check(r, ref, int(b.count))
     assert r.value == ref["opt"]
 
 
+@pytest.mark.slow
 def test_ties_go_to_the_lexicographically_smallest():
     b = rectangle()
     ref = brute_force(b)
@@ -137,18 +142,20 @@ def test_ties_go_to_the_lexicographically_smallest():
     assert r.indices.tolist() == [1, 15, 17, 31]
 
 
+@pytest.mark.slow
 def test_top_k_and_large_tiles():
     b = rectangle()
     ref = brute_force(b)
-    r = exhaustive(b, top_k=5, chunk_size=32)  # 32 points: one box, three words a triple
+    r = exhaustive(b, top_k=5, tile=32)  # 32 points: one box, three words a triple
     check(r, ref, int(b.count))
     best5 = ref["order"][:5]
     assert r.top_indices.tolist() == ref["quads"][best5].tolist()
-    np.testing.assert_array_equal(r.top_keys, ref["key"][best5])
+    np.testing.assert_array_equal(r.top_fitness, ref["key"][best5])
     assert r.indices.tolist() == r.top_indices[0].tolist()
 
 
 # ---------------------------------------------------------------- constraints
+@pytest.mark.slow
 def test_collinear_closed_grasp_is_rejected():
     b, marks = two_prongs()
     closed = paper_terms(b, jnp.array(marks))
@@ -156,10 +163,11 @@ def test_collinear_closed_grasp_is_rejected():
     ref = brute_force(b)
     r = exhaustive(b)
     check(r, ref, int(b.count))
-    out = _exhaustive_jit(b, jnp.float32(0.0), 16, "paper", 1)
+    out = exhaustive_program(b, jnp.float32(0.0), 16, "paper", 1)
     assert int(out["n_exact_boxes"]) >= 1  # decided by objective._terms itself
 
 
+@pytest.mark.slow
 def test_no_feasible_grasp_ranks_by_violations(shapes):
     b = shapes[2]
     ref = brute_force(b, 1e3)  # farther apart than the object is wide
@@ -167,19 +175,21 @@ def test_no_feasible_grasp_ranks_by_violations(shapes):
     r = exhaustive(b, min_separation_mm=1e3)
     check(r, ref, int(b.count))
     assert r.violations >= 1 and r.n_within_1pct == 0
-    assert r.top_keys[0] == ref["opt"]
+    assert r.top_fitness[0] == ref["opt"]
 
 
+@pytest.mark.slow
 def test_exact_path_agrees_with_fast_path(shapes):
     b = shapes[0]
-    fast = _exhaustive_jit(b, jnp.float32(4.0), 16, "paper", 1)
-    slow = _exhaustive_jit(b, jnp.float32(4.0), 16, "paper", 1, True)
+    fast = exhaustive_program(b, jnp.float32(4.0), 16, "paper", 1)
+    slow = exhaustive_program(b, jnp.float32(4.0), 16, "paper", 1, True)
     assert int(slow["n_exact_boxes"]) == int(slow["n_boxes"])
-    for name in ("indices", "top_keys", "n_feasible", "n_within"):
+    for name in ("indices", "top_fitness", "n_feasible", "n_within"):
         np.testing.assert_array_equal(np.asarray(fast[name]), np.asarray(slow[name]))
 
 
 # ---------------------------------------------------------------- epsilon
+@pytest.mark.slow
 def test_epsilon_objective(shapes):
     for b in (shapes[0], shapes[2]):
         ref = brute_force(b, 0.0, "epsilon")
@@ -195,16 +205,18 @@ def test_epsilon_objective(shapes):
 
 
 # ---------------------------------------------------------------- compilation, counts
-def test_no_recompile_within_a_bucket(shapes):
+@pytest.mark.slow
+def test_no_recompile_within_a_bucket(shapes, compiles):
     a, b = shapes[0], shapes[2]
     assert a.bucket == b.bucket and int(a.count) != int(b.count)
     exhaustive(a, min_separation_mm=1.0)
-    size = _exhaustive_jit._cache_size()
-    r = exhaustive(b, min_separation_mm=3.0)
-    assert _exhaustive_jit._cache_size() == size
+    with compiles() as compiled:
+        r = exhaustive(b, min_separation_mm=3.0)
+    assert len(compiled) == 0
     assert r.n_quadruples == math.comb(int(b.count), 4)
 
 
+@pytest.mark.slow
 def test_repadded_boundary_gives_the_same_answer(shapes):
     b = shapes[1]
     assert b.bucket == 64
@@ -214,15 +226,16 @@ def test_repadded_boundary_gives_the_same_answer(shapes):
 
 
 def test_64_bit_counts():
-    lo, hi = _add_count(jnp.uint32(2**32 - 5), jnp.uint32(1), jnp.int32(7))
+    lo, hi = add_count(jnp.uint32(2**32 - 5), jnp.uint32(1), jnp.int32(7))
     assert (int(lo), int(hi)) == (2, 2)
-    assert _u64((lo, hi)) == 2 * 2**32 + 2
+    assert u64((lo, hi)) == 2 * 2**32 + 2
 
 
+@pytest.mark.slow
 def test_small_boundary():
     b = Boundary.from_points([[0, 0], [4, 0], [8, 0], [8, 4], [8, 8], [4, 8], [0, 8], [0, 4]], window=1)
     ref = brute_force(b)
-    check(exhaustive(b, chunk_size=5), ref, 8)
+    check(exhaustive(b, tile=5), ref, 8)
     check(exhaustive(b), ref, 8)
 
 
@@ -233,8 +246,8 @@ def test_rejects_bad_arguments(shapes):
     with pytest.raises(ValueError, match="unbatched"):
         exhaustive(pad_boundaries([b, b]))
     for bad in (0, 33, 2.5):
-        with pytest.raises(ValueError, match="chunk_size"):
-            exhaustive(b, chunk_size=bad)
+        with pytest.raises(ValueError, match="tile"):
+            exhaustive(b, tile=bad)
     with pytest.raises(ValueError, match="top_k"):
         exhaustive(b, top_k=0)
     with pytest.raises(ValueError, match="min_separation_mm"):
@@ -243,5 +256,5 @@ def test_rejects_bad_arguments(shapes):
                                      np.sin(np.linspace(0, 6.28, 1100, endpoint=False))] * 100)
     with pytest.raises(ValueError, match="bucket"):
         exhaustive(big)
-    with pytest.raises(ValueError, match="larger chunk_size"):  # too many boxes
-        exhaustive(Boundary.from_points(np.asarray(big.points)[:600:2]), chunk_size=2)
+    with pytest.raises(ValueError, match="larger tile"):  # too many boxes
+        exhaustive(Boundary.from_points(np.asarray(big.points)[:600:2]), tile=2)

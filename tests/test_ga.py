@@ -6,6 +6,7 @@ import pytest
 
 import jaxgrasp as jg
 from jaxgrasp import ga
+from jaxgrasp.ga import arrays, local_search, operators, pool, rng
 
 FAST = jg.GAConfig(stall_generations=60, max_generations=400, polish="none")
 
@@ -48,10 +49,11 @@ def test_paper_config_and_toml(tmp_path):
     assert (paper.generation_size, paper.crossover_rate, paper.mutation_rate) == (60, 0.80, 0.12)
     assert (paper.max_generations, paper.stall_generations) == (5000, 1000)
     assert paper.selection == "paper" and paper.elitism == "paper"
-    from pathlib import Path
+    from jaxgrasp import configs
 
-    shipped = Path(__file__).resolve().parents[1] / "configs" / "paper.toml"
-    assert jg.GAConfig.from_toml(shipped) == paper
+    shipped = configs.path("paper")  # shipped inside the package
+    assert shipped.parent.name == "configs" and shipped.parent.parent.name == "jaxgrasp"
+    assert jg.GAConfig.from_toml(shipped) == paper == jg.load_config("paper").ga
     bad = tmp_path / "bad.toml"
     bad.write_text("[ga]\ngeneration_size = 60\nmutation = 0.1\n")
     with pytest.raises(ValueError, match="unknown GA key"):
@@ -68,19 +70,19 @@ def test_paper_config_and_toml(tmp_path):
 def test_encode_decode_roundtrip():
     s = jg.GAConfig(encoding="bitstring").structure()
     idx = jnp.array([[3, 17, 40, 63], [0, 1, 2, 5]])
-    bits = ga.encode(idx, s, 64)
+    bits = operators.encode(idx, s, 64)
     assert bits.shape == (2, 64) and bits.sum(axis=-1).tolist() == [4, 4]
-    back, bad = ga.decode(bits, s)
+    back, bad = operators.decode(bits, s)
     assert back.tolist() == idx.tolist() and not bad.any()
     three = bits.at[0, 3].set(False)
-    assert bool(ga.decode(three, s)[1][0])  # three ones: infeasible (u1)
+    assert bool(operators.decode(three, s)[1][0])  # three ones: infeasible (u1)
 
 
 def test_crossover_swaps_tails_and_keeps_genes():
     s = jg.GAConfig().structure()
     g = jnp.array([[0, 1, 2, 3], [4, 5, 6, 7], [10, 11, 12, 13], [14, 15, 16, 17]])
     u = jnp.array([[0.0, 0.99], [0.5, 0.5]])  # pair 0 crosses (cut at 2), pair 1 does not
-    out = ga.crossover(u, g, 0.8, jnp.int32(100), s)
+    out = operators.crossover(u, g, 0.8, jnp.int32(100), s)
     assert out[0].tolist() == [0, 1, 12, 13] and out[2].tolist() == [10, 11, 2, 3]
     assert out[1].tolist() == [4, 5, 6, 7] and out[3].tolist() == [14, 15, 16, 17]
 
@@ -89,20 +91,21 @@ def test_mutation_rate_is_respected():
     s = jg.GAConfig().structure()
     g = jnp.zeros((4000, 4), jnp.int32)
     u = jax.random.uniform(jax.random.key(0), (3, 4000, 4))
-    out = ga.mutate(u, g, 0.12, jnp.int32(1000), s)
+    out = operators.mutate(u, g, 0.12, jnp.int32(1000), s)
     changed = float(jnp.mean(out != 0))
     assert 0.11 < changed < 0.13
     assert int(out.max()) < 1000
 
 
+@pytest.mark.slow
 def test_roulette_follows_weights_and_handles_zeros():
     w = jnp.array([0.0, 1.0, 3.0, 0.0])
     u = jax.random.uniform(jax.random.key(1), (4,))
-    picks = np.concatenate([np.asarray(ga.roulette(jax.random.uniform(jax.random.key(k), (4,)), w))
+    picks = np.concatenate([np.asarray(operators.roulette(jax.random.uniform(jax.random.key(k), (4,)), w))
                             for k in range(3000)])
     freq = np.bincount(picks, minlength=4) / len(picks)
     assert freq[0] == 0 and freq[3] == 0 and abs(freq[2] - 0.75) < 0.02
-    uniform = np.asarray(ga.roulette(u, jnp.zeros(4)))
+    uniform = np.asarray(operators.roulette(u, jnp.zeros(4)))
     assert uniform.min() >= 0 and uniform.max() <= 3
 
 
@@ -110,29 +113,29 @@ def test_paper_selection_loses_pressure_among_feasible():
     """The pitfall of DESIGN.md: with -1e20 penalties, f - min f is the same for every
     feasible genome in float32; the 'feasible' selection keeps the differences."""
     keys = jnp.array([6000.0, 6500.0, 7000.0, -1e20, -2e20, -1e20], jnp.float32)
-    w_paper = ga.selection_weights(keys, jnp.int32(1), jg.GAConfig(selection="paper").structure())
+    w_paper = operators.selection_weights(keys, jnp.int32(1), jg.GAConfig(selection="paper").structure())
     assert float(w_paper[0]) == float(w_paper[2])
-    w_fixed = ga.selection_weights(keys, jnp.int32(1), jg.GAConfig(selection="feasible").structure())
+    w_fixed = operators.selection_weights(keys, jnp.int32(1), jg.GAConfig(selection="feasible").structure())
     assert float(w_fixed[2]) > float(w_fixed[1]) > float(w_fixed[0]) == 0.0
     assert float(w_fixed[3]) == 0.0
 
 
 def test_uniforms_are_uniform_and_differ_between_generations():
     seed = jnp.array([1, 2], jnp.uint32)
-    a = ga.generation_uniforms(seed, jnp.int32(1), 60)
-    b = ga.generation_uniforms(seed, jnp.int32(2), 60)
+    a = rng.generation_uniforms(seed, jnp.int32(1), 60)
+    b = rng.generation_uniforms(seed, jnp.int32(2), 60)
     flat = np.concatenate([np.ravel(x) for x in a])
     assert 0 <= flat.min() and flat.max() < 1 and abs(flat.mean() - 0.5) < 0.05
     assert not np.array_equal(np.asarray(a[0]), np.asarray(b[0]))
 
 
 def test_seed_words_differ_between_keys_and_folds():
-    words = {tuple(np.asarray(ga.seed_words(jax.random.key(k))).tolist()) for k in range(50)}
+    words = {tuple(np.asarray(rng.seed_words(jax.random.key(k))).tolist()) for k in range(50)}
     assert len(words) == 50
-    s = ga.seed_words(jax.random.key(0))
-    folds = {tuple(np.asarray(ga.fold_seed(s, n)).tolist()) for n in range(50)}
+    s = rng.seed_words(jax.random.key(0))
+    folds = {tuple(np.asarray(rng.fold_seed(s, n)).tolist()) for n in range(50)}
     assert len(folds) == 50
-    u = np.asarray(ga.uniform_stream(s, 0, 20000))
+    u = np.asarray(rng.uniform_stream(s, 0, 20000))
     assert abs(u.mean() - 0.5) < 0.01 and abs(np.mean(u < 0.1) - 0.1) < 0.01
 
 
@@ -145,6 +148,7 @@ def test_matched_travel_picks_the_best_assignment():
 
 
 # ---------------------------------------------------------------- solving
+@pytest.mark.slow
 def test_solve_finds_a_form_closure_grasp_and_is_deterministic():
     b = jg.Boundary.from_points(rect())
     r1 = jg.solve(b, FAST, jax.random.key(3))
@@ -158,6 +162,7 @@ def test_solve_finds_a_form_closure_grasp_and_is_deterministic():
     np.testing.assert_array_equal(np.asarray(r1.points), np.asarray(b.points)[np.asarray(r1.indices)])
 
 
+@pytest.mark.slow
 def test_stopping_rules(suite_small):
     bs = suite_small.boundaries()
     r = jg.solve_batch(bs, jg.GAConfig(stall_generations=30, max_generations=5000, polish="none"),
@@ -170,6 +175,7 @@ def test_stopping_rules(suite_small):
     assert np.all(np.asarray(r.generations) == 40)
 
 
+@pytest.mark.slow
 def test_batch_equals_frames_one_by_one(suite_small):
     bs = suite_small.boundaries()
     keys = jax.random.split(jax.random.key(5), bs.points.shape[0])
@@ -180,6 +186,7 @@ def test_batch_equals_frames_one_by_one(suite_small):
         assert int(one.generations) == int(batch.generations[i])
 
 
+@pytest.mark.slow
 def test_history_is_monotone(suite_small):
     bs = suite_small.boundaries()
     r = jg.solve_batch(bs, FAST, jax.random.key(0), history=True)
@@ -191,17 +198,17 @@ def test_history_is_monotone(suite_small):
         assert np.all(np.isinf(row[n:]))
 
 
-def test_rates_and_limits_do_not_recompile(suite_small):
+def test_rates_and_limits_do_not_recompile(suite_small, compiles):
     bs = suite_small.boundaries()
     jg.solve_batch(bs, FAST, jax.random.key(0))
-    programs = (ga._solve_pool_jit, ga._finalize_jit, ga._finalize_light_jit)
-    before = [f._cache_size() for f in programs]
-    for cfg in (FAST.replace(mutation_rate=0.3, crossover_rate=0.5),
-                FAST.replace(stall_generations=20, max_generations=100, min_separation_mm=3.0)):
-        jg.solve_batch(bs, cfg, jax.random.key(1))
-    assert [f._cache_size() for f in programs] == before
+    with compiles() as compiled:
+        for cfg in (FAST.replace(mutation_rate=0.3, crossover_rate=0.5),
+                    FAST.replace(stall_generations=20, max_generations=100, min_separation_mm=3.0)):
+            jax.block_until_ready(jg.solve_batch(bs, cfg, jax.random.key(1)))
+    assert len(compiled) == 0
 
 
+@pytest.mark.slow
 def test_per_frame_params_sweep(suite_small):
     bs = suite_small.boundaries()
     n = bs.points.shape[0]
@@ -211,6 +218,7 @@ def test_per_frame_params_sweep(suite_small):
     assert np.asarray(r.generations).tolist() == list(range(10, 10 + n))
 
 
+@pytest.mark.slow
 def test_init_seeds_the_first_generation():
     b = jg.Boundary.from_points(rect())
     best = jg.solve(b, jg.GAConfig(stall_generations=200), jax.random.key(0))
@@ -220,6 +228,7 @@ def test_init_seeds_the_first_generation():
     assert float(seeded.objective) >= float(best.objective)
 
 
+@pytest.mark.slow
 def test_min_separation_is_respected():
     b = jg.Boundary.from_points(rect())
     r = jg.solve(b, jg.GAConfig(min_separation_mm=12.0, stall_generations=150), jax.random.key(0))
@@ -228,13 +237,14 @@ def test_min_separation_is_respected():
     assert int(r.violations) == 0 and d.min() >= 12.0
 
 
-def test_polish_never_lowers_the_key():
+@pytest.mark.slow
+def test_polish_never_lowers_the_fitness():
     b = jg.Boundary.from_points(rect())
     p = jg.GAConfig().params()
     for start in ([1, 40, 75, 110], [5, 50, 80, 130]):
-        _, key0 = ga.evaluate(b, jnp.array([start]), p, jg.GAConfig().structure())
-        idx, key, n = ga.polish(b, jnp.array(start), p, moves=2)
-        assert float(key) >= float(key0[0])
+        _, fit0 = ga.evaluate(b, jnp.array([start]), p, jg.GAConfig().structure())
+        idx, fit, n = ga.polish(b, jnp.array(start), p, moves=2)
+        assert float(fit) >= float(fit0[0])
         assert int(n) >= 1
 
 
@@ -252,6 +262,7 @@ def test_solve_rejects_bad_arguments():
 
 
 
+@pytest.mark.slow
 def test_the_work_pool_gives_every_frame_its_own_answer():
     """A batch larger than its slots hands stopped frames' slots to the next ones: the
     answer is the same, bit for bit, for any number of slots (a sweep result must not
@@ -271,6 +282,7 @@ def _fields(r):
     return {k: np.asarray(v) for k, v in r._asdict().items() if v is not None}
 
 
+@pytest.mark.slow
 def test_frames_split_over_devices_give_the_same_answer_bit_for_bit():
     """Split over two devices (one work pool each; 5 frames, so the last is repeated to
     fill the second share) or on one, with every per-frame input: the same results."""
@@ -307,6 +319,7 @@ def test_frames_split_over_devices_give_the_same_answer_bit_for_bit():
         jg.solve_batch(b, cfg, keys, devices=["cpu"])
 
 
+@pytest.mark.slow
 def test_per_frame_params_reach_the_results():
     """A per-frame min_separation_mm (a sweep in one program) is the one each frame's
     results are computed with, through the polish and finalize: 1000 mm leaves no
@@ -330,11 +343,12 @@ def test_use_cpu_cores_must_come_before_jax_starts():
         jg.use_cpu_cores(0)
 
 
+@pytest.mark.slow
 def test_triples_polish_finds_three_finger_moves_pairs_cannot():
     """Shape 41 of the synthetic suite: the GA with the pair polish ends with two fingers in
     each of two corners, 0.9% below the optimum, on every seed tried; the three-finger
     search reaches the optimum (found by exhaustive enumeration, tests/test_exhaustive.py)."""
-    from jaxgrasp.exhaustive import exhaustive
+    from jaxgrasp.exact import exhaustive
 
     b = jg.synthetic_suite(0, spacing_mm=1.0).boundaries().select(41)
     p = jg.GAConfig().params()
@@ -348,25 +362,26 @@ def test_triples_polish_finds_three_finger_moves_pairs_cannot():
 
 def test_unordered_pairs_enumerate_each_placement_once():
     k = jnp.arange(0, 331 * 332 // 2, dtype=jnp.int32)
-    got = np.asarray(ga._unordered_pair(k))
+    got = np.asarray(local_search.unordered_pair(k))
     want = np.array([(x, y) for y in range(331) for x in range(y + 1)])
     np.testing.assert_array_equal(got, want)
 
 
 @pytest.mark.parametrize("m", [4, 6, 60, 64, 74, 100])
 def test_reductions_over_the_genomes_match_numpy(m):
-    """``_reduce_leading`` (blocks of at most 32, then combined) is the plain reduction."""
+    """``reduce_leading`` (blocks of at most 32, then combined) is the plain reduction."""
     x = np.random.default_rng(m).normal(size=(m, 3, 5)).astype(np.float32)
     for reduce, ref in ((jnp.min, np.min), (jnp.max, np.max)):
-        np.testing.assert_array_equal(np.asarray(ga._reduce_leading(reduce, jnp.asarray(x))), ref(x, axis=0))
+        np.testing.assert_array_equal(np.asarray(arrays.reduce_leading(reduce, jnp.asarray(x))), ref(x, axis=0))
     ints = (x * 100).astype(np.int32)
-    np.testing.assert_array_equal(np.asarray(ga._reduce_leading(jnp.sum, jnp.asarray(ints))), ints.sum(axis=0))
+    np.testing.assert_array_equal(np.asarray(arrays.reduce_leading(jnp.sum, jnp.asarray(ints))), ints.sum(axis=0))
     mask = x > 1.5
-    np.testing.assert_array_equal(np.asarray(ga._reduce_leading(jnp.any, jnp.asarray(mask))), mask.any(axis=0))
-    assert int(ga._first_index(jnp.asarray(np.arange(m) == m - 2))) == m - 2
-    assert int(ga._first_index(jnp.zeros(m, bool))) == m
+    np.testing.assert_array_equal(np.asarray(arrays.reduce_leading(jnp.any, jnp.asarray(mask))), mask.any(axis=0))
+    assert int(arrays.first_index(jnp.asarray(np.arange(m) == m - 2))) == m - 2
+    assert int(arrays.first_index(jnp.zeros(m, bool))) == m
 
 
+@pytest.mark.slow
 def test_batch_results_are_the_kernels_of_the_chosen_grasps(suite_small):
     """Every field of a batch result is what the public kernels give for its grasp on its
     own frame (the results are gathered for all frames at once from one table)."""
@@ -389,14 +404,14 @@ def test_batch_results_are_the_kernels_of_the_chosen_grasps(suite_small):
 @pytest.mark.parametrize("encoding", ["positions", "bitstring"])
 def test_free_pool_slots_have_the_shapes_of_a_started_frame(encoding):
     """The pool's free slots (numpy zeros, written out by hand) match what ``init_state``
-    gives a frame, field by field, with the slot axis in front (and no last keys)."""
+    gives a frame, field by field, with the slot axis in front (and no last fitness)."""
     structure = jg.GAConfig(encoding=encoding).structure()
     k, bucket = 3, 64
-    free = ga._free_slots(k, structure, bucket)
+    free = pool.free_slots(k, structure, bucket)
     started = jax.eval_shape(lambda s: ga.init_state(s, jnp.int32(50), bucket, structure), jnp.zeros(2, jnp.uint32))
     for name in ga.GAState._fields:
-        if name == "key":
-            assert free.key is None
+        if name == "fitness":
+            assert free.fitness is None
             continue
         want, got = getattr(started, name), getattr(free, name)
         assert got.shape == (k,) + want.shape and got.dtype == want.dtype, name

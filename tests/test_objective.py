@@ -108,7 +108,7 @@ def test_u1_repeated_contact(square):
         assert obj == pytest.approx(2 * PAPER_PENALTY, rel=1e-6)
 
 
-def test_u1_min_separation(square):
+def test_u1_min_separation(square, compiles):
     q = grasp(MIXED_2_2)  # closest pairs: (10,0)-(0,10) and (30,40)-(40,30), 14.14 mm apart
     for sep, expect in ((0.0, 0), (14.0, 0), (14.2, 1), (30.0, 1)):
         obj, value, violations, closed = evaluate(square, q, min_separation_mm=sep)
@@ -117,8 +117,9 @@ def test_u1_min_separation(square):
         assert obj == (value if expect == 0 else pytest.approx(PAPER_PENALTY, rel=1e-6))
     # a traced separation: one compilation, both answers
     f = jax.jit(lambda b, q, s: paper_terms(b, q, min_separation_mm=s).violations)
-    assert int(f(square, q, 14.0)) == 0 and int(f(square, q, 14.2)) == 1
-    assert f._cache_size() == 1
+    with compiles() as compiled:
+        assert int(f(square, q, 14.0)) == 0 and int(f(square, q, 14.2)) == 1
+    assert len(compiled) == 1
 
 
 def test_u3_moments_of_one_sign(square):
@@ -183,6 +184,7 @@ def suite_sample():
     return out
 
 
+@pytest.mark.slow
 def test_feasible_values_are_exact_and_ordered(suite_sample):
     n_feasible = 0
     for b, quads in suite_sample:
@@ -214,6 +216,7 @@ def test_feasible_values_are_exact_and_ordered(suite_sample):
     assert n_feasible >= 100
 
 
+@pytest.mark.slow
 def test_paper_terms_and_paper_objective_agree(suite_sample):
     for b, quads in suite_sample[:3]:
         q = jnp.asarray(quads)

@@ -35,6 +35,7 @@ def test_mapping_keeps_contacts_on_the_new_boundary(frames):
         regrasp.map_contacts(a, idx, b, "nearest")
 
 
+@pytest.mark.slow
 def test_warm_start_from_the_optimum_returns_it_at_once(frames):
     one = jax.tree_util.tree_map(lambda x: x[:1, :1], frames)  # one frame
     b = jax.tree_util.tree_map(lambda x: x[0, 0], frames)
@@ -42,13 +43,14 @@ def test_warm_start_from_the_optimum_returns_it_at_once(frames):
     twice = jax.tree_util.tree_map(lambda x: jnp.concatenate([x, x], axis=1), one)  # same frame twice
     # frame 1 is the same shape: its warm start is frame 0's answer
     cfg = jg.GAConfig(stall_generations=300)
-    r = jg.track(twice, cfg, jax.random.key(0), warm_config=cfg.replace(stall_generations=5))
+    r = jg.track(twice, cfg, jax.random.key(0), tracking=jg.TrackConfig(warm_stall_generations=5, warm_polish="triples"))
     assert r.grasp.indices[0, 1].tolist() == r.grasp.indices[0, 0].tolist()
     assert int(r.grasp.generations[0, 1]) <= 7
     assert float(r.grasp.objective[0, 1]) >= float(best.objective) * (1 - 1e-6)
     assert float(r.total_travel[0, 1]) == 0.0
 
 
+@pytest.mark.slow
 def test_warm_needs_fewer_generations_than_cold(frames):
     cold = jg.track(frames, CFG, jax.random.key(0), warm=False)
     warm = jg.track(frames, CFG, jax.random.key(0), warm=True)
@@ -59,15 +61,18 @@ def test_warm_needs_fewer_generations_than_cold(frames):
     assert np.all(np.asarray(cold.total_travel) >= 0) and np.all(np.asarray(warm.travel[:, 0]) == 0)
 
 
-def test_no_recompile_between_sequences_of_one_bucket(frames):
+@pytest.mark.slow
+def test_no_recompile_between_sequences_of_one_bucket(frames, compiles):
     jg.track(frames, CFG, jax.random.key(0))
-    before = regrasp._track_jit._cache_size()
     other = jg.synthetic_suite(2, n_sequences=4, frames=5, spacing_mm=2.0).sequence_boundaries(
         bucket=BUCKET)
-    jg.track(other, CFG.replace(mutation_rate=0.2), jax.random.key(1), lengths=[5, 4, 3, 5])
-    assert regrasp._track_jit._cache_size() == before
+    with compiles() as compiled:
+        jax.block_until_ready(jg.track(other, CFG.replace(mutation_rate=0.2), jax.random.key(1),
+                                       lengths=[5, 4, 3, 5]))
+    assert len(compiled) == 0
 
 
+@pytest.mark.slow
 def test_padded_frames_do_not_run_or_change_the_carry(frames):
     r = jg.track(frames, CFG, jax.random.key(0), lengths=[5, 3, 5, 1])
     valid = np.asarray(r.valid)
@@ -76,6 +81,7 @@ def test_padded_frames_do_not_run_or_change_the_carry(frames):
     assert r.carry.indices[3].tolist() == r.grasp.indices[3, 0].tolist()
 
 
+@pytest.mark.slow
 def test_chunks_give_the_same_answer_as_one_piece(frames):
     whole = jg.track(frames, CFG, jax.random.key(4))
     a = jg.track(jax.tree_util.tree_map(lambda x: x[:, :2], frames), CFG, jax.random.key(4))
@@ -84,6 +90,7 @@ def test_chunks_give_the_same_answer_as_one_piece(frames):
     assert np.asarray(whole.grasp.indices[:, 2:]).tolist() == np.asarray(b.grasp.indices).tolist()
 
 
+@pytest.mark.slow
 def test_travel_weight_reduces_travel(frames):
     free = jg.track(frames, CFG, jax.random.key(0))
     tight = jg.track(frames, CFG.replace(travel_weight=200.0), jax.random.key(0))
@@ -94,16 +101,31 @@ def test_track_rejects_bad_arguments(frames):
     with pytest.raises(ValueError, match="key"):
         jg.track(frames, CFG)
     with pytest.raises(ValueError, match="mapping"):
-        jg.track(frames, CFG, jax.random.key(0), mapping="closest")
+        jg.TrackConfig(mapping="closest")
     with pytest.raises(ValueError, match="lengths"):
         jg.track(frames, CFG, jax.random.key(0), lengths=[1, 2])
-    with pytest.raises(ValueError, match="encoding"):
-        jg.track(frames, CFG, jax.random.key(0), warm_config=CFG.replace(encoding="bitstring"))
+    with pytest.raises(ValueError, match="n_mutants"):
+        jg.track(frames, CFG, jax.random.key(0), tracking=jg.TrackConfig(n_mutants=CFG.generation_size))
+    with pytest.raises(TypeError, match="TrackConfig"):
+        jg.track(frames, CFG, jax.random.key(0), tracking=CFG)
 
 
-def test_default_warm_config_shortens_the_stall_and_keeps_a_cheap_polish():
+def test_the_default_warm_policy_shortens_the_stall_and_keeps_a_cheap_polish():
     cfg = jg.GAConfig()
-    warm = jg.default_warm_config(cfg)
+    warm = jg.TrackConfig().warm_config(cfg)
     assert warm.stall_generations == cfg.stall_generations // 10
     assert (cfg.polish, warm.polish) == ("triples", "pairs")
-    assert jg.default_warm_config(jg.GAConfig.paper()).polish == "none"
+    assert jg.TrackConfig().warm_config(jg.GAConfig.paper()).polish == "none"
+    explicit = jg.TrackConfig(warm_stall_generations=7, warm_max_generations=50, warm_mutation_rate=0.5,
+                              warm_polish="single").warm_config(cfg)
+    assert (explicit.stall_generations, explicit.max_generations, explicit.mutation_rate, explicit.polish) == \
+        (7, 50, 0.5, "single")
+
+
+@pytest.mark.parametrize("table, match", [
+    ({"warm_stall": 3}, "unknown"), ({"warm_stall_generations": 0}, "warm_stall_generations"),
+    ({"warm_polish": "quads"}, "warm_polish"), ({"mutant_radius": -1}, "mutant_radius"),
+    ({"warm_mutation_rate": 2}, "warm_mutation_rate")])
+def test_track_config_tables_are_checked(table, match):
+    with pytest.raises(ValueError, match=match):
+        jg.TrackConfig.from_dict(table, "my.toml")

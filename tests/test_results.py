@@ -1,10 +1,11 @@
-"""Tests of jaxgrasp.results: records, JSONL/CSV writers, summary, annotated frames and video."""
+"""Tests of jaxgrasp.results: records, JSONL/CSV writers, summary."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from types import SimpleNamespace
 
-import cv2
 import numpy as np
 import pytest
 
@@ -100,63 +101,18 @@ def test_summary_counts():
     json.dumps(s)
 
 
-def test_annotate_frame_draws_contacts_normals_and_boundary():
-    gray = np.full((50, 60), 200, np.uint8)
-    gray[10:40, 20:50] = 40
-    rec = ok_record(0)
-    rec["contacts_px"] = [[20, 10], [49, 10], [49, 39], [20, 39]]
-    contour = np.array([[20, 10], [20, 39], [49, 39], [49, 10]])
-    img = R.annotate_frame(gray, rec, contour_px=contour, scale=4, mm_per_px=0.5)
-    assert img.shape == (200, 240, 3) and img.dtype == np.uint8
-    # a filled red circle at each contact (BGR: red channel high, others low)
-    for x, y in rec["contacts_px"]:
-        b, g, r = img[int((y + 0.5) * 4 - 0.5), int((x + 0.5) * 4 - 0.5)]
-        assert r > 180 and g < 100 and b < 100
-    # the boundary is drawn in green, the normals in orange-blue
-    assert np.any(np.all(img == R.BOUNDARY_BGR, axis=-1))
-    assert np.any(np.all(np.abs(img.astype(int) - R.NORMAL_BGR) < 30, axis=-1))
-    failed = R.annotate_frame(gray, R.failed_record(1, "no object: x"))
-    assert failed.shape == (200, 240, 3)
-    assert R.annotation_scale((100, 100)) == 4 and R.annotation_scale((1000, 500)) == 1
-
-
-def test_annotated_writer_pngs_and_video(tmp_path):
-    img = np.zeros((40, 48, 3), np.uint8)
-    with R.AnnotatedWriter(tmp_path, fps=10) as w:
-        for i in range(5):
-            img[:] = 20 * i
-            w.write(i, img)
-        w.write(5, np.zeros((20, 20, 3), np.uint8))  # another size: resized into the video
-    info = w.close()
-    assert sorted(p.name for p in (tmp_path / "annotated").iterdir()) == [R.frame_name(i) for i in range(6)]
-    assert info["codec"] in ("mp4v", "MJPG") and info["frames"] == 6
-    cap = cv2.VideoCapture(info["video"])
-    n = 0
-    while cap.read()[0]:
-        n += 1
-    assert n == 6
-    # a fresh writer with clear=True removes the old frames
-    R.AnnotatedWriter(tmp_path, clear=True, video=False).close()
-    assert list((tmp_path / "annotated").iterdir()) == []
-
-
-def test_annotated_writer_falls_back_to_avi(tmp_path, monkeypatch):
-    real = cv2.VideoWriter
-
-    def no_mp4(path, fourcc, fps, size, *a):
-        if fourcc == cv2.VideoWriter_fourcc(*"mp4v"):
-            return real()  # an unopened writer
-        return real(path, fourcc, fps, size, *a)
-
-    monkeypatch.setattr(cv2, "VideoWriter", no_mp4)
-    w = R.AnnotatedWriter(tmp_path, pngs=False)
-    with pytest.warns(R.ResultsWarning, match="avi"):
-        w.write(0, np.zeros((16, 16, 3), np.uint8))
-    info = w.close()
-    assert info["codec"] == "MJPG" and info["video"].endswith("annotated.avi") and "instead" in info["note"]
-    assert not (tmp_path / "annotated.mp4").exists()
-
-
 def test_write_summary_is_json_safe(tmp_path):
     p = R.write_summary({"a": float("nan"), "b": np.int64(3), "c": np.array([1.5]), "d": tmp_path}, tmp_path / "s.json")
     assert json.loads(p.read_text()) == {"a": None, "b": 3, "c": [1.5], "d": str(tmp_path)}
+
+
+def test_results_imports_neither_jax_nor_opencv():
+    code = ("import sys, jaxgrasp.results; "
+            "assert 'jax' not in sys.modules and 'cv2' not in sys.modules, sorted(sys.modules)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+
+
+def test_failure_kind():
+    assert R.failure_kind("no object: nothing left") == "no object"
+    assert R.failure_kind("failed") == "failed"

@@ -1,8 +1,10 @@
 """Tests of the OpenCV front end (jaxgrasp.vision) on synthetic frames made here."""
 from __future__ import annotations
 
-import os
+import dataclasses
+import inspect
 import warnings
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -398,3 +400,102 @@ def test_batch_boundaries():
     assert len(buckets) == 1  # one shape: one compilation
     np.testing.assert_array_equal(batches[1].boundaries.count[1:], batches[1].boundaries.count[0])
     assert list(V.batch_boundaries([res[2]])) == []
+
+
+# ================================================== discovery: one for sources and recordings
+def test_natural_key_orders_numbers_as_numbers():
+    names = ["t10.png", "t2.png", "T1.png", "t2b.png", "a.png"]
+    assert sorted(names, key=V.natural_key) == ["a.png", "T1.png", "t2.png", "t2b.png", "t10.png"]
+    assert V.natural_key("x/t2.png") == V.natural_key(Path("y") / "t2.png")
+
+
+def test_frame_files_split_and_sorted(tmp_path):
+    for name in ("t10.png", "t2.gif", "notes.txt", ".t0.png", ".DS_Store"):
+        (tmp_path / name).write_bytes(b"")
+    (tmp_path / "sub").mkdir()
+    found = V.frame_files(tmp_path.iterdir())
+    assert [p.name for p in found.files] == ["t2.gif", "t10.png"]
+    assert [p.name for p in found.skipped] == ["notes.txt"]  # hidden files and folders: neither
+
+
+def test_library_and_recordings_discover_the_same_frames(tmp_path):
+    for k in (10, 2, 1):
+        cv2.imwrite(str(tmp_path / f"t{k}.png"), np.full((6, 5), k, np.uint8))
+    cv2.imwrite(str(tmp_path / ".t0.png"), np.zeros((6, 5), np.uint8))  # hidden: not a frame
+    (tmp_path / "notes.txt").write_text("x")
+    with pytest.warns(VisionWarning, match="skipped 1 non-image file.*notes.txt"):
+        frames = V.load_frames(tmp_path)
+    with pytest.warns(VisionWarning, match="skipped 1 non-image file.*notes.txt"):
+        (rec,) = V.resolve_inputs([str(tmp_path)])
+    assert rec.kind == "folder" and rec.n_frames == 3
+    read = list(V.iter_recording(rec))
+    assert [f.source for f in read] == ["t1.png", "t2.png", "t10.png"]
+    np.testing.assert_array_equal(np.stack([f.gray for f in read]), frames)
+    # a glob: the same files both ways
+    pattern = str(tmp_path / "t*.png")
+    (globbed,) = V.resolve_inputs([pattern])
+    assert globbed.kind == "glob" and globbed.files == rec.files
+    np.testing.assert_array_equal(V.load_frames(pattern), frames)
+
+
+def test_resolve_inputs_recordings_and_names(tmp_path):
+    root = tmp_path / "recs"
+    for sub in ("b", "a"):
+        (root / sub).mkdir(parents=True)
+        cv2.imwrite(str(root / sub / "f1.png"), np.zeros((6, 5), np.uint8))
+    (root / "empty").mkdir()
+    write_video(root / "c.avi", moving_disk_frames(2), "MJPG")
+    (root / "readme.md").write_text("x")
+    with pytest.warns(VisionWarning, match="2 entries .* not recordings: empty/, readme.md"):
+        recs = V.resolve_inputs([str(root), str(root / "a")])
+    assert [(r.name, r.kind) for r in recs] == [("a", "folder"), ("b", "folder"), ("c", "video"), ("a-2", "folder")]
+    assert recs[2].n_frames in (2, None) and recs[2].files is None
+    assert [f.number for f in V.iter_recording(recs[2])] == [0, 1]
+
+
+def test_resolve_inputs_errors_are_vision_errors(tmp_path):
+    assert issubclass(VisionError, ValueError)
+    with pytest.raises(VisionError, match="no such file or folder"):
+        V.resolve_inputs([str(tmp_path / "nope.mp4")])
+    with pytest.raises(VisionError, match="no image files match"):
+        V.resolve_inputs([str(tmp_path / "*.png")])
+    (tmp_path / "empty.mp4").write_bytes(b"")
+    with pytest.raises(VisionError, match="empty file"):
+        V.resolve_inputs([str(tmp_path / "empty.mp4")])
+    (tmp_path / "bad.png").write_bytes(b"garbage")
+    with pytest.raises(VisionError, match="unreadable image file .*bad.png"):
+        V.resolve_inputs([str(tmp_path / "bad.png")])
+    (tmp_path / "none").mkdir()
+    with pytest.raises(VisionError, match="no frames: folder .*none holds no image files"):
+        V.resolve_inputs([str(tmp_path / "none")])
+
+
+def test_read_image_names_the_file(tmp_path):
+    bad = tmp_path / "b.png"
+    bad.write_bytes(b"garbage")
+    with pytest.raises(VisionError, match=r"cannot decode image file b\.png"):
+        V.read_image(bad, where="b.png")
+    with pytest.raises(VisionError, match="cannot read image file"):
+        V.read_image(tmp_path / "missing.png")
+
+
+# ========================================================================= segmentation
+def test_segment_defaults_are_segment_params_defaults():
+    sig = inspect.signature(V.segment).parameters
+    params = V.SegmentParams()
+    for name in (f.name for f in dataclasses.fields(params)):
+        assert sig[name].default == getattr(params, name), name
+    with pytest.raises(TypeError, match="unknown"):
+        V.SegmentParams.from_kwargs({"thresh": 3})
+    with pytest.raises(ValueError, match="threshold"):
+        V.SegmentParams(method="fixed")
+
+
+def test_frame_boundary_is_one_step_of_iter_boundaries():
+    frames = [render(disk_mask(radius=10 + 3 * i), seed=i) for i in range(3)]
+    streamed = list(V.iter_boundaries(frames, mm_per_px=0.5))
+    for i, f in enumerate(frames):
+        one = V.frame_boundary(f, index=i, mm_per_px=0.5)
+        assert one.index == streamed[i].index and one.status == streamed[i].status
+        np.testing.assert_array_equal(one.contour_px, streamed[i].contour_px)
+        np.testing.assert_array_equal(one.boundary.points, streamed[i].boundary.points)

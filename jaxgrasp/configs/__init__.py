@@ -1,0 +1,77 @@
+"""The configurations shipped with the package, by name, and the loader of config files.
+
+A config file is TOML with a ``[ga]`` table (``GAConfig`` fields) and an optional
+``[track]`` table (``TrackConfig`` fields: the warm-frame policy), or GA keys at the top
+level. The package ships ``paper`` (the paper's GA) and ``realtime`` (a GA for camera frame
+rates); ``default`` is ``GAConfig()``.
+
+>>> load_config("paper").ga == GAConfig.paper()
+True
+>>> sorted(names())
+['default', 'paper', 'realtime']
+"""
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+from typing import NamedTuple
+
+from ..ga.config import GAConfig, read_toml
+
+
+class LoadedConfig(NamedTuple):
+    """A GA config and its tracking policy, and where they came from."""
+
+    ga: GAConfig
+    track: "TrackConfig"  # noqa: F821 (regrasp.TrackConfig, imported when loaded)
+    source: str
+
+
+def names() -> list[str]:
+    """The names ``load_config`` accepts besides a path: ``default`` and the shipped files."""
+    return ["default"] + sorted(p.name[:-5] for p in resources.files(__name__).iterdir() if p.name.endswith(".toml"))
+
+
+def path(name: str) -> Path:
+    """The file of a shipped config (``paper``, ``realtime``)."""
+    file = resources.files(__name__) / f"{name}.toml"
+    if not file.is_file():
+        raise ValueError(f"no shipped config named {name!r}; shipped: {names()[1:]}")
+    return Path(str(file))
+
+
+def load_config(spec: str | None = None) -> LoadedConfig:
+    """A GA config and its tracking policy from a name or a TOML file.
+
+    Args:
+      spec: None or ``"default"`` (``GAConfig()``, ``TrackConfig()``), the name of a
+        shipped config (``"paper"``, ``"realtime"``), or the path of a TOML file. A name
+        wins over a file of the same name only when no such file exists.
+
+    Returns:
+      ``LoadedConfig(ga, track, source)``.
+
+    Raises:
+      ValueError: a missing file, invalid TOML, unknown tables or keys, or values out of
+        range; the message names the file once.
+    """
+    from ..regrasp import TrackConfig
+
+    if spec is None or spec == "default":
+        return LoadedConfig(GAConfig(), TrackConfig(), "default (GAConfig())")
+    file = Path(spec).expanduser()
+    source = str(file)
+    if not file.exists() and spec in names():
+        file, source = path(spec), f"{spec} (jaxgrasp/configs/{spec}.toml)"
+    elif not file.is_file():
+        raise ValueError(f"config file not found: {spec} (give a TOML file or one of {', '.join(names())})")
+    data = read_toml(file)
+    if "ga" in data or "track" in data:
+        other = sorted(set(data) - {"ga", "track"})
+        if other:
+            raise ValueError(f"config {file}: unknown table(s) or key(s) {other} beside [ga] and [track]")
+        ga, track = data.get("ga", {}), data.get("track", {})
+    else:
+        ga, track = data, {}
+    return LoadedConfig(GAConfig.from_dict(ga, source=f"config {file}"),
+                        TrackConfig.from_dict(track, source=f"config {file}"), source)

@@ -1,0 +1,167 @@
+"""Gathered contacts: the four contacts' fields in structure-of-arrays form, and the tables
+they are gathered from.
+
+Every kernel on a grasp first gathers, for its four point indices, the positions p_i, the
+inward normals a_i and the moments m_i of a :class:`~jaxgrasp.boundary.Boundary`; the
+maths then runs on :class:`Contacts`. Three sources give the same contacts bit for bit:
+
+* the boundary itself (``gather_contacts(boundary, indices)``);
+* a :func:`contact_table` of rows (x, y, a_x, a_y, m, freedom start, freedom width, 0): one
+  32-byte row per contact holds everything a grasp's report needs;
+* a :class:`RowTable` or :class:`ColumnTable` of many frames in one array, frame f's point i
+  at ``offset + i``: a vmapped computation indexes the shared array with per-frame offsets,
+  and a frame can change (its offset) without copying its rows (the GA's work pool).
+
+Kernels that read contacts from a shared table need only two scalars of the frame's
+boundary: :class:`BoundaryScalars` (count and rho) stands in for it.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple, Union
+
+import jax
+import jax.numpy as jnp
+
+from .boundary import Boundary
+
+#: Columns of a ``contact_table`` row.
+TABLE_X, TABLE_Y, TABLE_AX, TABLE_AY, TABLE_MOMENT, TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH = range(7)
+
+
+class Contacts(NamedTuple):
+    """The four contacts in structure-of-arrays form.
+
+    Each field is a tuple of four arrays of shape (...), one per contact: kernels are
+    written contact by contact, which XLA fuses into one loop without the strided (..., 4)
+    slices of a stacked layout.
+    """
+
+    px: tuple
+    py: tuple
+    ax: tuple
+    ay: tuple
+    moment: tuple  # m_i in mm
+    index: tuple  # index modulo count
+
+    def points(self) -> jax.Array:
+        """The contact points as one (..., 4, 2) array (mm)."""
+        return jnp.stack([jnp.stack(self.px, -1), jnp.stack(self.py, -1)], -1)
+
+    def normals(self) -> jax.Array:
+        """The inward unit normals as one (..., 4, 2) array."""
+        return jnp.stack([jnp.stack(self.ax, -1), jnp.stack(self.ay, -1)], -1)
+
+
+class BoundaryScalars(NamedTuple):
+    """The two scalars of a ``Boundary`` that kernels on gathered contacts read when the
+    contact fields come from a shared table: ``count`` (to wrap indices) and ``rho`` (to
+    make moments unit-free). The GA's work pool carries only these per slot."""
+
+    count: jax.Array
+    rho: jax.Array
+
+
+#: What kernels on gathered contacts accept as a frame.
+FrameLike = Union[Boundary, BoundaryScalars]
+
+
+class RowTable(NamedTuple):
+    """Rows (``contact_table``) of many frames in one array: frame f's point i is row
+    ``offset`` + i (``offset`` = f x bucket)."""
+
+    rows: jax.Array
+    offset: jax.Array
+
+
+class ColumnTable(NamedTuple):
+    """Many frames' contact fields as columns: ``columns`` (5, R) holds x, y, a_x, a_y, m of
+    every point of every frame (``contact_table(...)[..., :5]`` transposed), frame f's point
+    i at ``offset`` + i (``offset`` = f x bucket, as in ``RowTable``).
+
+    :func:`gather_contacts` gathers each field into its own contiguous array and keeps the
+    maths out of the gather's loop (an optimization barrier), so that the maths vectorises
+    (docs/performance.md, "Kernels")."""
+
+    columns: jax.Array
+    offset: jax.Array
+
+
+def contact_table(boundary: Boundary) -> jax.Array:
+    """Per-point rows (x, y, a_x, a_y, m, freedom start, freedom width, 0), (..., bucket, 8).
+
+    Compute it once per boundary (it is loop-invariant in a GA) and pass it to
+    :func:`gather_contacts`.
+    """
+    pad = jnp.zeros(boundary.moments.shape + (1,), boundary.points.dtype)
+    return jnp.concatenate([boundary.points, boundary.normals, boundary.moments[..., None],
+                            boundary.freedom_start[..., None], boundary.freedom_width[..., None], pad], axis=-1)
+
+
+def contact_columns(boundaries: Boundary) -> jax.Array:
+    """The (5, F x bucket) columns of a ``ColumnTable`` of a batch of F boundaries (or
+    (5, bucket) of one)."""
+    rows = contact_table(boundaries)[..., : TABLE_MOMENT + 1]
+    return rows.reshape(-1, TABLE_MOMENT + 1).T
+
+
+def wrap_indices(indices, count) -> jax.Array:
+    """``indices mod count`` for |indices| < 2^22, computed in float32 (x86 has no vector
+    integer division; this is exact in that range)."""
+    idx = jnp.asarray(indices, jnp.int32)
+    q = jnp.floor((idx.astype(jnp.float32) + 0.5) / count.astype(jnp.float32))
+    return idx - q.astype(jnp.int32) * count
+
+
+def take_rows(table, idx):
+    """``table[idx]`` for a per-frame table or a ``RowTable``."""
+    if isinstance(table, RowTable):
+        return table.rows[idx + table.offset]
+    return table[idx]
+
+
+#: Batches of at least this many quadruples gather into separate contiguous arrays before
+#: the maths (two loops, each vectorised); smaller ones gather rows of
+#: :func:`contact_table` inside one fused loop (fewer kernel launches). The crossover is
+#: measured in docs/performance.md, "Kernels".
+SPLIT_GATHER_MIN = 1 << 16
+
+
+def gather_contacts(boundary: FrameLike, indices, table=None, *, in_range: bool = False) -> Contacts:
+    """Gather the positions, normals and moments of contacts ``indices`` (mod count).
+
+    Args:
+      boundary: one (unbatched) ``Boundary``, or its ``BoundaryScalars`` when ``table`` is a
+        ``RowTable`` or ``ColumnTable``.
+      indices: integer array (..., 4).
+      table: ``contact_table(boundary)``, if already computed, or a ``RowTable`` or
+        ``ColumnTable`` of many frames' contact fields.
+      in_range: the caller guarantees 0 <= indices < count (the GA's genomes): the modulo
+        is skipped (it costs a good part of a GA generation's gather).
+
+    Returns:
+      ``Contacts``: per field, four arrays of shape (...).
+
+    >>> sq = Boundary.from_points([[0, 0], [2, 0], [4, 0], [4, 2], [4, 4], [2, 4], [0, 4], [0, 2]], window=1)
+    >>> con = gather_contacts(sq, jnp.array([1, 3, 5, 9]))  # 9 is point 1 again (mod 8)
+    >>> [float(x) for x in con.px], [int(i) for i in con.index]
+    ([2.0, 4.0, 2.0, 2.0], [1, 3, 5, 1])
+    """
+    idx = jnp.asarray(indices, jnp.int32) if in_range else wrap_indices(indices, boundary.count)
+    cols = tuple(idx[..., j] for j in range(4))
+    if math.prod(idx.shape[:-1]) >= SPLIT_GATHER_MIN and not isinstance(table, (RowTable, ColumnTable)):
+        table = ColumnTable(contact_columns(boundary), 0)  # a large batch of one frame: split
+    if isinstance(table, ColumnTable):
+        fields = [tuple(table.columns[f].at[c + table.offset].get(mode="promise_in_bounds") for c in cols)
+                  for f in range(5)]
+        return Contacts(*jax.lax.optimization_barrier(fields), cols)
+    if table is None:
+        table = contact_table(boundary)
+    return contacts_of_rows([take_rows(table, c) for c in cols], cols)
+
+
+def contacts_of_rows(rows, cols) -> Contacts:
+    """``Contacts`` of the four contacts' ``contact_table`` rows (..., 8) and indices."""
+    field = lambda f: tuple(r[..., f] for r in rows)  # noqa: E731
+    return Contacts(field(TABLE_X), field(TABLE_Y), field(TABLE_AX), field(TABLE_AY), field(TABLE_MOMENT),
+                    tuple(cols))

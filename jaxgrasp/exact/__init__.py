@@ -1,0 +1,73 @@
+"""The proven optimum over all C(N, 4) quadruples of one boundary: a certificate for the GA.
+
+    tiles     colex ranks of tile multisets (the boxes and the triples), 64-bit counts
+    triples   the triple cache: every test of a quadruple as a function of its triples
+    boxes     one box of quadruples: counted, scanned for its best, or evaluated exactly
+    search    ``exhaustive``: the enumeration as one compiled program, and its API
+
+:func:`exhaustive` enumerates every grasp i < j < k < l of a boundary with N points inside
+one jit-compiled program and returns the best one under the GA's own ranking
+(``objective.fitness``): feasible grasps (four distinct contacts at least
+``min_separation_mm`` apart, not all collinear, both moment senses, exact form closure)
+by the paper's value, or by the epsilon quality with ``objective="epsilon"``; infeasible
+grasps below all feasible ones.
+
+Method: every test is a function of a triple
+--------------------------------------------
+Each of the four cofactors c_m = (-1)^(m+1) det(W without column m) of a quadruple
+depends on three contacts only. With F(a, b, c) = r_a d_bc - r_b d_ac + r_c d_ab
+(r = m / rho, d_xy the 2x2 minor of the force directions; the float32 expression of
+``closure.cofactors_of_contacts``, which is called to evaluate it) the cofactors of
+i < j < k < l are
+
+    c_0 = F(j, k, l),  c_1 = -F(i, k, l),  c_2 = F(i, j, l),  c_3 = -F(i, j, k),
+
+and form closure is "all four beyond the tolerance, one sign". The collinearity test
+(u2) is a test of the four triples, the separation test (u1) one of the six pairs, each
+inside some triple, and form closure implies both moment senses (u3: W c = 0 with c > 0
+makes sum_m c_m m_m / rho = 0, which needs both signs). So the feasibility of a
+quadruple is the AND of four facts about its triples.
+
+The index range is cut into tiles of T points (``tile``, default 16). For every
+tile triple A <= B <= C one pass computes the T^3 tensor of F once and keeps one byte per
+index triple (a, b, c) (bit 0: F > tol, bit 1: F < -tol, bit 2: maybe collinear; the byte
+is 0 unless a < b < c < N and all three pairs are separated), and the same bits packed
+along c into uint32 words. The quadruples are then enumerated in boxes of tiles
+I <= J <= K <= L (T^4 slots; the multisets are ranked in colex order, so the boxes of a
+smaller N are a prefix): for each (i, j, k) of a box, the AND of three words (those of
+(i, j, l), (i, k, l), (j, k, l)), chosen by the sign of c_3, has one bit per l of the tile
+at which the quadruple is in form closure; popcount counts them. A box thus costs O(T^3)
+word operations for T^4 quadruples, and for most boxes nothing but the count is needed:
+the objective is evaluated quadruple by quadruple (exactly as ``objective.terms_of_contacts`` does:
+(|m_i| + |m_j| + |m_k| + |m_l|) / (N_cw - N_ccw + 0.01), or the smallest face epsilon)
+only in boxes whose upper bound reaches the running best (paper: the sum of the tiles'
+largest |m| over 0.01; epsilon: the smallest of the four tile triples' largest face
+epsilon); the boxes are visited in decreasing order of that bound, so few are. The boxes
+form one ``lax.fori_loop`` whose carry holds the running best and the counts: nothing
+returns to the host between boxes; N (``boundary.count``) and the separation are traced,
+so every boundary of a bucket shares one compiled program.
+
+The collinearity bit is a superset of the exact test (|cross| <= 2e-6 times the largest
+squared distance on the boundary, the exact one uses the largest of the quadruple): the
+rare box holding a closed grasp whose four triples all carry the bit is re-evaluated with
+``objective.terms_of_contacts`` itself. Counts and the optimum agree with ``paper_terms``
+evaluated on every quadruple.
+
+Ties: among quadruples of equal key the lexicographically smallest (i, j, k, l) wins (a
+box's maxima are taken in row-major, i.e. lexicographic, order, and candidates from
+different boxes are merged by (key, then indices)). When no quadruple is feasible, an
+exact pass ranks all by their number of violated constraints (``objective.fitness``), ties
+again to the smallest quadruple. The within-1% count is a second pass over the boxes whose bound
+reaches 99% of the optimum (paper: quadruple by quadruple; epsilon: epsilon >= t iff all
+four faces reach t, so it is the popcount of codes rebuilt with the faces below t
+cleared).
+
+Memory: the triple cache holds about C(N/T + 2, 3) (T^3 + 12 T^2) bytes, the box tables
+about 40 bytes a box (43 MB in all for a 512-point bucket, 342 MB for 1024, the largest
+bucket accepted); a box's work arrays are a few hundred kB.
+"""
+from .search import (DEFAULT_TILE, MAX_EXHAUSTIVE_BUCKET, MAX_TABLE_BYTES, MAX_TILE, OBJECTIVES, ExhaustiveResult,
+                     exhaustive, exhaustive_program)
+
+__all__ = ["exhaustive", "ExhaustiveResult", "exhaustive_program", "OBJECTIVES", "DEFAULT_TILE", "MAX_TILE",
+           "MAX_EXHAUSTIVE_BUCKET", "MAX_TABLE_BYTES"]

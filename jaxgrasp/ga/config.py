@@ -1,0 +1,211 @@
+"""The GA's configuration: what it is asked to do, split into what compiles and what is traced.
+
+``GAConfig`` is a frozen dataclass of the GA's parameters with the measured best variant as
+defaults, and ``GAConfig.paper()`` the paper's GA. Its structure (``GAStructure``:
+generation size, encoding, selection, elitism, polish, gene sampling) is static: each
+structure compiles once. Its rates, limits, separation and travel weight (``GAParams``) are
+traced arrays, so configs that differ only in them share one compiled program, and
+``solve_batch(..., params=...)`` takes them per frame (a sweep in one program).
+
+This module imports no JAX: it is what configuration files and result writers read.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+if TYPE_CHECKING:  # annotations only: importing this module must not start JAX
+    import jax
+
+ENCODINGS = ("positions", "bitstring")
+SELECTIONS = ("paper", "feasible", "zero")
+ELITISMS = ("paper", "gordy")
+POLISHES = ("none", "single", "pairs", "triples")
+GENE_SAMPLINGS = ("uniform", "moment")
+
+#: ``stop_reason`` codes of a solve result, and their names (in records).
+STOP_RUNNING, STOP_STALL, STOP_MAX_GENERATIONS = 0, 1, 2
+STOP_REASONS = {STOP_RUNNING: "running", STOP_STALL: "stall", STOP_MAX_GENERATIONS: "max_generations"}
+
+
+def read_toml(path) -> dict:
+    """The tables of a TOML file: the one reader of the project's config files.
+
+    Raises:
+      ValueError: a missing or unreadable file, or invalid TOML (the message names it).
+    """
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"config file not found: {path}") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ValueError(f"cannot read config {path}: {err}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"config {path} is not valid TOML: {err}") from None
+
+
+@dataclasses.dataclass(frozen=True)
+class GAConfig:
+    """GA parameters. The defaults are the measured best variant (docs/performance.md, "GA"): the
+    paper's numbers (section 4) except a mutation rate of 0.30, with the ``feasible``
+    roulette, genes redrawn in proportion to |m|^2, and a final polish by two- and
+    three-finger moves (``triples``). ``GAConfig.paper()`` is the paper's GA.
+
+    Attributes:
+      generation_size: m, the population size (even, >= 4). Static: changing it recompiles.
+      crossover_rate: probability that a pair (i, i + m/2) crosses, in [0, 1].
+      mutation_rate: probability that a gene is redrawn, in [0, 1]. For ``bitstring`` it
+        applies per bit scaled by 4 / N (the expected number of redrawn genes per genome
+        equals that of ``positions``); the paper's literal per-bit rate would redraw ~27
+        bits of a 226-point string every generation and never keep four fingers.
+      max_generations: the most iterations (> 0).
+      stall_generations: stop after this many iterations without a gain (> 0).
+      gain_tol: the smallest gain that resets the stall counter (GA.M: 1e-4).
+      elitism: ``paper`` (worst of each new generation <- previous best) or ``gordy``
+        (every 50 iterations the best replaces the last genome).
+      encoding: ``positions`` (four integer indices) or ``bitstring`` (one bit a point).
+      selection: ``paper``: roulette on (f - min f) ** (1 + ln(t) / 100) with the -1e20
+        penalties, as in GA.M (every feasible genome then weighs the same in float);
+        ``feasible``: the same roulette over the feasible genomes only, shifted by the
+        smallest feasible value, which keeps the pressure among feasible grasps;
+        ``zero``: GA.M's roulette with 0 instead of -1e20 for infeasible genomes.
+      min_separation_mm: the smallest distance between two fingertips (0 in the paper).
+      polish: ``none``, ``single``, ``pairs`` or ``triples``: after the GA stops, move one
+        finger, two, or two and three (two of the three among the TRIPLE_TOP largest |m|)
+        at a time to their best placement while the key improves (see ``polish``).
+      gene_sampling: ``uniform`` (GA.M: a redrawn gene is uniform over the N points) or
+        ``moment`` (proportional to m_i^2: the objective sums |m_i|, so the points with
+        large moments are where optima lie; every point keeps a non-zero chance).
+      travel_weight: beyond the paper, when tracking: a feasible grasp's fitness is its
+        value minus travel_weight x the fingers' total travel (mm) from the previous
+        frame's grasp (fingers matched to minimise travel). 0 (the paper) by default.
+    """
+
+    generation_size: int = 60
+    crossover_rate: float = 0.80
+    mutation_rate: float = 0.30
+    max_generations: int = 5000
+    stall_generations: int = 1000
+    gain_tol: float = 1e-4
+    elitism: str = "paper"
+    encoding: str = "positions"
+    selection: str = "feasible"
+    min_separation_mm: float = 0.0
+    travel_weight: float = 0.0
+    polish: str = "triples"
+    gene_sampling: str = "moment"
+
+    def __post_init__(self):
+        m = self.generation_size
+        if not isinstance(m, int) or isinstance(m, bool) or m < 4 or m % 2:
+            raise ValueError(f"generation_size must be an even integer >= 4, got {m!r}")
+        for name in ("crossover_rate", "mutation_rate"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not 0.0 <= float(v) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {v!r}")
+        for name in ("max_generations", "stall_generations"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        if not isinstance(self.gain_tol, (int, float)) or self.gain_tol < 0:
+            raise ValueError(f"gain_tol must be >= 0, got {self.gain_tol!r}")
+        ms = self.min_separation_mm
+        if not isinstance(ms, (int, float)) or not math.isfinite(ms) or ms < 0:
+            raise ValueError(f"min_separation_mm must be a finite number >= 0, got {ms!r}")
+        tw = self.travel_weight
+        if not isinstance(tw, (int, float)) or not math.isfinite(tw) or tw < 0:
+            raise ValueError(f"travel_weight must be a finite number >= 0, got {tw!r}")
+        for name, allowed in (("elitism", ELITISMS), ("encoding", ENCODINGS), ("selection", SELECTIONS),
+                              ("polish", POLISHES), ("gene_sampling", GENE_SAMPLINGS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"unknown {name} {getattr(self, name)!r}; choose one of {allowed}")
+
+    @classmethod
+    def paper(cls) -> "GAConfig":
+        """The paper's GA: 60, 0.80, 0.12, 5000, 1000, GA.M's roulette with the -1e20
+        penalties, the paper's elitism, no polish. The genome is four positions, the
+        same search space as the paper's bit string and the better encoding
+        (docs/performance.md, "Encodings"); ``GAConfig.paper().replace(encoding="bitstring")``
+        is the literal string."""
+        return cls(mutation_rate=0.12, selection="paper", elitism="paper", encoding="positions", polish="none",
+                   gene_sampling="uniform")
+
+    @classmethod
+    def from_toml(cls, path) -> "GAConfig":
+        """Read a config from a TOML file: keys under ``[ga]``, or at the top level.
+
+        Raises:
+          ValueError: a missing or unreadable file, invalid TOML, unknown keys or values
+            out of range (the message names the file).
+        """
+        data = read_toml(path)
+        return cls.from_dict(data.get("ga", data), source=str(path))
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "config") -> "GAConfig":
+        """A config from a dict of ``GAConfig`` fields (a TOML table).
+
+        Raises:
+          ValueError: unknown keys, or values of the wrong type or out of range (the
+            message starts with ``source``).
+        """
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"{source}: unknown GA key(s) {unknown}; known keys: {sorted(names)}")
+        try:
+            return cls(**data)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"{source}: {err}") from None
+
+    def replace(self, **changes) -> "GAConfig":
+        """A copy with some fields changed (validated like a new config)."""
+        return dataclasses.replace(self, **changes)
+
+    def structure(self) -> "GAStructure":
+        """The static part: what a change of recompiles."""
+        return GAStructure(self.generation_size, self.encoding, self.selection, self.elitism, self.polish,
+                           self.gene_sampling)
+
+    def params(self) -> "GAParams":
+        """The traced part, as 0-d numpy arrays: they go to the device with the call (a
+        ``jnp.asarray`` each would compile a small program on the first call)."""
+        f32 = np.float32
+        return GAParams(
+            crossover_rate=np.asarray(self.crossover_rate, f32),
+            mutation_rate=np.asarray(self.mutation_rate, f32),
+            max_generations=np.asarray(self.max_generations, np.int32),
+            stall_generations=np.asarray(self.stall_generations, np.int32),
+            gain_tol=np.asarray(self.gain_tol, f32),
+            min_separation_mm=np.asarray(self.min_separation_mm, f32),
+            travel_weight=np.asarray(self.travel_weight, f32),
+        )
+
+
+class GAStructure(NamedTuple):
+    """The static (compile-time) part of a config; the defaults are ``GAConfig()``'s."""
+
+    generation_size: int = 60
+    encoding: str = "positions"
+    selection: str = "feasible"
+    elitism: str = "paper"
+    polish: str = "triples"
+    gene_sampling: str = "moment"
+
+
+class GAParams(NamedTuple):
+    """The traced part of a config: scalars, or arrays with a leading batch axis."""
+
+    crossover_rate: jax.Array
+    mutation_rate: jax.Array
+    max_generations: jax.Array
+    stall_generations: jax.Array
+    gain_tol: jax.Array
+    min_separation_mm: jax.Array
+    travel_weight: jax.Array

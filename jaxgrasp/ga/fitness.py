@@ -1,0 +1,71 @@
+"""The population fitness: every genome of a generation scored by the paper's objective.
+
+``evaluate`` decodes genomes into grasps, gathers their contacts and scores them with the
+project's one objective kernel (``objective.terms_of_contacts``); the GA ranks by the
+float32 ``objective.fitness`` of the terms, whose order is the exact lexicographic order
+(fewer violated constraints, then the larger value). Beyond the paper, a tracked frame
+may subtract the fingers' travel from the previous grasp (``travel_weight``).
+"""
+from __future__ import annotations
+
+import itertools
+
+import jax
+import jax.numpy as jnp
+
+from ..closure import FORM_CLOSURE_TOL
+from ..contacts import FrameLike, gather_contacts
+from ..objective import ObjectiveTerms, fitness, terms_of_contacts
+from .config import GAParams, GAStructure
+from .operators import decode
+
+_PERMUTATIONS = tuple(itertools.permutations(range(4)))
+
+
+def evaluate(boundary: FrameLike, genomes, params: GAParams, structure: GAStructure, table=None, reference=None,
+             *, in_range: bool = False) -> tuple[ObjectiveTerms, jax.Array]:
+    """Objective terms and fitness of genomes on one boundary.
+
+    Args:
+      boundary: one ``Boundary``, or its ``BoundaryScalars`` with a shared ``table``.
+      genomes: (..., 4) positions or (..., bucket) bits.
+      params: ``GAParams`` (min separation, travel weight).
+      structure: the encoding.
+      table: optional contact table (``contacts.gather_contacts``).
+      reference: optional (4, 2) points of the previous frame's grasp: a feasible genome's
+        fitness is then its value minus ``params.travel_weight`` times its matched finger
+        travel (mm).
+      in_range: every decoded index is in [0, count) (true of the GA's genomes: they are
+        drawn, mutated and seeded in range), so no modulo is taken.
+
+    Returns:
+      (``ObjectiveTerms`` (...), fitness (...)).
+    """
+    idx, bad_bits = decode(genomes, structure)
+    con = gather_contacts(boundary, idx, table, in_range=in_range)
+    terms = terms_of_contacts(con, boundary.rho, params.min_separation_mm, FORM_CLOSURE_TOL)
+    terms = terms._replace(violations=terms.violations + bad_bits.astype(jnp.int32))
+    values = fitness(terms)
+    if reference is not None:
+        _, total = matched_travel(con.points(), reference)
+        values = jnp.where(terms.violations == 0, values - params.travel_weight * total, values)
+    return terms, values
+
+
+def matched_travel(points, reference):
+    """Finger travel from ``reference`` (4, 2) to ``points`` (..., 4, 2), the fingers
+    matched to minimise the total (the best of the 24 assignments).
+
+    Returns:
+      (per-finger travel (..., 4) in the order of ``points``, total (...)).
+
+    >>> p = jnp.array([[0.0, 0], [1, 0], [2, 0], [3, 0]])
+    >>> [float(x) for x in matched_travel(p[::-1] + jnp.array([0.0, 1.0]), p)[0]]
+    [1.0, 1.0, 1.0, 1.0]
+    """
+    d = jnp.linalg.norm(points[..., :, None, :] - reference[..., None, :, :], axis=-1)  # (..., 4, 4)
+    totals = jnp.stack([sum(d[..., i, p[i]] for i in range(4)) for p in _PERMUTATIONS], -1)
+    best = jnp.argmin(totals, axis=-1)
+    perm = jnp.asarray(_PERMUTATIONS, jnp.int32)[best]  # (..., 4)
+    per_finger = jnp.take_along_axis(d, perm[..., :, None], axis=-1)[..., 0]
+    return per_finger, jnp.min(totals, axis=-1)

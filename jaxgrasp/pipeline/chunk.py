@@ -1,0 +1,47 @@
+"""What passes between the steps of a chunk: the frames read and segmented, and the track
+step's answer."""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ..regrasp import TrackResult
+from ..vision import Frame, FrameBoundary
+
+
+class ChunkFrame(NamedTuple):
+    """One frame of a chunk after the read and segment steps.
+
+    Fields:
+      kind: "ok" (to track), "failed" (recorded with ``reason``) or "skip" (finished by an
+        earlier run).
+      frame: the frame as read (for "skip": only when its annotated PNG must be redrawn).
+      number: its frame number.
+      boundary: its FrameBoundary (None when it was not segmented).
+      reason: why it failed ("" otherwise).
+      seconds: its segmentation time.
+    """
+
+    kind: str
+    frame: Frame | None
+    number: int
+    boundary: FrameBoundary | None
+    reason: str
+    seconds: float
+
+
+class ChunkResult(NamedTuple):
+    """The track step's answer for one chunk.
+
+    Fields:
+      tracked: the ``TrackResult`` with numpy fields (leading axes (S, T)), without carry.
+      step_seconds: (T,) the GA time of each scan step (its share of the call).
+      had_grasp: (S,) whether each recording's carry held a grasp before the chunk.
+      cold_first: whether the chunk's frame 0 was solved cold.
+    """
+
+    tracked: TrackResult
+    step_seconds: np.ndarray
+    had_grasp: np.ndarray
+    cold_first: bool

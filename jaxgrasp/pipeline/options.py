@@ -1,0 +1,90 @@
+"""The options of a tracking run, and the CLI's warm-frame policy."""
+from __future__ import annotations
+
+import dataclasses
+
+from ..boundary import DEFAULT_WINDOW
+from ..ga.config import GAConfig
+from ..regrasp import TrackConfig
+
+
+class PipelineWarning(UserWarning):
+    """Something in a tracking run was adjusted or left out (a bucket grown, no figure)."""
+
+
+@dataclasses.dataclass
+class TrackOptions:
+    """Everything :func:`run_tracking` needs besides the recordings (the command's options).
+
+    Attributes:
+      config: the GA of cold frames.
+      tracking: the warm-frame policy as configured (the ``[track]`` table);
+        :func:`cli_track_config` fills in what it leaves open.
+      config_source: where the config came from (recorded in summary.json).
+      warm: warm-start every frame from the previous grasp (Case II) or not (Case I).
+      mm_per_px: the scale in mm per pixel.
+      window: the normal smoothing window k.
+      min_points: the fewest boundary pixels accepted.
+      resample_mm: resample boundaries to this spacing (None: every pixel).
+      segment: keyword arguments of ``vision.segment``.
+      chunk: frames per recording in one compiled call.
+      seed: the random seed.
+      bucket: the boundary bucket (None: from the first chunk, with room to grow).
+      annotate: write annotated frames and a video.
+      pngs: write the annotated PNGs (with ``annotate``).
+      scale: upscaling of annotated frames (None: about 400 px on the long side).
+      resume: keep the output folder's records and track only the frames without one.
+      fps: the annotated video's frame rate (None: the input's, else 10).
+      progress: draw the bar in place (None: when stderr is a terminal).
+      quiet: no progress and no warnings about re-padding.
+    """
+
+    config: GAConfig = dataclasses.field(default_factory=GAConfig)
+    tracking: TrackConfig = dataclasses.field(default_factory=TrackConfig)
+    config_source: str = "default"
+    warm: bool = True
+    mm_per_px: float = 1.0
+    window: int = DEFAULT_WINDOW
+    min_points: int = 16
+    resample_mm: float | None = None
+    segment: dict = dataclasses.field(default_factory=dict)
+    chunk: int = 64
+    seed: int = 0
+    bucket: int | None = None
+    annotate: bool = True
+    pngs: bool = True
+    scale: int | None = None
+    resume: bool = False
+    fps: float | None = None
+    progress: bool | None = None
+    quiet: bool = False
+
+
+# ---------------------------------------------------------------------------------------
+# The CLI's own warm-frame policy, kept so that this restructuring changes no answer: a
+# quarter of the stall limit and the single-finger polish where [track] leaves them open,
+# instead of TrackConfig's defaults (a tenth, and pairs for triples). To be replaced by
+# TrackConfig's defaults in a separate, measured change.
+def cli_track_config(config: GAConfig, tracking: TrackConfig) -> TrackConfig:
+    """The warm-frame policy of ``jaxgrasp track``: ``tracking`` with its open warm stall
+    limit and polish filled in for frame rate.
+
+    Args:
+      config: the GA of cold frames.
+      tracking: the configured policy (``None`` fields are open).
+
+    Returns:
+      A :class:`TrackConfig` with ``warm_stall_generations`` (default a quarter of
+      ``config.stall_generations``) and ``warm_polish`` (default ``"single"``, ``"none"``
+      when ``config`` does not polish) set.
+
+    >>> t = cli_track_config(GAConfig(), TrackConfig())
+    >>> t.warm_stall_generations, t.warm_polish
+    (250, 'single')
+    """
+    if tracking.warm_stall_generations is None:
+        tracking = tracking.replace(warm_stall_generations=max(1, config.stall_generations // 4))
+    if tracking.warm_polish is None:
+        tracking = tracking.replace(warm_polish="single" if config.polish != "none" else "none")
+    return tracking
+# ---------------------------------------------------------------------------------------

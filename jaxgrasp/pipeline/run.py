@@ -1,0 +1,155 @@
+"""``run_tracking``: the steps of a run in order, chunk by chunk, and the finish step."""
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from ..progress import ProgressBar
+from ..regrasp import TrackConfig
+from ..results import write_summary
+from ..vision import Recording, SegmentParams, scale_xy
+from .options import TrackOptions, cli_track_config
+from .recording import RecordingRun
+from .tracker import ChunkTracker
+
+
+def _prepare_output(out_dir: Path) -> None:
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OSError(f"cannot create the output folder {out_dir}: {err}") from None
+    if not os.access(out_dir, os.W_OK):
+        raise PermissionError(f"the output folder {out_dir} is not writable")
+
+
+def _chunk_frames(recordings: Sequence[Recording], runs: Sequence[RecordingRun], chunk: int
+                  ) -> tuple[int, int | None]:
+    """(T, the frames left to track when every recording's length is known, else None):
+    T is ``chunk``, or fewer when every recording is shorter."""
+    remaining = [None if r.n_frames is None else max(0, r.n_frames - len(run.finished))
+                 for r, run in zip(recordings, runs)]
+    if any(n is None for n in remaining):
+        return chunk, None
+    return (max(1, min(chunk, max(remaining))) if max(remaining) > 0 else chunk), sum(remaining)
+
+
+def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *,
+                 on_record: Callable[[dict, Any], None] | None = None) -> dict:
+    """Track every recording, writing its records, annotated frames, CSV and summary.
+
+    Args:
+      recordings: from ``vision.resolve_inputs``.
+      out_dir: DIR; with several recordings, each writes into ``DIR/<name>/``.
+      opts: the :class:`TrackOptions`.
+      on_record: called as ``on_record(record, frame_boundary_or_None)`` after each
+        record is written (the demo prints its table with it).
+
+    Returns:
+      The run's summary (also written to ``DIR/summary.json``), also when interrupted:
+      a KeyboardInterrupt is raised again after the summary is written.
+
+    Raises:
+      OSError: the output folder cannot be created or written.
+      VisionError: a video that no longer opens.
+      ValueError: bad vision options.
+    """
+    params = SegmentParams.from_kwargs(opts.segment)
+    scale_xy(opts.mm_per_px)
+    if opts.min_points < 4:
+        raise ValueError(f"min_points must be >= 4, got {opts.min_points}")
+    out_dir = Path(out_dir)
+    _prepare_output(out_dir)
+    multi = len(recordings) > 1
+    runs = [RecordingRun(r, out_dir / r.name if multi else out_dir, opts) for r in recordings]
+    tracking = cli_track_config(opts.config, opts.tracking)
+    chunk_frames, total = _chunk_frames(recordings, runs, opts.chunk)
+    progress = ProgressBar(total, tty=opts.progress, quiet=opts.quiet)
+    tracker = ChunkTracker(len(runs), chunk_frames, opts, tracking, params)
+    t_start = time.perf_counter()
+    interrupted = False
+    try:
+        while not all(run.done for run in runs):
+            chunks = [run.read_chunk(chunk_frames, params) for run in runs]
+            result = tracker.track(runs, chunks)
+            for si, (run, chunk) in enumerate(zip(runs, chunks)):
+                progress.update(*run.write_chunk(chunk, result, si, on_record))
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        stats = dict(wall_seconds=time.perf_counter() - t_start, **tracker.stats(), interrupted=interrupted)
+        summary = finish(runs, out_dir, opts, tracking, stats)
+        progress.update(final=True)
+    if interrupted:
+        raise KeyboardInterrupt
+    return summary
+
+
+def finish(runs: Sequence[RecordingRun], out_dir: Path, opts: TrackOptions, tracking: TrackConfig,
+           stats: dict) -> dict:
+    """The finish step: close every recording (grasps.csv; summary.json of each when there
+    are several) and write DIR/summary.json over all.
+
+    Args:
+      runs: the recordings' runs.
+      out_dir: DIR.
+      opts: the run's options.
+      tracking: the warm-frame policy used.
+      stats: the run's timings and shapes (wall_seconds, compile_seconds, ...).
+
+    Returns:
+      The summary over all recordings.
+    """
+    per = []
+    for run in runs:
+        summary = run.close()
+        per.append(summary)
+        if len(runs) > 1:
+            write_summary(summary, run.out / "summary.json")
+    frames = sum(p["frames_this_run"] for p in per)
+    busy = max(stats["wall_seconds"] - stats["compile_seconds"], 1e-9)
+    cfg = opts.config
+    summary = {
+        "command": "jaxgrasp track",
+        "recordings_count": len(per),
+        "frames": sum(p["frames"] for p in per),
+        "ok": sum(p["ok"] for p in per),
+        "failed": sum(p["failed"] for p in per),
+        "touches_border": sum(p["touches_border"] for p in per),
+        "form_closure": sum(p["form_closure"] for p in per),
+        "frames_this_run": frames,
+        "fps": frames / busy if frames else None,
+        "fps_including_compile": frames / max(stats["wall_seconds"], 1e-9) if frames else None,
+        **stats,
+        "config": {"source": opts.config_source, "ga": dataclasses.asdict(cfg),
+                   "warm_ga": dataclasses.asdict(tracking.warm_config(cfg)), "track": dataclasses.asdict(tracking)},
+        "warm_start": opts.warm,
+        "seed": opts.seed,
+        "mm_per_px": opts.mm_per_px,
+        "segment": dict(opts.segment),
+        "window": opts.window,
+        "min_points": opts.min_points,
+        "resample_mm": opts.resample_mm,
+        "recordings": per,
+    }
+    write_summary(summary, out_dir / "summary.json")
+    return summary
+
+
+def print_report(summary: dict, out_dir) -> None:
+    """The final lines of ``jaxgrasp track``: counts and frame rate on stdout, the kinds of
+    failed frames on stderr."""
+    n_rec = summary["recordings_count"]
+    border = f", {summary['touches_border']} touching the border" if summary["touches_border"] else ""
+    fps = f"; {summary['fps']:.1f} frames/s" if summary.get("fps") else ""
+    print(f"tracked {summary['frames']} frames of {n_rec} recording{'s' * (n_rec > 1)}: "
+          f"{summary['ok']} ok, {summary['failed']} failed{border}{fps}; results in {out_dir}")
+    if summary["failed"]:
+        kinds: dict[str, int] = {}
+        for p in summary["recordings"]:
+            for k, v in p["failure_kinds"].items():
+                kinds[k] = kinds.get(k, 0) + v
+        print("failed frames: " + ", ".join(f"{v} {k}" for k, v in sorted(kinds.items())), file=sys.stderr)

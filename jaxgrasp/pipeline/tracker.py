@@ -1,0 +1,183 @@
+"""The track step of a run: one ``regrasp.track`` call per chunk over all recordings, with
+the bucket, the carry and the timings kept from chunk to chunk."""
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from typing import Sequence
+
+import jax
+import numpy as np
+
+from ..boundary import MAX_BUCKET, Boundary, bucket_for, pad_boundaries
+from ..regrasp import TrackCarry, TrackConfig, initial_carry, track
+from ..vision import SegmentParams
+from .options import PipelineWarning, TrackOptions
+from .chunk import ChunkFrame, ChunkResult
+from .recording import RecordingRun, segment_gray
+
+
+class ChunkTracker:
+    """The track step: one ``regrasp.track`` call per chunk, over all recordings, with the
+    bucket, the carry and the timings kept from chunk to chunk.
+
+    Args:
+      n_recordings: S.
+      chunk_frames: T, the frames per recording in a call.
+      opts: the run's options.
+      tracking: the warm-frame policy (:func:`cli_track_config`).
+      params: the segmentation settings (to segment a resumed recording's last frame again).
+    """
+
+    def __init__(self, n_recordings: int, chunk_frames: int, opts: TrackOptions, tracking: TrackConfig,
+                 params: SegmentParams):
+        self.shape = (n_recordings, chunk_frames)
+        self.opts, self.tracking, self.params = opts, tracking, params
+        self.key = jax.random.key(opts.seed)
+        self.bucket = opts.bucket
+        self.carry: TrackCarry | None = None  # host (numpy) arrays, cheap to edit between chunks
+        self.offset = 0
+        self.compiled: set = set()
+        self.compile_seconds = self.ga_seconds = 0.0
+        self.chunks = self.padded_slots = 0
+
+    def track(self, runs: Sequence[RecordingRun], chunks: Sequence[list[ChunkFrame]]) -> ChunkResult | None:
+        """Track the ok frames of one chunk of every recording.
+
+        Args:
+          runs: the recordings' runs (for the resume step).
+          chunks: each recording's chunk (:meth:`RecordingRun.read_chunk`).
+
+        Returns:
+          The :class:`ChunkResult`, or None when no frame is ok.
+        """
+        oks = [[item.boundary.boundary for item in chunk if item.kind == "ok"] for chunk in chunks]
+        if not any(oks):
+            return None
+        n_seq, n_frames = self.shape
+        self._fit_bucket(max(int(b.count) for ok in oks for b in ok))
+        frames = self._stack(oks)
+        if self.carry is None:
+            self.carry = _to_host(initial_carry(frames))
+        self.carry = self.seed_resumed(self.carry, runs, [bool(ok) for ok in oks])
+        lengths = np.asarray([len(ok) for ok in oks], np.int32)
+        had_grasp = np.asarray(self.carry.have_prev).copy()
+        # recordings with nothing to track in this chunk must not make frame 0 of the
+        # others cold (track cold-starts frame 0 when a carry has no grasp): mark them,
+        # and restore after (their carry does not change: length 0)
+        idle = (lengths == 0) & ~had_grasp
+        carry = self.carry._replace(have_prev=had_grasp | idle) if idle.any() else self.carry
+        cold_first = self.opts.warm and not bool(np.all(carry.have_prev))
+        self._compile((n_seq, n_frames, self.bucket, cold_first), frames, lengths, carry)
+        t0 = time.perf_counter()
+        out = track(frames, self.opts.config, self.key, warm=self.opts.warm, tracking=self.tracking,
+                    lengths=lengths, carry=carry, frame_offset=self.offset)
+        jax.block_until_ready(out)
+        wall = time.perf_counter() - t0
+        self.ga_seconds += wall
+        self.chunks += 1
+        self.offset += n_frames
+        self.padded_slots += n_seq * n_frames - int(lengths.sum())
+        tracked = jax.tree_util.tree_map(np.asarray, out._replace(carry=None))
+        self.carry = _to_host(out.carry)
+        if idle.any():
+            self.carry = self.carry._replace(have_prev=np.where(idle, False, self.carry.have_prev))
+        return ChunkResult(tracked, _step_seconds(tracked.grasp.generations, lengths, wall), had_grasp, cold_first)
+
+    def _fit_bucket(self, need: int) -> None:
+        """A bucket for ``need`` points: with room for the object to grow (a new bucket
+        recompiles), within MAX_BUCKET; a carried boundary follows a grown bucket."""
+        roomy = max(bucket_for(need), min(bucket_for(int(math.ceil(need * 1.25))), MAX_BUCKET))
+        if self.bucket is None:
+            self.bucket = roomy
+        elif need > self.bucket:
+            old, self.bucket = self.bucket, roomy
+            if not self.opts.quiet:
+                warnings.warn(f"a boundary of {need} points exceeds the bucket {old}: re-padding to {self.bucket} "
+                              "(one more compilation)", PipelineWarning, stacklevel=3)
+            if self.carry is not None:
+                self.carry = self.carry._replace(boundary=self.carry.boundary.repad(self.bucket))
+
+    def _stack(self, oks: list[list[Boundary]]) -> Boundary:
+        """The chunk's (S, T) batch: every recording's ok boundaries, filled up to T with
+        its last one (or its carried one, or any ok one of the chunk)."""
+        n_frames = self.shape[1]
+        any_ok = next(ok[0] for ok in oks if ok)
+        flat = []
+        for si, ok in enumerate(oks):
+            if ok:
+                fill = ok[-1]
+            elif self.carry is not None and bool(self.carry.have_prev[si]):
+                fill = self.carry.boundary.select(si)
+            else:
+                fill = any_ok
+            flat.extend(ok + [fill] * (n_frames - len(ok)))
+        return pad_boundaries(flat, bucket=self.bucket, shape=self.shape)
+
+    def seed_resumed(self, carry: TrackCarry, runs: Sequence[RecordingRun], tracks_now: list[bool]) -> TrackCarry:
+        """The resume step: the carry of each recording resumed after an ok frame takes that
+        frame, segmented again, and its recorded grasp (a warm start from where the last run
+        stopped).
+
+        Args:
+          carry: the host carry before the chunk.
+          runs: the recordings' runs.
+          tracks_now: per recording, whether this chunk tracks a frame of it (otherwise its
+            seed waits for a chunk that does).
+
+        Returns:
+          The carry, seeded where a resumed recording had no grasp yet.
+        """
+        fields = {k: np.array(v) for k, v in carry.boundary._asdict().items()}
+        indices, points, have = np.array(carry.indices), np.array(carry.points), np.array(carry.have_prev)
+        changed = False
+        for si, run in enumerate(runs):
+            if run.last_ok_gray is None or not tracks_now[si]:
+                continue
+            record, gray = run.last_ok_record, run.last_ok_gray
+            run.last_ok_gray = None
+            if have[si] or not self.opts.warm:
+                continue
+            fb = segment_gray(gray, self.opts, self.params, index=int(record["frame"]))
+            count = int(fb.boundary.count) if fb.ok else None
+            if count is None or count != record.get("points") or count > self.bucket:
+                continue  # the frame no longer gives the recorded boundary: start cold
+            seeded = fb.boundary.to_host().repad(self.bucket)
+            for name, value in fields.items():
+                value[si] = getattr(seeded, name)
+            grasp = np.asarray(record["indices"], np.int32)
+            indices[si] = grasp
+            points[si] = np.asarray(fb.boundary.points)[grasp]
+            have[si] = True
+            changed = True
+        return TrackCarry(Boundary(**fields), indices, points, have) if changed else carry
+
+    def _compile(self, shape_key: tuple, frames: Boundary, lengths: np.ndarray, carry: TrackCarry) -> None:
+        """Compile a new shape on a one-generation run, so that its time is not the GA's."""
+        if shape_key in self.compiled:
+            return
+        t0 = time.perf_counter()
+        one_generation = self.tracking.replace(warm_max_generations=1, warm_stall_generations=1)
+        jax.block_until_ready(track(frames, self.opts.config.replace(max_generations=1, stall_generations=1),
+                                    self.key, warm=self.opts.warm, tracking=one_generation, lengths=lengths,
+                                    carry=carry, frame_offset=self.offset))
+        self.compile_seconds += time.perf_counter() - t0
+        self.compiled.add(shape_key)
+
+    def stats(self) -> dict:
+        """The run's timings and shapes (summary.json)."""
+        return dict(compile_seconds=self.compile_seconds, ga_seconds=self.ga_seconds, chunks=self.chunks,
+                    chunk_frames=self.shape[1], bucket=self.bucket, padded_slots=self.padded_slots)
+
+
+def _to_host(carry: TrackCarry) -> TrackCarry:
+    return jax.tree_util.tree_map(np.asarray, carry)
+
+
+def _step_seconds(generations: np.ndarray, lengths: np.ndarray, wall: float) -> np.ndarray:
+    """(T,) the call's time split over its scan steps by the most generations of each step."""
+    gens = generations.astype(np.float64)
+    n_frames = gens.shape[1]
+    step = np.max(np.where(np.arange(n_frames)[None, :] < lengths[:, None], gens, 0.0), axis=0)
+    return wall * step / max(float(np.sum(np.max(gens, axis=0))), 1.0)

@@ -1,0 +1,63 @@
+"""The thin OpenCV front end: frames -> masks -> ordered boundaries -> :class:`Boundary`.
+
+The pipeline of the paper's experiment (section 5): a grey camera frame is thresholded
+into object and background, the object's edge is traced, and the edge pixels, in mm, are
+the GA's design variables::
+
+    iter_frames / load_frames      video file, image folder, glob, list of paths, arrays
+      -> segment                   bool mask, object = True (Otsu, dark object by default)
+      -> extract_boundary          ordered outer contour pixels (column, row), 8-connected
+      -> pixels_to_mm              x = col * s, y = (H - 1 - row) * s  (y up, DESIGN.md)
+      -> Boundary.from_points      (boundary.py)
+
+One concept per module:
+
+    errors        VisionError, VisionWarning
+    units         pixels <-> mm (numpy only: what ``jaxgrasp.results`` imports)
+    frames        to_gray, reading one image, opening and decoding videos
+    discovery     file kinds, natural sort, the frame files of a folder or glob, skip warnings
+    sources       frame sources: iter_frames, iter_chunks, load_frames
+    recordings    the command line's inputs: Recording, resolve_inputs, iter_recording
+    segmentation  segment, SegmentParams, SegmentInfo
+    contours      extract_boundary, orientation, resample
+    boundaries    FrameBoundary, boundaries_from_frames, batch_boundaries (imports JAX)
+
+Names are imported on first use, so ``jaxgrasp.vision.units`` costs neither OpenCV nor
+JAX. This package (with ``datasets`` and the output layers) is the only place that
+imports ``cv2``; the kernels never see an image.
+"""
+from __future__ import annotations
+
+import importlib
+
+#: The public names and the module each lives in.
+_EXPORTS = {
+    **dict.fromkeys(["VisionError", "VisionWarning"], "errors"),
+    **dict.fromkeys(["scale_xy", "pixels_to_mm", "mm_to_pixels"], "units"),
+    **dict.fromkeys(["to_gray", "read_image", "open_video", "video_frames", "probe_video"],
+                    "frames"),
+    **dict.fromkeys(["IMAGE_EXTENSIONS", "FRAME_EXTENSIONS", "VIDEO_EXTENSIONS", "natural_key", "is_glob",
+                     "FrameFiles", "frame_files", "warn_skipped", "folder_frame_files", "glob_frame_files"],
+                    "discovery"),
+    **dict.fromkeys(["iter_frames", "iter_chunks", "load_frames"], "sources"),
+    **dict.fromkeys(["Recording", "Frame", "resolve_inputs", "iter_recording"], "recordings"),
+    **dict.fromkeys(["METHODS", "OBJECTS", "SegmentParams", "SegmentInfo", "segment", "segment_with_contour"],
+                    "segmentation"),
+    **dict.fromkeys(["Contour", "extract_boundary", "ccw_on_screen", "touches_border", "resample"], "contours"),
+    **dict.fromkeys(["FrameBoundary", "boundary_from_contour", "frame_boundary", "iter_boundaries",
+                     "boundaries_from_frames", "BoundaryBatch", "batch_boundaries"], "boundaries"),
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -1,0 +1,285 @@
+"""Frame boundaries: frames -> :class:`~jaxgrasp.boundary.Boundary` in mm, one result per frame.
+
+:func:`boundaries_from_frames` runs the whole front end and returns one
+:class:`FrameBoundary` per frame, ``"ok"`` or ``"failed"`` with a reason;
+:func:`batch_boundaries` pads the ok ones into fixed-size batches for the batched GA.
+Frames are taken one by one: they may differ in size (each uses its own height for the
+y flip, and each result records its image shape).
+"""
+from __future__ import annotations
+
+import warnings
+from typing import Any, Iterator, NamedTuple
+
+import numpy as np
+
+from ..boundary import DEFAULT_WINDOW, MAX_BUCKET, Boundary, pad_boundaries
+from . import contours
+from .contours import ccw_on_screen, resample
+from .errors import VisionWarning
+from .segmentation import SegmentParams, segment_with_contour
+from .sources import iter_frames
+from .units import mm_to_pixels, pixels_to_mm, scale_xy
+
+__all__ = ["FrameBoundary", "boundary_from_contour", "frame_boundary", "iter_boundaries",
+           "boundaries_from_frames", "BoundaryBatch", "batch_boundaries"]
+
+
+class FrameBoundary(NamedTuple):
+    """The result for one frame: a :class:`Boundary` or the reason there is none.
+
+    Fields:
+      index: the frame's position in its source (or its time step, for tracks).
+      status: ``"ok"`` or ``"failed"``.
+      reason: "" when ok, else why it failed ("no object: ...", "boundary too small: ...").
+      boundary: the :class:`Boundary` in mm (None when failed).
+      contour_px: (N, 2) int32 (column, row) outer contour pixels; without resampling,
+        ``boundary.points[i]`` is ``pixels_to_mm(contour_px[i])``. Empty (0, 2) when
+        there was no object.
+      touches_border: the object reaches the frame's edge (a flag, not a failure: the
+        object may be cut off by the field of view).
+      image_shape: (H, W) of the frame.
+      mm_per_px: the scale used.
+      notes: remarks that are not failures (e.g. several significant objects).
+    """
+
+    index: int
+    status: str
+    reason: str
+    boundary: Boundary | None
+    contour_px: np.ndarray
+    touches_border: bool
+    image_shape: tuple
+    mm_per_px: Any = 1.0
+    notes: tuple = ()
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def to_pixels(self, points_mm, *, round: bool = False) -> np.ndarray:
+        """Map mm points of this frame (e.g. contacts) back to (column, row) pixels."""
+        return mm_to_pixels(points_mm, self.image_shape[0], self.mm_per_px, round=round)
+
+
+_NO_PIXELS = np.zeros((0, 2), np.int32)
+
+
+def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=1.0,
+                          window: int = DEFAULT_WINDOW, min_points: int = 16,
+                          resample_mm: float | None = None, bucket: int | None = None,
+                          max_bucket: int = MAX_BUCKET, touches_border: bool | None = None,
+                          notes: tuple = ()) -> FrameBoundary:
+    """Turn one ordered pixel contour into a :class:`FrameBoundary` (never raises for bad shapes).
+
+    Args:
+      contour_px: (N, 2) (column, row) pixels, in order (either orientation).
+      image_shape: (H, W) of the frame (H flips y; W is used for ``touches_border``).
+      index: the frame index to record.
+      mm_per_px: the scale s.
+      window: the normal smoothing window k of ``Boundary.from_points``.
+      min_points: fewer contour pixels than this is a failure ("boundary too small").
+      resample_mm: resample the mm polygon to this arc-length spacing (None keeps pixels).
+      bucket, max_bucket: passed to ``Boundary.from_points``.
+      touches_border: the flag to record; default computed from the pixels.
+      notes: remarks to carry.
+
+    Returns:
+      A :class:`FrameBoundary`, ``"failed"`` with a reason when the contour has fewer than
+      ``min_points`` pixels or ``Boundary.from_points`` rejects it.
+
+    >>> sq = [[c, 2] for c in range(2, 8)] + [[7, r] for r in range(3, 8)]
+    >>> sq += [[c, 7] for c in range(6, 1, -1)] + [[2, r] for r in range(6, 2, -1)]
+    >>> fb = boundary_from_contour(sq, (10, 10))
+    >>> fb.status, int(fb.boundary.count), fb.boundary.points[0].tolist()
+    ('ok', 20, [2.0, 7.0])
+    """
+    h, w = (int(image_shape[0]), int(image_shape[1]))
+    px = np.asarray(contour_px)
+    if px.ndim != 2 or px.shape[1] != 2:
+        raise ValueError(f"contour_px must be (N, 2), got shape {px.shape}")
+    px = px.astype(np.int32) if np.issubdtype(px.dtype, np.integer) else px
+    if len(px) > 1 and np.array_equal(px[0], px[-1]):
+        px = px[:-1]  # a repeated closing pixel
+    px = ccw_on_screen(px)
+    flag = contours.touches_border(px, (h, w)) if touches_border is None else bool(touches_border)
+
+    def failed(reason):
+        return FrameBoundary(index, "failed", reason, None, px, flag, (h, w), mm_per_px, tuple(notes))
+
+    if len(px) < min_points:
+        return failed(f"boundary too small: {len(px)} contour pixels < min_points {min_points}")
+    pts = pixels_to_mm(px, h, mm_per_px)
+    if resample_mm is not None:
+        try:
+            pts = resample(pts, resample_mm)
+        except ValueError as err:
+            return failed(f"cannot resample the boundary: {err}")
+    try:
+        b = Boundary.from_points(pts, window=window, bucket=bucket, max_bucket=max_bucket)
+    except ValueError as err:
+        return failed(f"invalid boundary: {err}")
+    return FrameBoundary(index, "ok", "", b, px, flag, (h, w), mm_per_px, tuple(notes))
+
+
+def frame_boundary(frame, *, index: int = 0, mm_per_px=1.0, window: int = DEFAULT_WINDOW, min_points: int = 16,
+                   resample_mm: float | None = None, bucket: int | None = None, max_bucket: int = MAX_BUCKET,
+                   params: SegmentParams | None = None) -> FrameBoundary:
+    """Segment one frame and build its boundary (the per-frame step of :func:`iter_boundaries`).
+
+    Args:
+      frame: a grey or colour frame.
+      index: the frame index to record.
+      mm_per_px, window, min_points, resample_mm, bucket, max_bucket: as in
+        :func:`boundaries_from_frames`.
+      params: the segmentation settings (default ``SegmentParams()``).
+
+    Returns:
+      A :class:`FrameBoundary`; several significant objects are noted in its ``notes``.
+    """
+    mask, info, contour = segment_with_contour(frame, params or SegmentParams(), where=f"frame {index}")
+    notes = ()
+    if info.found and len(info.areas) > 1:
+        notes = (f"{len(info.areas)} significant objects (areas {list(info.areas)} px); kept the largest",)
+    if not info.found:
+        return FrameBoundary(index, "failed", info.reason, None, _NO_PIXELS, False, mask.shape, mm_per_px, notes)
+    traced = ccw_on_screen(contour[:, 0, :].astype(np.int32))
+    return boundary_from_contour(traced, mask.shape, index=index, mm_per_px=mm_per_px, window=window,
+                                 min_points=min_points, resample_mm=resample_mm, bucket=bucket,
+                                 max_bucket=max_bucket, notes=notes)
+
+
+def iter_boundaries(frames, *, mm_per_px=1.0, window: int = DEFAULT_WINDOW, min_points: int = 16,
+                    resample_mm: float | None = None, bucket: int | None = None,
+                    max_bucket: int = MAX_BUCKET, **segment_kwargs) -> Iterator[FrameBoundary]:
+    """Stream :class:`FrameBoundary` results, one per frame (see :func:`boundaries_from_frames`).
+
+    Frames are read lazily, so a long video is processed in bounded memory. Several
+    significant objects are recorded in each result's ``notes`` (no warning). The
+    arguments are checked at the call.
+
+    Returns:
+      An iterator of :class:`FrameBoundary`.
+    """
+    params = SegmentParams.from_kwargs(segment_kwargs)
+    scale_xy(mm_per_px)
+    if min_points < 4:
+        raise ValueError(f"min_points must be >= 4, got {min_points}")
+    stream = iter_frames(frames, allow_mixed_sizes=True)
+    return (frame_boundary(frame, index=i, mm_per_px=mm_per_px, window=window, min_points=min_points,
+                           resample_mm=resample_mm, bucket=bucket, max_bucket=max_bucket, params=params)
+            for i, frame in enumerate(stream))
+
+
+def boundaries_from_frames(frames, *, mm_per_px=1.0, window: int = DEFAULT_WINDOW,
+                           min_points: int = 16, resample_mm: float | None = None,
+                           bucket: int | None = None, max_bucket: int = MAX_BUCKET,
+                           **segment_kwargs) -> list[FrameBoundary]:
+    """Segment every frame and build its :class:`Boundary` (the paper's vision pipeline).
+
+    A frame fails (``status == "failed"``, with a ``reason``) when it holds no object
+    (nothing segmented, too little contrast, the whole frame foreground), when its
+    boundary has fewer than ``min_points`` pixels after clean-up, or when the boundary is
+    invalid or too long for ``max_bucket`` (resample it with ``resample_mm``). An object
+    touching the frame's edge is not a failure: ``touches_border`` flags it. Frames may
+    differ in size (each uses its own height for the y flip).
+
+    Args:
+      frames: any source of :func:`iter_frames` (video, folder, glob, paths, arrays).
+      mm_per_px: the scale s (mm per pixel), scalar or (sx, sy).
+      window: the normal smoothing window k (``Boundary.from_points``).
+      min_points: the fewest contour pixels accepted.
+      resample_mm: resample each boundary to this arc-length spacing in mm.
+      bucket: a fixed bucket for every boundary (default: each its own smallest).
+      max_bucket: the largest bucket allowed.
+      **segment_kwargs: passed to :func:`segment` (method, threshold, object, open_px,
+        close_px, fill_holes, blur_px, block_size, offset, min_contrast, significant).
+
+    Returns:
+      A list of :class:`FrameBoundary`, one per frame, in order.
+
+    Raises:
+      VisionError: for a bad source (see :func:`iter_frames`).
+
+    Warns:
+      VisionWarning: once, listing the frames where several significant objects were found.
+
+    >>> f = np.full((2, 40, 40), 220, np.uint8); f[0, 10:30, 5:25] = 20
+    >>> res = boundaries_from_frames(f)
+    >>> [(r.status, r.reason[:9]) for r in res], int(res[0].boundary.count)
+    ([('ok', ''), ('failed', 'no object')], 72)
+    """
+    results = list(iter_boundaries(frames, mm_per_px=mm_per_px, window=window,
+                                   min_points=min_points, resample_mm=resample_mm,
+                                   bucket=bucket, max_bucket=max_bucket, **segment_kwargs))
+    multi = [r.index for r in results if r.notes]
+    if multi:
+        shown = ", ".join(map(str, multi[:10])) + (" ..." if len(multi) > 10 else "")
+        warnings.warn(
+            f"{len(multi)} of {len(results)} frames held several significant objects "
+            f"(frames {shown}); kept the largest in each (see FrameBoundary.notes)",
+            VisionWarning, stacklevel=2)
+    return results
+
+
+class BoundaryBatch(NamedTuple):
+    """A fixed-size batch of boundaries for the batched GA.
+
+    Fields:
+      indices: (chunk,) int frame index of each slot; -1 for filler slots.
+      boundaries: a batched :class:`Boundary` (leading axis chunk) on one bucket.
+      valid: (chunk,) bool, False for filler slots (copies of the last real boundary).
+    """
+
+    indices: np.ndarray
+    boundaries: Boundary
+    valid: np.ndarray
+
+
+def batch_boundaries(results, *, chunk_size: int = 64, bucket: int | None = None,
+                     pad_last: bool = True) -> Iterator[BoundaryBatch]:
+    """Pad the ok results into batches of ``chunk_size`` on one bucket (``pad_boundaries``).
+
+    Every batch has the same shapes (one compilation of the GA): the bucket defaults to
+    the largest among all ok results, and the last batch is filled up with copies of its
+    last boundary (``valid`` False, index -1) unless ``pad_last=False``.
+
+    Args:
+      results: :class:`FrameBoundary` results (failed ones are skipped) or Boundaries.
+      chunk_size: boundaries per batch.
+      bucket: the common bucket (default: the largest needed).
+      pad_last: fill the last batch up to ``chunk_size``.
+
+    Returns:
+      An iterator of :class:`BoundaryBatch`; empty when nothing is ok.
+
+    >>> f = np.full((3, 40, 40), 220, np.uint8); f[:, 10:30, 5:25] = 20; f[1] = 220
+    >>> [(b.indices.tolist(), b.valid.tolist()) for b in batch_boundaries(boundaries_from_frames(f), chunk_size=2)]
+    [([0, 2], [True, True])]
+    """
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    items = []
+    for k, r in enumerate(results):
+        if isinstance(r, Boundary):
+            items.append((k, r))
+        elif r.ok:
+            items.append((int(r.index), r.boundary))
+    if bucket is None and items:
+        bucket = max(b.bucket for _, b in items)
+
+    def batches():
+        for start in range(0, len(items), chunk_size):
+            part = items[start:start + chunk_size]
+            idx = [i for i, _ in part]
+            bs = [b for _, b in part]
+            valid = [True] * len(part)
+            if pad_last and len(part) < chunk_size:
+                fill = chunk_size - len(part)
+                idx += [-1] * fill
+                bs += [bs[-1]] * fill
+                valid += [False] * fill
+            yield BoundaryBatch(np.asarray(idx, np.int64), pad_boundaries(bs, bucket=bucket),
+                                np.asarray(valid, bool))
+
+    return batches()

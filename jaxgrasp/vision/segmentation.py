@@ -1,0 +1,248 @@
+"""Segmentation: one grey frame -> the mask of its object (the largest dark or light blob).
+
+Threshold (Otsu, fixed or adaptive), morphological clean-up, the largest 8-connected
+component with its holes filled, and a contrast check that rejects empty scenes.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import warnings
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from .errors import VisionWarning
+from .frames import to_gray
+
+__all__ = ["METHODS", "OBJECTS", "SegmentParams", "SegmentInfo", "segment", "segment_with_contour"]
+
+METHODS = ("otsu", "fixed", "adaptive")
+OBJECTS = ("dark", "light", "auto")
+
+
+@dataclasses.dataclass(frozen=True)
+class SegmentParams:
+    """The settings of :func:`segment` (see there for their meaning), checked when made."""
+
+    method: str = "otsu"
+    threshold: float | None = None
+    object: str = "dark"
+    open_px: int = 1
+    close_px: int = 1
+    fill_holes: bool = True
+    blur_px: int = 0
+    block_size: int | None = None
+    offset: float = 5.0
+    min_contrast: float = 20.0
+    significant: float = 0.1
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.object not in OBJECTS:
+            raise ValueError(f"object must be one of {OBJECTS}, got {self.object!r}")
+        if self.method == "fixed":
+            if self.threshold is None:
+                raise ValueError("method='fixed' needs a threshold in [0, 255]")
+            if not 0 <= float(self.threshold) <= 255:
+                raise ValueError(f"threshold must lie in [0, 255], got {self.threshold}")
+        elif self.threshold is not None:
+            raise ValueError(f"method={self.method!r} chooses its own threshold; pass method='fixed' to set one")
+        for name in ("open_px", "close_px", "blur_px"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v < 0:
+                raise ValueError(f"{name} must be a non-negative integer, got {v!r}")
+        if self.block_size is not None and (self.block_size < 3 or self.block_size % 2 == 0):
+            raise ValueError(f"block_size must be odd and >= 3, got {self.block_size}")
+        if self.min_contrast < 0:
+            raise ValueError(f"min_contrast must be >= 0, got {self.min_contrast}")
+        if not 0 < self.significant <= 1:
+            raise ValueError(f"significant must lie in (0, 1], got {self.significant}")
+
+    @classmethod
+    def from_kwargs(cls, kwargs: dict) -> "SegmentParams":
+        """Settings from keyword arguments (``**segment_kwargs`` of the boundary functions).
+
+        Raises:
+          TypeError: an unknown name. ValueError: a value out of range.
+        """
+        unknown = set(kwargs) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise TypeError(f"unknown segmentation argument(s): {sorted(unknown)}")
+        return cls(**kwargs)
+
+
+class SegmentInfo(NamedTuple):
+    """What :func:`segment` decided.
+
+    Fields:
+      threshold: the grey threshold used (NaN for ``"adaptive"``).
+      object: the polarity used, ``"dark"`` or ``"light"`` (resolved for ``"auto"``).
+      contrast: mean background grey minus mean object grey (sign flipped for light
+        objects): how far the object stands out; 0 when nothing was found.
+      areas: pixel areas (holes filled) of the significant connected components, largest
+        first; the largest is counted exactly, the others estimated from their outer
+        contours (polygon area + N/2 + 1, Pick's theorem).
+      reason: "" when an object was found, else why not ("no object: ...").
+    """
+
+    threshold: float
+    object: str
+    contrast: float
+    areas: tuple
+    reason: str
+
+    @property
+    def found(self) -> bool:
+        return not self.reason
+
+
+@functools.lru_cache(maxsize=32)
+def _disk(radius: int) -> np.ndarray:
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+
+
+def _border_pixels(gray: np.ndarray) -> np.ndarray:
+    return np.concatenate([gray[0], gray[-1], gray[1:-1, 0], gray[1:-1, -1]])
+
+
+def segment_with_contour(frame, params: SegmentParams, *, where: str = "frame"):
+    """Segment one frame and keep the traced outer contour of its object.
+
+    Args:
+      frame: a grey or colour frame (see ``to_gray``).
+      params: the settings.
+      where: a name for the frame in error messages.
+
+    Returns:
+      (uint8 0/255 mask, :class:`SegmentInfo`, the object's outer contour as OpenCV gives
+      it, (N, 1, 2) (column, row), or None when no object was found).
+    """
+    p = params
+    gray = to_gray(frame, where=where)
+    h, w = gray.shape
+    if p.blur_px:
+        gray = cv2.GaussianBlur(gray, (2 * p.blur_px + 1, 2 * p.blur_px + 1), 0)
+
+    # ---- threshold and polarity
+    if p.method == "fixed":
+        t = float(p.threshold)
+    else:
+        t = float(cv2.threshold(gray, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)[0])
+    polarity = p.object
+    if p.object == "auto":  # the background touches the border: a light border, a dark object
+        polarity = "dark" if np.mean(_border_pixels(gray) > t) >= 0.5 else "light"
+    dark = polarity == "dark"
+    if p.method == "adaptive":
+        bs = p.block_size or max(3, (min(h, w) // 2) | 1)
+        mask = cv2.adaptiveThreshold(
+            gray, 255, cv2.ADAPTIVE_THRESH_GAUSSIAN_C,
+            cv2.THRESH_BINARY_INV if dark else cv2.THRESH_BINARY, bs,
+            float(p.offset) if dark else -float(p.offset))
+        t = float("nan")
+    else:  # dark object: gray <= t; light object: gray > t
+        mask = cv2.threshold(gray, t, 255, cv2.THRESH_BINARY_INV if dark else cv2.THRESH_BINARY)[1]
+
+    def nothing(reason, areas=()):
+        empty = np.zeros((h, w), np.uint8)
+        return empty, SegmentInfo(t, polarity, 0.0, tuple(areas), reason), None
+
+    # ---- clean-up: open (drop specks), close (bridge gaps)
+    if p.open_px:
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _disk(p.open_px))
+    if p.close_px:
+        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _disk(p.close_px))
+
+    # ---- the largest 8-connected component, from the outer contours: one per component
+    # not inside another's hole (RETR_EXTERNAL), so "fill holes, then keep the largest"
+    # is "fill the largest outer contour" (islands in holes merge into their host).
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return nothing("no object: nothing left after thresholding and clean-up")
+    # pixel area of a filled lattice contour (Pick): polygon area + N / 2 + 1
+    areas = np.array([abs(cv2.contourArea(c)) + 0.5 * len(c) + 1.0 for c in contours])
+    order = np.argsort(-areas, kind="stable")
+    best = contours[order[0]]
+    filled = np.zeros((h, w), np.uint8)
+    cv2.drawContours(filled, [best], 0, 255, cv2.FILLED)
+    if p.fill_holes:
+        mask = filled
+    else:  # the component itself, holes kept, islands in its holes dropped
+        _, labels = cv2.connectedComponents(mask, connectivity=8)
+        col, row = best[0, 0]
+        mask = np.where(labels == labels[row, col], np.uint8(255), np.uint8(0))
+    largest = cv2.countNonZero(filled)
+    sig = (largest,) + tuple(int(round(a)) for a in areas[order[1:]] if a >= p.significant * largest)
+    if largest == h * w:
+        return nothing("no object: the whole frame is foreground (wrong polarity or threshold?)", sig)
+
+    # ---- does it stand out? (rules out thresholded noise on an empty scene)
+    inside = cv2.mean(gray, mask)[0]
+    outside = cv2.mean(gray, cv2.bitwise_not(mask))[0]
+    contrast = (outside - inside) if dark else (inside - outside)
+    if contrast < p.min_contrast:
+        return nothing(
+            f"no object: contrast {contrast:.1f} grey levels < min_contrast {p.min_contrast:g}", sig)
+    return mask, SegmentInfo(t, polarity, float(contrast), sig, ""), best
+
+
+def segment(frame, *, method: str = "otsu", threshold: float | None = None, object: str = "dark",
+            open_px: int = 1, close_px: int = 1, fill_holes: bool = True, blur_px: int = 0,
+            block_size: int | None = None, offset: float = 5.0, min_contrast: float = 20.0,
+            significant: float = 0.1, return_info: bool = False):
+    """Segment one grey frame into object (True) and background.
+
+    Steps: optional Gaussian blur; threshold; morphological opening (removes specks
+    thinner than ``2 * open_px + 1``) then closing (bridges gaps); the largest
+    8-connected component (by the area inside its outer contour; a component lying in
+    another's hole counts as part of it); hole filling; a contrast check.
+
+    Args:
+      frame: a grey or colour frame (see :func:`to_gray`).
+      method: ``"otsu"`` (Otsu's threshold, the default), ``"fixed"`` (``threshold``)
+        or ``"adaptive"`` (Gaussian local mean over ``block_size`` minus ``offset``).
+      threshold: the grey level for ``"fixed"``: a dark object is ``gray <= threshold``,
+        a light one ``gray > threshold``.
+      object: ``"dark"`` (a dark object on a light background, the paper's black cloth;
+        default), ``"light"``, or ``"auto"``: decided from the border pixels, which
+        belong to the background (mostly above the Otsu/fixed threshold -> dark object).
+      open_px, close_px: radii (px) of the disks for opening and closing; 0 skips.
+      fill_holes: fill background regions not connected to the frame border.
+      blur_px: radius of a Gaussian blur before thresholding; 0 skips.
+      block_size: odd window (px) for ``"adaptive"``; default about half the frame.
+      offset: how far (grey levels) past the local mean ``"adaptive"`` needs.
+      min_contrast: the least difference (grey levels) between the mean background and
+        the mean object; below it the frame has no object. The default sits above what
+        thresholding sensor noise alone gives (docs/performance.md, "Vision front end").
+      significant: a component with at least this fraction of the largest one's area is
+        significant; when there are several, the largest is kept with a warning.
+      return_info: also return a :class:`SegmentInfo`.
+
+    Returns:
+      An (H, W) bool mask, object = True, all False when no object was found (the info's
+      ``reason`` says why); with ``return_info``, ``(mask, info)``.
+
+    Warns:
+      VisionWarning: when several significant components were found.
+
+    >>> f = np.full((20, 20), 200, np.uint8); f[5:15, 4:12] = 30
+    >>> m = segment(f)  # the opening (a 3x3 cross for open_px=1) rounds the 4 corners
+    >>> int(m.sum()), bool(m[10, 8]), bool(m[0, 0])
+    (76, True, False)
+    >>> int(segment(f, open_px=0).sum())
+    80
+    >>> bool(segment(255 - f, object="auto")[10, 8])
+    True
+    """
+    params = SegmentParams(method=method, threshold=threshold, object=object, open_px=open_px,
+                           close_px=close_px, fill_holes=fill_holes, blur_px=blur_px, block_size=block_size,
+                           offset=offset, min_contrast=min_contrast, significant=significant)
+    mask, info, _ = segment_with_contour(frame, params)
+    if info.found and len(info.areas) > 1:
+        warnings.warn(
+            f"{len(info.areas)} significant objects (areas {list(info.areas)} px); kept the largest",
+            VisionWarning, stacklevel=2)
+    out = mask.astype(bool)
+    return (out, info) if return_info else out

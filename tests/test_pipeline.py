@@ -1,0 +1,147 @@
+"""Tests of a tracking run's steps (jaxgrasp.pipeline) on tiny synthetic recordings made here.
+
+The runs use the tiny GA of tests/test_cli.py (``--chunk 4``, bucket 128) and are marked
+slow; the steps before tracking (read, segment, the warm-frame policy) are quick.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from jaxgrasp import pipeline as P
+from jaxgrasp import results as R
+from jaxgrasp.configs import load_config
+from jaxgrasp.ga.config import GAConfig
+from jaxgrasp.regrasp import TrackConfig
+from jaxgrasp.render import render_demo_frames
+from jaxgrasp.vision import SegmentParams, resolve_inputs
+
+SIZE = 64
+
+
+@pytest.fixture(scope="module")
+def config(tmp_path_factory):
+    p = tmp_path_factory.mktemp("cfg") / "tiny.toml"
+    p.write_text('[ga]\nstall_generations = 50\nmax_generations = 200\npolish = "none"\n'
+                 "[track]\nwarm_stall_generations = 20\n")
+    return str(p)
+
+
+def options(config, **kw) -> P.TrackOptions:
+    loaded = load_config(config)
+    return P.TrackOptions(config=loaded.ga, tracking=loaded.track, config_source=loaded.source, chunk=4, bucket=128,
+                          quiet=True, **kw)
+
+
+def image_folder(path: Path, imgs, start=0):
+    path.mkdir(parents=True, exist_ok=True)
+    for i, f in enumerate(imgs):
+        cv2.imwrite(str(path / f"t{start + i:03d}.png"), f)
+    return path
+
+
+def records(out: Path):
+    return R.read_jsonl(out / "grasps.jsonl")
+
+
+# ================================================================= the warm-frame policy
+def test_cli_track_config_fills_what_the_config_leaves_open():
+    t = P.cli_track_config(GAConfig(), TrackConfig())
+    assert (t.warm_stall_generations, t.warm_polish) == (250, "single")
+    paper = P.cli_track_config(GAConfig.paper(), TrackConfig())
+    assert (paper.warm_stall_generations, paper.warm_polish) == (250, "none")
+    assert P.cli_track_config(GAConfig(stall_generations=3), TrackConfig()).warm_stall_generations == 1
+    # what [track] sets is kept
+    loaded = load_config("realtime")
+    realtime = P.cli_track_config(loaded.ga, loaded.track)
+    warm = realtime.warm_config(loaded.ga)
+    assert (warm.stall_generations, warm.max_generations, warm.polish) == (50, 400, "single")
+    assert dataclasses.replace(realtime, warm_polish=None) == loaded.track
+    kept = P.cli_track_config(GAConfig(), TrackConfig(warm_stall_generations=7, warm_polish="pairs"))
+    assert (kept.warm_stall_generations, kept.warm_polish) == (7, "pairs")
+
+
+# ============================================================ the read and segment steps
+def test_read_chunk_segments_frames_and_records_why_they_failed(config, tmp_path):
+    imgs = list(render_demo_frames(6, size=SIZE))
+    imgs[2] = cv2.resize(imgs[2], (80, 72))
+    imgs[4] = np.full_like(imgs[4], 200)
+    folder = image_folder(tmp_path / "seq", imgs)
+    (folder / "t003.png").write_bytes(b"garbage")
+    opts = options(config)
+    (recording,) = resolve_inputs([str(folder)])
+    run = P.RecordingRun(recording, tmp_path / "out", opts)
+    first = run.read_chunk(4, SegmentParams())
+    assert [(c.kind, c.number) for c in first] == [("ok", 0), ("ok", 1), ("failed", 2), ("failed", 3)]
+    assert first[2].reason.startswith("frame size differs: 80x72") and "64x64" in first[2].reason
+    assert first[3].reason.startswith("unreadable image") and first[3].frame.source == "t003.png"
+    assert first[0].boundary.ok and first[0].boundary.index == 0 and first[0].seconds > 0
+    rest = run.read_chunk(4, SegmentParams())
+    assert [(c.kind, c.number) for c in rest] == [("failed", 4), ("ok", 5)] and run.done
+    assert rest[0].reason.startswith("no object")
+    run.jsonl.close()
+
+
+def test_resumed_run_passes_over_finished_frames(config, tmp_path):
+    folder = image_folder(tmp_path / "seq", render_demo_frames(5, size=SIZE))
+    out = tmp_path / "out"
+    with R.JsonlWriter(out / "grasps.jsonl") as w:
+        for n in (0, 1):
+            w.write(R.failed_record(n, "no object: made up"))
+    (recording,) = resolve_inputs([str(folder)])
+    run = P.RecordingRun(recording, out, options(config, resume=True, annotate=False))
+    assert run.finished == {0, 1} and run.records_before == 2
+    chunk = run.read_chunk(2, SegmentParams())
+    # finished frames do not count against the chunk's new frames
+    assert [(c.kind, c.number) for c in chunk] == [("skip", 0), ("skip", 1), ("ok", 2), ("ok", 3)]
+    run.jsonl.close()
+
+
+# ======================================================================== whole runs
+@pytest.mark.slow
+def test_records_are_appended_as_frames_finish(config, tmp_path):
+    folder = image_folder(tmp_path / "seq", render_demo_frames(5, size=SIZE))
+    out = tmp_path / "out"
+    seen = []
+
+    def check(rec, fb):
+        # every finished frame is on disk before the next one is written
+        seen.append(len((out / "grasps.jsonl").read_text().splitlines()))
+
+    P.run_tracking(resolve_inputs([str(folder)]), out, options(config), on_record=check)
+    assert seen == [1, 2, 3, 4, 5]
+
+
+@pytest.mark.slow
+def test_interrupted_run_keeps_finished_frames(config, tmp_path):
+    folder = image_folder(tmp_path / "seq", render_demo_frames(8, size=SIZE))
+    out = tmp_path / "out"
+    opts = options(config)
+
+    def stop(rec, fb):
+        if rec["frame"] == 3:
+            raise KeyboardInterrupt  # Ctrl-C while frame 3 is being written
+
+    with pytest.raises(KeyboardInterrupt):
+        P.run_tracking(resolve_inputs([str(folder)]), out, opts, on_record=stop)
+    assert [r["frame"] for r in records(out)] == [0, 1, 2, 3]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["interrupted"] is True and s["frames"] == 4
+    assert len(R.read_csv(out / "grasps.csv")) == 4
+    # --resume finishes the job
+    opts.resume = True
+    P.run_tracking(resolve_inputs([str(folder)]), out, opts)
+    assert [r["frame"] for r in records(out)] == list(range(8))
+
+
+@pytest.mark.slow
+def test_summary_records_the_policy_used(config, tmp_path):
+    folder = image_folder(tmp_path / "seq", render_demo_frames(4, size=SIZE))
+    s = P.run_tracking(resolve_inputs([str(folder)]), tmp_path / "out", options(config))
+    assert s["config"]["track"]["warm_stall_generations"] == 20 and s["config"]["track"]["warm_polish"] == "none"
+    assert s["config"]["warm_ga"]["stall_generations"] == 20 and s["config"]["ga"]["stall_generations"] == 50
