@@ -47,7 +47,6 @@ import jaxgrasp as jg  # noqa: E402
 from jaxgrasp import datasets, vision  # noqa: E402
 from jaxgrasp.boundary import bucket_for, pad_boundaries  # noqa: E402
 from jaxgrasp.configs import load_config  # noqa: E402
-from jaxgrasp.pipeline import cli_track_config  # noqa: E402
 
 PAPER_TABLE2_S = {"a": 46, "b": 22, "c": 27, "d": 25}
 DAVIS_WIDTH = 100
@@ -193,7 +192,7 @@ def main(argv=None):
         return 0
     loaded = load_config(args.config)
     cfg, source = loaded.ga, loaded.source
-    tracking = cli_track_config(cfg, loaded.track)  # the warm frames of `jaxgrasp track`
+    tracking = loaded.track  # the warm frames of `jaxgrasp track`
     warm_cfg = tracking.warm_config(cfg)
     print(f"GA: {source}; warm frames: stall {warm_cfg.stall_generations}, max {warm_cfg.max_generations}")
     runs, summaries, rows = {}, {}, []

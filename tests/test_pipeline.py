@@ -5,7 +5,6 @@ slow; the steps before tracking (read, segment, the warm-frame policy) are quick
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
@@ -50,20 +49,23 @@ def records(out: Path):
 
 
 # ================================================================= the warm-frame policy
-def test_cli_track_config_fills_what_the_config_leaves_open():
-    t = P.cli_track_config(GAConfig(), TrackConfig())
-    assert (t.warm_stall_generations, t.warm_polish) == (250, "single")
-    paper = P.cli_track_config(GAConfig.paper(), TrackConfig())
-    assert (paper.warm_stall_generations, paper.warm_polish) == (250, "none")
-    assert P.cli_track_config(GAConfig(stall_generations=3), TrackConfig()).warm_stall_generations == 1
-    # what [track] sets is kept
+def test_the_cli_uses_the_one_warm_frame_policy(tmp_path):
+    """``jaxgrasp track`` runs its warm frames with ``TrackConfig``'s policy (what ``track``
+    uses), with what the config's ``[track]`` table sets kept."""
     loaded = load_config("realtime")
-    realtime = P.cli_track_config(loaded.ga, loaded.track)
-    warm = realtime.warm_config(loaded.ga)
+    warm = loaded.track.warm_config(loaded.ga)
     assert (warm.stall_generations, warm.max_generations, warm.polish) == (50, 400, "single")
-    assert dataclasses.replace(realtime, warm_polish=None) == loaded.track
-    kept = P.cli_track_config(GAConfig(), TrackConfig(warm_stall_generations=7, warm_polish="pairs"))
-    assert (kept.warm_stall_generations, kept.warm_polish) == (7, "pairs")
+    default = load_config("default")
+    assert default.track == TrackConfig()
+    assert default.track.warm_config(default.ga) == TrackConfig().warm_config(GAConfig())
+    frames = render_demo_frames(4, size=SIZE)
+    out = tmp_path / "run"
+    P.run_tracking(resolve_inputs([str(image_folder(tmp_path / "seq", list(frames)))]), out,
+                   P.TrackOptions(config=default.ga.replace(stall_generations=30), annotate=False, quiet=True))
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["config"]["warm_ga"]["stall_generations"] == 3  # a tenth of 30
+    assert summary["config"]["warm_ga"]["polish"] == "pairs"  # for the default's triples
+    assert [r["warm"] for r in records(out)] == [False, True, True, True]
 
 
 # ============================================================ the read and segment steps
@@ -143,5 +145,7 @@ def test_interrupted_run_keeps_finished_frames(config, tmp_path):
 def test_summary_records_the_policy_used(config, tmp_path):
     folder = image_folder(tmp_path / "seq", render_demo_frames(4, size=SIZE))
     s = P.run_tracking(resolve_inputs([str(folder)]), tmp_path / "out", options(config))
-    assert s["config"]["track"]["warm_stall_generations"] == 20 and s["config"]["track"]["warm_polish"] == "none"
+    # the [track] table as configured (None: derived from the cold GA), and the warm GA it gave
+    assert s["config"]["track"]["warm_stall_generations"] == 20 and s["config"]["track"]["warm_polish"] is None
     assert s["config"]["warm_ga"]["stall_generations"] == 20 and s["config"]["ga"]["stall_generations"] == 50
+    assert s["config"]["warm_ga"]["polish"] == "none"

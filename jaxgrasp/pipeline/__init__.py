@@ -1,6 +1,6 @@
 """A tracking run: recordings -> grasp records, annotated frames, CSV and summaries.
 
-    options     TrackOptions (the command's options) and the CLI's warm-frame policy
+    options     TrackOptions (the command's options)
     chunk       what passes between the steps of a chunk
     recording   one recording's part of a run: read, segment, write, resume state
     tracker     the track step: one compiled call per chunk, bucket and carry kept
@@ -29,10 +29,10 @@ recording ran at that step (the step's latency). With ``chunk=1`` every frame is
 call and its GA time is measured directly.
 """
 from .chunk import ChunkFrame, ChunkResult
-from .options import PipelineWarning, TrackOptions, cli_track_config
+from .options import PipelineWarning, TrackOptions
 from .recording import RecordingRun, segment_gray
 from .run import finish, print_report, run_tracking
 from .tracker import ChunkTracker
 
-__all__ = ["PipelineWarning", "TrackOptions", "cli_track_config", "ChunkFrame", "RecordingRun", "segment_gray",
+__all__ = ["PipelineWarning", "TrackOptions", "ChunkFrame", "RecordingRun", "segment_gray",
            "ChunkResult", "ChunkTracker", "run_tracking", "finish", "print_report"]

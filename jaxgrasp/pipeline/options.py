@@ -1,4 +1,4 @@
-"""The options of a tracking run, and the CLI's warm-frame policy."""
+"""The options of a tracking run."""
 from __future__ import annotations
 
 import dataclasses
@@ -18,8 +18,8 @@ class TrackOptions:
 
     Attributes:
       config: the GA of cold frames.
-      tracking: the warm-frame policy as configured (the ``[track]`` table);
-        :func:`cli_track_config` fills in what it leaves open.
+      tracking: the warm-frame policy (the ``[track]`` table of the config file): the
+        project's one policy, ``regrasp.TrackConfig``, as ``track`` uses it.
       config_source: where the config came from (recorded in summary.json).
       warm: warm-start every frame from the previous grasp (Case II) or not (Case I).
       mm_per_px: the scale in mm per pixel.
@@ -58,33 +58,3 @@ class TrackOptions:
     fps: float | None = None
     progress: bool | None = None
     quiet: bool = False
-
-
-# ---------------------------------------------------------------------------------------
-# The CLI's own warm-frame policy, kept so that this restructuring changes no answer: a
-# quarter of the stall limit and the single-finger polish where [track] leaves them open,
-# instead of TrackConfig's defaults (a tenth, and pairs for triples). To be replaced by
-# TrackConfig's defaults in a separate, measured change.
-def cli_track_config(config: GAConfig, tracking: TrackConfig) -> TrackConfig:
-    """The warm-frame policy of ``jaxgrasp track``: ``tracking`` with its open warm stall
-    limit and polish filled in for frame rate.
-
-    Args:
-      config: the GA of cold frames.
-      tracking: the configured policy (``None`` fields are open).
-
-    Returns:
-      A :class:`TrackConfig` with ``warm_stall_generations`` (default a quarter of
-      ``config.stall_generations``) and ``warm_polish`` (default ``"single"``, ``"none"``
-      when ``config`` does not polish) set.
-
-    >>> t = cli_track_config(GAConfig(), TrackConfig())
-    >>> t.warm_stall_generations, t.warm_polish
-    (250, 'single')
-    """
-    if tracking.warm_stall_generations is None:
-        tracking = tracking.replace(warm_stall_generations=max(1, config.stall_generations // 4))
-    if tracking.warm_polish is None:
-        tracking = tracking.replace(warm_polish="single" if config.polish != "none" else "none")
-    return tracking
-# ---------------------------------------------------------------------------------------

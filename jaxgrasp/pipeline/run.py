@@ -12,7 +12,7 @@ from ..progress import ProgressBar
 from ..regrasp import TrackConfig
 from ..results import write_summary
 from ..vision import Recording, SegmentParams, scale_xy
-from .options import TrackOptions, cli_track_config
+from .options import TrackOptions
 from .recording import RecordingRun
 from .tracker import ChunkTracker
 
@@ -65,7 +65,7 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
     _prepare_output(out_dir)
     multi = len(recordings) > 1
     runs = [RecordingRun(r, out_dir / r.name if multi else out_dir, opts) for r in recordings]
-    tracking = cli_track_config(opts.config, opts.tracking)
+    tracking = opts.tracking
     chunk_frames, total = _chunk_frames(recordings, runs, opts.chunk)
     progress = ProgressBar(total, tty=opts.progress, quiet=opts.quiet)
     tracker = ChunkTracker(len(runs), chunk_frames, opts, tracking, params)

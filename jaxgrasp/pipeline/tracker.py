@@ -26,7 +26,7 @@ class ChunkTracker:
       n_recordings: S.
       chunk_frames: T, the frames per recording in a call.
       opts: the run's options.
-      tracking: the warm-frame policy (:func:`cli_track_config`).
+      tracking: the warm-frame policy (``regrasp.TrackConfig``).
       params: the segmentation settings (to segment a resumed recording's last frame again).
     """
 
