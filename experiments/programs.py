@@ -1,0 +1,111 @@
+"""The compiled programs, compared across commits: the same optimized HLO runs at the same speed.
+
+A restructuring that moves code between modules should leave the programs XLA compiles
+unchanged. ``--dump DIR`` runs the project's main programs (``solve_batch`` and ``track``
+with the default and the paper config, ``exhaustive``, and the kernels ``paper_objective``,
+``form_closure`` and ``epsilon_quality`` on 6,000 and 600,000 quadruples) with XLA's dump
+of the optimized HLO into DIR; ``--compare OLD NEW`` compares two dumps program by program,
+ignoring what carries no computation: source locations, the names of parameters and the
+order of a program's outputs.
+
+    python experiments/programs.py --dump /tmp/hlo_new
+    PYTHONPATH=<old checkout> python experiments/programs.py --dump /tmp/hlo_old
+    python experiments/programs.py --compare /tmp/hlo_old /tmp/hlo_new
+
+Only public names are used, so the script runs unchanged on older commits.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+_CHILD = """
+import jax, jax.numpy as jnp, numpy as np
+import jaxgrasp as jg
+suite = jg.synthetic_suite(0, n_sequences=4, frames=3)
+b = suite.boundaries()
+for cfg in (jg.GAConfig(stall_generations=50), jg.GAConfig.paper().replace(stall_generations=50)):
+    jax.block_until_ready(jg.solve_batch(b, cfg, jax.random.key(0)))
+    jax.block_until_ready(jg.track(suite.sequence_boundaries(), cfg, jax.random.key(0)))
+jg.exhaustive(b.select(0))
+one = b.select(0)
+for n in (6000, 600000):
+    q = jnp.asarray(np.random.default_rng(0).integers(0, 200, (n, 4)), jnp.int32)
+    for fn in (jg.paper_objective, jg.form_closure, jg.epsilon_quality):
+        jax.block_until_ready(jax.jit(fn)(one, q))
+"""
+#: Programs renamed by a restructuring: old name -> new name.
+RENAMED = {"jit__exhaustive_jit": "jit_exhaustive_program"}
+
+
+def dump(folder: Path) -> None:
+    env = dict(os.environ, XLA_FLAGS=f"--xla_dump_to={folder} --xla_dump_hlo_as_text")
+    subprocess.run([sys.executable, "-c", _CHILD], check=True, env=env)
+
+
+def normalize(text: str) -> str:
+    """The computation of an optimized HLO module, without names and source locations."""
+    lines = [line for line in text.splitlines()
+             if not re.match(r"^(FileNames|FunctionNames|FileLocations|StackFrames)$|^\d+ ", line)]
+    text = "\n".join(lines)
+    for old, new in RENAMED.items():
+        text = text.replace(old, new)
+    text = re.sub(r",?\s*stack_frame_id=\d+|metadata=\{[^}]*\}", "", text)
+    text = re.sub(r"^HloModule \S+", "HloModule", text)
+    entry = text[text.index("ENTRY"):]
+    for name, index in re.findall(r"%([\w.]+) = [^\n]*? parameter\((\d+)\)", entry):
+        text = re.sub(r"%" + re.escape(name) + r"\b", f"%param{index}", text)
+    text = re.sub(r"ENTRY %main\.\d+ \([^)]*\)[^{]*", "ENTRY ", text)
+    text = re.sub(r"entry_computation_layout=\{[^\n]*?\}, allow", "allow", text)
+    # the output tuple's order (a dict of results is flattened by key)
+    return "\n".join(sorted(_sorted_tuple(line) for line in text.splitlines()))
+
+
+def _sorted_tuple(line: str) -> str:
+    """A ROOT tuple's element types and operands in sorted order."""
+    m = re.match(r"(\s*ROOT %[\w.]+ = )\((.*)\) tuple\((.*)\)(.*)$", line)
+    if not m:
+        return line
+    split = lambda s: sorted(x.strip() for x in re.sub(r"/\*index=\d+\*/", "", s).split(","))  # noqa: E731
+    return f"{m[1]}({', '.join(split(m[2]))}) tuple({', '.join(split(m[3]))}){m[4]}"
+
+
+def programs(folder: Path) -> dict[str, list[str]]:
+    out = collections.defaultdict(list)
+    files = sorted(folder.glob("*after_optimizations.txt"), key=lambda p: int(re.search(r"module_(\d+)", p.name)[1]))
+    for f in files:
+        name = re.sub(r"^module_\d+\.", "", f.name).replace(".cpu_after_optimizations.txt", "")
+        out[RENAMED.get(name, name)].append(normalize(f.read_text()))
+    return out
+
+
+def compare(old: Path, new: Path) -> int:
+    a, b = programs(old), programs(new)
+    bad = 0
+    for name in sorted(set(a) | set(b)):
+        same = sum(x == y for x, y in zip(a.get(name, []), b.get(name, [])))
+        total = max(len(a.get(name, [])), len(b.get(name, [])))
+        print(f"{name:<40} {same}/{total} identical")
+        bad += same != total
+    return 1 if bad else 0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dump", type=Path, help="run the programs and dump their optimized HLO here")
+    ap.add_argument("--compare", nargs=2, type=Path, metavar=("OLD", "NEW"))
+    args = ap.parse_args()
+    if args.dump:
+        dump(args.dump)
+    if args.compare:
+        return compare(*args.compare)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
