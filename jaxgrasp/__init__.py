@@ -18,7 +18,7 @@ need no JAX (``jaxgrasp.results``, ``jaxgrasp.ga.config``) do not start it.
 """
 from __future__ import annotations
 
-import importlib
+from .lazy import lazy_attributes
 
 __version__ = "0.1.0"
 
@@ -45,16 +45,4 @@ _MODULES = ("boundary", "contacts", "closure", "objective", "ga", "regrasp", "ex
 __all__ = sorted(_EXPORTS) + ["__version__"]
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    elif name in _MODULES:
-        value = importlib.import_module(f".{name}", __name__)
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__) | set(_MODULES))
+__getattr__, __dir__ = lazy_attributes(__name__, globals(), _EXPORTS, _MODULES)

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .boundary import Boundary
-from .ga.config import POLISHES, GAConfig, GAParams, GAStructure
+from .ga.config import POLISHES, GAConfig, GAParams, GAStructure, dataclass_from_table
 from .ga.fitness import matched_travel
 from .ga.loop import run_frame
 from .ga.rng import check_keys, fold_seed, frame_seeds, uniform_stream
@@ -98,14 +98,7 @@ class TrackConfig:
           ValueError: unknown keys, or values of the wrong type or out of range (the
             message starts with ``source``).
         """
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ValueError(f"{source}: unknown [track] key(s) {unknown}; known keys: {sorted(names)}")
-        try:
-            return cls(**data)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"{source}: [track]: {err}") from None
+        return dataclass_from_table(cls, data, source, "[track]")
 
     def replace(self, **changes) -> "TrackConfig":
         """A copy with some fields changed (validated like a new config)."""

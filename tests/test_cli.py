@@ -22,14 +22,15 @@ from jaxgrasp import results as R
 from jaxgrasp.configs import load_config
 from jaxgrasp.render import render_demo_frames
 
+from helpers import TINY_TOML, image_folder, records  # tests/helpers.py
+
 SIZE = 64
 
 
 @pytest.fixture(scope="module")
 def config(tmp_path_factory):
     p = tmp_path_factory.mktemp("cfg") / "tiny.toml"
-    p.write_text('[ga]\nstall_generations = 50\nmax_generations = 200\npolish = "none"\n'
-                 "[track]\nwarm_stall_generations = 20\n")
+    p.write_text(TINY_TOML)
     return str(p)
 
 
@@ -50,17 +51,6 @@ def run(config, tmp_path, capsys):
 
 def frames(n, seed=0):
     return render_demo_frames(n, size=SIZE, seed=seed)
-
-
-def image_folder(path: Path, imgs, start=0):
-    path.mkdir(parents=True, exist_ok=True)
-    for i, f in enumerate(imgs):
-        cv2.imwrite(str(path / f"t{start + i:03d}.png"), f)
-    return path
-
-
-def records(out: Path):
-    return R.read_jsonl(out / "grasps.jsonl")
 
 
 def no_traceback(err: str):

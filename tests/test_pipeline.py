@@ -6,7 +6,6 @@ slow; the steps before tracking (read, segment, the warm-frame policy) are quick
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -20,14 +19,15 @@ from jaxgrasp.regrasp import TrackConfig
 from jaxgrasp.render import render_demo_frames
 from jaxgrasp.vision import SegmentParams, resolve_inputs
 
+from helpers import TINY_TOML, image_folder, records  # tests/helpers.py
+
 SIZE = 64
 
 
 @pytest.fixture(scope="module")
 def config(tmp_path_factory):
     p = tmp_path_factory.mktemp("cfg") / "tiny.toml"
-    p.write_text('[ga]\nstall_generations = 50\nmax_generations = 200\npolish = "none"\n'
-                 "[track]\nwarm_stall_generations = 20\n")
+    p.write_text(TINY_TOML)
     return str(p)
 
 
@@ -37,18 +37,8 @@ def options(config, **kw) -> P.TrackOptions:
                           quiet=True, **kw)
 
 
-def image_folder(path: Path, imgs, start=0):
-    path.mkdir(parents=True, exist_ok=True)
-    for i, f in enumerate(imgs):
-        cv2.imwrite(str(path / f"t{start + i:03d}.png"), f)
-    return path
-
-
-def records(out: Path):
-    return R.read_jsonl(out / "grasps.jsonl")
-
-
 # ================================================================= the warm-frame policy
+@pytest.mark.slow
 def test_the_cli_uses_the_one_warm_frame_policy(tmp_path):
     """``jaxgrasp track`` runs its warm frames with ``TrackConfig``'s policy (what ``track``
     uses), with what the config's ``[track]`` table sets kept."""

@@ -16,7 +16,7 @@ Names are imported on first use: ``jaxgrasp.ga.config`` needs no JAX.
 """
 from __future__ import annotations
 
-import importlib
+from ..lazy import lazy_attributes
 
 _EXPORTS = {
     **dict.fromkeys(["GAConfig", "GAParams", "GAStructure", "STOP_REASONS", "STOP_RUNNING", "STOP_STALL",
@@ -33,13 +33,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_attributes(__name__, globals(), _EXPORTS)

@@ -50,6 +50,19 @@ def read_toml(path) -> dict:
         raise ValueError(f"config {path} is not valid TOML: {err}") from None
 
 
+def dataclass_from_table(cls, data: dict, source: str, table: str):
+    """A frozen config dataclass from a TOML table: unknown keys and bad values raise a
+    ValueError that starts with ``source`` and names the ``table`` ("GA", "[track]")."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f"{source}: unknown {table} key(s) {unknown}; known keys: {sorted(names)}")
+    try:
+        return cls(**data)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{source}: {err}") from None
+
+
 @dataclasses.dataclass(frozen=True)
 class GAConfig:
     """GA parameters. The defaults are the measured best variant (docs/performance.md, "GA"): the
@@ -149,20 +162,13 @@ class GAConfig:
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "config") -> "GAConfig":
-        """A config from a dict of ``GAConfig`` fields (a TOML table).
+        """A config from a dict of ``GAConfig`` fields (a ``[ga]`` table).
 
         Raises:
           ValueError: unknown keys, or values of the wrong type or out of range (the
             message starts with ``source``).
         """
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ValueError(f"{source}: unknown GA key(s) {unknown}; known keys: {sorted(names)}")
-        try:
-            return cls(**data)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"{source}: {err}") from None
+        return dataclass_from_table(cls, data, source, "GA")
 
     def replace(self, **changes) -> "GAConfig":
         """A copy with some fields changed (validated like a new config)."""

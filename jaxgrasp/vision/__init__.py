@@ -28,7 +28,7 @@ imports ``cv2``; the kernels never see an image.
 """
 from __future__ import annotations
 
-import importlib
+from ..lazy import lazy_attributes
 
 #: The public names and the module each lives in.
 _EXPORTS = {
@@ -51,13 +51,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_attributes(__name__, globals(), _EXPORTS)

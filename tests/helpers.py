@@ -1,0 +1,25 @@
+"""Helpers shared by the end-to-end tests of the pipeline and the CLI."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+
+from jaxgrasp import results as R
+
+#: A small GA for runs that only need a grasp a frame: its [track] table sets the warm frames.
+TINY_TOML = ('[ga]\nstall_generations = 50\nmax_generations = 200\npolish = "none"\n'
+             "[track]\nwarm_stall_generations = 20\n")
+
+
+def image_folder(path: Path, imgs, start: int = 0) -> Path:
+    """Write frames as ``tNNN.png`` into ``path`` (created); returns ``path``."""
+    path.mkdir(parents=True, exist_ok=True)
+    for i, f in enumerate(imgs):
+        cv2.imwrite(str(path / f"t{start + i:03d}.png"), f)
+    return path
+
+
+def records(out: Path) -> list[dict]:
+    """The records of a run's ``grasps.jsonl``."""
+    return R.read_jsonl(out / "grasps.jsonl")
