@@ -222,7 +222,15 @@ def bench_fresh(count: int, devices: int) -> dict:
 
 
 def bench_exhaustive(boundaries, shape_ids) -> dict:
-    out = dict(available=True, per_shape={})
+    """The proven optimum of every benchmarked shape: ``per_shape`` without a margin (the
+    paper's, as the baselines), ``per_shape_robust`` with the default config's margin."""
+    out = dict(available=True, per_shape={}, per_shape_robust={})
+    robust = jg.GAConfig()
+    for i in shape_ids:
+        r = jg.exhaustive(_block(boundaries.select(i)), normal_tolerance_deg=robust.normal_tolerance_deg,
+                          slide_tolerance_mm=robust.slide_tolerance_mm)
+        out["per_shape_robust"][int(i)] = dict(value=float(r.value), violations=int(r.violations),
+                                               seconds=float(r.seconds))
     first = None
     for i in shape_ids:
         b = _block(boundaries.select(i))
@@ -291,11 +299,15 @@ def _pf(ok):
 
 
 def summarize(res, shape_ids, base_ids) -> tuple[list, list, dict]:
-    opt = res["exhaustive"].get("per_shape", {}) if res["exhaustive"].get("available") else {}
+    available = res["exhaustive"].get("available")
+    opt = res["exhaustive"].get("per_shape", {}) if available else {}
+    robust_opt = res["exhaustive"].get("per_shape_robust", {}) if available else {}
+    # each config against the optimum under its own constraints (the default's robust margin)
+    opt_of = {name: (robust_opt if cfg.robust else opt) for name, cfg in CONFIGS.items()}
     rows = []
     per_frame_ms = {}
     for name, fr in res["frames"].items():
-        rows.append(_row(f"jaxgrasp {name}, 1 frame", fr["runs"], opt,
+        rows.append(_row(f"jaxgrasp {name}, 1 frame", fr["runs"], opt_of[name],
                          note=f"first call {fr['first_call_s']:.2f} s (compile {fr['compile_s']:.2f} s)"))
         same = [r for r in fr["runs"] if r["shape"] in base_ids]
         per_frame_ms[name] = _median([r["seconds"] for r in same]) * 1e3
@@ -309,7 +321,7 @@ def summarize(res, shape_ids, base_ids) -> tuple[list, list, dict]:
         ms = bt["run_s"] / bt["frames"] * 1e3
         batch_ms[name] = ms
         how = "after compile" if bt["after_compile_measured"] else "first call - compile (est.)"
-        rows.append(_row(f"jaxgrasp {name}, 200-frame batch", runs, opt, ms=ms,
+        rows.append(_row(f"jaxgrasp {name}, 200-frame batch", runs, opt_of[name], ms=ms,
                          note=f"{bt['run_s']:.2f} s / {bt['frames']} frames {how}; first call "
                               f"{bt['first_call_s']:.2f} s (compile {bt['compile_s']:.2f} s); "
                               f"max gen {bt['generations_max']}"))

@@ -68,7 +68,9 @@ def fps_per_config(tmp: Path, frames: int, configs) -> list[dict]:
             "config": name, "frames": frames, "fps": frames / wall, "wall_s": wall,
             "first_run_s": first,
             "ga_ms_per_frame": 1e3 * s["ga_seconds"] / frames,
-            "objective_mean": rec["objective"]["mean"] if rec["objective"] else None,
+            # frames without a feasible grasp (a robust margin no grasp of the frame meets) apart
+            "feasible": (rec["objective_feasible"] or {}).get("count", 0) / max(rec["ok"], 1),
+            "objective_mean": rec["objective_feasible"]["mean"] if rec["objective_feasible"] else None,
             "form_closure": rec["form_closure"] / max(rec["ok"], 1),
             "generations_mean": rec["generations"]["mean"] if rec["generations"] else None,
             "meets_30fps": frames / wall >= TARGET_FPS, "load": os.getloadavg()[0],
@@ -151,7 +153,7 @@ def main():
         short = min(1000, args.long)
         mem_rows = memory(tmp, sorted({short, args.long}), "realtime")
     print()
-    print_table(fps_rows, ["config", "frames", "fps", "ga_ms_per_frame", "objective_mean", "form_closure",
+    print_table(fps_rows, ["config", "frames", "fps", "ga_ms_per_frame", "feasible", "objective_mean", "form_closure",
                            "generations_mean", "meets_30fps", "load"])
     print()
     print_table([batch], ["recordings", "frames_each", "together_fps", "one_by_one_fps", "speedup", "load"])

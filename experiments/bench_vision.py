@@ -94,8 +94,9 @@ def rows_for(name: str, frames: np.ndarray, seg_kw: dict, full: bool) -> list[di
 
         add("segment+extract+to_mm", time_per_frame(to_mm, frames))
         sub = frames[: min(len(frames), 200)]
-        add("full FrameBoundary (incl. Boundary.from_points)",
-            time_per_frame(lambda f: V.boundaries_from_frames(f, **seg_kw), sub))
+        for model in V.BOUNDARY_MODELS:  # the sub-pixel curve fit against the pixel centres
+            add(f"full FrameBoundary, {model} model (incl. Boundary.from_points)",
+                time_per_frame(lambda f, model=model: V.frame_boundary(f, model=model, **seg_kw), sub))
     return rows
 
 

@@ -25,8 +25,11 @@ import _common  # noqa: E402
 
 import jaxgrasp as jg  # noqa: E402
 
+EXACT = dict(normal_tolerance_deg=0.0, slide_tolerance_mm=0.0)
 VARIANTS = {
-    "default (positions, feasible, triples polish)": jg.GAConfig(),
+    "default (positions, feasible, triples polish, robust margin)": jg.GAConfig(),
+    "default without the robust margin": jg.GAConfig(**EXACT),
+    "default, epsilon objective": jg.GAConfig(objective="epsilon"),
     "default with pairs polish": jg.GAConfig(polish="pairs"),
     "default without polish": jg.GAConfig(polish="none"),
     "default with single-finger polish": jg.GAConfig(polish="single"),
@@ -39,11 +42,14 @@ VARIANTS = {
 }
 
 
-def optima(bs, min_sep=0.0):
+def optima(bs, min_sep=0.0, objective="paper", normal_tolerance_deg=0.0, slide_tolerance_mm=0.0):
+    """The proven optimum of every shape (the objective, or epsilon), under the same
+    constraints as the GA's."""
     vals, idx, secs, within = [], [], [], []
     for i in range(bs.points.shape[0]):
-        r = jg.exhaustive(bs.select(i), min_separation_mm=min_sep)
-        vals.append(float(r.objective))
+        r = jg.exhaustive(bs.select(i), objective, min_separation_mm=min_sep, normal_tolerance_deg=normal_tolerance_deg,
+                          slide_tolerance_mm=slide_tolerance_mm)
+        vals.append(float(r.epsilon if objective == "epsilon" else r.objective))
         idx.append(np.asarray(r.indices))
         secs.append(float(r.seconds))
         within.append(int(r.n_within_1pct))
@@ -66,6 +72,14 @@ def main(argv=None):
     t0 = time.perf_counter()
     opt, opt_idx, opt_secs, within1 = optima(bs)
     t_exh = time.perf_counter() - t0
+    references = {}
+
+    def reference(cfg):
+        """The optimum the GA of ``cfg`` is measured against: the same objective and margin."""
+        key = (cfg.objective, cfg.min_separation_mm, cfg.normal_tolerance_deg, cfg.slide_tolerance_mm)
+        if key not in references:
+            references[key] = optima(bs, *key)[0]
+        return references[key]
     print(f"exhaustive optimum of {len(opt)} shapes ({counts.min()}..{counts.max()} points): {t_exh:.1f} s, "
           f"median {np.median(opt_secs):.2f} s per shape; quadruples within 1% of the optimum: "
           f"median {np.median(within1):.0f} (min {within1.min()}, max {within1.max()})")
@@ -82,19 +96,20 @@ def main(argv=None):
             r = jg.solve_batch(sub, cfg, jax.random.key(s), history=(s == 0))
             jax.block_until_ready(r)
             secs.append(time.perf_counter() - t)
-            f = np.asarray(r.objective, np.float64)
-            o = opt[:n_shapes]
-            ok = o > 0
+            f = np.asarray(r.epsilon if cfg.objective == "epsilon" else r.objective, np.float64)
+            o = reference(cfg)[:n_shapes]
+            ok = o > 0  # (shapes with a feasible grasp)
             ratio = np.where(ok, f / np.where(ok, o, 1), 0)
-            fr01.append(np.mean(ratio >= 1 - 1e-3))
-            fr1.append(np.mean(ratio >= 1 - 1e-2))
+            fr01.append(np.mean(ratio[ok] >= 1 - 1e-3))  # over the shapes that have a feasible grasp
+            fr1.append(np.mean(ratio[ok] >= 1 - 1e-2))
             gens.append(np.median(np.asarray(r.generations)))
             if s == 0 and n_shapes == len(opt):
                 gaps[name] = (1 - ratio) * 100
                 histories[name] = np.asarray(r.history)
             if np.any(f > o * (1 + 1e-6) + 1e-3):
                 print(f"  !! {name}: GA above the exhaustive optimum on {int(np.sum(f > o * (1 + 1e-6)))} shapes")
-        rows.append({"variant": name, "shapes": n_shapes, "within_0.1%": float(np.mean(fr01)), "min_within_0.1%": float(np.min(fr01)),
+        rows.append({"variant": name, "shapes": n_shapes, "feasible_optima": int(np.sum(reference(cfg)[:n_shapes] > 0)),
+                     "within_0.1%": float(np.mean(fr01)), "min_within_0.1%": float(np.min(fr01)),
                      "within_1%": float(np.mean(fr1)), "median_generations": float(np.median(gens)),
                      "batch_s (first seed incl. compile)": secs[0], "batch_s (median)": float(np.median(secs))})
         print(rows[-1], flush=True)

@@ -28,18 +28,21 @@ _EXPORTS = {
     **dict.fromkeys(["Contacts", "BoundaryScalars", "gather_contacts"], "contacts"),
     **dict.fromkeys(["FORM_CLOSURE_TOL", "form_closure", "accessibility_closure", "epsilon_quality",
                      "contact_wrenches", "closure_cofactors", "cofactors_of_contacts", "closure_of_cofactors",
-                     "epsilon_of_contacts", "accessibility_of_arcs"], "closure"),
+                     "epsilon_of_contacts", "accessibility_of_arcs", "Tolerance", "robust_margin",
+                     "Robustness", "robust_of_contacts", "wrench_perturbation"], "closure"),
     **dict.fromkeys(["ObjectiveTerms", "paper_objective", "paper_terms", "terms_of_contacts", "fitness",
                      "penalized"], "objective"),
     **dict.fromkeys(["GAConfig", "GAParams", "GAStructure", "GAState", "SolveResult", "solve", "solve_batch",
                      "polish", "STOP_REASONS", "use_cpu_cores"], "ga"),
     **dict.fromkeys(["TrackConfig", "TrackCarry", "TrackResult", "map_contacts", "track"], "regrasp"),
     **dict.fromkeys(["ExhaustiveResult", "exhaustive"], "exact"),
+    **dict.fromkeys(["RefineConfig", "RefineResult", "refine_frames"], "refine"),
     **dict.fromkeys(["SyntheticSuite", "synthetic_suite"], "shapes"),
     **dict.fromkeys(["load_config"], "configs"),
 }
 #: Subpackages and modules reachable as attributes (``jg.vision``, ``jg.datasets``, ...).
-_MODULES = ("boundary", "contacts", "closure", "objective", "ga", "regrasp", "exact", "shapes", "vision", "datasets",
+_MODULES = ("boundary", "contacts", "closure", "objective", "ga", "regrasp", "refine", "exact", "shapes", "vision",
+            "datasets",
             "configs", "results", "annotate", "render", "pipeline", "progress", "demo", "plot", "cli")
 
 __all__ = sorted(_EXPORTS) + ["__version__"]

@@ -28,7 +28,11 @@ MAX_BUCKET = 4096
 #: "Normals").
 DEFAULT_WINDOW = 3
 #: The fields with one entry per point (padded to the bucket); the others are per boundary.
-PER_POINT_FIELDS = frozenset({"points", "normals", "moments", "arclength", "freedom_start", "freedom_width"})
+PER_POINT_FIELDS = frozenset({"points", "normals", "moments", "arclength", "freedom_start", "freedom_width",
+                              "turn_rate"})
+#: ``turn_rate`` looks this far (mm) along the boundary on either side of a point: the
+#: largest contact slide a robust closure test may assume (closure.wrench_perturbation).
+TURN_REACH_MM = 1.0
 
 
 def bucket_for(n: int, multiple: int = BUCKET_MULTIPLE) -> int:
@@ -56,6 +60,9 @@ class Boundary(NamedTuple):
       freedom_start: (bucket,) angle (rad) of x_i - x_{i-k}: start of the freedom arc.
       freedom_width: (bucket,) CCW width (rad) of the freedom arc, from x_i - x_{i-k}
                   to x_i - x_{i+k}; pi on a straight edge, pi + turn at a corner.
+      turn_rate:  (bucket,) rad/mm, the fastest the normal turns along the boundary within
+                  TURN_REACH_MM of point i (how far a contact's normal can swing when the
+                  contact slides: closure.wrench_perturbation).
     """
 
     points: jax.Array
@@ -69,6 +76,7 @@ class Boundary(NamedTuple):
     area: jax.Array
     freedom_start: jax.Array
     freedom_width: jax.Array
+    turn_rate: jax.Array
 
     # ------------------------------------------------------------------ building
     @classmethod
@@ -76,6 +84,7 @@ class Boundary(NamedTuple):
         cls,
         points_mm,
         *,
+        normals=None,
         window: int = DEFAULT_WINDOW,
         bucket: int | None = None,
         max_bucket: int = MAX_BUCKET,
@@ -88,8 +97,12 @@ class Boundary(NamedTuple):
 
         Args:
           points_mm: (N, 2) array-like of x, y in mm, in order along the boundary.
+          normals: optional (N, 2) inward normals of the points (e.g. of a smooth curve the
+            points were sampled from, ``vision.subpixel``); they follow the points through
+            the clean-up and are normalised. Default: window-k normals.
           window: the normal smoothing window k >= 1: a_i is the left normal of
-            x[i+k] - x[i-k]. Pixel boundaries need k > 1 (docs/performance.md, "Normals").
+            x[i+k] - x[i-k] (also the window of the freedom arcs). Pixel boundaries need
+            k > 1 (docs/performance.md, "Normals").
           bucket: the padded length; default the smallest multiple of 64 >= N.
           max_bucket: the largest bucket allowed.
 
@@ -98,7 +111,8 @@ class Boundary(NamedTuple):
 
         Raises:
           ValueError: if the input is not (N, 2), holds NaN or inf, has fewer than 4
-            distinct points, has zero area, or does not fit ``max_bucket``/``bucket``.
+            distinct points, has zero area, or does not fit ``max_bucket``/``bucket``;
+            if ``normals`` do not match the points, are zero, or point outward.
 
         >>> b = Boundary.from_points([[0, 0], [10, 0], [10, 10], [0, 10]], window=1)
         >>> int(b.count), b.points.shape, [float(v) for v in b.centroid]
@@ -106,7 +120,7 @@ class Boundary(NamedTuple):
         >>> [float(v) for v in b.normals[0]]  # corner (0,0): left normal of (0,10)-(10,0)... inward
         [0.7071067690849304, 0.7071067690849304]
         """
-        pts = _clean_points(points_mm)
+        pts, kept = _clean_points(points_mm)
         n = len(pts)
         if window < 1 or not isinstance(window, (int, np.integer)):
             raise ValueError(f"window must be a positive integer, got {window!r}")
@@ -119,7 +133,8 @@ class Boundary(NamedTuple):
                 f"boundary has {n} points, more than the bucket/limit allows "
                 f"(bucket {bucket}, max_bucket {max_bucket}); resample it to fewer points"
             )
-        geom = _geometry(pts, int(window))
+        given = None if normals is None else _clean_normals(normals, kept, pts)
+        geom = _geometry(pts, int(window), given)
         idx = np.arange(bucket) % n
         f32 = np.float32
         host = cls(
@@ -134,6 +149,7 @@ class Boundary(NamedTuple):
             area=f32(geom["area"]),
             freedom_start=geom["freedom_start"][idx].astype(f32),
             freedom_width=geom["freedom_width"][idx].astype(f32),
+            turn_rate=geom["turn_rate"][idx].astype(f32),
         )
         return host if _host else jax.device_put(host)  # one transfer for all fields
 
@@ -256,9 +272,10 @@ def _clean_points(points_mm) -> np.ndarray:
     # drop consecutive duplicates, including a closing point equal to the first
     keep = np.ones(len(pts), bool)
     keep[1:] = np.any(pts[1:] != pts[:-1], axis=1)
+    kept = np.flatnonzero(keep)
     pts = pts[keep]
     while len(pts) > 1 and np.all(pts[-1] == pts[0]):  # closing copies of point 0
-        pts = pts[:-1]
+        pts, kept = pts[:-1], kept[:-1]
     if len(np.unique(pts, axis=0)) < 4:
         raise ValueError(
             f"boundary needs at least 4 distinct points, got {len(np.unique(pts, axis=0))}"
@@ -268,9 +285,26 @@ def _clean_points(points_mm) -> np.ndarray:
     if abs(area) <= 1e-12 * max(scale, 1e-300) ** 2:
         raise ValueError("boundary has zero area (its points are collinear or it folds onto itself)")
     if area < 0:  # make it counter-clockwise, keeping point 0 first
-        pts = np.concatenate([pts[:1], pts[:0:-1]])
-    return pts
+        order = np.concatenate([[0], np.arange(len(pts) - 1, 0, -1)])
+        pts, kept = pts[order], kept[order]
+    return pts, kept
 
+
+def _clean_normals(normals, kept: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Given normals, following the points through ``_clean_points`` (``kept``), normalised."""
+    a = np.asarray(normals, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 2 or len(a) <= int(kept.max()):
+        raise ValueError(f"normals must have shape (N, 2) like the points, got {a.shape}")
+    a = a[kept]
+    norm = np.linalg.norm(a, axis=1)
+    if not np.all(np.isfinite(a)) or np.any(norm == 0):
+        raise ValueError("normals must be finite and non-zero")
+    a = a / norm[:, None]
+    chord = np.roll(pts, -1, axis=0) - np.roll(pts, 1, axis=0)
+    left = np.stack([-chord[:, 1], chord[:, 0]], axis=1)
+    if np.sum(np.einsum("ij,ij->i", a, left)) <= 0:
+        raise ValueError("normals must point inward (to the left of a counter-clockwise boundary)")
+    return a
 
 def _signed_area(pts: np.ndarray) -> float:
     x, y = pts[:, 0], pts[:, 1]
@@ -282,7 +316,37 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.where(norm > 0, norm, 1.0)
 
 
-def _geometry(pts: np.ndarray, window: int) -> dict:
+def _turn_rate(normals: np.ndarray, pts: np.ndarray, reach: float = TURN_REACH_MM) -> np.ndarray:
+    """Per point, the largest rate (rad/mm) at which the normal turns on a segment within
+    ``reach`` mm along the boundary (between two points the normal is taken to turn
+    uniformly; segment i runs from point i to point i + 1).
+
+    >>> sq = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], float)
+    >>> n = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) / np.sqrt(2)
+    >>> np.round(_turn_rate(n, sq, reach=1.0), 3).tolist()  # pi/2 over every 4 mm side
+    [0.393, 0.393, 0.393, 0.393]
+    """
+    nxt = np.roll(normals, -1, axis=0)
+    turn = np.abs(np.arctan2(normals[:, 0] * nxt[:, 1] - normals[:, 1] * nxt[:, 0],
+                             np.einsum("ij,ij->i", normals, nxt)))
+    seg = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
+    rate = turn / np.maximum(seg, 1e-12)
+    out = np.maximum(rate, np.roll(rate, 1))  # the segments that start and end at point i
+    behind = np.zeros(len(pts))  # arc length from point i back to the end of segment i - k
+    ahead = seg.copy()  # arc length from point i to the start of segment i + k
+    for k in range(1, len(pts)):
+        if k > 1:
+            behind = behind + np.roll(seg, k - 1)
+        reach_behind, reach_ahead = behind < reach, ahead < reach
+        if not (reach_behind.any() or reach_ahead.any()):
+            break
+        out = np.maximum(out, np.where(reach_behind, np.roll(rate, k), 0.0))
+        out = np.maximum(out, np.where(reach_ahead, np.roll(rate, -k), 0.0))
+        ahead = ahead + np.roll(seg, -k)
+    return out
+
+
+def _geometry(pts: np.ndarray, window: int, given_normals: np.ndarray | None = None) -> dict:
     n = len(pts)
     x, y = pts[:, 0], pts[:, 1]
     xn, yn = np.roll(x, -1), np.roll(y, -1)
@@ -298,6 +362,8 @@ def _geometry(pts: np.ndarray, window: int) -> dict:
     if degenerate.any():
         chord[degenerate] = (np.roll(pts, -1, axis=0) - np.roll(pts, 1, axis=0))[degenerate]
     normals = _unit(np.stack([-chord[:, 1], chord[:, 0]], axis=1)) + 0.0  # left normal = inward
+    if given_normals is not None:
+        normals = given_normals
     rel = pts - centroid
     moments = rel[:, 0] * normals[:, 1] - rel[:, 1] * normals[:, 0]
     seg = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
@@ -317,4 +383,5 @@ def _geometry(pts: np.ndarray, window: int) -> dict:
         area=float(area),
         freedom_start=start,
         freedom_width=width,
+        turn_rate=_turn_rate(normals, pts),
     )

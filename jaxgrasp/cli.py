@@ -32,9 +32,11 @@ from typing import Iterator, Sequence
 from .boundary import BUCKET_MULTIPLE, DEFAULT_WINDOW, MAX_BUCKET
 from .configs import LoadedConfig, load_config
 from .demo import run_demo
+from .ga.config import OBJECTIVES, GAConfig
 from .pipeline import PipelineWarning, TrackOptions, print_report, run_tracking
+from .refine import RefineConfig
 from .results import ResultsWarning
-from .vision import VisionError, VisionWarning, resolve_inputs
+from .vision import BOUNDARY_MODELS, VisionError, VisionWarning, resolve_inputs
 
 __all__ = ["PROG", "EXIT_OK", "EXIT_ERROR", "EXIT_FAILED", "EXIT_INTERRUPTED", "CLIError", "build_parser", "main"]
 
@@ -72,16 +74,28 @@ def _track(args) -> int:
     if args.min_points < 4:
         raise CLIError(f"--min-points must be >= 4, got {args.min_points}")
     recordings = resolve_inputs(args.inputs)
+    ga = _grasp_options(loaded.ga, args)
     opts = TrackOptions(
-        config=loaded.ga, tracking=loaded.track, config_source=loaded.source, warm=not args.cold,
+        config=ga, tracking=loaded.track, config_source=loaded.source, warm=not args.cold,
         mm_per_px=args.mm_per_px, window=args.window, min_points=args.min_points, resample_mm=args.resample_mm,
         segment=segment, chunk=args.chunk, seed=args.seed, bucket=args.bucket, annotate=not args.no_annotated,
         pngs=not args.no_pngs, scale=args.annotate_scale, resume=args.resume, fps=args.fps,
-        progress=True if args.progress else None, quiet=args.quiet)
+        progress=True if args.progress else None, quiet=args.quiet, boundary_model=args.boundary,
+        refine=RefineConfig() if args.refine else None)
     summary = run_tracking(recordings, Path(args.out), opts)
     if not args.quiet:
         print_report(summary, args.out)
     return _exit_status(summary)
+
+
+def _grasp_options(config: GAConfig, args) -> GAConfig:
+    """The config with the command line's objective and robust tolerances applied."""
+    changes = {name: getattr(args, name) for name in ("objective", "normal_tolerance_deg", "slide_tolerance_mm")
+               if getattr(args, name) is not None}
+    try:
+        return config.replace(**changes)
+    except ValueError as err:
+        raise CLIError(str(err)) from None
 
 
 def _demo(args) -> int:
@@ -107,6 +121,16 @@ def _positive_int(s: str) -> int:
         raise argparse.ArgumentTypeError(f"not an integer: {s!r}") from None
     if v < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def _nonnegative_float(s: str) -> float:
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {s!r}") from None
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {s}")
     return v
 
 
@@ -164,6 +188,19 @@ def build_parser() -> argparse.ArgumentParser:
                                                                       "(default: the input's, else 10)")
     t.add_argument("--annotate-scale", type=_positive_int, default=None, metavar="K",
                    help="upscaling of annotated frames (default: about 400 px on the long side)")
+    t.add_argument("--boundary", choices=BOUNDARY_MODELS, default="subpixel",
+                   help="boundary model: subpixel (the threshold crossing of the grey image, a smooth curve and "
+                        "its normals; default) or pixels (pixel centres, window-k normals: the paper's)")
+    t.add_argument("--objective", choices=OBJECTIVES, default=None,
+                   help="what the GA maximises: paper (eq. 2) or epsilon (Ferrari-Canny); default the config's")
+    t.add_argument("--normal-tolerance", dest="normal_tolerance_deg", type=_nonnegative_float, default=None,
+                   metavar="DEG", help="robust closure: the grasp stays in form closure when every contact normal "
+                                       "turns by up to DEG degrees (default the config's; 0: the exact test only)")
+    t.add_argument("--slide-tolerance", dest="slide_tolerance_mm", type=_nonnegative_float, default=None,
+                   metavar="MM", help="robust closure: ... and every contact slides by up to MM along the boundary "
+                                      "(default the config's)")
+    t.add_argument("--refine", action="store_true",
+                   help="refine every grasp by moving its contacts continuously along the boundary (optax)")
     t.add_argument("--no-annotated", action="store_true", help="write no annotated frames or video")
     t.add_argument("--no-pngs", action="store_true", help="write the annotated video but not the PNGs")
     t.add_argument("--progress", action="store_true", help="draw the progress bar even when stderr is not a terminal")

@@ -19,6 +19,8 @@ relative to the Hadamard bound prod |w_j| <= 2^(3/2) of each 3x3 minor.
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
@@ -154,21 +156,173 @@ def epsilon_quality(boundary: Boundary, indices, tol: float = FORM_CLOSURE_TOL) 
     return epsilon_of_contacts(gather_contacts(boundary, indices), boundary.rho, tol)
 
 
-def epsilon_of_contacts(con: Contacts, rho, tol: float = FORM_CLOSURE_TOL) -> jax.Array:
-    """``epsilon_quality`` of gathered contacts (``contacts.gather_contacts``), (...)."""
-    cof = cofactors_of_contacts(con, rho)
-    closed = closure_of_cofactors(cof, tol)
+def face_areas_sq(con: Contacts, rho) -> tuple[jax.Array, ...]:
+    """|(w_k - w_j) x (w_l - w_j)|^2 of the wrench tetrahedron's four faces: face i is the
+    one without contact i ({j, k, l} the other three), as four arrays (...)."""
     w = [(con.ax[i], con.ay[i], con.moment[i] / rho) for i in range(4)]
-    eps = None  # componentwise: stacked wrenches and jnp.cross compile much slower
-    for i in range(4):
+    out = []
+    for i in range(4):  # componentwise: stacked wrenches and jnp.cross compile much slower
         j, k, l = [t for t in range(4) if t != i]
         u = [w[k][c] - w[j][c] for c in range(3)]
         v = [w[l][c] - w[j][c] for c in range(3)]
-        area2 = jnp.sqrt(jnp.square(u[1] * v[2] - u[2] * v[1]) + jnp.square(u[2] * v[0] - u[0] * v[2])
-                         + jnp.square(u[0] * v[1] - u[1] * v[0]))
+        out.append(jnp.square(u[1] * v[2] - u[2] * v[1]) + jnp.square(u[2] * v[0] - u[0] * v[2])
+                   + jnp.square(u[0] * v[1] - u[1] * v[0]))
+    return tuple(out)
+
+
+def epsilon_of_contacts(con: Contacts, rho, tol: float = FORM_CLOSURE_TOL, cof=None) -> jax.Array:
+    """``epsilon_quality`` of gathered contacts (``contacts.gather_contacts``), (...);
+    ``cof``: their cofactors, when already computed."""
+    cof = cofactors_of_contacts(con, rho) if cof is None else cof
+    closed = closure_of_cofactors(cof, tol)
+    eps = None
+    for i, sq in enumerate(face_areas_sq(con, rho)):
+        area2 = jnp.sqrt(sq)
         dist = jnp.abs(cof[i]) / jnp.where(area2 > 0, area2, jnp.inf)
         eps = dist if eps is None else jnp.minimum(eps, dist)
     return jnp.where(closed, eps, 0.0)
+
+
+# --------------------------------------------------------------------- robust closure
+class Tolerance(NamedTuple):
+    """The perception error a robust grasp must stay in form closure under (traced values).
+
+    Fields:
+      angle: the largest error of a contact's normal direction, rad.
+      slide: the largest error of a contact's position along the boundary, mm (the normal
+        then also turns, by at most ``slide`` x the boundary's ``turn_rate``).
+    """
+
+    angle: jax.Array
+    slide: jax.Array
+
+
+def wrench_perturbation(turn_rate, rho, tolerance: Tolerance) -> jax.Array:
+    """An upper bound on |w' - w|, how far a contact's unit-free wrench can move when its
+    normal turns by at most alpha = angle + slide x turn_rate and its point moves by at
+    most ``slide`` (mm).
+
+    With A = 2 sin(min(alpha, pi) / 2) >= |a' - a| and |p - c| <= rho,
+    |m' - m| = |(p - c) x (a' - a) + (p' - p) x a'| <= rho A + slide, so
+
+        |w' - w| <= sqrt(A^2 + (A + slide / rho)^2).
+
+    Args:
+      turn_rate: the boundary's ``turn_rate`` at the contact (rad/mm), (...).
+      rho: the boundary's torque arm.
+      tolerance: a ``Tolerance``.
+
+    Returns:
+      (...) the bound.
+
+    >>> float(wrench_perturbation(0.0, 40.0, Tolerance(0.0, 0.0)))
+    0.0
+    """
+    alpha = jnp.minimum(tolerance.angle + tolerance.slide * turn_rate, jnp.pi)
+    a = 2.0 * jnp.sin(0.5 * alpha)
+    return jnp.sqrt(jnp.square(a) + jnp.square(a + tolerance.slide / rho))
+
+
+class Robustness(NamedTuple):
+    """The robust test of a grasp (``robust_of_contacts``).
+
+    Fields:
+      robust: bool, in form closure for every perturbation of the tolerance.
+      eta: the largest distance a contact's wrench can move (``wrench_perturbation``).
+      ratio: min over faces of c_i^2 / (eta^2 |face_i|^2) (inf without a tolerance); a
+        grasp in form closure is robust where it exceeds 1.
+    """
+
+    robust: jax.Array
+    eta: jax.Array
+    ratio: jax.Array
+
+
+def point_reach(boundary: Boundary, tolerance: Tolerance) -> jax.Array:
+    """``wrench_perturbation`` at every point of a boundary (or a batch: (F, bucket), the
+    tolerance's fields scalars or (F,)): what a contact there contributes to the robust test,
+    computed once per frame for the GA's tables (``contacts.contact_columns``)."""
+    turn = boundary.turn_rate
+    lead = lambda x: jnp.reshape(x, jnp.shape(x) + (1,) * (turn.ndim - jnp.ndim(x)))  # noqa: E731
+    tol = Tolerance(lead(jnp.asarray(tolerance.angle)), lead(jnp.asarray(tolerance.slide)))
+    return wrench_perturbation(turn, lead(jnp.asarray(boundary.rho)), tol)
+
+
+def robust_of_contacts(con: Contacts, rho, tolerance: Tolerance, cof=None,
+                       tol: float = FORM_CLOSURE_TOL) -> Robustness:
+    """Robust form closure of gathered contacts: in form closure for every perturbation of
+    ``tolerance`` (provably: a sufficient condition). ``con`` must carry ``turn_rate``
+    (``gather_contacts(..., turn=True)``) or the ``reach`` of a table built with
+    ``point_reach`` of the same tolerance.
+
+    Each contact's wrench moves by at most eta_i (``wrench_perturbation``). The origin is
+    at distance epsilon (the Ferrari-Canny quality) from the boundary of the wrench
+    tetrahedron; moving every vertex of a simplex by at most eta < epsilon leaves the
+    origin inside the moved simplex (the map between the two simplices moves no boundary
+    point across the origin, so its degree there stays 1), and four wrenches around the
+    origin are in form closure. So the grasp is robust if epsilon > max_i eta_i: for every
+    face, c_i^2 > max eta^2 |face|^2 (no square roots on the GA's path).
+
+    Args:
+      con: ``Contacts`` with ``turn_rate``.
+      rho: the boundary's torque arm.
+      tolerance: a ``Tolerance``.
+      cof: the cofactors, when already computed.
+      tol: the form-closure threshold.
+
+    Returns:
+      a ``Robustness`` of arrays (...).
+    """
+    cof = cofactors_of_contacts(con, rho) if cof is None else cof
+    eta = None
+    if con.reach is None and con.turn_rate is None:
+        raise ValueError("robust closure needs contacts with turn_rate (gather_contacts(..., turn=True)) "
+                         "or reach (a ColumnTable with the point_reach column)")
+    for i in range(4):  # a table's precomputed reach (the GA's) or the turn rate's
+        e = con.reach[i] if con.reach is not None else wrench_perturbation(con.turn_rate[i], rho, tolerance)
+        eta = e if eta is None else jnp.maximum(eta, e)
+    robust = closure_of_cofactors(cof, tol)
+    ratio = None
+    for i, sq in enumerate(face_areas_sq(con, rho)):
+        reach = jnp.square(eta) * sq
+        robust = robust & (jnp.square(cof[i]) > reach)
+        r = jnp.where(reach > 0, jnp.square(cof[i]) / jnp.where(reach > 0, reach, 1.0), jnp.inf)
+        ratio = r if ratio is None else jnp.minimum(ratio, r)
+    return Robustness(robust, eta, ratio)
+
+
+def tolerance(angle_deg, slide_mm) -> Tolerance:
+    """A ``Tolerance`` from an angle in degrees and a slide in mm (jnp scalars)."""
+    return Tolerance(jnp.deg2rad(jnp.asarray(angle_deg, jnp.float32)), jnp.asarray(slide_mm, jnp.float32))
+
+
+def robust_margin(boundary: Boundary, indices, angle_deg, slide_mm) -> jax.Array:
+    """How far a grasp is from losing its guaranteed form closure: epsilon - max_i eta_i in
+    unit-free wrench units (``robust_of_contacts``); > 0 means it stays in form closure
+    when every normal turns by up to ``angle_deg`` and every contact slides by up to
+    ``slide_mm`` along the boundary (with the normal turning as the boundary does there).
+
+    Args:
+      boundary: one ``Boundary``.
+      indices: integer array (..., 4).
+      angle_deg: the normal error tolerance (degrees).
+      slide_mm: the position error tolerance along the boundary (mm).
+
+    Returns:
+      float array (...); -max eta when not in form closure at all.
+
+    >>> from jaxgrasp.boundary import Boundary
+    >>> pts = [[x, 0] for x in range(0, 40, 4)] + [[40, y] for y in range(0, 24, 4)] + \\
+    ...       [[40 - x, 24] for x in range(0, 40, 4)] + [[0, 24 - y] for y in range(0, 24, 4)]
+    >>> b = Boundary.from_points(pts, window=1)
+    >>> q = jnp.array([1, 15, 17, 31])
+    >>> bool(robust_margin(b, q, 0.0, 0.0) > 0), bool(robust_margin(b, q, 20.0, 0.0) > 0)
+    (True, False)
+    """
+    con = gather_contacts(boundary, indices, turn=True)
+    tol_ = tolerance(angle_deg, slide_mm)
+    eta = robust_of_contacts(con, boundary.rho, tol_).eta
+    return epsilon_of_contacts(con, boundary.rho) - eta
 
 
 def _in_arc(direction, start, width, tol):

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 from .boundary import Boundary
 
 #: Columns of a ``contact_table`` row.
-TABLE_X, TABLE_Y, TABLE_AX, TABLE_AY, TABLE_MOMENT, TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH = range(7)
+TABLE_X, TABLE_Y, TABLE_AX, TABLE_AY, TABLE_MOMENT, TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH, TABLE_TURN_RATE = range(8)
 
 
 class Contacts(NamedTuple):
@@ -43,6 +43,8 @@ class Contacts(NamedTuple):
     ay: tuple
     moment: tuple  # m_i in mm
     index: tuple  # index modulo count
+    turn_rate: tuple | None = None  # the boundary's turn_rate at each contact, when gathered
+    reach: tuple | None = None  # how far each contact's wrench can move (closure.point_reach)
 
     def points(self) -> jax.Array:
         """The contact points as one (..., 4, 2) array (mm)."""
@@ -77,7 +79,8 @@ class RowTable(NamedTuple):
 class ColumnTable(NamedTuple):
     """Many frames' contact fields as columns: ``columns`` (5, R) holds x, y, a_x, a_y, m of
     every point of every frame (``contact_table(...)[..., :5]`` transposed), frame f's point
-    i at ``offset`` + i (``offset`` = f x bucket, as in ``RowTable``).
+    i at ``offset`` + i (``offset`` = f x bucket, as in ``RowTable``); (6, R) with every
+    point's reach under a robust tolerance (``closure.point_reach``) as well.
 
     :func:`gather_contacts` gathers each field into its own contiguous array and keeps the
     maths out of the gather's loop (an optimization barrier), so that the maths vectorises
@@ -88,21 +91,24 @@ class ColumnTable(NamedTuple):
 
 
 def contact_table(boundary: Boundary) -> jax.Array:
-    """Per-point rows (x, y, a_x, a_y, m, freedom start, freedom width, 0), (..., bucket, 8).
+    """Per-point rows (x, y, a_x, a_y, m, freedom start, freedom width, turn rate),
+    (..., bucket, 8).
 
     Compute it once per boundary (it is loop-invariant in a GA) and pass it to
     :func:`gather_contacts`.
     """
-    pad = jnp.zeros(boundary.moments.shape + (1,), boundary.points.dtype)
     return jnp.concatenate([boundary.points, boundary.normals, boundary.moments[..., None],
-                            boundary.freedom_start[..., None], boundary.freedom_width[..., None], pad], axis=-1)
+                            boundary.freedom_start[..., None], boundary.freedom_width[..., None],
+                            boundary.turn_rate[..., None]], axis=-1)
 
 
-def contact_columns(boundaries: Boundary) -> jax.Array:
-    """The (5, F x bucket) columns of a ``ColumnTable`` of a batch of F boundaries (or
-    (5, bucket) of one)."""
-    rows = contact_table(boundaries)[..., : TABLE_MOMENT + 1]
-    return rows.reshape(-1, TABLE_MOMENT + 1).T
+def contact_columns(boundaries: Boundary, reach=None) -> jax.Array:
+    """The (5, F x bucket) columns x, y, a_x, a_y, m of a ``ColumnTable`` of a batch of F
+    boundaries (or (5, bucket) of one); (6, ...) with ``reach`` (F, bucket), every point's
+    ``closure.point_reach``, as well: computed once per frame, not per genome."""
+    fields = [boundaries.points[..., 0], boundaries.points[..., 1], boundaries.normals[..., 0],
+              boundaries.normals[..., 1], boundaries.moments] + ([] if reach is None else [reach])
+    return jnp.stack([jnp.reshape(f, -1) for f in fields])
 
 
 def wrap_indices(indices, count) -> jax.Array:
@@ -127,7 +133,8 @@ def take_rows(table, idx):
 SPLIT_GATHER_MIN = 1 << 16
 
 
-def gather_contacts(boundary: FrameLike, indices, table=None, *, in_range: bool = False) -> Contacts:
+def gather_contacts(boundary: FrameLike, indices, table=None, *, in_range: bool = False,
+                    turn: bool = False) -> Contacts:
     """Gather the positions, normals and moments of contacts ``indices`` (mod count).
 
     Args:
@@ -135,9 +142,10 @@ def gather_contacts(boundary: FrameLike, indices, table=None, *, in_range: bool 
         ``RowTable`` or ``ColumnTable``.
       indices: integer array (..., 4).
       table: ``contact_table(boundary)``, if already computed, or a ``RowTable`` or
-        ``ColumnTable`` of many frames' contact fields.
+        ``ColumnTable`` of many frames' contact fields (a six-column table gives ``reach``).
       in_range: the caller guarantees 0 <= indices < count (the GA's genomes): the modulo
         is skipped (it costs a good part of a GA generation's gather).
+      turn: also gather the boundary's ``turn_rate`` (robust closure) from a row table.
 
     Returns:
       ``Contacts``: per field, four arrays of shape (...).
@@ -149,19 +157,22 @@ def gather_contacts(boundary: FrameLike, indices, table=None, *, in_range: bool 
     """
     idx = jnp.asarray(indices, jnp.int32) if in_range else wrap_indices(indices, boundary.count)
     cols = tuple(idx[..., j] for j in range(4))
-    if math.prod(idx.shape[:-1]) >= SPLIT_GATHER_MIN and not isinstance(table, (RowTable, ColumnTable)):
+    large = math.prod(idx.shape[:-1]) >= SPLIT_GATHER_MIN
+    if large and not turn and not isinstance(table, (RowTable, ColumnTable)):
         table = ColumnTable(contact_columns(boundary), 0)  # a large batch of one frame: split
     if isinstance(table, ColumnTable):
+        n_fields = table.columns.shape[0]
         fields = [tuple(table.columns[f].at[c + table.offset].get(mode="promise_in_bounds") for c in cols)
-                  for f in range(5)]
-        return Contacts(*jax.lax.optimization_barrier(fields), cols)
+                  for f in range(n_fields)]
+        fields = jax.lax.optimization_barrier(fields)
+        return Contacts(*fields[:5], cols, None, fields[5] if n_fields > 5 else None)
     if table is None:
         table = contact_table(boundary)
-    return contacts_of_rows([take_rows(table, c) for c in cols], cols)
+    return contacts_of_rows([take_rows(table, c) for c in cols], cols, turn)
 
 
-def contacts_of_rows(rows, cols) -> Contacts:
+def contacts_of_rows(rows, cols, turn: bool = False) -> Contacts:
     """``Contacts`` of the four contacts' ``contact_table`` rows (..., 8) and indices."""
     field = lambda f: tuple(r[..., f] for r in rows)  # noqa: E731
     return Contacts(field(TABLE_X), field(TABLE_Y), field(TABLE_AX), field(TABLE_AY), field(TABLE_MOMENT),
-                    tuple(cols))
+                    tuple(cols), field(TABLE_TURN_RATE) if turn else None)

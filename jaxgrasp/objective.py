@@ -26,11 +26,17 @@ import jax
 import jax.numpy as jnp
 
 from .boundary import Boundary
-from .closure import FORM_CLOSURE_TOL, closure_of_cofactors, cofactors_of_contacts
+from .closure import (FORM_CLOSURE_TOL, Tolerance, closure_of_cofactors, cofactors_of_contacts, epsilon_of_contacts,
+                      robust_of_contacts)
 from .contacts import Contacts, gather_contacts
 
 PAPER_EPS = 0.01
 PAPER_PENALTY = -1e20
+#: How much of a violation a grasp's ``near_robust`` (at most 0.5) takes off its penalty:
+#: at most 0.45, so every infeasible fitness stays below ``is_feasible_fitness``'s line.
+NEAR_ROBUST_WEIGHT = 0.9
+#: The values an objective can maximise among feasible grasps.
+OBJECTIVES = ("paper", "epsilon")
 #: Relative tolerance of the zero-area (collinear contacts) test.
 COLLINEAR_RTOL = 1e-6
 
@@ -41,6 +47,10 @@ class ObjectiveTerms(NamedTuple):
     value: jax.Array  # (|M_cw| + |M_ccw|) / (N_cw - N_ccw + eps)
     violations: jax.Array  # int32, u1 + u2 + u3 + u4
     form_closure: jax.Array  # bool, u4 == 0
+    # with a robust tolerance: r / (1 + r) in [0, 0.5] for a grasp in exact form closure
+    # that fails the robust test (r: ``robust_of_contacts``' margin ratio), else 0; the
+    # GA's fitness ranks such grasps by it. None without a tolerance.
+    near_robust: jax.Array | None = None
 
 
 #: The six pairs and the four triples of a grasp's contacts.
@@ -48,19 +58,26 @@ CONTACT_PAIRS = tuple((i, j) for i in range(4) for j in range(i + 1, 4))
 CONTACT_TRIPLES = ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3))
 
 
-def terms_of_contacts(con: Contacts, rho, min_separation_mm=0.0, tol: float = FORM_CLOSURE_TOL) -> ObjectiveTerms:
-    """The paper's objective as exact terms, on gathered contacts: the kernel every
-    objective of the project evaluates (``paper_terms``, the GA, the polish, ``exhaustive``).
+def terms_of_contacts(con: Contacts, rho, min_separation_mm=0.0, tol: float = FORM_CLOSURE_TOL, *,
+                      robust: Tolerance | None = None, objective: str = "paper") -> ObjectiveTerms:
+    """An objective as exact terms, on gathered contacts: the kernel every objective of the
+    project evaluates (``paper_terms``, the GA, the polish, ``exhaustive``).
 
     Args:
       con: ``Contacts`` (``contacts.gather_contacts``); their ``index`` fields must be
-        modulo count (u1 compares them).
+        modulo count (u1 compares them), and with ``robust`` they carry ``turn_rate``.
       rho: the boundary's torque arm (``Boundary.rho``).
       min_separation_mm: the smallest allowed distance between two contacts (u1).
       tol: the form-closure threshold (u4).
+      robust: a ``closure.Tolerance``: u4 = 1 unless the grasp is in form closure under
+        every perturbation of the tolerance (``closure.robust_of_contacts``). None: the
+        exact test alone (the paper).
+      objective: the feasible value: ``"paper"`` (eq. 2's value) or ``"epsilon"`` (the
+        Ferrari-Canny quality, what grasp libraries rank by); the constraints are the same.
 
     Returns:
-      ``ObjectiveTerms`` of arrays (...).
+      ``ObjectiveTerms`` of arrays (...): ``form_closure`` is the exact test, the
+      violations count u4 by ``robust``.
 
     >>> from jaxgrasp.boundary import Boundary
     >>> sq = Boundary.from_points([[0, 0], [2, 0], [4, 0], [4, 2], [4, 4], [2, 4], [0, 4], [0, 2]], window=1)
@@ -68,12 +85,18 @@ def terms_of_contacts(con: Contacts, rho, min_separation_mm=0.0, tol: float = FO
     >>> float(t.value), int(t.violations), bool(t.form_closure)
     (0.0, 2, False)
     """
+    if objective not in OBJECTIVES:
+        raise ValueError(f"unknown objective {objective!r}; choose one of {OBJECTIVES}")
     m = con.moment
     dtype = m[0].dtype
     n_cw = sum((mi < 0).astype(dtype) for mi in m)
     n_ccw = sum((mi > 0).astype(dtype) for mi in m)
-    total = sum(jnp.abs(mi) for mi in m)  # |M_cw| + |M_ccw| (zero moments add nothing)
-    value = total / (n_cw - n_ccw + PAPER_EPS)
+    cof = cofactors_of_contacts(con, rho)
+    if objective == "paper":
+        total = sum(jnp.abs(mi) for mi in m)  # |M_cw| + |M_ccw| (zero moments add nothing)
+        value = total / (n_cw - n_ccw + PAPER_EPS)
+    else:
+        value = epsilon_of_contacts(con, rho, tol, cof)
 
     min_sep2 = jnp.square(jnp.asarray(min_separation_mm, dtype))
     distinct = None
@@ -94,14 +117,21 @@ def terms_of_contacts(con: Contacts, rho, min_separation_mm=0.0, tol: float = FO
         collinear = flat if collinear is None else collinear & flat
     u2 = collinear
     u3 = (n_cw == 0) | (n_ccw == 0)
-    closed = closure_of_cofactors(cofactors_of_contacts(con, rho), tol)
-    u4 = ~closed
+    closed = closure_of_cofactors(cof, tol)
+    near = None
+    if robust is None:
+        u4 = ~closed
+    else:
+        test = robust_of_contacts(con, rho, robust, cof, tol)
+        u4 = ~test.robust
+        near = jnp.where(closed & ~test.robust, test.ratio / (1.0 + test.ratio), 0.0)
     violations = u1.astype(jnp.int32) + u2.astype(jnp.int32) + u3.astype(jnp.int32) + u4.astype(jnp.int32)
-    return ObjectiveTerms(value, violations, closed)
+    return ObjectiveTerms(value, violations, closed, near)
 
 
 def paper_terms(
-    boundary: Boundary, indices, *, min_separation_mm=0.0, tol: float = FORM_CLOSURE_TOL
+    boundary: Boundary, indices, *, min_separation_mm=0.0, tol: float = FORM_CLOSURE_TOL,
+    robust: Tolerance | None = None, objective: str = "paper",
 ) -> ObjectiveTerms:
     """The paper's objective as (value, number of violated constraints, form closure).
 
@@ -111,12 +141,15 @@ def paper_terms(
       min_separation_mm: the smallest allowed distance between two contacts (0 in the
         paper); may be a traced value.
       tol: the form-closure threshold.
+      robust: a ``closure.Tolerance`` the grasp must stay in form closure under (u4), or
+        None (the paper's exact test).
+      objective: ``"paper"`` or ``"epsilon"`` (the feasible value, ``terms_of_contacts``).
 
     Returns:
       ``ObjectiveTerms`` of arrays (...).
     """
-    con = gather_contacts(boundary, indices)
-    return terms_of_contacts(con, boundary.rho, min_separation_mm, tol)
+    con = gather_contacts(boundary, indices, turn=robust is not None)
+    return terms_of_contacts(con, boundary.rho, min_separation_mm, tol, robust=robust, objective=objective)
 
 
 def paper_objective(
@@ -153,13 +186,19 @@ def penalized(terms: ObjectiveTerms) -> jax.Array:
 def fitness(terms: ObjectiveTerms) -> jax.Array:
     """The GA's fitness: a float32 whose order is the exact lexicographic order (fewer
     violations, then the larger value): a feasible grasp's value, else -1e20 times its
-    number of violations (below every feasible grasp).
+    number of violations (below every feasible grasp). With a robust tolerance, a grasp in
+    exact form closure short of the margin counts ``NEAR_ROBUST_WEIGHT * near_robust`` of a
+    violation less, so the GA climbs towards robust closure instead of searching a flat
+    penalty (the order by the number of violations is kept: that part stays below 0.45).
 
     >>> t = ObjectiveTerms(jnp.array([6500.0, 6500.0, 10.0]), jnp.array([0, 2, 1]), jnp.array([True, False, False]))
     >>> fitness(t).tolist()
     [6500.0, -2.0000000400817547e+20, -1.0000000200408773e+20]
     """
-    return jnp.where(terms.violations == 0, terms.value, PAPER_PENALTY * terms.violations)
+    if terms.near_robust is None:
+        return jnp.where(terms.violations == 0, terms.value, PAPER_PENALTY * terms.violations)
+    short = terms.violations - NEAR_ROBUST_WEIGHT * terms.near_robust
+    return jnp.where(terms.violations == 0, terms.value, PAPER_PENALTY * short)
 
 
 def is_feasible_fitness(values) -> jax.Array:

@@ -35,6 +35,7 @@ from .ga.fitness import matched_travel
 from .ga.loop import run_frame
 from .ga.rng import check_keys, fold_seed, frame_seeds, uniform_stream
 from .ga.batch import COMPILER_OPTIONS, SolveResult, finalize_frames
+from .refine import RefineConfig, refine_results
 
 MAPPINGS = ("position", "arclength")
 
@@ -61,6 +62,10 @@ class TrackConfig:
       n_mutants: mutated copies of the mapped grasp in a warm frame's first generation
         (default m/2 - 1).
       mutant_radius: the largest finger offset of a mutant, as a fraction of the points.
+      cold_retry: a warm frame that ends without a feasible grasp is solved again as a cold
+        frame (the cold GA from random genomes) and the better of the two kept: when the
+        object deforms past what the previous grasp's neighbourhood can hold (a robust
+        margin makes that frequent), the full search still finds a grasp where one exists.
     """
 
     warm_stall_generations: int | None = None
@@ -70,6 +75,7 @@ class TrackConfig:
     mapping: str = "position"
     n_mutants: int | None = None
     mutant_radius: float = 0.05
+    cold_retry: bool = True
 
     def __post_init__(self):
         for name in ("warm_stall_generations", "warm_max_generations"):
@@ -89,6 +95,8 @@ class TrackConfig:
         r = self.mutant_radius
         if not isinstance(r, (int, float)) or not math.isfinite(r) or r < 0:
             raise ValueError(f"mutant_radius must be a finite number >= 0, got {r!r}")
+        if not isinstance(self.cold_retry, bool):
+            raise ValueError(f"cold_retry must be true or false, got {self.cold_retry!r}")
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "config") -> "TrackConfig":
@@ -149,6 +157,7 @@ class TrackResult(NamedTuple):
     mapped_indices: jax.Array  # (S, T, 4) the previous grasp mapped onto this frame
     valid: jax.Array  # (S, T) bool, False for padded frames
     carry: TrackCarry  # per sequence (leading axis S): the state after the last frame
+    retried: jax.Array  # (S, T) bool: a warm frame left infeasible and solved again cold
 
 
 def map_contacts(prev: Boundary, indices, new: Boundary, mapping: str = "position") -> jax.Array:
@@ -238,35 +247,63 @@ def _frame_update(carry: TrackCarry, b: Boundary, res: SolveResult, valid):
 
 
 def _frames_step(carry: TrackCarry, frames: Boundary, t, lengths, seeds, params: GAParams, structure: GAStructure,
-                 is_warm, mapping: str, n_mutants: int, radius, use_travel: bool):
+                 is_warm, mapping: str, n_mutants: int, radius, use_travel: bool, refine: RefineConfig | None,
+                 retry: tuple | None = None):
     """Frame t of every sequence (leading axis S): the GAs vmapped over the sequences, then
-    their finalize and polish (``ga.finalize_frames``, as in ``solve_batch``)."""
-    ga = partial(_frame_ga, t=t, params=params, structure=structure, is_warm=is_warm, mapping=mapping,
-                 n_mutants=n_mutants, radius=radius, use_travel=use_travel)
-    state, mapped, p, ref = jax.vmap(lambda c, b, s: ga(c, b, seed=s))(carry, frames, seeds)
-    res = finalize_frames(frames, state, p, structure, references=ref)
+    their finalize and polish (``ga.finalize_frames``, as in ``solve_batch``). ``retry``:
+    (cold params, cold structure) to solve again, cold, the warm frames left infeasible."""
+    def solve(params, structure, is_warm):
+        ga = partial(_frame_ga, t=t, params=params, structure=structure, is_warm=is_warm, mapping=mapping,
+                     n_mutants=n_mutants, radius=radius, use_travel=use_travel)
+        state, mapped, p, ref = jax.vmap(lambda c, b, s: ga(c, b, seed=s))(carry, frames, seeds)
+        return finalize_frames(frames, state, p, structure, references=ref), mapped, p
+
+    res, mapped, p = solve(params, structure, is_warm)
     valid = t < lengths
+    retried = jnp.zeros_like(valid)
+    if retry is not None:
+        failed = valid & carry.have_prev & (res.violations > 0)
+
+        def again(res):
+            cold, _, _ = solve(*retry, False)
+            better = failed & (cold.objective > res.objective)
+            spent = res.generations + cold.generations  # the frame's cost: both searches
+
+            def pick(new, old):
+                return jnp.where(better.reshape(better.shape + (1,) * (jnp.ndim(old) - 1)), new, old)
+
+            out = jax.tree_util.tree_map(pick, cold, res)
+            return out._replace(generations=jnp.where(failed, spent, res.generations)), failed
+
+        # one branch runs: the cold GA costs only in frames that need it
+        res, retried = jax.lax.cond(jnp.any(failed), again, lambda res: (res, retried), res)
+    if refine is not None:  # the warm params serve the retried frames too: a retry changes no tolerance
+        res = refine_results(frames, res, p, structure, refine)
     carry, per_finger, total = jax.vmap(_frame_update)(carry, frames, res, valid)
-    return carry, (res, per_finger, total, mapped, valid)
+    return carry, (res, per_finger, total, mapped, valid, retried)
 
 
-@partial(jax.jit, static_argnames=("cold", "warm", "cold_first", "mapping", "n_mutants", "use_travel"),
+@partial(jax.jit, static_argnames=("cold", "warm", "cold_first", "mapping", "n_mutants", "use_travel", "refine",
+                                   "cold_retry"),
          compiler_options=COMPILER_OPTIONS)
 def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, radius, cold, warm, cold_first,
-               mapping, n_mutants, use_travel):
+               mapping, n_mutants, use_travel, refine=None, cold_retry=False):
     """All sequences: ``lax.scan`` over the frames (time-major), frame 0 cold when
     ``cold_first``, then the rest with the warm GA (or every frame cold when ``warm`` is
-    None: Case I)."""
+    None: Case I); ``cold_retry``: warm frames left infeasible are solved again cold."""
     n_seq, n_frames = frames.points.shape[:2]
     seeds = frame_seeds(keys, n_seq)
-    common = dict(mapping=mapping, n_mutants=n_mutants, radius=radius, use_travel=use_travel)
+    common = dict(mapping=mapping, n_mutants=n_mutants, radius=radius, use_travel=use_travel, refine=refine)
     by_time = jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 1, 0), frames)  # (T, S, ...)
     local = jnp.arange(n_frames, dtype=jnp.int32)
 
     def scan(structure, params, is_warm, carry, frames_, ts):
+        retry = (cold_params, cold) if is_warm and cold_retry else None
+
         def body(c, xs):
             b, t = xs
-            return _frames_step(c, b, t + offset, lengths + offset, seeds, params, structure, is_warm, **common)
+            return _frames_step(c, b, t + offset, lengths + offset, seeds, params, structure, is_warm, **common,
+                                retry=retry)
 
         return jax.lax.scan(body, carry, (frames_, ts))
 
@@ -280,8 +317,8 @@ def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, r
         rest = jax.tree_util.tree_map(lambda x: x[1:], by_time)
         carry, outs = scan(warm, warm_params, True, carry, rest, local[1:])
         outs = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b]), first, outs)
-    res, per_finger, total, mapped, valid = jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 0, 1), outs)
-    return TrackResult(res, per_finger, total, mapped, valid, carry)
+    res, per_finger, total, mapped, valid, retried = jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 0, 1), outs)
+    return TrackResult(res, per_finger, total, mapped, valid, carry, retried)
 
 
 def initial_carry(frames: Boundary) -> TrackCarry:
@@ -303,6 +340,7 @@ def track(
     *,
     warm: bool = True,
     tracking: TrackConfig | None = None,
+    refine: RefineConfig | None = None,
     lengths=None,
     carry: TrackCarry | None = None,
     frame_offset: int = 0,
@@ -319,6 +357,8 @@ def track(
         (``tracking.warm_config(config)``), the mapping and the mutants. Frame 0 of a chunk
         without a carried grasp is solved with ``config``, the other frames with the warm
         GA; a carry in which some sequences have no grasp yet makes frame 0 cold for all.
+      refine: a ``refine.RefineConfig``: every frame's grasp is then refined along the
+        boundary (``refine.refine_results``) before it passes to the next frame.
       lengths: (S,) number of valid frames per sequence (default: all T).
       carry: ``TrackResult.carry`` of the previous chunk, to continue the sequences (its
         boundaries must share this chunk's bucket).
@@ -353,4 +393,5 @@ def track(
     cold_first = bool(warm) and not bool(np.all(np.asarray(carry.have_prev)))
     return _track_jit(frames, lengths, keys, carry, jnp.int32(frame_offset), config.params(), warm_config.params(),
                       jnp.float32(tracking.mutant_radius), config.structure(),
-                      warm_config.structure() if warm else None, cold_first, tracking.mapping, n_mutants, use_travel)
+                      warm_config.structure() if warm else None, cold_first, tracking.mapping, n_mutants, use_travel,
+                      refine, tracking.cold_retry)

@@ -1,8 +1,8 @@
 """Synthetic camera frames: outlines rendered as a grey camera sees a dark object.
 
 :func:`render_outline` turns any closed outline in pixel coordinates into a grey frame:
-anti-aliased coverage (the polygon filled at ``supersample`` times the resolution and
-averaged down), a lit background, Gaussian blur and sensor noise. The demo's deforming
+each pixel's exact area coverage (:func:`coverage`), a lit background, Gaussian blur and
+sensor noise. The demo's deforming
 blob (:class:`DeformingBlob`, :func:`iter_demo_frames`) is one such outline per frame.
 
 Pixel coordinates are (column, row) with (0, 0) the centre of the top-left pixel, as in
@@ -17,8 +17,6 @@ import numpy as np
 
 __all__ = ["lit_background", "coverage", "render_outline", "DeformingBlob", "iter_demo_frames",
            "render_demo_frames"]
-
-_FILL_SHIFT = 4  # sub-pixel bits of cv2.fillPoly
 
 
 def lit_background(shape: tuple[int, int], level: float = 200.0, gradient: tuple[float, float] = (12.0, -8.0)
@@ -43,30 +41,51 @@ def lit_background(shape: tuple[int, int], level: float = 200.0, gradient: tuple
     return level + gradient[0] * (xx - 0.5) + gradient[1] * (yy - 0.5)
 
 
-def coverage(outline_px, shape: tuple[int, int], supersample: int = 4) -> np.ndarray:
+def coverage(outline_px, shape: tuple[int, int], supersample: int = 8) -> np.ndarray:
     """The fraction of every pixel inside a closed outline (anti-aliased rasterisation).
 
+    Every pixel row is cut into ``supersample`` sub-rows; on each, the outline's crossings
+    (even-odd rule) give the inside intervals, whose exact overlap with every pixel is
+    accumulated. So the coverage is exact across a row and a midpoint rule down a column:
+    no bias towards the inside or the outside (a rasteriser that fills the pixels an edge
+    touches makes objects about a sub-pixel larger).
+
     Args:
-      outline_px: (N, 2) points (column, row) of the closed outline, in order.
+      outline_px: (N, 2) points (column, row) of the closed outline, in order; pixel
+        (c, r) covers [c - 0.5, c + 0.5] x [r - 0.5, r + 0.5].
       shape: (H, W) of the frame.
-      supersample: the outline is filled at this many times the resolution, then averaged.
+      supersample: sub-rows per pixel row.
 
     Returns:
       (H, W) float32 coverage in [0, 1].
 
-    >>> float(coverage([[0.5, 0.5], [2.5, 0.5], [2.5, 2.5], [0.5, 2.5]], (4, 4))[1:3, 1:3].min())
-    1.0
+    >>> c = coverage([[0.5, 0.5], [2.5, 0.5], [2.5, 2.5], [0.5, 2.5]], (4, 4))
+    >>> c[1:3, 1:3].tolist(), float(c.sum())
+    ([[1.0, 1.0], [1.0, 1.0]], 4.0)
     """
     h, w = shape
-    ss = int(supersample)
-    hi = np.zeros((h * ss, w * ss), np.uint8)
-    fine = (np.asarray(outline_px, np.float64) * ss + (ss - 1) / 2) * (1 << _FILL_SHIFT)
-    cv2.fillPoly(hi, [np.rint(fine).astype(np.int32)], 255, cv2.LINE_AA, _FILL_SHIFT)
-    return cv2.resize(hi, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
+    p = np.asarray(outline_px, np.float64)
+    a, b = p, np.roll(p, -1, axis=0)
+    ys = (np.arange(h * supersample) + 0.5) / supersample - 0.5  # sub-row centres
+    lo, hi = np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1])
+    crosses = (ys[:, None] >= lo[None]) & (ys[:, None] < hi[None])  # (rows, edges), half-open
+    dy = np.where(b[:, 1] != a[:, 1], b[:, 1] - a[:, 1], 1.0)
+    x = a[None, :, 0] + (ys[:, None] - a[None, :, 1]) * ((b[:, 0] - a[:, 0]) / dy)[None]
+    x = np.sort(np.where(crosses, x, np.inf), axis=1)
+    cols = np.arange(w)
+    out = np.zeros((h * supersample, w))
+    for k in range(0, x.shape[1] - 1, 2):  # the inside intervals [x_k, x_k+1], even-odd
+        start, end = x[:, k : k + 1], x[:, k + 1 : k + 2]
+        ok = np.isfinite(end)
+        overlap = np.minimum(np.where(ok, end, 0.0), cols + 0.5) - np.maximum(np.where(ok, start, 0.0), cols - 0.5)
+        out += np.where(ok, np.clip(overlap, 0.0, 1.0), 0.0)
+        if not ok.any():
+            break
+    return out.reshape(h, supersample, w).mean(axis=1).astype(np.float32)
 
 
 def render_outline(outline_px, background: np.ndarray, *, object_grey: float = 45.0, blur: float = 0.8,
-                   noise: float = 5.0, rng: np.random.Generator | None = None, supersample: int = 4) -> np.ndarray:
+                   noise: float = 5.0, rng: np.random.Generator | None = None, supersample: int = 8) -> np.ndarray:
     """A grey camera frame of a uniform object with the given outline.
 
     Args:

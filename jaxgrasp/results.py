@@ -18,9 +18,14 @@ DESIGN.md (:data:`RECORD_KEYS`)::
     seconds                the frame's time: segmentation + its share of the GA (see pipeline)
 
 and extras (:data:`EXTRA_KEYS`): ``indices`` (boundary point indices), ``points`` (the
-boundary's point count), ``value``, ``violations``, ``stop_reason`` (a name of
-``ga.STOP_REASONS``), ``warm`` (started from the previous grasp), ``travel_mm`` (the
-fingers' total travel from the previous grasp, matched), ``touches_border``,
+boundary's point count), ``value``, ``violations``, ``robust_margin`` (epsilon minus the
+largest wrench perturbation of the config's tolerance: > 0 means the grasp stays in form
+closure under that perception error; epsilon itself without a tolerance), ``refined``
+(the contacts were moved by ``refine``), ``stop_reason`` (a name of
+``ga.STOP_REASONS``), ``warm`` (started from the previous grasp), ``retried`` (a warm
+frame left without a feasible grasp and solved again cold: ``TrackConfig.cold_retry``),
+``travel_mm`` (the fingers' total travel from the previous grasp, matched),
+``touches_border``,
 ``image_shape`` ([H, W]), ``seconds_vision``, ``seconds_ga``, ``source`` (the file of
 the frame, for image folders) and ``notes``.
 
@@ -75,8 +80,8 @@ RECORD_KEYS = (
 )
 #: Further keys of a record (present, possibly null).
 EXTRA_KEYS = (
-    "indices", "points", "value", "violations", "stop_reason", "warm", "travel_mm",
-    "touches_border", "image_shape", "seconds_vision", "seconds_ga", "source", "notes",
+    "indices", "points", "value", "violations", "robust_margin", "refined", "stop_reason", "warm", "retried",
+    "travel_mm", "touches_border", "image_shape", "seconds_vision", "seconds_ga", "source", "notes",
 )
 #: The columns of ``grasps.csv``: contacts flattened (x1, y1 .. x4, y4 in pixels,
 #: x1_mm .. y4_mm, nx1 .. ny4), the rest as in the record.
@@ -86,7 +91,7 @@ CSV_COLUMNS = (
     + tuple(f"{a}{i}_mm" for i in range(1, 5) for a in ("x", "y"))
     + tuple(f"{a}{i}" for i in range(1, 5) for a in ("nx", "ny"))
     + ("objective", "epsilon", "form_closure", "accessibility_closure", "generations",
-       "seconds", "value", "violations", "stop_reason", "warm", "travel_mm",
+       "seconds", "value", "violations", "robust_margin", "refined", "stop_reason", "warm", "retried", "travel_mm",
        "touches_border", "seconds_vision", "seconds_ga", "source")
 )
 
@@ -116,7 +121,7 @@ def _stop_name(code) -> str:
 def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: float = 0.0,
                  seconds_vision: float | None = None, seconds_ga: float | None = None,
                  points: int | None = None, touches_border: bool = False,
-                 travel_mm: float | None = None, warm: bool | None = None,
+                 travel_mm: float | None = None, warm: bool | None = None, retried: bool = False,
                  source: str | None = None, notes: Iterable[str] = ()) -> dict:
     """The record of a frame whose grasp was found (``status`` "ok").
 
@@ -125,7 +130,8 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
       grasp: one frame's solve result (``ga.SolveResult`` with unbatched numpy or jax
         fields: ``indices`` (4,), ``points`` (4, 2) mm, ``normals`` (4, 2), ``objective``,
         ``value``, ``violations``, ``epsilon``, ``form_closure``,
-        ``accessibility_closure``, ``generations``, ``stop_reason``).
+        ``accessibility_closure``, ``generations``, ``stop_reason``, and optionally
+        ``robust_margin`` (default epsilon) and ``refined`` (default False)).
       image_shape: (H, W) of the frame (H maps mm back to pixel rows).
       mm_per_px: the scale s used for the boundary (scalar or (sx, sy)).
       seconds: the frame's total time.
@@ -134,6 +140,7 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
       touches_border: the object reaches the frame's edge.
       travel_mm: the fingers' total travel from the previous frame's grasp.
       warm: whether the GA was seeded with the previous grasp.
+      retried: whether the warm frame was solved again cold (``TrackConfig.cold_retry``).
       source: the frame's file, for image folders.
       notes: remarks (several objects...).
 
@@ -168,8 +175,11 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
         "points": None if points is None else int(points),
         "value": _f(grasp.value),
         "violations": int(grasp.violations),
+        "robust_margin": _f(getattr(grasp, "robust_margin", grasp.epsilon), 7),
+        "refined": bool(getattr(grasp, "refined", False)),
         "stop_reason": _stop_name(grasp.stop_reason),
         "warm": None if warm is None else bool(warm),
+        "retried": bool(retried),
         "travel_mm": None if travel_mm is None else _f(travel_mm, 4),
         "touches_border": bool(touches_border),
         "image_shape": [int(image_shape[0]), int(image_shape[1])],
@@ -383,7 +393,7 @@ def _stats(values: array) -> dict | None:
     if not len(values):
         return None
     v = np.frombuffer(values, dtype=np.float64)
-    return {"mean": float(v.mean()), "median": float(np.median(v)), "min": float(v.min()),
+    return {"count": len(v), "mean": float(v.mean()), "median": float(np.median(v)), "min": float(v.min()),
             "max": float(v.max()), "p90": float(np.percentile(v, 90))}
 
 
@@ -416,6 +426,8 @@ class SummaryAccumulator:
         self.failures = []
         self.border_frames = []
         self._obj, self._eps, self._gen, self._sec = array("d"), array("d"), array("d"), array("d")
+        self._margin = array("d")
+        self.refined = self.retried = 0
         self._travel = array("d")
 
     def add(self, rec: Mapping[str, Any]) -> None:
@@ -446,6 +458,10 @@ class SummaryAccumulator:
             self._obj.append(float(rec["objective"]))
         if rec.get("epsilon") is not None:
             self._eps.append(float(rec["epsilon"]))
+        if rec.get("robust_margin") is not None:
+            self._margin.append(float(rec["robust_margin"]))
+        self.refined += bool(rec.get("refined"))
+        self.retried += bool(rec.get("retried"))
         self._gen.append(float(rec.get("generations") or 0))
         if rec.get("travel_mm") is not None and rec.get("warm"):
             self._travel.append(float(rec["travel_mm"]))
@@ -466,6 +482,9 @@ class SummaryAccumulator:
             "objective": _stats(self._obj),
             "objective_feasible": _stats(feasible),
             "epsilon": _stats(self._eps),
+            "robust_margin": _stats(self._margin),
+            "refined": self.refined,
+            "retried": self.retried,
             "generations": _stats(self._gen),
             "seconds": _stats(self._sec),
             "travel_mm": _stats(self._travel),

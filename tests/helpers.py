@@ -7,8 +7,10 @@ import cv2
 
 from jaxgrasp import results as R
 
-#: A small GA for runs that only need a grasp a frame: its [track] table sets the warm frames.
+#: A small GA for runs that only need a grasp a frame (no robust margin: a GA this short
+#: may find none on a 64x64 frame): its [track] table sets the warm frames.
 TINY_TOML = ('[ga]\nstall_generations = 50\nmax_generations = 200\npolish = "none"\n'
+             "normal_tolerance_deg = 0.0\nslide_tolerance_mm = 0.0\n"
              "[track]\nwarm_stall_generations = 20\n")
 
 

@@ -90,6 +90,38 @@ def test_video_track_writes_every_output(run, tmp_path):
 
 
 @pytest.mark.slow
+def test_robust_grasps_refined_and_the_boundary_model(run, tmp_path):
+    """The default config's robust margin, --refine, --objective and --boundary: every
+    record carries its margin and whether it was refined; the summary the model used."""
+    video = A.write_video(tmp_path / "rec.mp4", frames(4))
+    rc, out, _, err = run(video, extra=("--normal-tolerance", "3", "--slide-tolerance", "0.5", "--refine"))
+    assert rc == 0, err
+    recs = records(out)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["boundary_model"] == "subpixel" and summary["refine"]["steps"] > 0
+    assert summary["config"]["ga"]["normal_tolerance_deg"] == 3.0
+    for r in recs:
+        assert isinstance(r["refined"], bool)
+        assert (r["robust_margin"] > 0) == (r["violations"] == 0)
+    header = (out / "grasps.csv").read_text().splitlines()[0].split(",")
+    assert "robust_margin" in header and "refined" in header
+    rc, out, _, err = run(video, out="pix", extra=("--boundary", "pixels", "--objective", "epsilon",
+                                                    "--normal-tolerance", "0"))
+    assert rc == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["boundary_model"] == "pixels" and summary["config"]["ga"]["objective"] == "epsilon"
+    recs = records(out)
+    assert all(r["robust_margin"] == r["epsilon"] for r in recs if r["status"] == "ok")
+
+
+def test_bad_tolerances_are_usage_errors(run, tmp_path, capsys):
+    rc, _, _, err = run(tmp_path / "missing.mp4", extra=("--normal-tolerance", "-1"))
+    assert rc == 2 and "--normal-tolerance" in err
+    rc, _, _, err = run(tmp_path / "missing.mp4", extra=("--boundary", "splines"))
+    assert rc == 2 and "--boundary" in err
+
+
+@pytest.mark.slow
 def test_resume_skips_finished_frames_and_starts_warm(run, tmp_path):
     imgs = frames(8)
     folder = image_folder(tmp_path / "seq", imgs[:4])

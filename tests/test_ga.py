@@ -8,7 +8,10 @@ import jaxgrasp as jg
 from jaxgrasp import ga
 from jaxgrasp.ga import arrays, local_search, operators, pool, rng
 
-FAST = jg.GAConfig(stall_generations=60, max_generations=400, polish="none")
+#: The GA's mechanics are tested on the exact closure test alone (no robust margin): its
+#: stopping and scheduling do not depend on it (tests/test_robust.py has the margin).
+EXACT = dict(normal_tolerance_deg=0.0, slide_tolerance_mm=0.0)
+FAST = jg.GAConfig(stall_generations=60, max_generations=400, polish="none", **EXACT)
 
 
 def rect(w=40, h=30):
@@ -351,7 +354,7 @@ def test_triples_polish_finds_three_finger_moves_pairs_cannot():
     from jaxgrasp.exact import exhaustive
 
     b = jg.synthetic_suite(0, spacing_mm=1.0).boundaries().select(41)
-    p = jg.GAConfig().params()
+    p = jg.GAConfig(**EXACT).params()
     start = jnp.array([3, 82, 88, 202])  # the pair-polished GA answer
     idx2, key2, _ = ga.polish(b, start, p, moves=2)
     idx3, key3, _ = ga.polish(b, start, p, moves=3)

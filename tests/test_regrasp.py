@@ -7,7 +7,9 @@ import pytest
 import jaxgrasp as jg
 from jaxgrasp import regrasp
 
-CFG = jg.GAConfig(stall_generations=120, max_generations=2000, polish="none")
+#: Tracking's mechanics on the exact closure test alone (tests/test_robust.py has the margin).
+EXACT = dict(normal_tolerance_deg=0.0, slide_tolerance_mm=0.0)
+CFG = jg.GAConfig(stall_generations=120, max_generations=2000, polish="none", **EXACT)
 
 
 BUCKET = 192
@@ -39,10 +41,10 @@ def test_mapping_keeps_contacts_on_the_new_boundary(frames):
 def test_warm_start_from_the_optimum_returns_it_at_once(frames):
     one = jax.tree_util.tree_map(lambda x: x[:1, :1], frames)  # one frame
     b = jax.tree_util.tree_map(lambda x: x[0, 0], frames)
-    best = jg.solve(b, jg.GAConfig(stall_generations=300), jax.random.key(0))
+    best = jg.solve(b, jg.GAConfig(stall_generations=300, **EXACT), jax.random.key(0))
     twice = jax.tree_util.tree_map(lambda x: jnp.concatenate([x, x], axis=1), one)  # same frame twice
     # frame 1 is the same shape: its warm start is frame 0's answer
-    cfg = jg.GAConfig(stall_generations=300)
+    cfg = jg.GAConfig(stall_generations=300, **EXACT)
     r = jg.track(twice, cfg, jax.random.key(0), tracking=jg.TrackConfig(warm_stall_generations=5, warm_polish="triples"))
     assert r.grasp.indices[0, 1].tolist() == r.grasp.indices[0, 0].tolist()
     assert int(r.grasp.generations[0, 1]) <= 7
@@ -63,7 +65,7 @@ def test_warm_needs_fewer_generations_than_cold(frames):
 
 @pytest.mark.slow
 def test_no_recompile_between_sequences_of_one_bucket(frames, compiles):
-    jg.track(frames, CFG, jax.random.key(0))
+    jg.track(frames, CFG, jax.random.key(0), lengths=[5, 5, 5, 5])  # (lengths' int32 cast compiled too)
     other = jg.synthetic_suite(2, n_sequences=4, frames=5, spacing_mm=2.0).sequence_boundaries(
         bucket=BUCKET)
     with compiles() as compiled:

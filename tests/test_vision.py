@@ -316,7 +316,7 @@ def test_y_flip_known_pixel():
 def test_boundary_y_flip_from_frame():
     m = np.zeros((H, W), bool)
     m[10:30, 60:90] = True  # rows 10..29, columns 60..89
-    (r,) = V.boundaries_from_frames(render(m, noise=0, blur=False), mm_per_px=0.5, open_px=0)
+    (r,) = V.boundaries_from_frames(render(m, noise=0, blur=False), mm_per_px=0.5, open_px=0, model="pixels")
     pts = r.boundary.valid_points()
     np.testing.assert_allclose(pts.min(0), [60 * 0.5, (H - 1 - 29) * 0.5])
     np.testing.assert_allclose(pts.max(0), [89 * 0.5, (H - 1 - 10) * 0.5])
@@ -333,10 +333,14 @@ def test_resample_even_spacing():
     assert seg.std() / seg.mean() < 0.15
     assert abs(seg.mean() - 2.0) < 0.2
     np.testing.assert_array_equal(out[0], pts[0])
-    (r,) = V.boundaries_from_frames(render(disk_mask()), resample_mm=2.0)
+    (r,) = V.boundaries_from_frames(render(disk_mask()), resample_mm=2.0, model="pixels")
     expect = len(V.resample(V.pixels_to_mm(r.contour_px, H), 2.0))
     assert r.ok and int(r.boundary.count) == expect
     assert abs(float(r.boundary.perimeter) / expect - 2.0) < 0.1
+    # the sub-pixel model samples its curve at the spacing asked (a disc has no corner)
+    (r,) = V.boundaries_from_frames(render(disk_mask()), resample_mm=2.0)
+    seg = np.linalg.norm(np.diff(r.boundary.valid_points(), axis=0), axis=1)
+    assert r.ok and abs(seg.mean() - 2.0) < 0.1 and seg.std() < 0.05
 
 
 # ============================================================ boundaries_from_frames

@@ -69,9 +69,9 @@ def box_indices(box, tile):
     return [t * tile + base for t in box]
 
 
-def exact_box(boundary, box, tile, count, min_sep, objective, rank_all=False):
+def exact_box(boundary, box, tile, count, min_sep, objective, rank_all=False, robust=None):
     """(feasible, key) of one box as (i, j, k, l) arrays by objective.terms_of_contacts itself (with
-    gathers: the slow path).
+    gathers: the slow path); ``robust``: a ``closure.Tolerance`` feasibility includes.
 
     With ``rank_all`` the key is fitness(terms) for every valid quadruple (the
     no-feasible fallback, "feasible" then means valid); otherwise the objective.
@@ -82,8 +82,8 @@ def exact_box(boundary, box, tile, count, min_sep, objective, rank_all=False):
         grid[..., 2] < grid[..., 3]
     ) & (grid[..., 3] < count)
     safe = jnp.where(valid[..., None], grid, jnp.arange(4, dtype=jnp.int32))
-    con = gather_contacts(boundary, safe)
-    terms = terms_of_contacts(con, boundary.rho, min_sep, FORM_CLOSURE_TOL)
+    con = gather_contacts(boundary, safe, turn=robust is not None)
+    terms = terms_of_contacts(con, boundary.rho, min_sep, FORM_CLOSURE_TOL, robust=robust)
     if rank_all:
         return valid, fitness(terms)
     feasible = valid & (terms.violations == 0)

@@ -10,8 +10,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..boundary import Boundary
-from ..closure import FORM_CLOSURE_TOL, epsilon_quality
+from ..boundary import TURN_REACH_MM, Boundary
+from ..closure import FORM_CLOSURE_TOL, Tolerance, epsilon_quality, robust_of_contacts, tolerance, wrench_perturbation
 from ..contacts import gather_contacts
 from ..objective import COLLINEAR_RTOL, PAPER_EPS, penalized, terms_of_contacts
 from .boxes import box_candidates, count_box, dense_box, exact_box, merge_candidates
@@ -39,6 +39,8 @@ class ExhaustiveResult(NamedTuple):
       violations: u1 + u2 + u3 + u4 (0 = feasible).
       form_closure: the exact test.
       epsilon: its Ferrari-Canny quality.
+      robust_margin: epsilon - the largest wrench perturbation of the tolerance (> 0: it
+        stays in form closure under it; epsilon itself without a tolerance).
       n_quadruples: C(N, 4).
       n_feasible: the number of feasible quadruples.
       n_within_1pct: feasible quadruples whose maximized quantity (the value, or epsilon for
@@ -57,6 +59,7 @@ class ExhaustiveResult(NamedTuple):
     violations: int
     form_closure: bool
     epsilon: float
+    robust_margin: float
     n_quadruples: int
     n_feasible: int
     n_within_1pct: int
@@ -72,12 +75,16 @@ def table_bytes(bucket: int, tile: int) -> int:
     return triples * (tile**3 + 12 * tile**2 + 4) + 40 * math.comb(n_tiles + 3, 4)
 
 
-@partial(jax.jit, static_argnames=("tile", "objective", "top_k", "exact_only"))
+@partial(jax.jit, static_argnames=("tile", "objective", "top_k", "exact_only", "robust"))
 def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objective: str,
-                       top_k: int = 1, exact_only: bool = False) -> dict:
+                       top_k: int = 1, exact_only: bool = False, robust: bool = False,
+                       tolerance: Tolerance | None = None) -> dict:
     """The whole enumeration (see the package docstring), as device values: the optimum,
     the top list, counts as (lo, hi) uint32 words, and the numbers of boxes each path took.
-    ``exact_only`` (testing) sends every box through objective.terms_of_contacts."""
+    ``exact_only`` (testing) sends every box through objective.terms_of_contacts. With
+    ``robust``, feasibility includes robust closure under ``tolerance``: every box whose
+    bits allow a closed quadruple is then evaluated quadruple by quadruple (the dense
+    path), since the margin depends on all four contacts."""
     bucket = boundary.points.shape[-2]
     n_tiles_max = -(-bucket // tile)
     padded = n_tiles_max * tile
@@ -98,6 +105,9 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
     flat_tol = 2.0 * COLLINEAR_RTOL * d2max
     am = jnp.abs(columns[4])
     sg = (columns[4] < 0).astype(jnp.int32) - (columns[4] > 0).astype(jnp.int32)
+    robust_tol = tolerance if robust else None
+    if robust:  # every point's bound on its wrench's perturbation
+        eta = jnp.where(valid_pt, wrench_perturbation(boundary.turn_rate[take], rho, tolerance), jnp.inf)
 
     n_tiles = (count + tile - 1) // tile
     tables4 = [jnp.asarray(binomials(n_tiles_max + 3, r)) for r in (4, 3, 2, 1)]
@@ -146,11 +156,31 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
         e0 = e0[:, None, :, :]  # (l, 1, j, k)
         return jnp.minimum(jnp.minimum(e0, e1), jnp.minimum(e2, e3))
 
+    face_tensors = partial(triple_tensors, pts, tile=tile, rho=rho, count=count, min_sep2=min_sep2,
+                           flat_tol=flat_tol, objective="epsilon")
+
+    def robust_ok(box):
+        """Robust closure of every quadruple of a box, (l, i, j, k): its smallest face
+        distance (the epsilon of a closed one) beyond the largest eta of its contacts."""
+        i, j, k, l = box
+        faces = lambda: [face_tensors(t).part for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))]
+        e3, e2, e1, e0 = materialized(faces, i >= 0)
+        smallest = jnp.minimum(jnp.minimum(e0[:, None, :, :], e1[:, :, None, :]),
+                               jnp.minimum(e2[:, :, :, None], jnp.transpose(e3, (1, 2, 0))[None]))
+        sl = lambda t: jax.lax.dynamic_slice_in_dim(eta, t * tile, tile)
+        hi, hj, hk, h_l = (sl(t) for t in box)
+        largest = jnp.maximum(jnp.maximum(hi[None, :, None, None], hj[None, None, :, None]),
+                              jnp.maximum(hk[None, None, None, :], h_l[:, None, None, None]))
+        return smallest > largest
+
     def dense(rk, box):
-        return dense_box(cache, rk, box, key_parts)
+        feasible, key = dense_box(cache, rk, box, key_parts)
+        if robust:
+            feasible = feasible & jnp.transpose(robust_ok(box), (1, 2, 3, 0))
+        return feasible, key
 
     def exact(box):
-        return exact_box(boundary, box, tile, count, min_sep, objective)
+        return exact_box(boundary, box, tile, count, min_sep, objective, robust=robust_tol)
 
     def offer(feasible, key, box, best_keys, best_idx):
         """Merge a box's best quadruples into the running list if its maximum reaches the
@@ -183,11 +213,12 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
             def scan(_):
                 f, k = dense(rk, box)
                 bk, bidx = offer(f, k, box, best_keys, best_idx)
-                return bk, bidx, jnp.int32(1)
+                return jnp.sum(f, dtype=jnp.int32) if robust else n, bk, bidx, jnp.int32(1)
 
-            hopeful = (n > 0) & (bound[rank] >= best_keys[-1])
-            bk, bidx, used = jax.lax.cond(hopeful, scan, lambda _: (best_keys, best_idx, jnp.int32(0)), None)
-            return n, bk, bidx, used
+            # robust: the bits count closed quadruples, the dense pass the robust ones
+            hopeful = (n > 0) & ((bound[rank] >= best_keys[-1]) | robust)
+            return jax.lax.cond(hopeful, scan, lambda _: (jnp.int32(0) if robust else n, best_keys, best_idx,
+                                                          jnp.int32(0)), None)
 
         n, best_keys, best_idx, used = jax.lax.cond(unsure, slow, quick, None)
         lo, hi = add_count(lo, hi, n)
@@ -207,7 +238,7 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
         b = carry[0]
         return any_feasible & (b < n_boxes) & (bound[order[jnp.minimum(b, n_boxes_max - 1)]] >= threshold)
 
-    if objective == "epsilon":  # epsilon >= t iff all four faces reach t: count bits
+    if objective == "epsilon" and not robust:  # epsilon >= t iff all four faces reach t: count bits
         count_cache = build_cache(n_triples, n_triples_max, tables3, tile,
                                    partial(tensors, threshold=threshold), objective, reuse=cache)
     else:
@@ -226,7 +257,7 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
             f, k = fk
             return jnp.sum(f & (k >= threshold), dtype=jnp.int32)
 
-        if objective == "epsilon":
+        if objective == "epsilon" and not robust:
             fast = lambda _: n
         else:
             fast = lambda _: jax.lax.cond(n > 0, lambda _: within(dense(rk, box)), lambda _: jnp.int32(0), None)
@@ -241,7 +272,7 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
         def body3(b, carry):
             bk, bidx = carry
             box = boxes[b]
-            valid, key = exact_box(boundary, box, tile, count, min_sep, objective, rank_all=True)
+            valid, key = exact_box(boundary, box, tile, count, min_sep, objective, rank_all=True, robust=robust_tol)
             return offer(valid, key, box, bk, bidx)
 
         return jax.lax.fori_loop(0, n_boxes, body3, init[4:])
@@ -250,15 +281,18 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
     best_idx = jnp.where(jnp.isfinite(best_keys)[:, None], best_idx, -1)
 
     top = jnp.maximum(best_idx[0], 0)
-    con = gather_contacts(boundary, top)
-    terms = terms_of_contacts(con, rho, min_sep, FORM_CLOSURE_TOL)
+    con = gather_contacts(boundary, top, turn=True)
+    terms = terms_of_contacts(con, rho, min_sep, FORM_CLOSURE_TOL, robust=robust_tol)
+    epsilon = epsilon_quality(boundary, top)
+    margin = epsilon - robust_of_contacts(con, rho, robust_tol).eta if robust else epsilon
     return dict(
         indices=best_idx[0],
         objective=penalized(terms),
         value=terms.value,
         violations=terms.violations,
         form_closure=terms.form_closure,
-        epsilon=epsilon_quality(boundary, top),
+        epsilon=epsilon,
+        robust_margin=margin,
         top_fitness=best_keys,
         top_indices=best_idx,
         n_feasible=(lo, hi),
@@ -276,6 +310,8 @@ def exhaustive(
     objective: str = "paper",
     *,
     min_separation_mm: float = 0.0,
+    normal_tolerance_deg: float = 0.0,
+    slide_tolerance_mm: float = 0.0,
     tile: int = DEFAULT_TILE,
     top_k: int = 1,
 ) -> ExhaustiveResult:
@@ -294,6 +330,9 @@ def exhaustive(
       objective: ``"paper"`` (maximize the paper's f) or ``"epsilon"`` (maximize epsilon
         among feasible grasps).
       min_separation_mm: the smallest distance between two contacts (as in GAConfig).
+      normal_tolerance_deg, slide_tolerance_mm: robust closure, as in GAConfig: a feasible
+        grasp stays in form closure under these perception errors (0, 0: the exact test;
+        otherwise every box with a closed quadruple is scanned quadruple by quadruple).
       tile: the tile T: the quadruples are enumerated in boxes of T^4 slots (tiles
         I <= J <= K <= L); 1 <= T <= 32, default 16 (65,536 slots a box, the fastest
         measured on a CPU: docs/performance.md, "Exhaustive"). Any T gives the same
@@ -338,8 +377,13 @@ def exhaustive(
             f"tile {tile} on a {boundary.bucket}-point bucket needs {need / 2**20:.0f} MB of "
             f"tables (limit {MAX_TABLE_BYTES / 2**20:.0f} MB): use a larger tile"
         )
+    if not 0 <= float(normal_tolerance_deg) < 90 or not 0 <= float(slide_tolerance_mm) <= TURN_REACH_MM:
+        raise ValueError(f"normal_tolerance_deg must be in [0, 90) and slide_tolerance_mm in [0, {TURN_REACH_MM}], "
+                         f"got {normal_tolerance_deg!r}, {slide_tolerance_mm!r}")
+    robust = normal_tolerance_deg > 0 or slide_tolerance_mm > 0
     t0 = time.perf_counter()
-    out = exhaustive_program(boundary, jnp.float32(ms), int(tile), objective, int(top_k))
+    out = exhaustive_program(boundary, jnp.float32(ms), int(tile), objective, int(top_k), robust=robust,
+                             tolerance=tolerance(normal_tolerance_deg, slide_tolerance_mm))
     out = jax.device_get(out)
     seconds = time.perf_counter() - t0
     n_feasible = u64(out["n_feasible"])
@@ -350,6 +394,7 @@ def exhaustive(
         violations=int(out["violations"]),
         form_closure=bool(out["form_closure"]),
         epsilon=float(out["epsilon"]),
+        robust_margin=float(out["robust_margin"]),
         n_quadruples=math.comb(int(boundary.count), 4),
         n_feasible=n_feasible,
         n_within_1pct=u64(out["n_within"]) if n_feasible else 0,

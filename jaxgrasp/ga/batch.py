@@ -16,11 +16,13 @@ import numpy as np
 from jax.sharding import PartitionSpec as P
 
 from ..boundary import Boundary
-from ..closure import FORM_CLOSURE_TOL, accessibility_of_arcs, epsilon_of_contacts
+from ..closure import (FORM_CLOSURE_TOL, accessibility_of_arcs, cofactors_of_contacts, epsilon_of_contacts,
+                       robust_of_contacts)
 from ..contacts import TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH, RowTable, contact_table, contacts_of_rows, take_rows
 from ..objective import penalized, terms_of_contacts
 from .arrays import sort4
 from .config import GAConfig, GAParams, GAStructure
+from .fitness import tolerance_of
 from .devices import FRAME_AXIS, frame_devices, frame_mesh, frame_specs, pad_frames
 from .operators import decode
 from .local_search import POLISH_MOVES, polish
@@ -36,12 +38,14 @@ class SolveResult(NamedTuple):
     normals: jax.Array  # (4, 2) inward unit normals
     objective: jax.Array  # the paper's f (value + violations * -1e20)
     value: jax.Array  # the feasible part of f, exact
-    violations: jax.Array  # int32, u1 + u2 + u3 + u4 (0 = feasible)
+    violations: jax.Array  # int32, u1 + u2 + u3 + u4 (0 = feasible), u4 robust with a tolerance
     epsilon: jax.Array  # Ferrari-Canny quality
+    robust_margin: jax.Array  # epsilon - the largest wrench perturbation of the config's tolerance
     form_closure: jax.Array  # bool, exact test
     accessibility_closure: jax.Array  # bool, the paper's translational test
     generations: jax.Array  # int32
     stop_reason: jax.Array  # int32, STOP_*
+    refined: jax.Array  # bool, the contacts moved by refine.refine_frames (False from the GA)
     history: jax.Array | None  # (H,) best fitness per generation, when asked
 
 
@@ -63,7 +67,7 @@ def finalize_frames(boundaries, states, params, structure: GAStructure, historie
     if structure.polish != "none":
         def polish_one(args):
             b, i, p, r = args
-            return polish(b, i, p, moves=POLISH_MOVES[structure.polish], reference=r)[0]
+            return polish(b, i, p, moves=POLISH_MOVES[structure.polish], reference=r, structure=structure)[0]
 
         args = (boundaries, idx, params, references)
         idx = jax.lax.map(polish_one, args) if structure.polish in ("pairs", "triples") else jax.vmap(polish_one)(args)
@@ -71,9 +75,13 @@ def finalize_frames(boundaries, states, params, structure: GAStructure, historie
     table = contact_table(boundaries).reshape(n * bucket, -1)
     cols = [idx[:, j] for j in range(4)]
     rows = [take_rows(RowTable(table, np.arange(n, dtype=np.int32) * bucket), c) for c in cols]  # (F, 8)
-    con = contacts_of_rows(rows, cols)
-    terms = terms_of_contacts(con, boundaries.rho, params.min_separation_mm, FORM_CLOSURE_TOL)
+    con = contacts_of_rows(rows, cols, structure.robust)
+    robust = tolerance_of(params) if structure.robust else None
+    cof = cofactors_of_contacts(con, boundaries.rho)
+    terms = terms_of_contacts(con, boundaries.rho, params.min_separation_mm, FORM_CLOSURE_TOL, robust=robust)
     terms = terms._replace(violations=terms.violations + bad.astype(jnp.int32))
+    epsilon = epsilon_of_contacts(con, boundaries.rho, FORM_CLOSURE_TOL, cof)
+    margin = epsilon if robust is None else epsilon - robust_of_contacts(con, boundaries.rho, robust, cof).eta
     arcs = [jnp.stack([r[:, column] for r in rows], -1) for column in (TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH)]
     return SolveResult(
         indices=idx,
@@ -82,11 +90,13 @@ def finalize_frames(boundaries, states, params, structure: GAStructure, historie
         objective=penalized(terms),
         value=terms.value,
         violations=terms.violations,
-        epsilon=epsilon_of_contacts(con, boundaries.rho),
+        epsilon=epsilon,
+        robust_margin=margin,
         form_closure=terms.form_closure,
         accessibility_closure=accessibility_of_arcs(*arcs),
         generations=states.generation,
         stop_reason=states.stop_reason,
+        refined=jnp.zeros(n, bool),
         history=histories,
     )
 

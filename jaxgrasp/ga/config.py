@@ -27,6 +27,15 @@ SELECTIONS = ("paper", "feasible", "zero")
 ELITISMS = ("paper", "gordy")
 POLISHES = ("none", "single", "pairs", "triples")
 GENE_SAMPLINGS = ("uniform", "moment")
+OBJECTIVES = ("paper", "epsilon")
+#: The default robust closure tolerances: a contact's normal may be off by this many
+#: degrees and its position by this many mm along the boundary (chosen from the measured
+#: error of the sub-pixel boundary model: docs/performance.md, "Grasps on the real object").
+DEFAULT_NORMAL_TOLERANCE_DEG = 3.0
+DEFAULT_SLIDE_TOLERANCE_MM = 0.5
+#: The largest slide tolerance: how far along the boundary a point's ``turn_rate`` looks
+#: (``boundary.TURN_REACH_MM``, which a test checks this equals; this module imports no JAX).
+MAX_SLIDE_TOLERANCE_MM = 1.0
 
 #: ``stop_reason`` codes of a solve result, and their names (in records).
 STOP_RUNNING, STOP_STALL, STOP_MAX_GENERATIONS = 0, 1, 2
@@ -98,6 +107,15 @@ class GAConfig:
       travel_weight: beyond the paper, when tracking: a feasible grasp's fitness is its
         value minus travel_weight x the fingers' total travel (mm) from the previous
         frame's grasp (fingers matched to minimise travel). 0 (the paper) by default.
+      objective: the value maximised among feasible grasps: ``paper`` (eq. 2) or
+        ``epsilon`` (the Ferrari-Canny quality). Static.
+      normal_tolerance_deg, slide_tolerance_mm: beyond the paper, robust closure: a grasp
+        is feasible only if it stays in form closure when every contact normal turns by up
+        to ``normal_tolerance_deg`` and every contact slides by up to
+        ``slide_tolerance_mm`` along the boundary (``closure.robust_of_contacts``): the
+        perception error a grasp planned on a camera frame meets on the real object. Both
+        0 (the paper): the exact test alone. The tolerances are traced; whether there is
+        one at all is static.
     """
 
     generation_size: int = 60
@@ -113,6 +131,9 @@ class GAConfig:
     travel_weight: float = 0.0
     polish: str = "triples"
     gene_sampling: str = "moment"
+    objective: str = "paper"
+    normal_tolerance_deg: float = DEFAULT_NORMAL_TOLERANCE_DEG
+    slide_tolerance_mm: float = DEFAULT_SLIDE_TOLERANCE_MM
 
     def __post_init__(self):
         m = self.generation_size
@@ -131,23 +152,30 @@ class GAConfig:
         ms = self.min_separation_mm
         if not isinstance(ms, (int, float)) or not math.isfinite(ms) or ms < 0:
             raise ValueError(f"min_separation_mm must be a finite number >= 0, got {ms!r}")
-        tw = self.travel_weight
-        if not isinstance(tw, (int, float)) or not math.isfinite(tw) or tw < 0:
-            raise ValueError(f"travel_weight must be a finite number >= 0, got {tw!r}")
+        for name in ("travel_weight", "slide_tolerance_mm"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        if self.slide_tolerance_mm > MAX_SLIDE_TOLERANCE_MM:
+            raise ValueError(f"slide_tolerance_mm must be at most {MAX_SLIDE_TOLERANCE_MM}, "
+                             f"got {self.slide_tolerance_mm!r}")
+        a = self.normal_tolerance_deg
+        if not isinstance(a, (int, float)) or not 0 <= a < 90:
+            raise ValueError(f"normal_tolerance_deg must be in [0, 90), got {a!r}")
         for name, allowed in (("elitism", ELITISMS), ("encoding", ENCODINGS), ("selection", SELECTIONS),
-                              ("polish", POLISHES), ("gene_sampling", GENE_SAMPLINGS)):
+                              ("polish", POLISHES), ("gene_sampling", GENE_SAMPLINGS), ("objective", OBJECTIVES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"unknown {name} {getattr(self, name)!r}; choose one of {allowed}")
 
     @classmethod
     def paper(cls) -> "GAConfig":
         """The paper's GA: 60, 0.80, 0.12, 5000, 1000, GA.M's roulette with the -1e20
-        penalties, the paper's elitism, no polish. The genome is four positions, the
+        penalties, the paper's elitism, no polish, the exact closure test without margin. The genome is four positions, the
         same search space as the paper's bit string and the better encoding
         (docs/performance.md, "Encodings"); ``GAConfig.paper().replace(encoding="bitstring")``
         is the literal string."""
         return cls(mutation_rate=0.12, selection="paper", elitism="paper", encoding="positions", polish="none",
-                   gene_sampling="uniform")
+                   gene_sampling="uniform", objective="paper", normal_tolerance_deg=0.0, slide_tolerance_mm=0.0)
 
     @classmethod
     def from_toml(cls, path) -> "GAConfig":
@@ -177,7 +205,12 @@ class GAConfig:
     def structure(self) -> "GAStructure":
         """The static part: what a change of recompiles."""
         return GAStructure(self.generation_size, self.encoding, self.selection, self.elitism, self.polish,
-                           self.gene_sampling)
+                           self.gene_sampling, self.objective, self.robust)
+
+    @property
+    def robust(self) -> bool:
+        """Whether feasibility includes the robust closure margin (a tolerance is set)."""
+        return self.normal_tolerance_deg > 0 or self.slide_tolerance_mm > 0
 
     def params(self) -> "GAParams":
         """The traced part, as 0-d numpy arrays: they go to the device with the call (a
@@ -191,6 +224,8 @@ class GAConfig:
             gain_tol=np.asarray(self.gain_tol, f32),
             min_separation_mm=np.asarray(self.min_separation_mm, f32),
             travel_weight=np.asarray(self.travel_weight, f32),
+            normal_tolerance=np.asarray(math.radians(self.normal_tolerance_deg), f32),
+            slide_tolerance_mm=np.asarray(self.slide_tolerance_mm, f32),
         )
 
 
@@ -203,6 +238,8 @@ class GAStructure(NamedTuple):
     elitism: str = "paper"
     polish: str = "triples"
     gene_sampling: str = "moment"
+    objective: str = "paper"
+    robust: bool = True
 
 
 class GAParams(NamedTuple):
@@ -215,3 +252,5 @@ class GAParams(NamedTuple):
     gain_tol: jax.Array
     min_separation_mm: jax.Array
     travel_weight: jax.Array
+    normal_tolerance: jax.Array  # rad
+    slide_tolerance_mm: jax.Array

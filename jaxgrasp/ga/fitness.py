@@ -1,9 +1,10 @@
 """The population fitness: every genome of a generation scored by the paper's objective.
 
 ``evaluate`` decodes genomes into grasps, gathers their contacts and scores them with the
-project's one objective kernel (``objective.terms_of_contacts``); the GA ranks by the
-float32 ``objective.fitness`` of the terms, whose order is the exact lexicographic order
-(fewer violated constraints, then the larger value). Beyond the paper, a tracked frame
+project's one objective kernel (``objective.terms_of_contacts``: the paper's value or
+epsilon, with the exact or the robust closure test); the GA ranks by the float32
+``objective.fitness`` of the terms, whose order is the exact lexicographic order (fewer
+violated constraints, then the larger value). Beyond the paper, a tracked frame
 may subtract the fingers' travel from the previous grasp (``travel_weight``).
 """
 from __future__ import annotations
@@ -13,7 +14,7 @@ import itertools
 import jax
 import jax.numpy as jnp
 
-from ..closure import FORM_CLOSURE_TOL
+from ..closure import FORM_CLOSURE_TOL, Tolerance, point_reach
 from ..contacts import FrameLike, gather_contacts
 from ..objective import ObjectiveTerms, fitness, terms_of_contacts
 from .config import GAParams, GAStructure
@@ -29,9 +30,10 @@ def evaluate(boundary: FrameLike, genomes, params: GAParams, structure: GAStruct
     Args:
       boundary: one ``Boundary``, or its ``BoundaryScalars`` with a shared ``table``.
       genomes: (..., 4) positions or (..., bucket) bits.
-      params: ``GAParams`` (min separation, travel weight).
-      structure: the encoding.
-      table: optional contact table (``contacts.gather_contacts``).
+      params: ``GAParams`` (min separation, travel weight, robust tolerance).
+      structure: the encoding, the objective and whether feasibility is robust.
+      table: optional contact table (``contacts.gather_contacts``; with ``structure.robust``
+        a column table needs the reach column: ``reach_of``).
       reference: optional (4, 2) points of the previous frame's grasp: a feasible genome's
         fitness is then its value minus ``params.travel_weight`` times its matched finger
         travel (mm).
@@ -42,14 +44,27 @@ def evaluate(boundary: FrameLike, genomes, params: GAParams, structure: GAStruct
       (``ObjectiveTerms`` (...), fitness (...)).
     """
     idx, bad_bits = decode(genomes, structure)
-    con = gather_contacts(boundary, idx, table, in_range=in_range)
-    terms = terms_of_contacts(con, boundary.rho, params.min_separation_mm, FORM_CLOSURE_TOL)
+    con = gather_contacts(boundary, idx, table, in_range=in_range, turn=structure.robust)
+    terms = terms_of_contacts(con, boundary.rho, params.min_separation_mm, FORM_CLOSURE_TOL,
+                              robust=tolerance_of(params) if structure.robust else None,
+                              objective=structure.objective)
     terms = terms._replace(violations=terms.violations + bad_bits.astype(jnp.int32))
     values = fitness(terms)
     if reference is not None:
         _, total = matched_travel(con.points(), reference)
         values = jnp.where(terms.violations == 0, values - params.travel_weight * total, values)
     return terms, values
+
+
+def tolerance_of(params: GAParams) -> Tolerance:
+    """The robust closure tolerance of a config's traced params."""
+    return Tolerance(params.normal_tolerance, params.slide_tolerance_mm)
+
+
+def reach_of(boundaries, params: GAParams, structure: GAStructure):
+    """Every point's reach (``closure.point_reach``) for a robust config's column table
+    (``contacts.contact_columns``), else None."""
+    return point_reach(boundaries, tolerance_of(params)) if structure.robust else None
 
 
 def matched_travel(points, reference):

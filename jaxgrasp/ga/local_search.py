@@ -14,10 +14,11 @@ import jax
 import jax.numpy as jnp
 
 from ..boundary import Boundary
+from ..contacts import ColumnTable, contact_columns
 from ..objective import CONTACT_PAIRS
 from .arrays import sort4
 from .config import GAParams, GAStructure
-from .fitness import evaluate
+from .fitness import evaluate, reach_of
 
 #: Fingers a polish move places, by ``GAConfig.polish``.
 POLISH_MOVES = {"single": 1, "pairs": 2, "triples": 3}
@@ -37,7 +38,7 @@ def unordered_pair(k):
 
 
 def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max_sweeps: int = 4,
-           reference=None):
+           reference=None, structure: GAStructure = GAStructure()):
     """Exhaustive improvement of one grasp over all moves of one, two or three fingers.
 
     A sweep tries, for every finger (``moves=1``) or every pair of fingers (``moves=2``
@@ -55,17 +56,19 @@ def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max
     Args:
       boundary: one ``Boundary``.
       indices: (4,) the grasp to improve.
-      params: ``GAParams`` (min separation and travel weight apply).
+      params: ``GAParams`` (min separation, travel weight and robust tolerance apply).
       moves: 1, 2 or 3 (pairs and three-finger moves) fingers moved at a time.
       max_sweeps: the most sweeps.
       reference: optional (4, 2) previous grasp points (travel term).
+      structure: the config's static part: its objective and whether feasibility is robust
+        apply (the moves are on positions whatever its encoding).
 
     Returns:
       ((4,) sorted indices, their fitness, sweeps run).
     """
     if moves not in (1, 2, 3):
         raise ValueError("moves must be 1, 2 or 3")
-    positions = GAStructure(4, "positions", "feasible", "paper", "none", "uniform")  # (only the encoding is read)
+    positions = structure._replace(encoding="positions")
     bucket = boundary.points.shape[-2]
     lanes = jnp.arange(4)
     count = boundary.count
@@ -80,7 +83,9 @@ def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max
         n_trials, chunk = count * (count + 1) // 2, min(POLISH_CHUNK, bucket * (bucket + 1) // 2)
     n_chunks = (n_trials + chunk - 1) // chunk
     indices = sort4(jnp.asarray(indices, jnp.int32))
-    _, fit0 = evaluate(boundary, indices[None], params, positions, None, reference)
+    # a robust config's table carries every point's reach, computed once, not per trial
+    table = ColumnTable(contact_columns(boundary, reach_of(boundary, params, structure)), 0) if structure.robust else None
+    _, fit0 = evaluate(boundary, indices[None], params, positions, table, reference)
 
     def best_move(idx, group):
         def body(c, best):
@@ -89,7 +94,7 @@ def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max
             trial = jnp.broadcast_to(idx, (chunk, 4))
             for slot, finger in enumerate(group):
                 trial = jnp.where(lanes == finger, cand[:, slot : slot + 1], trial)
-            _, fit = evaluate(boundary, trial, params, positions, None, reference)
+            _, fit = evaluate(boundary, trial, params, positions, table, reference)
             fit = jnp.where(k < n_trials, fit, -jnp.inf)
             j = jnp.argmax(fit)
             better = fit[j] > best[0]
@@ -113,7 +118,7 @@ def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max
             jnp.broadcast_to(top_pairs[None], (bucket, n_pairs, 2)),
             jnp.broadcast_to(anywhere[:, None, None], (bucket, n_pairs, 1)),
         ], -1).reshape(-1, 4)
-        _, fit = evaluate(boundary, trial, params, positions, None, reference)
+        _, fit = evaluate(boundary, trial, params, positions, table, reference)
         fit = jnp.where(jnp.repeat(anywhere < count, n_pairs), fit, -jnp.inf)
         j = jnp.argmax(fit)
         return fit[j], trial[j]

@@ -27,7 +27,7 @@ import numpy as np
 from ..contacts import ColumnTable, FrameLike, contact_columns
 from .arrays import first_index, masked_row, reduce_leading, sort4
 from .config import STOP_MAX_GENERATIONS, STOP_RUNNING, STOP_STALL, GAParams, GAStructure
-from .fitness import evaluate
+from .fitness import evaluate, reach_of
 from .operators import crossover, draw_genomes, encode, gene_distribution, mutate, roulette, selection_weights
 from .rng import generation_uniforms
 
@@ -124,7 +124,7 @@ def run_frame(seed, boundary, params, init, structure: GAStructure, reference=No
     Returns:
       The final ``GAState``.
     """
-    table = ColumnTable(contact_columns(boundary), 0)
+    table = ColumnTable(contact_columns(boundary, reach_of(boundary, params, structure)), 0)
     gene_table = gene_distribution(boundary, structure)
     state = init_state(seed, boundary.count, boundary.points.shape[-2], structure, init)
     return jax.lax.while_loop(lambda s: s.stop_reason == STOP_RUNNING,

@@ -24,6 +24,7 @@ from ..boundary import Boundary
 from ..contacts import BoundaryScalars, ColumnTable, RowTable, contact_columns
 from .arrays import reduce_leading, select_rows
 from .config import STOP_RUNNING, GAParams, GAStructure
+from .fitness import reach_of
 from .loop import GAState, init_state, step
 from .operators import GENE_TABLE_SIZE, gene_distribution
 
@@ -93,7 +94,7 @@ def solve_pool(boundaries: Boundary, params: GAParams, seeds, init, structure: G
     n, bucket = boundaries.points.shape[:2]
     k = min(slots, n)
     batched = GAParams(*(jnp.ndim(v) > 0 for v in params))
-    columns = contact_columns(boundaries)
+    columns = contact_columns(boundaries, reach_of(boundaries, params, structure))  # params: scalars or (F,)
     genes = jax.vmap(lambda b: gene_distribution(b, structure))(boundaries)
     genes = None if genes is None else genes.reshape(-1)
 

@@ -5,6 +5,7 @@ import dataclasses
 
 from ..boundary import DEFAULT_WINDOW
 from ..ga.config import GAConfig
+from ..refine import RefineConfig
 from ..regrasp import TrackConfig
 
 
@@ -37,6 +38,9 @@ class TrackOptions:
       fps: the annotated video's frame rate (None: the input's, else 10).
       progress: draw the bar in place (None: when stderr is a terminal).
       quiet: no progress and no warnings about re-padding.
+      boundary_model: ``"subpixel"`` (default) or ``"pixels"`` (``vision.frame_boundary``).
+      refine: a ``refine.RefineConfig``: every grasp is refined along the boundary; None:
+        the GA's grasp.
     """
 
     config: GAConfig = dataclasses.field(default_factory=GAConfig)
@@ -58,3 +62,5 @@ class TrackOptions:
     fps: float | None = None
     progress: bool | None = None
     quiet: bool = False
+    boundary_model: str = "subpixel"
+    refine: RefineConfig | None = None

@@ -178,7 +178,7 @@ class RecordingRun:
             seconds=item.seconds + seconds_ga, seconds_vision=item.seconds, seconds_ga=seconds_ga,
             points=int(fb.boundary.count), touches_border=fb.touches_border,
             travel_mm=float(tracked.total_travel[si, t]) if had_previous else None,
-            warm=warm, source=item.frame.source, notes=fb.notes)
+            warm=warm, retried=bool(tracked.retried[si, t]), source=item.frame.source, notes=fb.notes)
 
     def _emit(self, record: dict, fb: FrameBoundary | None, gray: np.ndarray | None,
               on_record: Callable[[dict, Any], None] | None) -> None:
@@ -234,4 +234,4 @@ def segment_gray(gray: np.ndarray, opts: TrackOptions, params: SegmentParams, *,
     """The FrameBoundary of one grey frame with the run's vision options."""
     return frame_boundary(gray, index=index, mm_per_px=opts.mm_per_px, window=opts.window,
                           min_points=opts.min_points, resample_mm=opts.resample_mm, max_bucket=MAX_BUCKET,
-                          params=params)
+                          params=params, model=opts.boundary_model)

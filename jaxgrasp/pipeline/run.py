@@ -127,6 +127,8 @@ def finish(runs: Sequence[RecordingRun], out_dir: Path, opts: TrackOptions, trac
         "config": {"source": opts.config_source, "ga": dataclasses.asdict(cfg),
                    "warm_ga": dataclasses.asdict(tracking.warm_config(cfg)), "track": dataclasses.asdict(tracking)},
         "warm_start": opts.warm,
+        "boundary_model": opts.boundary_model,
+        "refine": None if opts.refine is None else dataclasses.asdict(opts.refine),
         "seed": opts.seed,
         "mm_per_px": opts.mm_per_px,
         "segment": dict(opts.segment),

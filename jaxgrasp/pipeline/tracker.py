@@ -72,7 +72,7 @@ class ChunkTracker:
         self._compile((n_seq, n_frames, self.bucket, cold_first), frames, lengths, carry)
         t0 = time.perf_counter()
         out = track(frames, self.opts.config, self.key, warm=self.opts.warm, tracking=self.tracking,
-                    lengths=lengths, carry=carry, frame_offset=self.offset)
+                    refine=self.opts.refine, lengths=lengths, carry=carry, frame_offset=self.offset)
         jax.block_until_ready(out)
         wall = time.perf_counter() - t0
         self.ga_seconds += wall
@@ -160,8 +160,8 @@ class ChunkTracker:
         t0 = time.perf_counter()
         one_generation = self.tracking.replace(warm_max_generations=1, warm_stall_generations=1)
         jax.block_until_ready(track(frames, self.opts.config.replace(max_generations=1, stall_generations=1),
-                                    self.key, warm=self.opts.warm, tracking=one_generation, lengths=lengths,
-                                    carry=carry, frame_offset=self.offset))
+                                    self.key, warm=self.opts.warm, tracking=one_generation, refine=self.opts.refine,
+                                    lengths=lengths, carry=carry, frame_offset=self.offset))
         self.compile_seconds += time.perf_counter() - t0
         self.compiled.add(shape_key)
 

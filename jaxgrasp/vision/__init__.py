@@ -20,6 +20,7 @@ One concept per module:
     recordings    the command line's inputs: Recording, resolve_inputs, iter_recording
     segmentation  segment, SegmentParams, SegmentInfo
     contours      extract_boundary, orientation, resample
+    subpixel      the outline at sub-pixel precision: threshold crossings, a smooth curve
     boundaries    FrameBoundary, boundaries_from_frames, batch_boundaries (imports JAX)
 
 Names are imported on first use, so ``jaxgrasp.vision.units`` costs neither OpenCV nor
@@ -44,6 +45,7 @@ _EXPORTS = {
     **dict.fromkeys(["METHODS", "OBJECTS", "SegmentParams", "SegmentInfo", "segment", "segment_with_contour"],
                     "segmentation"),
     **dict.fromkeys(["Contour", "extract_boundary", "ccw_on_screen", "touches_border", "resample"], "contours"),
+    **dict.fromkeys(["BOUNDARY_MODELS", "subpixel_edge", "curve_boundary"], "subpixel"),
     **dict.fromkeys(["FrameBoundary", "boundary_from_contour", "frame_boundary", "iter_boundaries",
                      "boundaries_from_frames", "BoundaryBatch", "batch_boundaries"], "boundaries"),
 }

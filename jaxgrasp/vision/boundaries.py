@@ -18,6 +18,7 @@ from . import contours
 from .contours import ccw_on_screen, resample
 from .errors import VisionWarning
 from .segmentation import SegmentParams, segment_with_contour
+from .subpixel import BOUNDARY_MODELS, curve_boundary, subpixel_edge
 from .sources import iter_frames
 from .units import mm_to_pixels, pixels_to_mm, scale_xy
 
@@ -69,8 +70,15 @@ def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=
                           window: int = DEFAULT_WINDOW, min_points: int = 16,
                           resample_mm: float | None = None, bucket: int | None = None,
                           max_bucket: int = MAX_BUCKET, touches_border: bool | None = None,
-                          notes: tuple = ()) -> FrameBoundary:
+                          notes: tuple = (), gray: np.ndarray | None = None, edge_level: float | None = None,
+                          dark: bool = True) -> FrameBoundary:
     """Turn one ordered pixel contour into a :class:`FrameBoundary` (never raises for bad shapes).
+
+    With the grey frame (``gray`` and the ``edge_level`` of its object's edge), the boundary
+    is the ``subpixel`` model: the threshold crossings next to the contour pixels, a smooth
+    closed curve fitted to them, and the boundary sampled from the curve with its normals
+    (about one point a pixel). Without, it is the contour's pixel centres with window-k
+    normals (the ``pixels`` model, the paper's).
 
     Args:
       contour_px: (N, 2) (column, row) pixels, in order (either orientation).
@@ -83,6 +91,9 @@ def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=
       bucket, max_bucket: passed to ``Boundary.from_points``.
       touches_border: the flag to record; default computed from the pixels.
       notes: remarks to carry.
+      gray: the frame the contour was traced on (the ``subpixel`` model), or None.
+      edge_level: the grey level of the object's edge (``SegmentInfo.edge_level``).
+      dark: the object is darker than its background.
 
     Returns:
       A :class:`FrameBoundary`, ``"failed"`` with a reason when the contour has fewer than
@@ -109,6 +120,9 @@ def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=
 
     if len(px) < min_points:
         return failed(f"boundary too small: {len(px)} contour pixels < min_points {min_points}")
+    if gray is not None:
+        return _subpixel_boundary(px, flag, index, mm_per_px, window, resample_mm, bucket, max_bucket, notes, gray,
+                                  edge_level, dark)
     pts = pixels_to_mm(px, h, mm_per_px)
     if resample_mm is not None:
         try:
@@ -122,9 +136,27 @@ def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=
     return FrameBoundary(index, "ok", "", b, px, flag, (h, w), mm_per_px, tuple(notes))
 
 
+def _subpixel_boundary(px, flag, index, mm_per_px, window, resample_mm, bucket, max_bucket, notes, gray,
+                       edge_level, dark) -> FrameBoundary:
+    """The ``subpixel`` model of a contour (``boundary_from_contour``)."""
+    shape = tuple(gray.shape[:2])
+    edge = subpixel_edge(gray, px, edge_level, dark=dark, window=window)
+    samples = None
+    if resample_mm is not None:
+        length = float(np.sum(np.linalg.norm(np.diff(pixels_to_mm(edge, shape[0], mm_per_px), axis=0), axis=1)))
+        samples = max(16, int(round(length / resample_mm)))
+    try:
+        b = curve_boundary(edge, shape[0], mm_per_px, samples=samples, window=window, bucket=bucket,
+                           max_bucket=max_bucket)
+    except ValueError as err:
+        return FrameBoundary(index, "failed", f"invalid boundary: {err}", None, px, flag, shape, mm_per_px,
+                             tuple(notes))
+    return FrameBoundary(index, "ok", "", b, px, flag, shape, mm_per_px, tuple(notes))
+
+
 def frame_boundary(frame, *, index: int = 0, mm_per_px=1.0, window: int = DEFAULT_WINDOW, min_points: int = 16,
                    resample_mm: float | None = None, bucket: int | None = None, max_bucket: int = MAX_BUCKET,
-                   params: SegmentParams | None = None) -> FrameBoundary:
+                   params: SegmentParams | None = None, model: str = "subpixel") -> FrameBoundary:
     """Segment one frame and build its boundary (the per-frame step of :func:`iter_boundaries`).
 
     Args:
@@ -133,25 +165,32 @@ def frame_boundary(frame, *, index: int = 0, mm_per_px=1.0, window: int = DEFAUL
       mm_per_px, window, min_points, resample_mm, bucket, max_bucket: as in
         :func:`boundaries_from_frames`.
       params: the segmentation settings (default ``SegmentParams()``).
+      model: ``"subpixel"`` (the threshold crossing of the grey frame and a smooth curve:
+        the default) or ``"pixels"`` (pixel centres and window-k normals, the paper's);
+        see ``subpixel.BOUNDARY_MODELS``.
 
     Returns:
       A :class:`FrameBoundary`; several significant objects are noted in its ``notes``.
     """
-    mask, info, contour = segment_with_contour(frame, params or SegmentParams(), where=f"frame {index}")
+    if model not in BOUNDARY_MODELS:
+        raise ValueError(f"unknown boundary model {model!r}; choose one of {BOUNDARY_MODELS}")
+    mask, info, contour, gray = segment_with_contour(frame, params or SegmentParams(), where=f"frame {index}")
     notes = ()
     if info.found and len(info.areas) > 1:
         notes = (f"{len(info.areas)} significant objects (areas {list(info.areas)} px); kept the largest",)
     if not info.found:
         return FrameBoundary(index, "failed", info.reason, None, _NO_PIXELS, False, mask.shape, mm_per_px, notes)
     traced = ccw_on_screen(contour[:, 0, :].astype(np.int32))
+    grey = dict(gray=gray, edge_level=info.edge_level, dark=info.object == "dark") if model == "subpixel" else {}
     return boundary_from_contour(traced, mask.shape, index=index, mm_per_px=mm_per_px, window=window,
                                  min_points=min_points, resample_mm=resample_mm, bucket=bucket,
-                                 max_bucket=max_bucket, notes=notes)
+                                 max_bucket=max_bucket, notes=notes, **grey)
 
 
 def iter_boundaries(frames, *, mm_per_px=1.0, window: int = DEFAULT_WINDOW, min_points: int = 16,
                     resample_mm: float | None = None, bucket: int | None = None,
-                    max_bucket: int = MAX_BUCKET, **segment_kwargs) -> Iterator[FrameBoundary]:
+                    max_bucket: int = MAX_BUCKET, model: str = "subpixel",
+                    **segment_kwargs) -> Iterator[FrameBoundary]:
     """Stream :class:`FrameBoundary` results, one per frame (see :func:`boundaries_from_frames`).
 
     Frames are read lazily, so a long video is processed in bounded memory. Several
@@ -165,15 +204,17 @@ def iter_boundaries(frames, *, mm_per_px=1.0, window: int = DEFAULT_WINDOW, min_
     scale_xy(mm_per_px)
     if min_points < 4:
         raise ValueError(f"min_points must be >= 4, got {min_points}")
+    if model not in BOUNDARY_MODELS:
+        raise ValueError(f"unknown boundary model {model!r}; choose one of {BOUNDARY_MODELS}")
     stream = iter_frames(frames, allow_mixed_sizes=True)
     return (frame_boundary(frame, index=i, mm_per_px=mm_per_px, window=window, min_points=min_points,
-                           resample_mm=resample_mm, bucket=bucket, max_bucket=max_bucket, params=params)
+                           resample_mm=resample_mm, bucket=bucket, max_bucket=max_bucket, params=params, model=model)
             for i, frame in enumerate(stream))
 
 
 def boundaries_from_frames(frames, *, mm_per_px=1.0, window: int = DEFAULT_WINDOW,
                            min_points: int = 16, resample_mm: float | None = None,
-                           bucket: int | None = None, max_bucket: int = MAX_BUCKET,
+                           bucket: int | None = None, max_bucket: int = MAX_BUCKET, model: str = "subpixel",
                            **segment_kwargs) -> list[FrameBoundary]:
     """Segment every frame and build its :class:`Boundary` (the paper's vision pipeline).
 
@@ -192,6 +233,7 @@ def boundaries_from_frames(frames, *, mm_per_px=1.0, window: int = DEFAULT_WINDO
       resample_mm: resample each boundary to this arc-length spacing in mm.
       bucket: a fixed bucket for every boundary (default: each its own smallest).
       max_bucket: the largest bucket allowed.
+      model: the boundary model, ``"subpixel"`` (default) or ``"pixels"`` (:func:`frame_boundary`).
       **segment_kwargs: passed to :func:`segment` (method, threshold, object, open_px,
         close_px, fill_holes, blur_px, block_size, offset, min_contrast, significant).
 
@@ -205,13 +247,13 @@ def boundaries_from_frames(frames, *, mm_per_px=1.0, window: int = DEFAULT_WINDO
       VisionWarning: once, listing the frames where several significant objects were found.
 
     >>> f = np.full((2, 40, 40), 220, np.uint8); f[0, 10:30, 5:25] = 20
-    >>> res = boundaries_from_frames(f)
+    >>> res = boundaries_from_frames(f)  # a square: its 72 edge pixels, each corner's vertex twice
     >>> [(r.status, r.reason[:9]) for r in res], int(res[0].boundary.count)
-    ([('ok', ''), ('failed', 'no object')], 72)
+    ([('ok', ''), ('failed', 'no object')], 76)
     """
     results = list(iter_boundaries(frames, mm_per_px=mm_per_px, window=window,
                                    min_points=min_points, resample_mm=resample_mm,
-                                   bucket=bucket, max_bucket=max_bucket, **segment_kwargs))
+                                   bucket=bucket, max_bucket=max_bucket, model=model, **segment_kwargs))
     multi = [r.index for r in results if r.notes]
     if multi:
         shown = ", ".join(map(str, multi[:10])) + (" ..." if len(multi) > 10 else "")

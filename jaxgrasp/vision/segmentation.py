@@ -86,6 +86,9 @@ class SegmentInfo(NamedTuple):
         first; the largest is counted exactly, the others estimated from their outer
         contours (polygon area + N/2 + 1, Pick's theorem).
       reason: "" when an object was found, else why not ("no object: ...").
+      edge_level: the grey level at the object's edge, where the sub-pixel outline is
+        found (``subpixel.subpixel_edge``): the threshold, or for ``"adaptive"`` the mean
+        of the object's and the background's mean grey; NaN when nothing was found.
     """
 
     threshold: float
@@ -93,6 +96,7 @@ class SegmentInfo(NamedTuple):
     contrast: float
     areas: tuple
     reason: str
+    edge_level: float = float("nan")
 
     @property
     def found(self) -> bool:
@@ -118,7 +122,8 @@ def segment_with_contour(frame, params: SegmentParams, *, where: str = "frame"):
 
     Returns:
       (uint8 0/255 mask, :class:`SegmentInfo`, the object's outer contour as OpenCV gives
-      it, (N, 1, 2) (column, row), or None when no object was found).
+      it, (N, 1, 2) (column, row), or None when no object was found, and the grey frame
+      the threshold was applied to).
     """
     p = params
     gray = to_gray(frame, where=where)
@@ -147,7 +152,7 @@ def segment_with_contour(frame, params: SegmentParams, *, where: str = "frame"):
 
     def nothing(reason, areas=()):
         empty = np.zeros((h, w), np.uint8)
-        return empty, SegmentInfo(t, polarity, 0.0, tuple(areas), reason), None
+        return empty, SegmentInfo(t, polarity, 0.0, tuple(areas), reason), None, gray
 
     # ---- clean-up: open (drop specks), close (bridge gaps)
     if p.open_px:
@@ -185,7 +190,8 @@ def segment_with_contour(frame, params: SegmentParams, *, where: str = "frame"):
     if contrast < p.min_contrast:
         return nothing(
             f"no object: contrast {contrast:.1f} grey levels < min_contrast {p.min_contrast:g}", sig)
-    return mask, SegmentInfo(t, polarity, float(contrast), sig, ""), best
+    edge = t if np.isfinite(t) else 0.5 * (inside + outside)
+    return mask, SegmentInfo(t, polarity, float(contrast), sig, "", float(edge)), best, gray
 
 
 def segment(frame, *, method: str = "otsu", threshold: float | None = None, object: str = "dark",
@@ -239,7 +245,7 @@ def segment(frame, *, method: str = "otsu", threshold: float | None = None, obje
     params = SegmentParams(method=method, threshold=threshold, object=object, open_px=open_px,
                            close_px=close_px, fill_holes=fill_holes, blur_px=blur_px, block_size=block_size,
                            offset=offset, min_contrast=min_contrast, significant=significant)
-    mask, info, _ = segment_with_contour(frame, params)
+    mask, info, _, _ = segment_with_contour(frame, params)
     if info.found and len(info.areas) > 1:
         warnings.warn(
             f"{len(info.areas)} significant objects (areas {list(info.areas)} px); kept the largest",

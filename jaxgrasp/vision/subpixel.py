@@ -1,0 +1,215 @@
+"""The object's outline at sub-pixel precision: where the grey image crosses the threshold.
+
+The traced contour (``contours.extract_boundary``) is a chain of pixel centres: its points
+sit up to half a pixel off the real edge, and the normals of such a staircase swing by tens
+of degrees from one pixel to the next. The grey image knows better: an edge blurred by the
+optics crosses the segmentation threshold where the object's outline is. For every contour
+pixel, :func:`subpixel_edge` samples the grey level along the contour's (smoothed) outward
+normal and interpolates the threshold crossing; :func:`curve_boundary` fits a smooth closed
+curve to those points (``curve.fit_closed_curve``), restores the corners the blur rounded
+(:func:`sharpen_corners`), and samples the ``Boundary`` the GA plans on from it, with the
+curve's normals. The Boundary's points are close enough (about one a pixel) that the
+polyline through them, with its normals interpolated, is the continuous model ``refine``
+moves contacts on.
+
+Everything here is host-side numpy (no OpenCV, no JAX but the curve's evaluation).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..boundary import MAX_BUCKET, Boundary
+from .curve import DEFAULT_SPACING, fit_closed_curve, sample_curve
+from .units import scale_xy
+
+__all__ = ["subpixel_edge", "sharpen_corners", "curve_boundary", "BOUNDARY_MODELS"]
+
+#: How ``vision`` turns a traced contour into a Boundary: ``subpixel`` (the threshold
+#: crossing of the grey image, a smooth curve and its normals: the default) or ``pixels``
+#: (the contour's pixel centres with window-k normals: the paper's pipeline).
+BOUNDARY_MODELS = ("subpixel", "pixels")
+
+
+def _bilinear(gray: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Grey levels at (x = column, y = row), bilinearly interpolated (clamped at the edges)."""
+    h, w = gray.shape
+    x = np.clip(x, 0.0, w - 1.0)
+    y = np.clip(y, 0.0, h - 1.0)
+    x0 = np.minimum(np.floor(x).astype(np.int64), w - 2 if w > 1 else 0)
+    y0 = np.minimum(np.floor(y).astype(np.int64), h - 2 if h > 1 else 0)
+    fx, fy = x - x0, y - y0
+    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+    g = gray.astype(np.float64)
+    top = g[y0, x0] * (1 - fx) + g[y0, x1] * fx
+    bottom = g[y1, x0] * (1 - fx) + g[y1, x1] * fx
+    return top * (1 - fy) + bottom * fy
+
+
+def _outward_normals(px: np.ndarray, window: int) -> np.ndarray:
+    """Unit outward normals (column, row) of a closed pixel chain from chords of +-window."""
+    chord = np.roll(px, -window, axis=0) - np.roll(px, window, axis=0)
+    n = np.stack([chord[:, 1], -chord[:, 0]], axis=1).astype(np.float64)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    x, y = px[:, 0].astype(np.float64), px[:, 1].astype(np.float64)
+    screen_area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
+    return -n if screen_area < 0 else n  # (counter-clockwise on screen: area < 0, interior on (ty, -tx))
+
+
+def subpixel_edge(gray: np.ndarray, contour_px, threshold: float, *, dark: bool = True, window: int = 3,
+                  reach: float = 2.5, step: float = 0.125) -> np.ndarray:
+    """The threshold crossings of the grey image next to an object's contour pixels.
+
+    For contour pixel i, the grey level is sampled (bilinearly) at p_i + s n_i for s in
+    [-reach, reach] (n_i the outward normal of the chord over +-``window`` pixels), and
+    the crossing of ``threshold`` nearest to s = 0.5 (the pixel's outer edge) is found by
+    linear interpolation between samples. A profile without a crossing (an object cut off
+    by the frame, a sliver thinner than the blur) keeps the pixel's outer edge, p_i + 0.5 n_i.
+
+    Args:
+      gray: the (H, W) grey frame.
+      contour_px: (N, 2) (column, row) contour pixels of the object, in order.
+      threshold: the grey level of the object's edge (the segmentation's threshold).
+      dark: the object is darker than the background (the grey level rises outward).
+      window: the chord half-width of the normals, pixels.
+      reach: how far along the normal to look, pixels.
+      step: the sampling step along the normal, pixels.
+
+    Returns:
+      (N, 2) float64 (column, row) edge points, in the contour's order.
+
+    >>> g = np.full((20, 20), 200.0); g[5:15, 5:15] = 40.0  # a sharp square: edges at 4.5, 14.5
+    >>> px = np.array([[5, r] for r in range(5, 15)] + [[c, 14] for c in range(6, 15)]
+    ...               + [[14, r] for r in range(13, 4, -1)] + [[c, 5] for c in range(13, 5, -1)])
+    >>> np.round(subpixel_edge(g, px, 120.0)[4], 2).tolist()  # the left edge, between columns 4 and 5
+    [4.5, 9.0]
+    """
+    px = np.asarray(contour_px, np.int64)
+    n = _outward_normals(px, window)
+    s = np.arange(-reach, reach + 1e-9, step)
+    xs = px[:, None, 0] + s[None, :] * n[:, None, 0]
+    ys = px[:, None, 1] + s[None, :] * n[:, None, 1]
+    g = _bilinear(np.asarray(gray), xs, ys)
+    rising = g - threshold if dark else threshold - g  # < 0 inside, > 0 outside
+    inside, outside = rising[:, :-1] <= 0, rising[:, 1:] > 0
+    cross = inside & outside
+    lo, hi = rising[:, :-1], rising[:, 1:]
+    frac = np.where(cross, -lo / np.where(hi - lo != 0, hi - lo, 1.0), 0.0)
+    where = s[None, :-1] + frac * step  # the crossing's s on every bracketing interval
+    dist = np.where(cross, np.abs(where - 0.5), np.inf)
+    best = np.argmin(dist, axis=1)
+    found = np.isfinite(dist[np.arange(len(px)), best])
+    offset = np.where(found, where[np.arange(len(px)), best], 0.5)
+    return px + offset[:, None] * n
+
+
+#: A corner: the normal of the fitted curve turns by more than CORNER_TURN_DEG within
+#: CORNER_WINDOW_PX (a smooth outline would need a radius under 5 px to do so). Near a
+#: corner the blurred image rounds the outline; the model takes lines fitted to the edge
+#: points CORNER_GAP_PX to CORNER_GAP_PX + CORNER_FIT_PX away on either side instead.
+CORNER_TURN_DEG, CORNER_WINDOW_PX, CORNER_GAP_PX, CORNER_FIT_PX = 30.0, 2.5, 3.0, 4.0
+#: A restored vertex becomes two samples this fraction of the spacing apart, one with each
+#: line's normal, so that the boundary's turn rate is the vertex's own (Boundary.turn_rate).
+VERTEX_SPLIT = 0.01
+
+
+def _line(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least-squares line of points: (a point on it, its unit direction)."""
+    centre = points.mean(axis=0)
+    _, _, vt = np.linalg.svd(points - centre, full_matrices=False)
+    return centre, vt[0]
+
+
+def sharpen_corners(points: np.ndarray, normals: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Restore the corners a blurred image rounds: at every corner of a closed curve sampled
+    every ``spacing`` (its normal turns by more than CORNER_TURN_DEG within
+    CORNER_WINDOW_PX), the samples within CORNER_GAP_PX are moved onto the lines fitted on
+    either side, with those lines' normals, and the sample nearest the corner becomes the
+    lines' intersection, twice (VERTEX_SPLIT apart, one with each normal).
+
+    Args:
+      points: (n, 2) samples of the closed curve, CCW (pixel units of ``spacing``).
+      normals: (n, 2) inward unit normals.
+      spacing: the samples' spacing.
+
+    Returns:
+      (points, normals), one more of each a corner.
+    """
+    n = len(points)
+    angle = np.unwrap(np.arctan2(normals[:, 1], normals[:, 0]))
+    closing = np.arctan2(normals[-1, 0] * normals[0, 1] - normals[-1, 1] * normals[0, 0], normals[-1] @ normals[0])
+    total = angle[-1] - angle[0] + closing  # the normal's turn once around (2 pi for a simple curve)
+    lifted = np.concatenate([angle - total, angle, angle + total])  # the angle around the loop, thrice
+    half = max(1, int(round(0.5 * CORNER_WINDOW_PX / spacing)))
+    i = np.arange(n) + n
+    turn = np.abs(lifted[i + half] - lifted[i - half])
+    gap, fit = max(1, int(round(CORNER_GAP_PX / spacing))), max(2, int(round(CORNER_FIT_PX / spacing)))
+    corners = [c for c in np.flatnonzero(turn > np.radians(CORNER_TURN_DEG))
+               if turn[c] >= turn[np.arange(c - half, c + half + 1) % n].max()]
+    points, normals = points.copy(), normals.copy()
+    taken = np.zeros(n, bool)
+    split = []
+    for c in corners:
+        zone = np.arange(c - gap - fit, c + gap + fit + 1) % n
+        if taken[zone].any():  # corners too close for a line on each side
+            continue
+        before = points[np.arange(c - gap - fit, c - gap) % n]
+        after = points[np.arange(c + gap + 1, c + gap + fit + 1) % n]
+        (p0, d0), (p1, d1) = _line(before), _line(after)
+        d0 = d0 if np.dot(d0, after.mean(axis=0) - before.mean(axis=0)) > 0 else -d0
+        d1 = d1 if np.dot(d1, after.mean(axis=0) - before.mean(axis=0)) > 0 else -d1
+        det = d0[0] * -d1[1] - d0[1] * -d1[0]
+        if abs(det) < np.sin(np.radians(CORNER_TURN_DEG / 2)):
+            continue
+        t = ((p1 - p0)[0] * -d1[1] - (p1 - p0)[1] * -d1[0]) / det
+        vertex = p0 + t * d0
+        if np.linalg.norm(vertex - points[c]) > 2 * CORNER_GAP_PX:  # not a corner the lines explain
+            continue
+        n0, n1 = np.array([-d0[1], d0[0]]), np.array([-d1[1], d1[0]])  # left normals: inward (CCW)
+        for k in range(c - gap, c + gap + 1):
+            j = k % n
+            if k < c:
+                points[j], normals[j] = p0 + np.dot(points[j] - p0, d0) * d0, n0
+            elif k > c:
+                points[j], normals[j] = p1 + np.dot(points[j] - p1, d1) * d1, n1
+            else:  # the vertex, twice: the normal turns there and nowhere else
+                points[j], normals[j] = vertex - VERTEX_SPLIT * spacing * d0, n0
+                split.append((j, vertex + VERTEX_SPLIT * spacing * d1, n1))
+        taken[zone] = True
+    for j, point, normal in sorted(split, reverse=True):
+        points = np.insert(points, j + 1, point, axis=0)
+        normals = np.insert(normals, j + 1, normal, axis=0)
+    return points, normals
+
+
+def curve_boundary(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spacing_px: float = DEFAULT_SPACING,
+                   samples: int | None = None, window: int = 3, bucket: int | None = None,
+                   max_bucket: int = MAX_BUCKET) -> Boundary:
+    """A Boundary sampled from a smooth closed curve fitted to sub-pixel edge points, its
+    corners restored (:func:`sharpen_corners`).
+
+    Args:
+      edge_px: (N, 2) (column, row) edge points in order (``subpixel_edge``).
+      image_height: H of the frame (y = (H - 1 - row) mm_per_px, y up).
+      mm_per_px: the scale, a scalar or (sx, sy).
+      spacing_px: the curve's knot spacing, pixels.
+      samples: the Boundary's number of points (default N: about one a pixel).
+      window: the window of the freedom arcs (``Boundary.from_points``).
+      bucket, max_bucket: the Boundary's bucket (default the smallest) and its limit.
+
+    Returns:
+      The Boundary in mm (y up), with the curve's inward normals.
+
+    Raises:
+      ValueError: too few points, or a boundary the Boundary rejects.
+    """
+    edge = np.asarray(edge_px, np.float64)
+    flipped = np.c_[edge[:, 0], -edge[:, 1]]  # y up: the pixel chain's screen CCW becomes CCW
+    curve = fit_closed_curve(flipped, spacing=spacing_px)
+    n = int(samples or len(edge))
+    points, normals, _ = sample_curve(curve, n)
+    length = float(np.sum(np.linalg.norm(np.roll(points, -1, axis=0) - points, axis=1)))
+    points, normals = sharpen_corners(points, normals, length / n)
+    s = scale_xy(mm_per_px)
+    mm = np.c_[points[:, 0] * s[0], (points[:, 1] + image_height - 1) * s[1]]
+    scaled = normals / s  # a normal maps with the inverse scale (the same for square pixels)
+    return Boundary.from_points(mm, normals=scaled, window=window, bucket=bucket, max_bucket=max_bucket)
