@@ -163,9 +163,9 @@ def refine(boundary: Boundary, indices, params: GAParams, structure: GAStructure
     >>> import jaxgrasp as jg
     >>> t = jnp.linspace(0, 2 * jnp.pi, 160, endpoint=False)
     >>> b = jg.Boundary.from_points(jnp.stack([30 * jnp.cos(t), 18 * jnp.sin(t)], 1))  # an ellipse
-    >>> cfg = jg.GAConfig(normal_tolerance_deg=0.0, slide_tolerance_mm=0.0)
+    >>> cfg = jg.GAConfig(normal_tolerance_deg=0.0, slide_tolerance_mm=0.0, polish="none", stall_generations=100)
     >>> r = jg.solve(b, cfg, jax.random.key(0))
-    >>> out = refine(b, r.indices, cfg.params(), cfg.structure())
+    >>> out = jax.jit(refine, static_argnums=3)(b, r.indices, cfg.params(), cfg.structure())  # one program
     >>> bool(out.value >= r.value)
     True
     """
