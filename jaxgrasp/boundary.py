@@ -306,6 +306,7 @@ def _clean_normals(normals, kept: np.ndarray, pts: np.ndarray) -> np.ndarray:
         raise ValueError("normals must point inward (to the left of a counter-clockwise boundary)")
     return a
 
+
 def _signed_area(pts: np.ndarray) -> float:
     x, y = pts[:, 0], pts[:, 1]
     return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))

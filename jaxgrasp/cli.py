@@ -104,14 +104,23 @@ def _demo(args) -> int:
 
 
 # ============================================================================== parser
-def _positive_float(s: str) -> float:
+def _number(s: str, ok, what: str) -> float:
+    """A finite float for which ``ok`` holds, else an argparse error naming ``what``."""
     try:
         v = float(s)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {s!r}") from None
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {s}")
+    if not (ok(v) and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"must be {what}, got {s}")
     return v
+
+
+def _positive_float(s: str) -> float:
+    return _number(s, lambda v: v > 0, "a positive number")
+
+
+def _nonnegative_float(s: str) -> float:
+    return _number(s, lambda v: v >= 0, "a number >= 0")
 
 
 def _positive_int(s: str) -> int:
@@ -121,16 +130,6 @@ def _positive_int(s: str) -> int:
         raise argparse.ArgumentTypeError(f"not an integer: {s!r}") from None
     if v < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
-    return v
-
-
-def _nonnegative_float(s: str) -> float:
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {s!r}") from None
-    if not (v >= 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {s}")
     return v
 
 

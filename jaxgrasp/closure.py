@@ -248,6 +248,19 @@ def point_reach(boundary: Boundary, tolerance: Tolerance) -> jax.Array:
     return wrench_perturbation(turn, lead(jnp.asarray(boundary.rho)), tol)
 
 
+def contact_reach(con: Contacts, rho, tolerance: Tolerance) -> jax.Array:
+    """The largest ``wrench_perturbation`` of a grasp's four contacts (eta): from a table's
+    precomputed ``reach`` (the GA's) or from the contacts' ``turn_rate``."""
+    if con.reach is None and con.turn_rate is None:
+        raise ValueError("robust closure needs contacts with turn_rate (gather_contacts(..., turn=True)) "
+                         "or reach (a ColumnTable with the point_reach column)")
+    each = con.reach if con.reach is not None else [wrench_perturbation(r, rho, tolerance) for r in con.turn_rate]
+    eta = each[0]
+    for e in each[1:]:
+        eta = jnp.maximum(eta, e)
+    return eta
+
+
 def robust_of_contacts(con: Contacts, rho, tolerance: Tolerance, cof=None,
                        tol: float = FORM_CLOSURE_TOL) -> Robustness:
     """Robust form closure of gathered contacts: in form closure for every perturbation of
@@ -264,7 +277,7 @@ def robust_of_contacts(con: Contacts, rho, tolerance: Tolerance, cof=None,
     face, c_i^2 > max eta^2 |face|^2 (no square roots on the GA's path).
 
     Args:
-      con: ``Contacts`` with ``turn_rate``.
+      con: ``Contacts`` with ``turn_rate`` or ``reach``.
       rho: the boundary's torque arm.
       tolerance: a ``Tolerance``.
       cof: the cofactors, when already computed.
@@ -274,13 +287,7 @@ def robust_of_contacts(con: Contacts, rho, tolerance: Tolerance, cof=None,
       a ``Robustness`` of arrays (...).
     """
     cof = cofactors_of_contacts(con, rho) if cof is None else cof
-    eta = None
-    if con.reach is None and con.turn_rate is None:
-        raise ValueError("robust closure needs contacts with turn_rate (gather_contacts(..., turn=True)) "
-                         "or reach (a ColumnTable with the point_reach column)")
-    for i in range(4):  # a table's precomputed reach (the GA's) or the turn rate's
-        e = con.reach[i] if con.reach is not None else wrench_perturbation(con.turn_rate[i], rho, tolerance)
-        eta = e if eta is None else jnp.maximum(eta, e)
+    eta = contact_reach(con, rho, tolerance)
     robust = closure_of_cofactors(cof, tol)
     ratio = None
     for i, sq in enumerate(face_areas_sq(con, rho)):
@@ -320,9 +327,14 @@ def robust_margin(boundary: Boundary, indices, angle_deg, slide_mm) -> jax.Array
     (True, False)
     """
     con = gather_contacts(boundary, indices, turn=True)
-    tol_ = tolerance(angle_deg, slide_mm)
-    eta = robust_of_contacts(con, boundary.rho, tol_).eta
-    return epsilon_of_contacts(con, boundary.rho) - eta
+    return margin_of_contacts(con, boundary.rho, tolerance(angle_deg, slide_mm))
+
+
+def margin_of_contacts(con: Contacts, rho, tolerance: Tolerance | None, epsilon=None) -> jax.Array:
+    """``robust_margin`` of gathered contacts: epsilon - ``contact_reach``; epsilon itself
+    without a tolerance. ``epsilon``: their Ferrari-Canny quality, when already computed."""
+    epsilon = epsilon_of_contacts(con, rho) if epsilon is None else epsilon
+    return epsilon if tolerance is None else epsilon - contact_reach(con, rho, tolerance)
 
 
 def _in_arc(direction, start, width, tol):

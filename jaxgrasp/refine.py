@@ -29,8 +29,8 @@ import jax.numpy as jnp
 import optax
 
 from .boundary import Boundary
-from .closure import (FORM_CLOSURE_TOL, accessibility_of_arcs, cofactors_of_contacts, epsilon_of_contacts,
-                      face_areas_sq, robust_of_contacts, wrench_perturbation)
+from .closure import (FORM_CLOSURE_TOL, accessibility_of_arcs, cofactors_of_contacts, contact_reach,
+                      epsilon_of_contacts, face_areas_sq, margin_of_contacts)
 from .contacts import Contacts
 from .ga.config import GAConfig, GAParams, GAStructure
 from .ga.fitness import tolerance_of
@@ -115,18 +115,16 @@ def _surrogate(con: Contacts, rho, signs, denom, params: GAParams, structure: GA
                scale):
     """The smooth objective to maximise (scaled by the start's value) with its barriers."""
     cof = cofactors_of_contacts(con, rho)
+    faces = face_areas_sq(con, rho)
     if structure.objective == "paper":
         value = sum(s * m for s, m in zip(signs, con.moment)) / denom
     else:
-        dists = [jnp.abs(c) / jnp.sqrt(sq) for c, sq in zip(cof, face_areas_sq(con, rho))]
+        dists = [jnp.abs(c) / jnp.sqrt(sq) for c, sq in zip(cof, faces)]
         value = -jax.nn.logsumexp(-config.softmin * jnp.stack(dists)) / config.softmin
     barriers = [s * m / rho for s, m in zip(signs, con.moment)]
     side = jnp.sign(cof[0])
-    eta = 0.0
-    if structure.robust:
-        tol = tolerance_of(params)
-        eta = jnp.max(jnp.stack([wrench_perturbation(r, rho, tol) for r in con.turn_rate]))
-    barriers += [side * c / jnp.sqrt(sq) - eta for c, sq in zip(cof, face_areas_sq(con, rho))]
+    eta = contact_reach(con, rho, tolerance_of(params)) if structure.robust else 0.0
+    barriers += [side * c / jnp.sqrt(sq) - eta for c, sq in zip(cof, faces)]
     sep2 = jnp.square(params.min_separation_mm)
     for i, j in CONTACT_PAIRS:
         d2 = jnp.square(con.px[i] - con.px[j]) + jnp.square(con.py[i] - con.py[j])
@@ -140,9 +138,7 @@ def _exact(con: Contacts, rho, params: GAParams, structure: GAStructure):
     robust = tolerance_of(params) if structure.robust else None
     terms = terms_of_contacts(con, rho, params.min_separation_mm, FORM_CLOSURE_TOL, robust=robust,
                               objective=structure.objective)
-    eps = epsilon_of_contacts(con, rho)
-    margin = eps - robust_of_contacts(con, rho, robust).eta if robust is not None else eps
-    return terms.violations == 0, terms.value, margin
+    return terms.violations == 0, terms.value, margin_of_contacts(con, rho, robust)
 
 
 def refine(boundary: Boundary, indices, params: GAParams, structure: GAStructure,

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..boundary import TURN_REACH_MM, Boundary
-from ..closure import FORM_CLOSURE_TOL, Tolerance, epsilon_quality, robust_of_contacts, tolerance, wrench_perturbation
+from ..closure import FORM_CLOSURE_TOL, Tolerance, epsilon_of_contacts, margin_of_contacts, point_reach, tolerance
 from ..contacts import gather_contacts
 from ..objective import COLLINEAR_RTOL, PAPER_EPS, penalized, terms_of_contacts
 from .boxes import box_candidates, count_box, dense_box, exact_box, merge_candidates
@@ -107,7 +107,7 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
     sg = (columns[4] < 0).astype(jnp.int32) - (columns[4] > 0).astype(jnp.int32)
     robust_tol = tolerance if robust else None
     if robust:  # every point's bound on its wrench's perturbation
-        eta = jnp.where(valid_pt, wrench_perturbation(boundary.turn_rate[take], rho, tolerance), jnp.inf)
+        eta = jnp.where(valid_pt, point_reach(boundary, tolerance)[take], jnp.inf)
 
     n_tiles = (count + tile - 1) // tile
     tables4 = [jnp.asarray(binomials(n_tiles_max + 3, r)) for r in (4, 3, 2, 1)]
@@ -283,8 +283,8 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
     top = jnp.maximum(best_idx[0], 0)
     con = gather_contacts(boundary, top, turn=True)
     terms = terms_of_contacts(con, rho, min_sep, FORM_CLOSURE_TOL, robust=robust_tol)
-    epsilon = epsilon_quality(boundary, top)
-    margin = epsilon - robust_of_contacts(con, rho, robust_tol).eta if robust else epsilon
+    epsilon = epsilon_of_contacts(con, rho)
+    margin = margin_of_contacts(con, rho, robust_tol, epsilon)
     return dict(
         indices=best_idx[0],
         objective=penalized(terms),

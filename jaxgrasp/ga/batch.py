@@ -16,8 +16,7 @@ import numpy as np
 from jax.sharding import PartitionSpec as P
 
 from ..boundary import Boundary
-from ..closure import (FORM_CLOSURE_TOL, accessibility_of_arcs, cofactors_of_contacts, epsilon_of_contacts,
-                       robust_of_contacts)
+from ..closure import FORM_CLOSURE_TOL, accessibility_of_arcs, epsilon_of_contacts, margin_of_contacts
 from ..contacts import TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH, RowTable, contact_table, contacts_of_rows, take_rows
 from ..objective import penalized, terms_of_contacts
 from .arrays import sort4
@@ -77,11 +76,10 @@ def finalize_frames(boundaries, states, params, structure: GAStructure, historie
     rows = [take_rows(RowTable(table, np.arange(n, dtype=np.int32) * bucket), c) for c in cols]  # (F, 8)
     con = contacts_of_rows(rows, cols, structure.robust)
     robust = tolerance_of(params) if structure.robust else None
-    cof = cofactors_of_contacts(con, boundaries.rho)
     terms = terms_of_contacts(con, boundaries.rho, params.min_separation_mm, FORM_CLOSURE_TOL, robust=robust)
     terms = terms._replace(violations=terms.violations + bad.astype(jnp.int32))
-    epsilon = epsilon_of_contacts(con, boundaries.rho, FORM_CLOSURE_TOL, cof)
-    margin = epsilon if robust is None else epsilon - robust_of_contacts(con, boundaries.rho, robust, cof).eta
+    epsilon = epsilon_of_contacts(con, boundaries.rho, FORM_CLOSURE_TOL)
+    margin = margin_of_contacts(con, boundaries.rho, robust, epsilon)
     arcs = [jnp.stack([r[:, column] for r in rows], -1) for column in (TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH)]
     return SolveResult(
         indices=idx,

@@ -136,6 +136,11 @@ def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=
     return FrameBoundary(index, "ok", "", b, px, flag, (h, w), mm_per_px, tuple(notes))
 
 
+def _check_model(model: str) -> None:
+    if model not in BOUNDARY_MODELS:
+        raise ValueError(f"unknown boundary model {model!r}; choose one of {BOUNDARY_MODELS}")
+
+
 def _subpixel_boundary(px, flag, index, mm_per_px, window, resample_mm, bucket, max_bucket, notes, gray,
                        edge_level, dark) -> FrameBoundary:
     """The ``subpixel`` model of a contour (``boundary_from_contour``)."""
@@ -172,8 +177,7 @@ def frame_boundary(frame, *, index: int = 0, mm_per_px=1.0, window: int = DEFAUL
     Returns:
       A :class:`FrameBoundary`; several significant objects are noted in its ``notes``.
     """
-    if model not in BOUNDARY_MODELS:
-        raise ValueError(f"unknown boundary model {model!r}; choose one of {BOUNDARY_MODELS}")
+    _check_model(model)
     mask, info, contour, gray = segment_with_contour(frame, params or SegmentParams(), where=f"frame {index}")
     notes = ()
     if info.found and len(info.areas) > 1:
@@ -204,8 +208,7 @@ def iter_boundaries(frames, *, mm_per_px=1.0, window: int = DEFAULT_WINDOW, min_
     scale_xy(mm_per_px)
     if min_points < 4:
         raise ValueError(f"min_points must be >= 4, got {min_points}")
-    if model not in BOUNDARY_MODELS:
-        raise ValueError(f"unknown boundary model {model!r}; choose one of {BOUNDARY_MODELS}")
+    _check_model(model)
     stream = iter_frames(frames, allow_mixed_sizes=True)
     return (frame_boundary(frame, index=i, mm_per_px=mm_per_px, window=window, min_points=min_points,
                            resample_mm=resample_mm, bucket=bucket, max_bucket=max_bucket, params=params, model=model)
