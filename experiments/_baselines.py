@@ -1,6 +1,6 @@
 """Baselines for the GA benchmark: the paper's objective in numpy, and PyGAD / DEAP GAs.
 
-The objective is written here from DESIGN.md alone (not from jaxgrasp/objective.py), in
+The objective is written here from docs/design.md alone (not from jaxgrasp/objective.py), in
 vectorised float64 numpy, so it doubles as an independent cross-check of the JAX kernels
 (tests/test_baselines.py). For contacts i = 1..4 at p_i with inward unit normal a_i and
 moment m_i = (p_i - c) x a_i (the boundary's stored ``moments``):
@@ -16,7 +16,7 @@ moment m_i = (p_i - c) x a_i (the boundary's stored ``moments``):
          c_i = (-1)^(i+1) det(W without column i), closure iff every |c_i| > 1e-5 and all
          c_i share a sign. The 3x3 determinants are taken with ``numpy.linalg.det``.
 
-The GA baselines are configured as close to the paper (GA.M 1.1x as DESIGN.md reads it)
+The GA baselines are configured as close to the paper (GA.M 1.1x as docs/design.md reads it)
 as each library allows: generation size 60, four integer genes in [0, N), single-point
 crossover with probability 0.8, random-resetting mutation of every gene with probability
 0.12, roulette-wheel selection, elitism of one genome, at most 5000 generations, stop after
@@ -45,7 +45,7 @@ generation. What differs from GA.M, library by library:
 Penalties: ``penalty="paper"`` uses f as above. With -1e20 in the population,
 f - min f is (k_max - k) * 1e20 for a genome with k violations, and every feasible value
 (~1e3..1e4) is below half an ulp of 1e20 in float64: roulette keeps no pressure among
-feasible grasps (DESIGN.md's pitfall). ``penalty="zero"`` sets the fitness of infeasible
+feasible grasps (docs/design.md's pitfall). ``penalty="zero"`` sets the fitness of infeasible
 genomes to 0 instead (feasible ones keep their value, which may be negative for a 1-3
 moment split), so f - min f ranks feasible grasps by value.
 """

@@ -1,6 +1,6 @@
 """Which normal smoothing window k gives stable normals on pixel boundaries?
 
-DESIGN.md: the inward normal at point i is the left normal of x[i+k] - x[i-k]; pixel
+docs/design.md: the inward normal at point i is the left normal of x[i+k] - x[i-k]; pixel
 boundaries need k > 1. This script measures, for k = 1..8, the angular error of
 ``Boundary.from_points(points, window=k).normals`` on real pixel contours:
 

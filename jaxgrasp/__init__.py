@@ -24,7 +24,8 @@ __version__ = "0.1.0"
 
 #: The public API: each name and the module it lives in.
 _EXPORTS = {
-    **dict.fromkeys(["Boundary", "bucket_for", "pad_boundaries", "BUCKET_MULTIPLE", "MAX_BUCKET"], "boundary"),
+    **dict.fromkeys(["Boundary", "bucket_for", "pad_boundaries", "self_crossing", "BUCKET_MULTIPLE", "MAX_BUCKET"],
+                     "boundary"),
     **dict.fromkeys(["Contacts", "BoundaryScalars", "gather_contacts"], "contacts"),
     **dict.fromkeys(["FORM_CLOSURE_TOL", "form_closure", "accessibility_closure", "epsilon_quality",
                      "contact_wrenches", "closure_cofactors", "cofactors_of_contacts", "closure_of_cofactors",

@@ -5,7 +5,7 @@ leading axes) and are jit- and vmap-safe: to evaluate many boundaries at once, `
 over a batched :class:`~jaxgrasp.boundary.Boundary`. Indices are taken modulo
 ``boundary.count``, so padded slots are never read.
 
-Maths (DESIGN.md). Contact i sits at p_i with inward unit normal a_i; with c the area
+Maths (docs/design.md). Contact i sits at p_i with inward unit normal a_i; with c the area
 centroid and rho the largest distance from c to the boundary, its wrench is
 
     w_i = (a_x, a_y, m_i / rho),   m_i = (p_i - c) x a_i.
@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from .boundary import Boundary
+from .checks import check_kernel
 from .contacts import Contacts, gather_contacts, wrap_indices
 
 #: |c_i| <= FORM_CLOSURE_TOL counts as zero. float32 rounding of a cofactor of unit
@@ -51,6 +52,7 @@ def contact_wrenches(boundary: Boundary, indices) -> jax.Array:
     >>> contact_wrenches(sq, jnp.array([1, 3, 5, 7]))[0].tolist()  # bottom midpoint: pushes up
     [0.0, 1.0, 0.0]
     """
+    check_kernel("contact_wrenches", boundary, indices)
     con = gather_contacts(boundary, indices)
     return jnp.stack([jnp.stack(con.ax, -1), jnp.stack(con.ay, -1), jnp.stack(con.moment, -1) / boundary.rho], -1)
 
@@ -96,6 +98,7 @@ def closure_cofactors(boundary: Boundary, indices) -> jax.Array:
     Returns:
       (..., 4) array.
     """
+    check_kernel("closure_cofactors", boundary, indices)
     return jnp.stack(cofactors_of_contacts(gather_contacts(boundary, indices), boundary.rho), axis=-1)
 
 
@@ -134,6 +137,7 @@ def form_closure(boundary: Boundary, indices, tol: float = FORM_CLOSURE_TOL) -> 
     >>> bool(form_closure(sq, jnp.array([1, 3, 5, 7])))  # edge midpoints: the square can rotate
     False
     """
+    check_kernel("form_closure", boundary, indices)
     con = gather_contacts(boundary, indices)
     return closure_of_cofactors(cofactors_of_contacts(con, boundary.rho), tol)
 
@@ -153,6 +157,7 @@ def epsilon_quality(boundary: Boundary, indices, tol: float = FORM_CLOSURE_TOL) 
     Returns:
       float array (...).
     """
+    check_kernel("epsilon_quality", boundary, indices)
     return epsilon_of_contacts(gather_contacts(boundary, indices), boundary.rho, tol)
 
 
@@ -326,6 +331,7 @@ def robust_margin(boundary: Boundary, indices, angle_deg, slide_mm) -> jax.Array
     >>> bool(robust_margin(b, q, 0.0, 0.0) > 0), bool(robust_margin(b, q, 20.0, 0.0) > 0)
     (True, False)
     """
+    check_kernel("robust_margin", boundary, indices)
     con = gather_contacts(boundary, indices, turn=True)
     return margin_of_contacts(con, boundary.rho, tolerance(angle_deg, slide_mm))
 
@@ -366,6 +372,7 @@ def accessibility_closure(boundary: Boundary, indices, tol: float = ACCESSIBILIT
     >>> bool(accessibility_closure(sq, jnp.array([1, 3, 5, 7])))  # no translation escapes
     True
     """
+    check_kernel("accessibility_closure", boundary, indices)
     idx = wrap_indices(indices, boundary.count)
     return accessibility_of_arcs(boundary.freedom_start[idx], boundary.freedom_width[idx], tol)
 

@@ -21,8 +21,9 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Iterable, NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -37,23 +38,23 @@ from .vision import (
 )
 
 __all__ = [
-    "DATA_ENV",
     "CTC_FRAME_SHAPE",
     "CTC_SENTINEL_T",
+    "DATA_ENV",
     "DataNotFoundError",
-    "default_data_dir",
-    "data_path",
     "TrackFrame",
-    "parse_wkt_polygon",
-    "read_ctc_track",
-    "ctc_track_path",
     "ctc_boundaries",
     "ctc_masks_dir",
+    "ctc_track_path",
+    "data_path",
     "davis_annotations_dir",
-    "read_mask_folder",
-    "masks_to_frames",
+    "default_data_dir",
     "mask_boundaries",
+    "masks_to_frames",
     "mpeg7_paths",
+    "parse_wkt_polygon",
+    "read_ctc_track",
+    "read_mask_folder",
     "read_silhouette",
     "silhouette_boundaries",
 ]
@@ -127,8 +128,8 @@ class TrackFrame(NamedTuple):
     contour_px: np.ndarray
 
 
-_WKT_LINE = re.compile(r"^\s*(-?\d+)\s*;\s*(.*?)\s*$", re.S)
-_WKT_POLY = re.compile(r"^POLYGON\s*\(\s*\((.*?)\)(.*)\)$", re.S | re.I)
+_WKT_LINE = re.compile(r"^\s*(-?\d+)\s*;\s*(.*?)\s*$", re.DOTALL)
+_WKT_POLY = re.compile(r"^POLYGON\s*\(\s*\((.*?)\)(.*)\)$", re.DOTALL | re.IGNORECASE)
 
 
 def parse_wkt_polygon(text: str) -> np.ndarray:
@@ -277,7 +278,7 @@ def masks_to_frames(masks, *, object_value: int = 0, background_value: int = 255
     return np.where(m, np.uint8(object_value), np.uint8(background_value))
 
 
-_MASK_SEGMENT = dict(method="fixed", threshold=127, open_px=0, close_px=0)
+_MASK_SEGMENT = {"method": "fixed", "threshold": 127, "open_px": 0, "close_px": 0}
 
 
 def mask_boundaries(masks, *, object: str = "light", mm_per_px=1.0, window: int = DEFAULT_WINDOW,

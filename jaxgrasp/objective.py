@@ -10,7 +10,10 @@ m_i = (p_i - c) x a_i (mm), N_cw = #(m_i < 0), N_ccw = #(m_i > 0), and
     u2 = 1 if the contacts' polygon has zero area (all four collinear; the convex hull
          is used so that the order of the indices does not matter),
     u3 = 1 unless both clockwise and counter-clockwise moments exist,
-    u4 = 1 unless the grasp is in form closure (the exact test of closure.py).
+    u4 = 1 unless the grasp is in form closure (the exact test of closure.py),
+
+and, beyond the paper, u5 = 1 if a contact lies on a point that may not be a contact
+(``Boundary.graspable`` False: e.g. the frame's edge cutting the object off).
 
 Float32 cannot hold f + k * -1e20 apart from -1e20 * k, so the objective is kept as two
 exact parts: the number of violated constraints and the feasible value. Feasible grasps
@@ -26,6 +29,7 @@ import jax
 import jax.numpy as jnp
 
 from .boundary import Boundary
+from .checks import check_kernel
 from .closure import (FORM_CLOSURE_TOL, Tolerance, closure_of_cofactors, cofactors_of_contacts, epsilon_of_contacts,
                       robust_of_contacts)
 from .contacts import Contacts, gather_contacts
@@ -45,7 +49,7 @@ class ObjectiveTerms(NamedTuple):
     """Both exact parts of the paper's objective, each of shape (...)."""
 
     value: jax.Array  # (|M_cw| + |M_ccw|) / (N_cw - N_ccw + eps)
-    violations: jax.Array  # int32, u1 + u2 + u3 + u4
+    violations: jax.Array  # int32, u1 + u2 + u3 + u4 + u5
     form_closure: jax.Array  # bool, u4 == 0
     # with a robust tolerance: r / (1 + r) in [0, 0.5] for a grasp in exact form closure
     # that fails the robust test (r: ``robust_of_contacts``' margin ratio), else 0; the
@@ -65,7 +69,8 @@ def terms_of_contacts(con: Contacts, rho, min_separation_mm=0.0, tol: float = FO
 
     Args:
       con: ``Contacts`` (``contacts.gather_contacts``); their ``index`` fields must be
-        modulo count (u1 compares them), and with ``robust`` they carry ``turn_rate``.
+        modulo count (u1 compares them), and with ``robust`` they carry ``turn_rate``;
+        their ``graspable`` (None: every contact may be one) gives u5.
       rho: the boundary's torque arm (``Boundary.rho``).
       min_separation_mm: the smallest allowed distance between two contacts (u1).
       tol: the form-closure threshold (u4).
@@ -126,6 +131,9 @@ def terms_of_contacts(con: Contacts, rho, min_separation_mm=0.0, tol: float = FO
         u4 = ~test.robust
         near = jnp.where(closed & ~test.robust, test.ratio / (1.0 + test.ratio), 0.0)
     violations = u1.astype(jnp.int32) + u2.astype(jnp.int32) + u3.astype(jnp.int32) + u4.astype(jnp.int32)
+    if con.graspable is not None:  # u5: a contact on a point that is not the object's boundary
+        g = con.graspable
+        violations = violations + (~((g[0] & g[1]) & (g[2] & g[3]))).astype(jnp.int32)
     return ObjectiveTerms(value, violations, closed, near)
 
 
@@ -148,6 +156,7 @@ def paper_terms(
     Returns:
       ``ObjectiveTerms`` of arrays (...).
     """
+    check_kernel("paper_terms", boundary, indices)
     con = gather_contacts(boundary, indices, turn=robust is not None)
     return terms_of_contacts(con, boundary.rho, min_separation_mm, tol, robust=robust, objective=objective)
 
@@ -155,7 +164,7 @@ def paper_terms(
 def paper_objective(
     boundary: Boundary, indices, *, min_separation_mm=0.0, tol: float = FORM_CLOSURE_TOL
 ) -> jax.Array:
-    """The paper's eq. 2, maximized: value + (u1 + u2 + u3 + u4) * -1e20.
+    """The paper's eq. 2, maximized: value + (u1 + u2 + u3 + u4 + u5) * -1e20.
 
     Feasible grasps (all u_i = 0) return the value exactly; the order of infeasible
     grasps among themselves is lost in float32, as it is in the paper's float64.
@@ -174,6 +183,7 @@ def paper_objective(
     >>> float(paper_objective(sq, jnp.array([1, 3, 5, 7])))  # no moments, no closure: 2 x -1e20
     -2.0000000400817547e+20
     """
+    check_kernel("paper_objective", boundary, indices)
     t = paper_terms(boundary, indices, min_separation_mm=min_separation_mm, tol=tol)
     return penalized(t)
 

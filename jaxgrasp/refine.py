@@ -15,7 +15,9 @@ config's objective, and keeps the grasp feasible with log barriers:
   ``closure.robust_of_contacts``) and on the separation of every pair of contacts.
 
 An optax optimizer (Adam by default) runs ``steps`` steps in one ``lax.scan``; every step's
-grasp is checked with the exact robust test, and the best feasible one is kept. The result
+grasp is checked with the exact robust test (the feasibility every solver shares: a contact
+on a segment next to a point that may not be a contact, ``Boundary.graspable``, fails it),
+and the best feasible one is kept. The result
 replaces the start only where it is feasible and better (``improved``); otherwise the start
 is returned unchanged. Everything is jit- and vmap-safe over frames.
 """
@@ -29,9 +31,11 @@ import jax.numpy as jnp
 import optax
 
 from .boundary import Boundary
+from .checks import check_boundary, check_config, check_indices, check_type
 from .closure import (FORM_CLOSURE_TOL, accessibility_of_arcs, cofactors_of_contacts, contact_reach,
                       epsilon_of_contacts, face_areas_sq, margin_of_contacts)
 from .contacts import Contacts
+from .ga.batch import SolveResult
 from .ga.config import GAConfig, GAParams, GAStructure
 from .ga.fitness import tolerance_of
 from .objective import CONTACT_PAIRS, PAPER_EPS, penalized, terms_of_contacts
@@ -92,7 +96,9 @@ def contacts_at(boundary: Boundary, position) -> Contacts:
     """Contacts at continuous positions (..., 4) along the boundary's polyline: points,
     normals (renormalised) interpolated between the two neighbouring points, the turn rate
     the larger of theirs (a point's own on it); moments from the interpolated point and
-    normal."""
+    normal. A position between two points may be a contact only if both may
+    (``Boundary.graspable``; a point's own on it), so that no refined contact leaves the
+    graspable part of the boundary."""
     n = boundary.count
     u = jnp.mod(position, n.astype(position.dtype))
     i = jnp.floor(u).astype(jnp.int32)
@@ -103,12 +109,14 @@ def contacts_at(boundary: Boundary, position) -> Contacts:
     a = a / jnp.linalg.norm(a, axis=-1, keepdims=True)
     d = p - boundary.centroid
     m = d[..., 0] * a[..., 1] - d[..., 1] * a[..., 0]
-    turn = jnp.where(t[..., 0] > 0, jnp.maximum(boundary.turn_rate[i], boundary.turn_rate[j]), boundary.turn_rate[i])
+    between = t[..., 0] > 0
+    turn = jnp.where(between, jnp.maximum(boundary.turn_rate[i], boundary.turn_rate[j]), boundary.turn_rate[i])
+    graspable = boundary.graspable[i] & (boundary.graspable[j] | ~between)
     field = lambda x: tuple(x[..., k] for k in range(4))  # noqa: E731
     # index: the nearest point, so that u1's "distinct" compares contacts, not indices
     near = jnp.where(t[..., 0] < 0.5, i, j)
     return Contacts(field(p[..., 0]), field(p[..., 1]), field(a[..., 0]), field(a[..., 1]), field(m), field(near),
-                    field(turn))
+                    field(turn), graspable=field(graspable))
 
 
 def _surrogate(con: Contacts, rho, signs, denom, params: GAParams, structure: GAStructure, config: RefineConfig,
@@ -165,6 +173,11 @@ def refine(boundary: Boundary, indices, params: GAParams, structure: GAStructure
     >>> bool(out.value >= r.value)
     True
     """
+    check_boundary("refine", boundary, (2,), hint="refine_frames refines a batch")
+    check_indices("refine", indices)
+    check_type("refine", "params", params, GAParams, hint="GAConfig.params() gives them")
+    check_type("refine", "structure", structure, GAStructure, hint="GAConfig.structure() gives it")
+    check_config("refine", "config", config, RefineConfig)
     start = jnp.asarray(indices, jnp.float32)
     con0 = contacts_at(boundary, start)
     rho = boundary.rho
@@ -239,6 +252,7 @@ def refine_results(boundaries: Boundary, results, params: GAParams, structure: G
         indices=pick(out.indices, results.indices), points=pick(out.points, results.points),
         normals=pick(out.normals, results.normals), objective=pick(penalized(terms), results.objective),
         value=pick(terms.value, results.value), violations=pick(terms.violations, results.violations),
+        feasible=pick(terms.violations == 0, results.feasible),
         epsilon=pick(eps, results.epsilon), robust_margin=pick(out.robust_margin, results.robust_margin),
         form_closure=pick(terms.form_closure, results.form_closure),
         accessibility_closure=pick(access, results.accessibility_closure), refined=better)
@@ -261,4 +275,10 @@ def refine_frames(boundaries: Boundary, results, ga: GAConfig, config: RefineCon
     Returns:
       The ``SolveResult``, refined where that helps (``refined``).
     """
+    check_boundary("refine_frames", boundaries, (3,), name="boundaries", hint="refine refines one grasp")
+    check_type("refine_frames", "results", results, SolveResult, hint="solve_batch's answer for these boundaries")
+    check_config("refine_frames", "ga", ga, GAConfig)
+    check_config("refine_frames", "config", config, RefineConfig)
+    if params is not None:
+        check_type("refine_frames", "params", params, GAParams)
     return _refine_jit(boundaries, results, ga.params() if params is None else params, ga.structure(), config)

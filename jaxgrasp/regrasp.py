@@ -16,7 +16,9 @@ Initial generation of a warm frame (generation size m):
     that jumped elsewhere (a new side grew, the previous optimum became infeasible).
 
 Mapping a contact onto the new boundary: ``position`` takes the nearest new boundary
-point (mm); ``arclength`` keeps the contact's fraction of the perimeter from point 0.
+point (mm); ``arclength`` keeps the contact's fraction of the perimeter from point 0. Either
+takes only points that may be contacts (``Boundary.graspable``), where the new boundary has
+any.
 """
 from __future__ import annotations
 
@@ -30,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .boundary import Boundary
+from .checks import check_boundary, check_config, check_type
 from .ga.config import POLISHES, GAConfig, GAParams, GAStructure, dataclass_from_table
 from .ga.fitness import matched_travel
 from .ga.loop import run_frame
@@ -171,7 +174,8 @@ def map_contacts(prev: Boundary, indices, new: Boundary, mapping: str = "positio
         perimeter from point 0).
 
     Returns:
-      int32 indices (..., 4) on ``new``, each in [0, new.count).
+      int32 indices (..., 4) on ``new``, each in [0, new.count): the nearest of its points
+      that may be contacts (``Boundary.graspable``; of all its points if none may).
 
     >>> import jaxgrasp as jg
     >>> a = jg.Boundary.from_points([[0, 0], [10, 0], [10, 10], [0, 10]], window=1)
@@ -183,6 +187,8 @@ def map_contacts(prev: Boundary, indices, new: Boundary, mapping: str = "positio
         raise ValueError(f"unknown mapping {mapping!r}; choose one of {MAPPINGS}")
     idx = jnp.mod(jnp.asarray(indices, jnp.int32), prev.count)
     valid = jnp.arange(new.points.shape[-2]) < new.count
+    allowed = valid & new.graspable  # a warm start never seeds a contact off the object's boundary
+    valid = jnp.where(jnp.any(allowed, axis=-1, keepdims=True), allowed, valid)
     if mapping == "position":
         p = prev.points[idx]  # (..., 4, 2)
         d2 = jnp.sum(jnp.square(p[..., None, :] - new.points), axis=-1)  # (..., 4, bucket)
@@ -368,13 +374,16 @@ def track(
     Returns:
       ``TrackResult`` with leading axes (S, T) (a single sequence keeps S = 1).
     """
-    config = config or GAConfig()
-    tracking = tracking or TrackConfig()
-    if not isinstance(config, GAConfig) or not isinstance(tracking, TrackConfig):
-        raise TypeError("track takes a GAConfig (config) and a TrackConfig (tracking)")
+    check_boundary("track", frames, (3, 4), name="frames", hint="pad_boundaries(..., shape=(S, T)) builds one")
+    config = GAConfig() if config is None else config
+    tracking = TrackConfig() if tracking is None else tracking
+    check_config("track", "config", config, GAConfig)
+    check_config("track", "tracking", tracking, TrackConfig)
+    if refine is not None:
+        check_config("track", "refine", refine, RefineConfig)
+    if carry is not None:
+        check_type("track", "carry", carry, TrackCarry, hint="a previous chunk's TrackResult.carry")
     warm_config = tracking.warm_config(config)
-    if not isinstance(frames, Boundary) or frames.points.ndim not in (3, 4):
-        raise ValueError("track takes a Boundary batch with leading axes (T,) or (S, T)")
     if frames.points.ndim == 3:
         frames = jax.tree_util.tree_map(lambda x: x[None], frames)
     n_seq, n_frames = frames.points.shape[:2]
@@ -391,7 +400,8 @@ def track(
     if carry is None:
         carry = initial_carry(frames)
     cold_first = bool(warm) and not bool(np.all(np.asarray(carry.have_prev)))
+    masked = not frames.all_graspable()  # every point graspable: the generations skip gathering the mask
     return _track_jit(frames, lengths, keys, carry, jnp.int32(frame_offset), config.params(), warm_config.params(),
-                      jnp.float32(tracking.mutant_radius), config.structure(),
-                      warm_config.structure() if warm else None, cold_first, tracking.mapping, n_mutants, use_travel,
-                      refine, tracking.cold_retry)
+                      jnp.float32(tracking.mutant_radius), config.structure()._replace(masked=masked),
+                      warm_config.structure()._replace(masked=masked) if warm else None, cold_first, tracking.mapping,
+                      n_mutants, use_travel, refine, tracking.cold_retry)

@@ -23,7 +23,7 @@ suite, deterministically for a seed, in plain numpy (host code, no I/O):
   t deformation steps.
 
 Everything is counter-clockwise (interior on the left), in mm, x right, y up, without
-repeated consecutive points and without a closing duplicate (DESIGN.md).
+repeated consecutive points and without a closing duplicate (docs/design.md).
 
 >>> suite = synthetic_suite(0)
 >>> len(suite), len(suite.sequences), len(suite.sequences[0])

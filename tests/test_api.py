@@ -14,7 +14,7 @@ import jaxgrasp as jg
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "jaxgrasp"
 
-#: The names DESIGN.md promises at the top level.
+#: The names docs/design.md promises at the top level.
 DESIGN_NAMES = {"Boundary", "pad_boundaries", "form_closure", "accessibility_closure", "epsilon_quality",
                 "paper_objective", "GAConfig", "solve", "solve_batch", "exhaustive", "track", "synthetic_suite"}
 

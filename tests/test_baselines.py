@@ -1,7 +1,7 @@
 """Tests for experiments/_baselines.py: the numpy objective against the JAX kernels, and
 smoke tests of the PyGAD / DEAP baselines.
 
-The numpy objective (float64, written from DESIGN.md, 3x3 determinants by
+The numpy objective (float64, written from docs/design.md, 3x3 determinants by
 numpy.linalg.det) is an independent cross-check of jaxgrasp.paper_terms / paper_objective
 (float32, cofactors expanded from 2x2 minors). They must agree exactly on feasibility and
 form closure and within 1e-4 on the value. The violation count can differ in one place

@@ -113,7 +113,7 @@ def test_roulette_follows_weights_and_handles_zeros():
 
 
 def test_paper_selection_loses_pressure_among_feasible():
-    """The pitfall of DESIGN.md: with -1e20 penalties, f - min f is the same for every
+    """The pitfall of docs/design.md: with -1e20 penalties, f - min f is the same for every
     feasible genome in float32; the 'feasible' selection keeps the differences."""
     keys = jnp.array([6000.0, 6500.0, 7000.0, -1e20, -2e20, -1e20], jnp.float32)
     w_paper = operators.selection_weights(keys, jnp.int32(1), jg.GAConfig(selection="paper").structure())

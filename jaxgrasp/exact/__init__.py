@@ -8,7 +8,8 @@
 :func:`exhaustive` enumerates every grasp i < j < k < l of a boundary with N points inside
 one jit-compiled program and returns the best one under the GA's own ranking
 (``objective.fitness``): feasible grasps (four distinct contacts at least
-``min_separation_mm`` apart, not all collinear, both moment senses, exact form closure)
+``min_separation_mm`` apart, not all collinear, both moment senses, exact form closure, on
+points that may be contacts: ``Boundary.graspable``)
 by the paper's value, or by the epsilon quality with ``objective="epsilon"``; infeasible
 grasps below all feasible ones.
 
@@ -24,16 +25,16 @@ i < j < k < l are
 
 and form closure is "all four beyond the tolerance, one sign". The collinearity test
 (u2) is a test of the four triples, the separation test (u1) one of the six pairs, each
-inside some triple, and form closure implies both moment senses (u3: W c = 0 with c > 0
+inside some triple, the graspable test (u5) one of the four points, and form closure implies both moment senses (u3: W c = 0 with c > 0
 makes sum_m c_m m_m / rho = 0, which needs both signs). So the feasibility of a
 quadruple is the AND of four facts about its triples.
 
 The index range is cut into tiles of T points (``tile``, default 16). For every
 tile triple A <= B <= C one pass computes the T^3 tensor of F once and keeps one byte per
 index triple (a, b, c) (bit 0: F > tol, bit 1: F < -tol, bit 2: maybe collinear; the byte
-is 0 unless a < b < c < N and all three pairs are separated), and the same bits packed
-along c into uint32 words. The quadruples are then enumerated in boxes of tiles
-I <= J <= K <= L (T^4 slots; the multisets are ranked in colex order, so the boxes of a
+is 0 unless a < b < c < N, all three pairs are separated and all three points may be
+contacts, ``Boundary.graspable``), and the same bits packed along c into uint32 words. The
+quadruples are then enumerated in boxes of tiles I <= J <= K <= L (T^4 slots; the multisets are ranked in colex order, so the boxes of a
 smaller N are a prefix): for each (i, j, k) of a box, the AND of three words (those of
 (i, j, l), (i, k, l), (j, k, l)), chosen by the sign of c_3, has one bit per l of the tile
 at which the quadruple is in form closure; popcount counts them. A box thus costs O(T^3)

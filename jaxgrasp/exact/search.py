@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..boundary import TURN_REACH_MM, Boundary
+from ..checks import check_boundary
 from ..closure import FORM_CLOSURE_TOL, Tolerance, epsilon_of_contacts, margin_of_contacts, point_reach, tolerance
 from ..contacts import gather_contacts
 from ..objective import COLLINEAR_RTOL, PAPER_EPS, penalized, terms_of_contacts
@@ -36,7 +37,9 @@ class ExhaustiveResult(NamedTuple):
       indices: (4,) int32, the optimal quadruple, sorted (i < j < k < l).
       objective: the paper's f of it (value + violations * -1e20).
       value: the feasible part of f, (|M_cw| + |M_ccw|) / (N_cw - N_ccw + 0.01).
-      violations: u1 + u2 + u3 + u4 (0 = feasible).
+      violations: u1 + u2 + u3 + u4 + u5 (0 = feasible).
+      feasible: violations == 0: the optimum meets every constraint (separation, robust
+        closure with a tolerance, ...); False when no quadruple does.
       form_closure: the exact test.
       epsilon: its Ferrari-Canny quality.
       robust_margin: epsilon - the largest wrench perturbation of the tolerance (> 0: it
@@ -57,6 +60,7 @@ class ExhaustiveResult(NamedTuple):
     objective: float
     value: float
     violations: int
+    feasible: bool
     form_closure: bool
     epsilon: float
     robust_margin: float
@@ -92,9 +96,10 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
     rho = boundary.rho
     f32 = jnp.float32
     take = jnp.arange(padded, dtype=jnp.int32) % count
+    graspable = boundary.graspable[take]
     columns = [boundary.points[take, 0], boundary.points[take, 1], boundary.normals[take, 0],
-               boundary.normals[take, 1], boundary.moments[take]]
-    pts = TilePoints(jnp.stack(columns, axis=-1).reshape(n_tiles_max, tile, 5))
+               boundary.normals[take, 1], boundary.moments[take], graspable.astype(f32)]
+    pts = TilePoints(jnp.stack(columns, axis=-1).reshape(n_tiles_max, tile, len(columns)))
     min_sep = jnp.asarray(min_separation_mm, f32)
     min_sep2 = jnp.square(min_sep)
     valid_pt = jnp.arange(padded) < count
@@ -126,8 +131,8 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
     bi, bj, bk, bl = (boxes[:, q] for q in range(4))
     ranks = jnp.stack([rank3(bi, bj, bk, tables3), rank3(bi, bj, bl, tables3),
                        rank3(bi, bk, bl, tables3), rank3(bj, bk, bl, tables3)], axis=-1)
-    if objective == "paper":  # f <= (|m_i| + |m_j| + |m_k| + |m_l|) / 0.01
-        tile_max = jnp.max(am.reshape(n_tiles_max, tile), axis=1)
+    if objective == "paper":  # f <= (|m_i| + |m_j| + |m_k| + |m_l|) / 0.01, over points that may be contacts
+        tile_max = jnp.max(jnp.where(graspable, am, 0.0).reshape(n_tiles_max, tile), axis=1)
         bound = jnp.sum(tile_max[boxes], axis=1) / PAPER_EPS
     else:  # epsilon <= the smallest of the four triples' largest face epsilon
         bound = jnp.min(cache.top[ranks], axis=1)
@@ -317,7 +322,7 @@ def exhaustive(
 ) -> ExhaustiveResult:
     """The global optimum over all C(N, 4) quadruples i < j < k < l of one boundary.
 
-    The ranking is the GA's (objective.fitness): feasible grasps (u1..u4 all 0,
+    The ranking is the GA's (objective.fitness): feasible grasps (u1..u5 all 0,
     ``min_separation_mm`` included) by the paper's value (eq. 2) or, with
     ``objective="epsilon"``, by the Ferrari-Canny epsilon quality; every feasible grasp
     ranks above every infeasible one, and those rank by their number of violations. Ties
@@ -343,6 +348,7 @@ def exhaustive(
       An :class:`ExhaustiveResult` of host values.
 
     Raises:
+      TypeError: if ``boundary`` is not a ``Boundary``.
       ValueError: for an unknown objective, a batched boundary, a bucket above 1024, or
         a tile or top_k out of range.
 
@@ -357,8 +363,7 @@ def exhaustive(
     """
     if objective not in OBJECTIVES:
         raise ValueError(f"unknown objective {objective!r}; choose one of {OBJECTIVES}")
-    if not isinstance(boundary, Boundary) or boundary.points.ndim != 2:
-        raise ValueError("exhaustive takes one unbatched Boundary (index a batch with .select(i))")
+    check_boundary("exhaustive", boundary, (2,), hint="index a batch with .select(i)")
     if boundary.bucket > MAX_EXHAUSTIVE_BUCKET:
         raise ValueError(
             f"exhaustive accepts buckets up to {MAX_EXHAUSTIVE_BUCKET} points, got {boundary.bucket}; "
@@ -392,6 +397,7 @@ def exhaustive(
         objective=float(out["objective"]),
         value=float(out["value"]),
         violations=int(out["violations"]),
+        feasible=int(out["violations"]) == 0,
         form_closure=bool(out["form_closure"]),
         epsilon=float(out["epsilon"]),
         robust_margin=float(out["robust_margin"]),

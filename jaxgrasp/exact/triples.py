@@ -3,7 +3,8 @@
 For every tile triple A <= B <= C, one pass computes the T^3 tensor of
 F(a, b, c) = r_a d_bc - r_b d_ac + r_c d_ab (a cofactor of any quadruple holding the three
 contacts) and keeps one code byte per index triple (``POS``: F > tol, ``NEG``: F < -tol,
-``FLAT``: maybe collinear; 0 unless a < b < c < N and all three pairs are separated), the
+``FLAT``: maybe collinear; 0 unless a < b < c < N, all three pairs are separated and all
+three points may be contacts: ``Boundary.graspable``, u5 of ``objective.terms_of_contacts``), the
 same bits packed along c into uint32 words, and for the epsilon objective the largest
 face epsilon of the triple.
 """
@@ -26,21 +27,21 @@ LIVE = POS | NEG
 class TilePoints(NamedTuple):
     """Per-point data padded to a multiple of the tile (slots >= count are masked)."""
 
-    table: jax.Array  # (n_tiles, T, 5): x, y, a_x, a_y, m of each tile
+    table: jax.Array  # (n_tiles, T, 6): x, y, a_x, a_y, m, graspable (1.0 or 0.0) of each tile
 
 
 def tile_fields(pts: TilePoints, tiles, axes, tile: int):
-    """Contacts (x, y, a_x, a_y, m, index) of tiles[q] varying along axes[q] of a 3-D
-    tensor (one gather of the tile rows)."""
+    """Contacts (x, y, a_x, a_y, m, graspable, index) of tiles[q] varying along axes[q] of a
+    3-D tensor (one gather of the tile rows)."""
     rows = pts.table[jnp.stack(tiles)]
     base = jnp.arange(tile, dtype=jnp.int32)
-    fields = [[] for _ in range(6)]
+    fields = [[] for _ in range(7)]
     for q, axis in enumerate(axes):
         shape = [1, 1, 1]
         shape[axis] = tile
-        for f in range(5):
+        for f in range(6):
             fields[f].append(rows[q, :, f].reshape(shape))
-        fields[5].append((tiles[q] * tile + base).reshape(shape))
+        fields[6].append((tiles[q] * tile + base).reshape(shape))
     return fields
 
 
@@ -57,7 +58,7 @@ def triple_tensors(pts: TilePoints, tiles, tile, rho, count, min_sep2, flat_tol,
     (A, B, C): a along axis 1, b along axis 2, c along axis 0 (the pack axis). With a
     ``threshold`` (epsilon), the sign bits are cleared where the face's epsilon is below
     it: the count of such codes is the count of quadruples whose epsilon reaches it."""
-    px, py, ax, ay, m, idx = tile_fields(pts, tiles, (1, 2, 0), tile)
+    px, py, ax, ay, m, grasp, idx = tile_fields(pts, tiles, (1, 2, 0), tile)
     # closure.cofactors_of_contacts on contacts (a, a, b, c): its c_0 is F(a, b, c)
     con = Contacts(*(tuple(f[q] for q in (0, 0, 1, 2)) for f in (px, py, ax, ay, m, idx)))
     f = cofactors_of_contacts(con, rho)[0]
@@ -66,6 +67,9 @@ def triple_tensors(pts: TilePoints, tiles, tile, rho, count, min_sep2, flat_tol,
         return jnp.square(px[p] - px[q]) + jnp.square(py[p] - py[q]) >= min_sep2
 
     mask = (idx[0] < idx[1]) & (idx[1] < idx[2]) & (idx[2] < count) & sep(0, 1) & sep(0, 2) & sep(1, 2)
+    # u5: a quadruple is closed only if its four triples' codes are, so it never holds a
+    # point that may not be a contact
+    mask = mask & (grasp[0] > 0) & (grasp[1] > 0) & (grasp[2] > 0)
     cross = (px[1] - px[0]) * (py[2] - py[0]) - (py[1] - py[0]) * (px[2] - px[0])
     tol = FORM_CLOSURE_TOL
     code = (

@@ -16,6 +16,7 @@ import numpy as np
 from jax.sharding import PartitionSpec as P
 
 from ..boundary import Boundary
+from ..checks import check_boundary, check_config, check_type
 from ..closure import FORM_CLOSURE_TOL, accessibility_of_arcs, epsilon_of_contacts, margin_of_contacts
 from ..contacts import TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH, RowTable, contact_table, contacts_of_rows, take_rows
 from ..objective import penalized, terms_of_contacts
@@ -37,7 +38,8 @@ class SolveResult(NamedTuple):
     normals: jax.Array  # (4, 2) inward unit normals
     objective: jax.Array  # the paper's f (value + violations * -1e20)
     value: jax.Array  # the feasible part of f, exact
-    violations: jax.Array  # int32, u1 + u2 + u3 + u4 (0 = feasible), u4 robust with a tolerance
+    violations: jax.Array  # int32, u1 + u2 + u3 + u4 + u5 (0 = feasible), u4 robust with a tolerance
+    feasible: jax.Array  # bool, violations == 0: the grasp meets every constraint of the config
     epsilon: jax.Array  # Ferrari-Canny quality
     robust_margin: jax.Array  # epsilon - the largest wrench perturbation of the config's tolerance
     form_closure: jax.Array  # bool, exact test
@@ -57,7 +59,7 @@ def finalize_frames(boundaries, states, params, structure: GAStructure, historie
     The polish runs frame by frame (vmapped, or ``lax.map`` for the pair and triple
     polish, whose N^2 trials per frame run much slower vmapped over frames on the CPU and
     take memory per frame); the results are then gathered for all frames at once from
-    one table of contact rows (``contact_table`` of all frames, (F x bucket, 8)), not
+    one table of contact rows (``contact_table`` of all frames, (F x bucket, 9)), not
     vmapped: a vmapped gather compiles to several kernels per field.
     """
     n, bucket = boundaries.points.shape[:2]
@@ -73,7 +75,7 @@ def finalize_frames(boundaries, states, params, structure: GAStructure, historie
         bad = jnp.zeros_like(bad)  # polish works on positions: exactly four fingers
     table = contact_table(boundaries).reshape(n * bucket, -1)
     cols = [idx[:, j] for j in range(4)]
-    rows = [take_rows(RowTable(table, np.arange(n, dtype=np.int32) * bucket), c) for c in cols]  # (F, 8)
+    rows = [take_rows(RowTable(table, np.arange(n, dtype=np.int32) * bucket), c) for c in cols]  # (F, 9)
     con = contacts_of_rows(rows, cols, structure.robust)
     robust = tolerance_of(params) if structure.robust else None
     terms = terms_of_contacts(con, boundaries.rho, params.min_separation_mm, FORM_CLOSURE_TOL, robust=robust)
@@ -88,6 +90,7 @@ def finalize_frames(boundaries, states, params, structure: GAStructure, historie
         objective=penalized(terms),
         value=terms.value,
         violations=terms.violations,
+        feasible=terms.violations == 0,
         epsilon=epsilon,
         robust_margin=margin,
         form_closure=terms.form_closure,
@@ -187,9 +190,11 @@ def solve_batch(
     Returns:
       A ``SolveResult`` with a leading axis F on every field.
     """
-    config = config or GAConfig()
-    if not isinstance(boundaries, Boundary) or boundaries.points.ndim != 3:
-        raise ValueError("solve_batch takes a batched Boundary (use pad_boundaries); for one frame use solve")
+    config = GAConfig() if config is None else config
+    check_boundary("solve_batch", boundaries, (3,), name="boundaries", hint="for one frame use solve")
+    check_config("solve_batch", "config", config, GAConfig)
+    if params is not None:
+        check_type("solve_batch", "params", params, GAParams, hint="config.params() gives one to edit")
     n = boundaries.points.shape[0]
     if keys is None:
         raise ValueError("solve_batch needs keys: pass jax.random.key(seed) or one key per frame")
@@ -206,7 +211,8 @@ def solve_batch(
         raise ValueError(f"slots must be a positive integer, got {slots!r}")
     devices = frame_devices(devices, n)
     mesh = frame_mesh(devices)
-    structure = config.structure()
+    # every point graspable (the usual case): the generations skip gathering the mask
+    structure = config.structure()._replace(masked=not boundaries.all_graspable())
     total = n
     if mesh is None:  # on the one device asked for (arrays on others would take the program there)
         boundaries, params, keys, init = jax.device_put((boundaries, params, keys, init), devices[0])
@@ -241,8 +247,12 @@ def solve(boundary: Boundary, config: GAConfig | None = None, key=None, init=Non
     >>> bool(r.form_closure), int(r.violations)
     (True, 0)
     """
+    check_boundary("solve", boundary, (2,), hint="use solve_batch, or .select(i) for one frame")
+    if config is not None:
+        check_config("solve", "config", config, GAConfig)
     if key is None:
         raise ValueError("solve needs a key: pass jax.random.key(seed)")
+    check_keys(key, 1, "solve")
     batch = jax.tree_util.tree_map(lambda x: x[None], boundary)
     init = None if init is None else jnp.asarray(init)[None]
     out = solve_batch(batch, config, jnp.asarray(key)[None] if jnp.ndim(key) == 0 else key, init, **kwargs)

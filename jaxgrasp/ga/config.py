@@ -240,6 +240,11 @@ class GAStructure(NamedTuple):
     gene_sampling: str = "moment"
     objective: str = "paper"
     robust: bool = True
+    # some point of the frames may not be a contact (Boundary.graspable): the fitness gathers
+    # the mask (u5 of objective.terms_of_contacts). False, set by solve_batch and track where
+    # every point of their frames is graspable, skips that gather: u5 is 0 there, the answer
+    # the same and each generation cheaper
+    masked: bool = True
 
 
 class GAParams(NamedTuple):

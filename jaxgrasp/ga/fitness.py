@@ -31,7 +31,8 @@ def evaluate(boundary: FrameLike, genomes, params: GAParams, structure: GAStruct
       boundary: one ``Boundary``, or its ``BoundaryScalars`` with a shared ``table``.
       genomes: (..., 4) positions or (..., bucket) bits.
       params: ``GAParams`` (min separation, travel weight, robust tolerance).
-      structure: the encoding, the objective and whether feasibility is robust.
+      structure: the encoding, the objective, whether feasibility is robust and whether the
+        frames may hold points that are not graspable (``masked``: u5 is gathered).
       table: optional contact table (``contacts.gather_contacts``; with ``structure.robust``
         a column table needs the reach column: ``reach_of``).
       reference: optional (4, 2) points of the previous frame's grasp: a feasible genome's
@@ -44,7 +45,7 @@ def evaluate(boundary: FrameLike, genomes, params: GAParams, structure: GAStruct
       (``ObjectiveTerms`` (...), fitness (...)).
     """
     idx, bad_bits = decode(genomes, structure)
-    con = gather_contacts(boundary, idx, table, in_range=in_range, turn=structure.robust)
+    con = gather_contacts(boundary, idx, table, in_range=in_range, turn=structure.robust, graspable=structure.masked)
     terms = terms_of_contacts(con, boundary.rho, params.min_separation_mm, FORM_CLOSURE_TOL,
                               robust=tolerance_of(params) if structure.robust else None,
                               objective=structure.objective)

@@ -1,6 +1,6 @@
 """The GA of one frame: its state, one generation (GA.M's iteration), and a run to its stop.
 
-GA.M, as DESIGN.md spells it out, per iteration t = 1, 2, ...:
+GA.M, as docs/design.md spells it out, per iteration t = 1, 2, ...:
 
 1. evaluate all m genomes (t = 1: m genomes drawn uniformly, or seeded by ``init``);
 2. elitism ``paper``: the worst genome of the new generation is replaced by the previous

@@ -14,6 +14,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..checks import type_name
+
 _GOLDEN = 0x9E3779B9
 
 
@@ -66,9 +68,18 @@ def generation_uniforms(seed, generation, m: int):
 
 def check_keys(keys, n: int, name: str = "solve_batch"):
     """``keys`` as one typed jax.random key or n of them, else a ValueError naming ``name``."""
-    keys = jnp.asarray(keys)
-    if not jnp.issubdtype(keys.dtype, jax.dtypes.prng_key):
-        raise ValueError(f"{name}: keys must be jax.random.key values (new-style typed keys)")
+    given = keys
+    try:
+        keys = jnp.asarray(keys)
+    except (TypeError, ValueError):
+        keys = None
+    if keys is None or not jnp.issubdtype(keys.dtype, jax.dtypes.prng_key):
+        legacy = keys is not None and keys.dtype == jnp.uint32 and keys.shape[-1:] == (2,)
+        hint = ("a legacy uint32 key: jax.random.wrap_key_data(k) converts it" if legacy
+                else "jax.random.key(seed) makes one")
+        got = type_name(given) + (f" of dtype {given.dtype}" if hasattr(given, "dtype") else "")
+        raise ValueError(f"{name}: keys must be jax.random.key values (new-style typed keys: jax.random.key(seed)), "
+                         f"got {got} ({hint})")
     if keys.ndim not in (0, 1) or (keys.ndim == 1 and keys.shape[0] != n):
         raise ValueError(f"{name}: need one key or {n} keys, got shape {keys.shape}")
     return keys

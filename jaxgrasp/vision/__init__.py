@@ -5,9 +5,9 @@ into object and background, the object's edge is traced, and the edge pixels, in
 the GA's design variables::
 
     iter_frames / load_frames      video file, image folder, glob, list of paths, arrays
-      -> segment                   bool mask, object = True (Otsu, dark object by default)
+      -> segment                   bool mask, object = True (Otsu; polarity auto: the background is on the edge)
       -> extract_boundary          ordered outer contour pixels (column, row), 8-connected
-      -> pixels_to_mm              x = col * s, y = (H - 1 - row) * s  (y up, DESIGN.md)
+      -> pixels_to_mm              x = col * s, y = (H - 1 - row) * s  (y up, docs/design.md)
       -> Boundary.from_points      (boundary.py)
 
 One concept per module:
@@ -17,7 +17,7 @@ One concept per module:
     frames        to_gray, reading one image, opening and decoding videos
     discovery     file kinds, natural sort, the frame files of a folder or glob, skip warnings
     sources       frame sources: iter_frames, iter_chunks, load_frames
-    recordings    the command line's inputs: Recording, resolve_inputs, iter_recording
+    recordings    the command line's inputs: Recording, resolve_inputs, iter_recording, RecordingFrames
     segmentation  segment, SegmentParams, SegmentInfo
     contours      extract_boundary, orientation, resample
     subpixel      the outline at sub-pixel precision: threshold crossings, a smooth curve
@@ -41,7 +41,7 @@ _EXPORTS = {
                      "FrameFiles", "frame_files", "warn_skipped", "folder_frame_files", "glob_frame_files"],
                     "discovery"),
     **dict.fromkeys(["iter_frames", "iter_chunks", "load_frames"], "sources"),
-    **dict.fromkeys(["Recording", "Frame", "resolve_inputs", "iter_recording"], "recordings"),
+    **dict.fromkeys(["Recording", "Frame", "RecordingFrames", "resolve_inputs", "iter_recording"], "recordings"),
     **dict.fromkeys(["METHODS", "OBJECTS", "SegmentParams", "SegmentInfo", "segment", "segment_with_contour"],
                     "segmentation"),
     **dict.fromkeys(["Contour", "extract_boundary", "ccw_on_screen", "touches_border", "resample"], "contours"),

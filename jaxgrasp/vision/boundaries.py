@@ -38,7 +38,9 @@ class FrameBoundary(NamedTuple):
         ``boundary.points[i]`` is ``pixels_to_mm(contour_px[i])``. Empty (0, 2) when
         there was no object.
       touches_border: the object reaches the frame's edge (a flag, not a failure: the
-        object may be cut off by the field of view).
+        object may be cut off by the field of view). The boundary's points on the edge
+        (``contours.on_border``) are then not graspable (``Boundary.graspable``): the
+        frame's edge is not the object's, so no solver puts a contact there.
       image_shape: (H, W) of the frame.
       mm_per_px: the scale used.
       notes: remarks that are not failures (e.g. several significant objects).
@@ -78,7 +80,10 @@ def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=
     is the ``subpixel`` model: the threshold crossings next to the contour pixels, a smooth
     closed curve fitted to them, and the boundary sampled from the curve with its normals
     (about one point a pixel). Without, it is the contour's pixel centres with window-k
-    normals (the ``pixels`` model, the paper's).
+    normals (the ``pixels`` model, the paper's). Either way, the points on the frame's edge
+    (``contours.on_border``: the contour pixels there, or the curve's points in those
+    pixels when the contour reaches the edge) are not graspable (``Boundary.graspable``);
+    resampling carries the flags.
 
     Args:
       contour_px: (N, 2) (column, row) pixels, in order (either orientation).
@@ -112,7 +117,7 @@ def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=
     px = px.astype(np.int32) if np.issubdtype(px.dtype, np.integer) else px
     if len(px) > 1 and np.array_equal(px[0], px[-1]):
         px = px[:-1]  # a repeated closing pixel
-    px = ccw_on_screen(px)
+    px = ccw_on_screen(contours.largest_loop(px) if np.issubdtype(px.dtype, np.integer) else px)
     flag = contours.touches_border(px, (h, w)) if touches_border is None else bool(touches_border)
 
     def failed(reason):
@@ -124,13 +129,14 @@ def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=
         return _subpixel_boundary(px, flag, index, mm_per_px, window, resample_mm, bucket, max_bucket, notes, gray,
                                   edge_level, dark)
     pts = pixels_to_mm(px, h, mm_per_px)
+    graspable = ~contours.on_border(px, (h, w))  # the frame's edge is not the object's boundary
     if resample_mm is not None:
         try:
-            pts = resample(pts, resample_mm)
+            pts, graspable = resample(pts, resample_mm, graspable=graspable)
         except ValueError as err:
             return failed(f"cannot resample the boundary: {err}")
     try:
-        b = Boundary.from_points(pts, window=window, bucket=bucket, max_bucket=max_bucket)
+        b = Boundary.from_points(pts, graspable=graspable, window=window, bucket=bucket, max_bucket=max_bucket)
     except ValueError as err:
         return failed(f"invalid boundary: {err}")
     return FrameBoundary(index, "ok", "", b, px, flag, (h, w), mm_per_px, tuple(notes))
@@ -145,6 +151,9 @@ def _subpixel_boundary(px, flag, index, mm_per_px, window, resample_mm, bucket, 
                        edge_level, dark) -> FrameBoundary:
     """The ``subpixel`` model of a contour (``boundary_from_contour``)."""
     shape = tuple(gray.shape[:2])
+    # a contour that reaches the frame's edge was cut there: its curve's points in the edge
+    # pixels are not graspable (one that does not keeps them all, whatever the curve's noise)
+    cut = contours.touches_border(px, shape)
     edge = subpixel_edge(gray, px, edge_level, dark=dark, window=window)
     samples = None
     if resample_mm is not None:
@@ -152,7 +161,7 @@ def _subpixel_boundary(px, flag, index, mm_per_px, window, resample_mm, bucket, 
         samples = max(16, int(round(length / resample_mm)))
     try:
         b = curve_boundary(edge, shape[0], mm_per_px, samples=samples, window=window, bucket=bucket,
-                           max_bucket=max_bucket)
+                           max_bucket=max_bucket, image_width=shape[1] if cut else None)
     except ValueError as err:
         return FrameBoundary(index, "failed", f"invalid boundary: {err}", None, px, flag, shape, mm_per_px,
                              tuple(notes))

@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import VisionError
 
-__all__ = ["Contour", "extract_boundary", "ccw_on_screen", "touches_border", "resample"]
+__all__ = ["Contour", "extract_boundary", "ccw_on_screen", "largest_loop", "on_border", "touches_border", "resample"]
 
 
 class Contour(NamedTuple):
@@ -34,11 +34,26 @@ class Contour(NamedTuple):
     image_shape: tuple
 
 
-def touches_border(contour_px: np.ndarray, image_shape) -> bool:
-    """Whether a (column, row) contour has a pixel on the edge of an (H, W) frame."""
+def on_border(points_px, image_shape) -> np.ndarray:
+    """Which (column, row) points lie on the edge of an (H, W) frame: in its outermost ring
+    of pixels (row 0, row H - 1, column 0 or column W - 1), i.e. within half a pixel of
+    those pixels' centres. For contour pixels these are the pixels on the border; for
+    sub-pixel points the same ring (an object cut off by the field of view has its cut
+    there: the frame's edge, not the object's).
+
+    >>> on_border(np.array([[0, 5], [3, 5], [9, 5], [4.6, 0.4], [4.6, 0.6]]), (10, 10)).tolist()
+    [True, False, True, True, False]
+    """
     h, w = image_shape
-    px = contour_px
-    return bool(np.any((px[:, 0] == 0) | (px[:, 1] == 0) | (px[:, 0] == w - 1) | (px[:, 1] == h - 1)))
+    p = np.asarray(points_px)
+    col, row = p[:, 0], p[:, 1]
+    return (col < 0.5) | (row < 0.5) | (col > w - 1.5) | (row > h - 1.5)
+
+
+def touches_border(contour_px: np.ndarray, image_shape) -> bool:
+    """Whether a (column, row) contour has a pixel on the edge of an (H, W) frame
+    (:func:`on_border`)."""
+    return bool(np.any(on_border(contour_px, image_shape)))
 
 
 def ccw_on_screen(contour_px: np.ndarray) -> np.ndarray:
@@ -56,6 +71,46 @@ def ccw_on_screen(contour_px: np.ndarray) -> np.ndarray:
     if np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) > 0:
         px = np.concatenate([px[:1], px[:0:-1]])
     return px
+
+
+def _area(px: list) -> float:
+    p = np.asarray(px, np.float64)
+    return 0.5 * abs(float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])))
+
+
+def largest_loop(contour_px) -> np.ndarray:
+    """A traced contour without repeated pixels: where it visits a pixel twice (a one-pixel
+    spur traced out and back, a neck one pixel wide), it is cut there into two loops and
+    the one of larger area kept, until no pixel repeats. A polygon through a pixel twice
+    is not simple (``boundary.self_crossing``), and a spur has zero width: no finger
+    holds it.
+
+    Args:
+      contour_px: (N, 2) integer (column, row) pixels in order.
+
+    Returns:
+      (M, 2) pixels, M <= N, the same order; the input itself when no pixel repeats.
+
+    >>> spur = [[0, 0], [1, 0], [2, 0], [3, 0], [2, 0], [2, 1], [2, 2], [1, 2], [0, 2], [0, 1]]
+    >>> largest_loop(np.array(spur)).tolist()
+    [[0, 0], [1, 0], [2, 0], [2, 1], [2, 2], [1, 2], [0, 2], [0, 1]]
+    """
+    px = np.asarray(contour_px)
+    keys = px[:, 0].astype(np.int64) * (1 << 32) + px[:, 1].astype(np.int64)
+    if len(np.unique(keys)) == len(keys):
+        return px
+    pts = [tuple(p) for p in px.tolist()]
+    while True:
+        seen: dict = {}
+        for i, p in enumerate(pts):
+            if p in seen:
+                a = seen[p]
+                inner, outer = pts[a:i], pts[:a] + pts[i:]
+                pts = inner if _area(inner) > _area(outer) else outer
+                break
+            seen[p] = i
+        else:
+            return np.asarray(pts, px.dtype)
 
 
 def extract_boundary(mask) -> Contour:
@@ -91,29 +146,42 @@ def extract_boundary(mask) -> Contour:
     return Contour(px, touches_border(px, m.shape), tuple(m.shape))
 
 
-def resample(points_mm, spacing_mm: float | None = None, *, n: int | None = None) -> np.ndarray:
+def resample(points_mm, spacing_mm: float | None = None, *, n: int | None = None, graspable=None):
     """Resample a closed polygon to points evenly spaced in arc length.
 
     Args:
       points_mm: (N, 2) ordered closed polygon (no repeated closing point needed).
       spacing_mm: the target spacing; the count is ``round(perimeter / spacing)``, >= 4.
       n: the number of points instead of a spacing.
+      graspable: optional (N,) bools, whether each point may be a contact
+        (``Boundary.graspable``): a new point on an old one takes its flag, one between two
+        old points is graspable only if both are.
 
     Returns:
-      (M, 2) float64 points, the first at ``points_mm[0]``, same orientation.
+      (M, 2) float64 points, the first at ``points_mm[0]``, same orientation; with
+      ``graspable``, (points, (M,) bool flags).
 
     >>> resample([[0, 0], [4, 0], [4, 4], [0, 4]], 2.0).tolist()[:3]
     [[0.0, 0.0], [2.0, 0.0], [4.0, 0.0]]
     >>> len(resample([[0, 0], [4, 0], [4, 4], [0, 4]], n=5))
     5
+    >>> resample([[0, 0], [4, 0], [4, 4], [0, 4]], 2.0, graspable=[True, True, False, True])[1].tolist()
+    [True, True, True, False, False, False, True, True]
     """
     pts = np.asarray(points_mm, np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2:
         raise ValueError(f"resample needs (N >= 2, 2) points, got shape {pts.shape}")
     if (spacing_mm is None) == (n is None):
         raise ValueError("give exactly one of spacing_mm and n")
+    flags = None
+    if graspable is not None:
+        flags = np.asarray(graspable, bool)
+        if flags.shape != (len(pts),):
+            raise ValueError(f"graspable must have one entry per point, shape ({len(pts)},), got {flags.shape}")
     if np.array_equal(pts[0], pts[-1]):
         pts = pts[:-1]
+        if flags is not None:  # the closing copy is point 0 again
+            flags = np.concatenate([flags[:1] & flags[-1:], flags[1:-1]])
     closed = np.concatenate([pts, pts[:1]])
     seg = np.linalg.norm(np.diff(closed, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
@@ -126,4 +194,11 @@ def resample(points_mm, spacing_mm: float | None = None, *, n: int | None = None
         n = int(np.rint(perimeter / spacing_mm))
     n = max(4, int(n))
     t = np.arange(n) * (perimeter / n)
-    return np.stack([np.interp(t, s, closed[:, 0]), np.interp(t, s, closed[:, 1])], axis=1)
+    out = np.stack([np.interp(t, s, closed[:, 0]), np.interp(t, s, closed[:, 1])], axis=1)
+    if flags is None:
+        return out
+    # the segment each new point lies on (the last one starting at or before it)
+    k = np.clip(np.searchsorted(s, t, side="right") - 1, 0, len(pts) - 1)
+    on_start = t == s[k]
+    flags_closed = np.concatenate([flags, flags[:1]])
+    return out, flags_closed[k] & (on_start | flags_closed[k + 1])

@@ -11,13 +11,24 @@ import glob
 import os
 import re
 import warnings
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable, NamedTuple
+from typing import NamedTuple
 
 from .errors import VisionError, VisionWarning
 
-__all__ = ["IMAGE_EXTENSIONS", "FRAME_EXTENSIONS", "VIDEO_EXTENSIONS", "natural_key", "is_glob", "FrameFiles",
-           "frame_files", "warn_skipped", "folder_frame_files", "glob_frame_files"]
+__all__ = [
+    "FRAME_EXTENSIONS",
+    "IMAGE_EXTENSIONS",
+    "VIDEO_EXTENSIONS",
+    "FrameFiles",
+    "folder_frame_files",
+    "frame_files",
+    "glob_frame_files",
+    "is_glob",
+    "natural_key",
+    "warn_skipped",
+]
 
 #: File name endings read as still images (one frame each, ``cv2.imdecode``). Everything
 #: else given as a single file or in a list (videos, animated ``.gif``) is read with

@@ -7,15 +7,17 @@ whose message names the file.
 from __future__ import annotations
 
 import os
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 import cv2
 import numpy as np
 
-from .errors import VisionError
+from .errors import VisionError, VisionWarning
 
-__all__ = ["to_gray", "read_image", "open_video", "video_frames", "probe_video"]
+__all__ = ["open_video", "probe_video", "read_image", "to_gray", "video_frames"]
+
 
 def to_gray(frame, *, channel_order: str = "bgr", where: str = "frame") -> np.ndarray:
     """One frame as a 2D ``uint8`` grey image.
@@ -152,12 +154,29 @@ def video_frames(source: str | os.PathLike | int) -> Iterator[tuple[np.ndarray, 
 
     Raises:
       VisionError: as :func:`open_video`, at the call.
+
+    Warns:
+      VisionWarning: when the video ends before the frame count its container reports
+        (a truncated file), naming the file and both counts.
     """
     cap, first = open_video(source)
-    return _drain(cap, first, source)
+    return _drain(cap, first, source, _reported_frame_count(cap))
 
 
-def _drain(cap: cv2.VideoCapture, first: np.ndarray, name) -> Iterator[tuple[np.ndarray, str]]:
+def _reported_frame_count(cap: cv2.VideoCapture) -> int | None:
+    """The frame count an open video's container reports (OpenCV's ``CAP_PROP_FRAME_COUNT``).
+
+    Args:
+      cap: an open capture.
+
+    Returns:
+      The count, or None when unknown (a camera, a stream without one).
+    """
+    n = cap.get(cv2.CAP_PROP_FRAME_COUNT)
+    return int(n) if n and n > 0 else None
+
+
+def _drain(cap: cv2.VideoCapture, first: np.ndarray, name, reported: int | None) -> Iterator[tuple[np.ndarray, str]]:
     try:
         frame, i = first, 0
         while True:
@@ -165,10 +184,13 @@ def _drain(cap: cv2.VideoCapture, first: np.ndarray, name) -> Iterator[tuple[np.
             yield to_gray(frame, channel_order="bgr", where=label), label
             ok, frame = cap.read()
             if not ok or frame is None:
-                return
+                break
             i += 1
     finally:
         cap.release()
+    if reported is not None and i + 1 < reported:
+        warnings.warn(f"video {name} ended after {i + 1} of the {reported} frames its container reports"
+                      " (truncated?)", VisionWarning, stacklevel=2)
 
 
 def probe_video(path: str | os.PathLike) -> tuple[int | None, float | None]:
@@ -178,15 +200,15 @@ def probe_video(path: str | os.PathLike) -> tuple[int | None, float | None]:
       path: the video file.
 
     Returns:
-      (OpenCV's estimate of the frame count or None, the frame rate or None).
+      (the frame count the container reports (``CAP_PROP_FRAME_COUNT``; a truncated
+      file reports more frames than it holds) or None, the frame rate or None).
 
     Raises:
       VisionError: as :func:`open_video`.
     """
     cap, _ = open_video(path)
     try:
-        n = cap.get(cv2.CAP_PROP_FRAME_COUNT)
         fps = cap.get(cv2.CAP_PROP_FPS)
-        return (int(n) if n and n > 0 else None), (float(fps) if fps and 0 < fps < 1000 else None)
+        return _reported_frame_count(cap), (float(fps) if fps and 0 < fps < 1000 else None)
     finally:
         cap.release()

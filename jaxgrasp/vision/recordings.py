@@ -4,24 +4,33 @@ A recording is a video, an image folder, a glob or one image; a folder without i
 is a folder of recordings (each subfolder of images and each video in it is one).
 Unlike :func:`~jaxgrasp.vision.iter_frames`, reading a recording never stops at a bad
 frame: an image that cannot be decoded is a :class:`Frame` with an error, so a tracking
-run records that frame as failed and goes on.
+run records that frame as failed and goes on. A video that ends before the frame count its
+container reports warns, and its :class:`RecordingFrames` says how many frames it gave.
 """
 from __future__ import annotations
 
 import dataclasses
 import re
 import warnings
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Iterator, NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
-from .discovery import (IMAGE_EXTENSIONS, VIDEO_EXTENSIONS, frame_files, glob_frame_files, is_glob, natural_key,
-                        warn_skipped)
+from .discovery import (
+    IMAGE_EXTENSIONS,
+    VIDEO_EXTENSIONS,
+    frame_files,
+    glob_frame_files,
+    is_glob,
+    natural_key,
+    warn_skipped,
+)
 from .errors import VisionError, VisionWarning
 from .frames import probe_video, read_image, video_frames
 
-__all__ = ["Recording", "Frame", "resolve_inputs", "iter_recording"]
+__all__ = ["Frame", "Recording", "RecordingFrames", "iter_recording", "resolve_inputs"]
 
 
 @dataclasses.dataclass
@@ -33,7 +42,9 @@ class Recording:
       path: what the user gave (or the entry of a folder of recordings).
       kind: "video", "folder", "glob" or "image".
       files: the frame files of a folder/glob/image, in order (None for a video).
-      n_frames: the number of frames when known (a video's count is OpenCV's estimate).
+      n_frames: the number of frames when known: a folder's files, or the count a video's
+        container reports, which a truncated video falls short of (it warns when read;
+        :attr:`RecordingFrames.frames_read` counts the frames it gave).
       fps: the video's frame rate, when known.
     """
 
@@ -159,19 +170,78 @@ def resolve_inputs(inputs: Sequence[str]) -> list[Recording]:
     return recordings
 
 
-def iter_recording(recording: Recording) -> Iterator[Frame]:
+class RecordingFrames(Iterator[Frame]):
+    """A recording's frames as they are read (what :func:`iter_recording` returns).
+
+    An iterator of :class:`Frame` that counts what it gave, so that after the iteration a
+    caller can tell a video that ended early (a truncated file: OpenCV stops decoding
+    before the count its container reports) from a complete one.
+
+    Args:
+      recording: the recording to read.
+
+    Attributes:
+      recording: the recording read.
+      frames_read: the frames given so far; once the iterator is exhausted, every frame
+        the recording gave (an unreadable image counts: it is a frame with an error).
+      finished: whether the iterator is exhausted.
+    """
+
+    def __init__(self, recording: Recording):
+        self.recording = recording
+        self.frames_read = 0
+        self.finished = False
+        self._frames = _read_frames(recording)
+
+    def __iter__(self) -> RecordingFrames:
+        return self
+
+    def __next__(self) -> Frame:
+        try:
+            frame = next(self._frames)
+        except StopIteration:
+            self.finished = True
+            raise
+        self.frames_read += 1
+        return frame
+
+    @property
+    def shortfall(self) -> int:
+        """How many of the recording's ``n_frames`` never came: 0 until the iterator is
+        exhausted, and when ``n_frames`` is unknown."""
+        expected = self.recording.n_frames
+        if not self.finished or expected is None:
+            return 0
+        return max(0, expected - self.frames_read)
+
+    def close(self) -> None:
+        """Stop reading early and release the video (as a generator's ``close``)."""
+        self._frames.close()
+
+
+def iter_recording(recording: Recording) -> RecordingFrames:
     """Stream a recording's frames, one at a time (bounded memory).
 
     Args:
       recording: a :class:`Recording` (from :func:`resolve_inputs`).
 
     Returns:
-      An iterator of :class:`Frame`. An image file that cannot be decoded gives
-      ``gray=None`` and the error; a video ends where OpenCV stops decoding.
+      A :class:`RecordingFrames`, an iterator of :class:`Frame`. An image file that cannot
+      be decoded gives ``gray=None`` and the error; a video ends where OpenCV stops
+      decoding. After the iteration its ``frames_read`` is the number of frames read and
+      its ``shortfall`` how many of ``recording.n_frames`` never came.
 
     Raises:
       VisionError: a video that no longer opens (at the first frame).
+
+    Warns:
+      VisionWarning: a video that ends before the frame count its container reports
+        (at the end of the iteration; ``shortfall`` is then positive).
     """
+    return RecordingFrames(recording)
+
+
+def _read_frames(recording: Recording) -> Iterator[Frame]:
     if recording.kind == "video":
         for i, (gray, _) in enumerate(video_frames(recording.path)):
             yield Frame(i, gray, "", None)

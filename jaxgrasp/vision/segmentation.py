@@ -1,7 +1,9 @@
 """Segmentation: one grey frame -> the mask of its object (the largest dark or light blob).
 
 Threshold (Otsu, fixed or adaptive), morphological clean-up, the largest 8-connected
-component with its holes filled, and a contrast check that rejects empty scenes.
+component with its holes filled, a check that it is not the background (which is what
+touches the frame's edge: the polarity, ``"auto"`` by default, is decided by it too), and
+a contrast check that rejects empty scenes.
 """
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ import numpy as np
 from .errors import VisionWarning
 from .frames import to_gray
 
-__all__ = ["METHODS", "OBJECTS", "SegmentParams", "SegmentInfo", "segment", "segment_with_contour"]
+__all__ = ["METHODS", "OBJECTS", "SegmentInfo", "SegmentParams", "segment", "segment_with_contour"]
 
 METHODS = ("otsu", "fixed", "adaptive")
 OBJECTS = ("dark", "light", "auto")
@@ -28,7 +30,7 @@ class SegmentParams:
 
     method: str = "otsu"
     threshold: float | None = None
-    object: str = "dark"
+    object: str = "auto"
     open_px: int = 1
     close_px: int = 1
     fill_holes: bool = True
@@ -62,7 +64,7 @@ class SegmentParams:
             raise ValueError(f"significant must lie in (0, 1], got {self.significant}")
 
     @classmethod
-    def from_kwargs(cls, kwargs: dict) -> "SegmentParams":
+    def from_kwargs(cls, kwargs: dict) -> SegmentParams:
         """Settings from keyword arguments (``**segment_kwargs`` of the boundary functions).
 
         Raises:
@@ -85,7 +87,8 @@ class SegmentInfo(NamedTuple):
       areas: pixel areas (holes filled) of the significant connected components, largest
         first; the largest is counted exactly, the others estimated from their outer
         contours (polygon area + N/2 + 1, Pick's theorem).
-      reason: "" when an object was found, else why not ("no object: ...").
+      reason: "" when an object was found, else why not ("no object: ...", e.g. the
+        region found is the background: the wrong polarity).
       edge_level: the grey level at the object's edge, where the sub-pixel outline is
         found (``subpixel.subpixel_edge``): the threshold, or for ``"adaptive"`` the mean
         of the object's and the background's mean grey; NaN when nothing was found.
@@ -110,6 +113,48 @@ def _disk(radius: int) -> np.ndarray:
 
 def _border_pixels(gray: np.ndarray) -> np.ndarray:
     return np.concatenate([gray[0], gray[-1], gray[1:-1, 0], gray[1:-1, -1]])
+
+
+# the background is what touches the edge (auto's rule), so the polarity on over half of it is the background's
+_MAX_EDGE_SHARE = 0.5
+
+
+def _other(polarity: str) -> str:
+    return "light" if polarity == "dark" else "dark"
+
+
+def _try_instead(asked: str, polarity: str) -> str:
+    """What to try instead of the polarity used (``asked`` may be "auto")."""
+    if asked == "auto":
+        return f"auto chose {polarity}; try --object {_other(polarity)}"
+    return f"try --object {_other(polarity)} or --object auto"
+
+
+def _background_reason(region: np.ndarray, cleaned: np.ndarray, asked: str, polarity: str) -> str:
+    """Why the chosen region is the background rather than an object ("" when it is not).
+
+    The region is the background when it fills the frame, or when it reaches the frame's
+    edge and its polarity covers more than half of the edge. An object cut off by the
+    field of view meets the edge on a shorter stretch; a background cut into pieces by an
+    object that spans the frame (an MPEG-7 bat's wings) still covers most of it.
+
+    Args:
+      region: the chosen region, uint8 0/255.
+      cleaned: every pixel of its polarity after the clean-up, uint8 0/255.
+      asked: the polarity asked for (``SegmentParams.object``).
+      polarity: the polarity used, ``"dark"`` or ``"light"``.
+
+    Returns:
+      A reason starting "no object:", or "".
+    """
+    h, w = region.shape
+    if cv2.countNonZero(region) == h * w:
+        return f"no object: the whole frame is foreground (wrong polarity or threshold? {_try_instead(asked, polarity)})"
+    share = float(np.mean(_border_pixels(cleaned) > 0))
+    if share > _MAX_EDGE_SHARE and _border_pixels(region).any():
+        return (f"no object: the {polarity} region found is the background ({polarity} covers {share:.0%} of the "
+                f"frame's edge); {_try_instead(asked, polarity)}")
+    return ""
 
 
 def segment_with_contour(frame, params: SegmentParams, *, where: str = "frame"):
@@ -160,6 +205,8 @@ def segment_with_contour(frame, params: SegmentParams, *, where: str = "frame"):
     if p.close_px:
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _disk(p.close_px))
 
+    cleaned = mask  # every pixel of the polarity: on most of the edge, it is the background's
+
     # ---- the largest 8-connected component, from the outer contours: one per component
     # not inside another's hole (RETR_EXTERNAL), so "fill holes, then keep the largest"
     # is "fill the largest outer contour" (islands in holes merge into their host).
@@ -179,9 +226,11 @@ def segment_with_contour(frame, params: SegmentParams, *, where: str = "frame"):
         col, row = best[0, 0]
         mask = np.where(labels == labels[row, col], np.uint8(255), np.uint8(0))
     largest = cv2.countNonZero(filled)
-    sig = (largest,) + tuple(int(round(a)) for a in areas[order[1:]] if a >= p.significant * largest)
-    if largest == h * w:
-        return nothing("no object: the whole frame is foreground (wrong polarity or threshold?)", sig)
+    # int(): NumPy 1.x rounds a float64 to a float64
+    sig = (largest,) + tuple(int(round(a)) for a in areas[order[1:]] if a >= p.significant * largest)  # noqa: RUF046
+    background = _background_reason(mask, cleaned, p.object, polarity)
+    if background:
+        return nothing(background, sig)
 
     # ---- does it stand out? (rules out thresholded noise on an empty scene)
     inside = cv2.mean(gray, mask)[0]
@@ -189,12 +238,13 @@ def segment_with_contour(frame, params: SegmentParams, *, where: str = "frame"):
     contrast = (outside - inside) if dark else (inside - outside)
     if contrast < p.min_contrast:
         return nothing(
-            f"no object: contrast {contrast:.1f} grey levels < min_contrast {p.min_contrast:g}", sig)
+            f"no object: contrast {contrast:.1f} grey levels < min_contrast {p.min_contrast:g} (a faint object, "
+            "e.g. 16-bit microscopy scaled to 8 bits: lower it with --min-contrast, or min_contrast=)", sig)
     edge = t if np.isfinite(t) else 0.5 * (inside + outside)
     return mask, SegmentInfo(t, polarity, float(contrast), sig, "", float(edge)), best, gray
 
 
-def segment(frame, *, method: str = "otsu", threshold: float | None = None, object: str = "dark",
+def segment(frame, *, method: str = "otsu", threshold: float | None = None, object: str = "auto",
             open_px: int = 1, close_px: int = 1, fill_holes: bool = True, blur_px: int = 0,
             block_size: int | None = None, offset: float = 5.0, min_contrast: float = 20.0,
             significant: float = 0.1, return_info: bool = False):
@@ -203,7 +253,9 @@ def segment(frame, *, method: str = "otsu", threshold: float | None = None, obje
     Steps: optional Gaussian blur; threshold; morphological opening (removes specks
     thinner than ``2 * open_px + 1``) then closing (bridges gaps); the largest
     8-connected component (by the area inside its outer contour; a component lying in
-    another's hole counts as part of it); hole filling; a contrast check.
+    another's hole counts as part of it); hole filling; a check that it is not the
+    background (the whole frame, or on the edge, most of which has its polarity); a
+    contrast check.
 
     Args:
       frame: a grey or colour frame (see :func:`to_gray`).
@@ -211,9 +263,13 @@ def segment(frame, *, method: str = "otsu", threshold: float | None = None, obje
         or ``"adaptive"`` (Gaussian local mean over ``block_size`` minus ``offset``).
       threshold: the grey level for ``"fixed"``: a dark object is ``gray <= threshold``,
         a light one ``gray > threshold``.
-      object: ``"dark"`` (a dark object on a light background, the paper's black cloth;
-        default), ``"light"``, or ``"auto"``: decided from the border pixels, which
-        belong to the background (mostly above the Otsu/fixed threshold -> dark object).
+      object: ``"auto"`` (the default): decided from the border pixels, which belong to
+        the background (at least half above the Otsu/fixed threshold -> a dark object,
+        else a light one); ``"dark"`` (a dark object on a light background, the paper's
+        black cloth) or ``"light"`` (a white silhouette on black, MPEG-7's) force it.
+        Whatever the polarity, a region that reaches the frame's edge when its polarity
+        covers more than half of the edge is the background: no object (an object cut
+        off by the field of view meets the edge on a shorter stretch and is found).
       open_px, close_px: radii (px) of the disks for opening and closing; 0 skips.
       fill_holes: fill background regions not connected to the frame border.
       blur_px: radius of a Gaussian blur before thresholding; 0 skips.

@@ -9,8 +9,8 @@ for a size change unless ``allow_mixed_sizes=True``.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -18,7 +18,7 @@ from .discovery import IMAGE_EXTENSIONS, folder_frame_files, glob_frame_files, i
 from .errors import VisionError
 from .frames import read_image, to_gray, video_frames
 
-__all__ = ["iter_frames", "iter_chunks", "load_frames"]
+__all__ = ["iter_chunks", "iter_frames", "load_frames"]
 
 
 def _is_pathlike(x) -> bool:
@@ -135,6 +135,10 @@ def iter_frames(source, *, allow_mixed_sizes: bool = False, channel_order: str =
     Raises:
       VisionError: a missing path, an unreadable or corrupt file, zero frames, a bad
         array, or (unless allowed) a frame whose size differs from the first.
+
+    Warns:
+      VisionWarning: a video that ends before the frame count its container reports
+        (a truncated file: its frames up to there are given).
 
     >>> frames = iter_frames(np.zeros((3, 4, 5), np.uint8))
     >>> [f.shape for f in frames]

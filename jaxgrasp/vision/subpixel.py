@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..boundary import MAX_BUCKET, Boundary
+from ..boundary import MAX_BUCKET, Boundary, self_crossing
+from .contours import on_border
 from .curve import DEFAULT_SPACING, fit_closed_curve, sample_curve
 from .units import scale_xy
 
@@ -164,6 +165,12 @@ def sharpen_corners(points: np.ndarray, normals: np.ndarray, spacing: float) -> 
         vertex = p0 + t * d0
         if np.linalg.norm(vertex - points[c]) > 2 * CORNER_GAP_PX:  # not a corner the lines explain
             continue
+        # the samples moved onto the lines must keep their order through the vertex: one
+        # before it beyond the vertex (or after it, short of it) would fold the curve back
+        along0 = (points[np.arange(c - gap - fit, c) % n] - vertex) @ d0
+        along1 = (points[np.arange(c + 1, c + gap + fit + 1) % n] - vertex) @ d1
+        if np.any(along0 >= 0) or np.any(along1 <= 0):
+            continue
         n0, n1 = np.array([-d0[1], d0[0]]), np.array([-d1[1], d1[0]])  # left normals: inward (CCW)
         for k in range(c - gap, c + gap + 1):
             j = k % n
@@ -183,9 +190,10 @@ def sharpen_corners(points: np.ndarray, normals: np.ndarray, spacing: float) -> 
 
 def curve_boundary(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spacing_px: float = DEFAULT_SPACING,
                    samples: int | None = None, window: int = 3, bucket: int | None = None,
-                   max_bucket: int = MAX_BUCKET) -> Boundary:
+                   max_bucket: int = MAX_BUCKET, image_width: int | None = None) -> Boundary:
     """A Boundary sampled from a smooth closed curve fitted to sub-pixel edge points, its
-    corners restored (:func:`sharpen_corners`).
+    corners restored (:func:`sharpen_corners`; the curve as fitted where restoring them would
+    make it cross itself).
 
     Args:
       edge_px: (N, 2) (column, row) edge points in order (``subpixel_edge``).
@@ -195,6 +203,9 @@ def curve_boundary(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spa
       samples: the Boundary's number of points (default N: about one a pixel).
       window: the window of the freedom arcs (``Boundary.from_points``).
       bucket, max_bucket: the Boundary's bucket (default the smallest) and its limit.
+      image_width: W of the frame, for an object cut off by the frame's edge: the samples
+        in its outermost pixels (``contours.on_border``) are not graspable
+        (``Boundary.graspable``). None: every sample is.
 
     Returns:
       The Boundary in mm (y up), with the curve's inward normals.
@@ -208,8 +219,14 @@ def curve_boundary(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spa
     n = int(samples or len(edge))
     points, normals, _ = sample_curve(curve, n)
     length = float(np.sum(np.linalg.norm(np.roll(points, -1, axis=0) - points, axis=1)))
-    points, normals = sharpen_corners(points, normals, length / n)
+    sharp = sharpen_corners(points, normals, length / n)
+    if self_crossing(sharp[0]) is None:  # a corner restored across a neighbour's would make it cross
+        points, normals = sharp
     s = scale_xy(mm_per_px)
     mm = np.c_[points[:, 0] * s[0], (points[:, 1] + image_height - 1) * s[1]]
     scaled = normals / s  # a normal maps with the inverse scale (the same for square pixels)
-    return Boundary.from_points(mm, normals=scaled, window=window, bucket=bucket, max_bucket=max_bucket)
+    graspable = None
+    if image_width is not None:  # (column, row) of the samples: row = -y of the flipped curve
+        graspable = ~on_border(np.c_[points[:, 0], -points[:, 1]], (image_height, image_width))
+    return Boundary.from_points(mm, normals=scaled, graspable=graspable, window=window, bucket=bucket,
+                                max_bucket=max_bucket)

@@ -1,6 +1,6 @@
 """Pixels and millimetres: image (column, row) against the mm frame (x right, y up).
 
-Image rows grow downward and the mm frame has y up (DESIGN.md), so the row is flipped
+Image rows grow downward and the mm frame has y up (docs/design.md), so the row is flipped
 with the frame's height H: ``x = col * sx``, ``y = (H - 1 - row) * sy``; the bottom-left
 pixel is the origin. This module needs only numpy: ``jaxgrasp.results`` imports it
 without starting OpenCV or JAX.
