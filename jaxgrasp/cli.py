@@ -15,8 +15,12 @@ tracked together, each into its own subfolder of DIR, with one ``summary.json`` 
 
 Exit status: 0 when every frame got a grasp, 3 when some frames failed (no object, too
 small, unreadable, another size: see ``reason``), 2 for usage and input errors (a message
-``jaxgrasp: error: ...`` on stderr, no traceback), 130 when interrupted. Warnings of the
-library (skipped files, a grown bucket) are shown as ``jaxgrasp: warning: ...``.
+``jaxgrasp: error: ...`` on stderr, no traceback; an output folder that holds an earlier
+run without ``--resume`` or ``--overwrite``; ``--resume`` with other inputs), 4 when an
+output cannot be written (a full disk: the message names the file; finished records are
+kept), 130 on SIGINT (Ctrl-C) and 143 on SIGTERM: the run stops at the next safe point
+with every output written (``pipeline.interrupts``). Warnings of the library (skipped
+files, a grown bucket) are shown as ``jaxgrasp: warning: ...``.
 """
 from __future__ import annotations
 
@@ -24,24 +28,47 @@ import argparse
 import contextlib
 import math
 import os
+import signal
 import sys
 import warnings
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Iterator, Sequence
 
 from .boundary import BUCKET_MULTIPLE, DEFAULT_WINDOW, MAX_BUCKET
+from .compile_cache import ENV_VAR as COMPILE_CACHE_ENV
+from .compile_cache import cache_dir_from_env, enable_compile_cache
 from .configs import LoadedConfig, load_config
 from .demo import run_demo
 from .ga.config import OBJECTIVES, GAConfig
-from .pipeline import PipelineWarning, TrackOptions, print_report, run_tracking
+from .pipeline import (
+    Interrupted,
+    PipelineWarning,
+    ResumeError,
+    TrackOptions,
+    print_report,
+    run_tracking,
+)
+from .pipeline.interrupts import exit_status_of_signal
 from .refine import RefineConfig
-from .results import ResultsWarning
+from .results import OutputError, ResultsWarning
 from .vision import BOUNDARY_MODELS, VisionError, VisionWarning, resolve_inputs
 
-__all__ = ["PROG", "EXIT_OK", "EXIT_ERROR", "EXIT_FAILED", "EXIT_INTERRUPTED", "CLIError", "build_parser", "main"]
+__all__ = [
+    "EXIT_ERROR",
+    "EXIT_FAILED",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "EXIT_OUTPUT",
+    "EXIT_TERMINATED",
+    "PROG",
+    "CLIError",
+    "build_parser",
+    "console_main",
+    "main",
+]
 
 PROG = "jaxgrasp"
-EXIT_OK, EXIT_ERROR, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
+EXIT_OK, EXIT_ERROR, EXIT_FAILED, EXIT_OUTPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 2, 3, 4, 130, 143
 #: The warnings shown as ``jaxgrasp: warning: ...`` lines (others keep Python's format).
 _OWN_WARNINGS = (VisionWarning, ResultsWarning, PipelineWarning)
 
@@ -65,6 +92,8 @@ def _exit_status(summary: dict) -> int:
 def _track(args) -> int:
     loaded = _config(args.config)
     segment = {"object": args.object}
+    if args.min_contrast is not None:
+        segment["min_contrast"] = args.min_contrast
     if args.threshold is not None:
         if not 0 <= args.threshold <= 255:
             raise CLIError(f"--threshold must lie in [0, 255], got {args.threshold}")
@@ -79,7 +108,7 @@ def _track(args) -> int:
         config=ga, tracking=loaded.track, config_source=loaded.source, warm=not args.cold,
         mm_per_px=args.mm_per_px, window=args.window, min_points=args.min_points, resample_mm=args.resample_mm,
         segment=segment, chunk=args.chunk, seed=args.seed, bucket=args.bucket, annotate=not args.no_annotated,
-        pngs=not args.no_pngs, scale=args.annotate_scale, resume=args.resume, fps=args.fps,
+        pngs=not args.no_pngs, scale=args.annotate_scale, resume=args.resume, overwrite=args.overwrite, fps=args.fps,
         progress=True if args.progress else None, quiet=args.quiet, boundary_model=args.boundary,
         refine=RefineConfig() if args.refine else None)
     summary = run_tracking(recordings, Path(args.out), opts)
@@ -140,6 +169,12 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_ERROR)
 
 
+def _cache_option(sub: argparse.ArgumentParser) -> None:
+    sub.add_argument("--no-compile-cache", action="store_true",
+                     help="do not keep compiled programs between runs (default: kept in the user's cache folder, "
+                          f"or in ${COMPILE_CACHE_ENV}; {COMPILE_CACHE_ENV}=off turns it off too)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``jaxgrasp`` command.
 
@@ -166,12 +201,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scale in mm per pixel (default 1.0)")
     t.add_argument("--cold", action="store_true",
                    help="solve every frame from random genomes (the paper's Case I); default warm (Case II)")
-    t.add_argument("--object", choices=("dark", "light", "auto"), default="dark",
-                   help="object polarity: dark on light (the paper's black cloth; default), light, or auto")
+    t.add_argument("--object", choices=("dark", "light", "auto"), default="auto",
+                   help="object polarity: auto (the background is what touches the frame's edge; default), dark "
+                        "on light (the paper's black cloth), or light on dark")
     t.add_argument("--threshold", type=float, default=None, metavar="G",
                    help="a fixed grey threshold instead of Otsu's")
-    t.add_argument("--resume", action="store_true",
-                   help="keep DIR's records and track only the frames without one (warm from the last grasp)")
+    t.add_argument("--min-contrast", type=_nonnegative_float, default=None, metavar="G",
+                   help="the least grey-level difference between object and background (default 20; lower it "
+                        "for faint objects, e.g. 16-bit microscopy)")
+    runs = t.add_mutually_exclusive_group()
+    runs.add_argument("--resume", action="store_true",
+                      help="continue the run in DIR: keep its records, track only the frames without one (warm from "
+                           "the last grasp), redraw missing annotated frames; refused if DIR's records are of "
+                           "other inputs")
+    runs.add_argument("--overwrite", action="store_true",
+                      help="delete the results of an earlier run in DIR first (without --resume or --overwrite, "
+                           "a DIR that holds a run is refused)")
     t.add_argument("--chunk", type=_positive_int, default=64, metavar="N",
                    help="frames per compiled call (bounded memory; default 64; 1 times every frame alone)")
     t.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
@@ -204,6 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--no-pngs", action="store_true", help="write the annotated video but not the PNGs")
     t.add_argument("--progress", action="store_true", help="draw the progress bar even when stderr is not a terminal")
     t.add_argument("-q", "--quiet", action="store_true", help="no progress and no final line")
+    _cache_option(t)
     t.set_defaults(func=_track)
 
     d = sub.add_parser("demo", help="render a synthetic deforming object, track it, write results and a figure",
@@ -216,7 +262,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--chunk", type=_positive_int, default=None, metavar="N",
                    help="frames per compiled call (default: all frames in one call, one compilation)")
     d.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
+    _cache_option(d)
     d.set_defaults(func=_demo)
+    p.subcommands = {"track": t, "demo": d}
     return p
 
 
@@ -247,29 +295,51 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Returns:
       The exit status: 0 all frames ok, 3 some frames failed, 2 usage or input error,
-      130 interrupted.
+      4 an output could not be written, 130 SIGINT, 143 SIGTERM.
     """
     # FFmpeg's own messages about a corrupt video ("moov atom not found") would precede
     # ours on stderr; the user can still turn them on by setting the variable
     os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # with the usage of the subcommand they were given to, not the top level's
+            parser.subcommands.get(getattr(args, "command", None), parser).error(
+                f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as e:  # --help, --version, usage errors
         return e.code if isinstance(e.code, int) else EXIT_ERROR
     if not getattr(args, "command", None):
         parser.print_help(sys.stderr)
         return EXIT_ERROR
+    if not args.no_compile_cache:
+        enable_compile_cache(cache_dir_from_env())
     try:
         with _warnings_as_lines():
             return args.func(args)
-    except (CLIError, VisionError, OSError) as err:
+    except OutputError as err:
+        print(f"{PROG}: error: {err}; the finished records are kept (continue with --resume)", file=sys.stderr)
+        return EXIT_OUTPUT
+    except (CLIError, VisionError, ResumeError, OSError) as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return EXIT_ERROR
-    except KeyboardInterrupt:
-        print(f"\n{PROG}: interrupted; finished frames are in {args.out} (continue with --resume)", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as err:
+        signum = err.signum if isinstance(err, Interrupted) else signal.SIGINT
+        print(f"\n{PROG}: stopped by {signal.Signals(signum).name}; finished frames are in {args.out} "
+              "(continue with --resume)", file=sys.stderr)
+        return exit_status_of_signal(signum)
+
+
+def console_main() -> None:
+    """The ``jaxgrasp`` console script: :func:`main`, then exit with its status. After an
+    interrupt the process ends without Python's exit handlers (JAX's cache clean-up can
+    crash when a signal cut into its compilation; every output is already written)."""
+    status = main()
+    if status in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    sys.exit(status)
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console_main()

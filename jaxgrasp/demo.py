@@ -14,6 +14,7 @@ from pathlib import Path
 from .annotate import write_video
 from .configs import LoadedConfig
 from .pipeline import PipelineWarning, TrackOptions, run_tracking
+from .pipeline.tracker import COMPILE_HINT
 from .render import render_demo_frames
 from .vision import resolve_inputs
 
@@ -72,7 +73,7 @@ def run_demo(out_dir, config: LoadedConfig, *, frames: int = 90, chunk: int | No
 
     Args:
       out_dir: the output folder (created): input.mp4, the outputs of ``jaxgrasp track``
-        and figure.png.
+        and figure.png; an earlier demo's results there are replaced.
       config: the GA and tracking policy (``configs.load_config``).
       frames: the frames to render.
       chunk: frames per compiled call (default all frames: one compilation).
@@ -96,10 +97,11 @@ def run_demo(out_dir, config: LoadedConfig, *, frames: int = 90, chunk: int | No
         raise OSError(f"cannot create {out}: {err}") from None
     video = write_video(out / "input.mp4", images, fps=FPS)
     opts = TrackOptions(config=config.ga, tracking=config.track, config_source=config.source, chunk=chunk or frames,
-                        seed=seed, progress=False, quiet=True, fps=FPS)
+                        seed=seed, progress=False, quiet=True, fps=FPS, overwrite=True)
     picks = {int(round(i * (frames - 1) / (_PANELS - 1))) for i in range(_PANELS)} if frames > 1 else {0}
     table = _Table(picks)
-    print(f"tracking with the {config.source} GA (the first call compiles: a few seconds) ...\n")
+    print(f"tracking with the {config.source} GA (the first call compiles: {COMPILE_HINT}; then a few ms "
+          "a frame) ...\n")
     table.print_header()
     summary = run_tracking(resolve_inputs([str(video)]), out, opts, on_record=table.row)
     figure = _figure(table.kept, out / "figure.png") if table.kept else None

@@ -24,8 +24,14 @@ class ProgressBar:
         self.quiet = quiet
         self.tty = bool(tty) if tty is not None else sys.stderr.isatty()
         self.t0 = time.perf_counter()
+        self.excluded = 0.0
         self.done = self.ok = self.failed = 0
         self._last = 0.0
+
+    def exclude(self, seconds: float) -> None:
+        """Leave ``seconds`` (a compilation) out of the frame rate and the time left: the
+        frames after it run at the rate measured without it."""
+        self.excluded += max(0.0, float(seconds))
 
     def update(self, ok: int = 0, failed: int = 0, final: bool = False) -> None:
         """Count finished frames and redraw when it is time (always when ``final``)."""
@@ -38,7 +44,7 @@ class ProgressBar:
         if not final and now - self._last < (0.1 if self.tty else 5.0):
             return
         self._last = now
-        rate = self.done / max(now - self.t0, 1e-9)
+        rate = self.done / max(now - self.t0 - self.excluded, 1e-9)
         tail = f" {self.done}" + (f"/{self.total}" if self.total else "") + f" frames  {rate:5.1f} fps  ok {self.ok}"
         tail += f"  failed {self.failed}" if self.failed else ""
         if self.total:

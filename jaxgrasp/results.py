@@ -1,7 +1,7 @@
 """Grasp records and their writers: JSONL, CSV and ``summary.json``.
 
 One record (a ``dict``, one line of ``grasps.jsonl``) per frame, with the keys of
-DESIGN.md (:data:`RECORD_KEYS`)::
+docs/design.md (:data:`RECORD_KEYS`)::
 
     frame                  int, the frame's number in its recording (0-based)
     status                 "ok" or "failed"
@@ -11,6 +11,8 @@ DESIGN.md (:data:`RECORD_KEYS`)::
     normals                [[ax, ay] x 4] inward unit normals (mm frame), or null
     objective              the paper's f (eq. 2): the value when feasible, else
                            value + violations * -1e20; null when failed
+    feasible               bool, the grasp meets every constraint of the config (form
+                           closure, the robust margin, the separation): violations == 0
     epsilon                Ferrari-Canny quality (0 when not in form closure)
     form_closure           bool, the exact test
     accessibility_closure  bool, the paper's translational test
@@ -40,6 +42,7 @@ neither is installed or wanted.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -51,6 +54,7 @@ from typing import Any, Iterable, Iterator, Mapping
 
 import numpy as np
 
+from .atomic import atomic_open
 from .ga.config import STOP_REASONS
 from .vision.units import mm_to_pixels
 
@@ -59,6 +63,8 @@ __all__ = [
     "EXTRA_KEYS",
     "CSV_COLUMNS",
     "ResultsWarning",
+    "OutputError",
+    "writing",
     "grasp_record",
     "failed_record",
     "JsonlWriter",
@@ -73,9 +79,9 @@ __all__ = [
     "failure_kind",
 ]
 
-#: The keys every record has (DESIGN.md), in file order.
+#: The keys every record has (docs/design.md), in file order.
 RECORD_KEYS = (
-    "frame", "status", "reason", "contacts_px", "contacts_mm", "normals", "objective",
+    "frame", "status", "reason", "contacts_px", "contacts_mm", "normals", "objective", "feasible",
     "epsilon", "form_closure", "accessibility_closure", "generations", "seconds",
 )
 #: Further keys of a record (present, possibly null).
@@ -90,8 +96,8 @@ CSV_COLUMNS = (
     + tuple(f"{a}{i}" for i in range(1, 5) for a in ("x", "y"))
     + tuple(f"{a}{i}_mm" for i in range(1, 5) for a in ("x", "y"))
     + tuple(f"{a}{i}" for i in range(1, 5) for a in ("nx", "ny"))
-    + ("objective", "epsilon", "form_closure", "accessibility_closure", "generations",
-       "seconds", "value", "violations", "robust_margin", "refined", "stop_reason", "warm", "retried", "travel_mm",
+    + ("objective", "feasible", "epsilon", "form_closure", "accessibility_closure", "generations",
+       "seconds", "points", "value", "violations", "robust_margin", "refined", "stop_reason", "warm", "retried", "travel_mm",
        "touches_border", "seconds_vision", "seconds_ga", "source")
 )
 
@@ -99,6 +105,40 @@ CSV_COLUMNS = (
 class ResultsWarning(UserWarning):
     """Something in an output file was skipped or repaired (a truncated last line, a
     video codec that is not available)."""
+
+
+class OutputError(OSError):
+    """An output file could not be written (a full disk, no permission): the message
+    names the file. ``jaxgrasp`` exits with its own status for it (``cli.EXIT_OUTPUT``).
+
+    Args:
+      message: what could not be written, and why.
+      errno: the operating system's error number, when there is one.
+    """
+
+    def __init__(self, message: str, errno: int | None = None):
+        super().__init__(message)
+        self.errno = errno
+
+
+@contextlib.contextmanager
+def writing(path) -> Iterator[None]:
+    """Turn an ``OSError`` raised while writing ``path`` into an :class:`OutputError`
+    that names it.
+
+    >>> try:
+    ...     with writing("out/grasps.csv"):
+    ...         raise OSError(28, "No space left on device")
+    ... except OutputError as err:
+    ...     print(err)
+    cannot write out/grasps.csv: No space left on device
+    """
+    try:
+        yield
+    except OutputError:
+        raise
+    except OSError as err:
+        raise OutputError(f"cannot write {path}: {err.strerror or err}", err.errno) from err
 
 
 # ========================================================================== records
@@ -166,6 +206,7 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
         "contacts_mm": _pairs(pts, 4),
         "normals": _pairs(grasp.normals, 5),
         "objective": _f(grasp.objective),
+        "feasible": bool(getattr(grasp, "feasible", int(grasp.violations) == 0)),
         "epsilon": _f(grasp.epsilon, 7),
         "form_closure": bool(grasp.form_closure),
         "accessibility_closure": bool(grasp.accessibility_closure),
@@ -211,7 +252,7 @@ def failed_record(frame: int, reason: str, *, image_shape=None, seconds: float =
     if not reason:
         raise ValueError("a failed record needs a reason")
     rec = dict.fromkeys(RECORD_KEYS + EXTRA_KEYS)
-    rec.update(frame=int(frame), status="failed", reason=str(reason), form_closure=False,
+    rec.update(frame=int(frame), status="failed", reason=str(reason), feasible=False, form_closure=False,
                accessibility_closure=False, generations=0, seconds=_f(seconds, 6),
                touches_border=bool(touches_border), source=source, notes=list(notes),
                points=None if points is None else int(points),
@@ -276,16 +317,37 @@ class JsonlWriter:
                 warnings.warn(f"{self.path}: cut a truncated last line ({self.dropped_bytes} bytes)",
                               ResultsWarning, stacklevel=2)
         self._fh = open(self.path, "a" if append else "w", encoding="utf-8")
+        self._size = os.fstat(self._fh.fileno()).st_size  # the bytes of whole records on disk
         self._fsync = fsync
         self.count = 0
 
     def write(self, record: Mapping[str, Any]) -> None:
-        """Write one record as a line and flush it."""
-        self._fh.write(json.dumps(record, separators=(",", ":"), allow_nan=False) + "\n")
-        self._fh.flush()
-        if self._fsync:
-            os.fsync(self._fh.fileno())
+        """Write one record as a line and flush it.
+
+        Raises:
+          OutputError: the line cannot be written (the records before it are kept).
+        """
+        line = json.dumps(record, separators=(",", ":"), allow_nan=False) + "\n"
+        with writing(self.path):
+            try:
+                self._fh.write(line)
+                self._fh.flush()
+            except OSError:
+                self._cut_partial_line()
+                raise
+            if self._fsync:
+                os.fsync(self._fh.fileno())
+        self._size += len(line.encode("utf-8"))
         self.count += 1
+
+    def _cut_partial_line(self) -> None:
+        """After a failed write (a full disk): drop the part of the line that reached the
+        file and the rest in the buffer, so the file ends with the last whole record."""
+        with contextlib.suppress(OSError):
+            self._fh.close()  # its flush fails again; the buffer goes with it
+        with contextlib.suppress(OSError):
+            os.truncate(self.path, self._size)
+        self._fh = open(self.path, "a", encoding="utf-8")
 
     def close(self) -> None:
         """Close the file (idempotent)."""
@@ -361,7 +423,8 @@ def _csv_row(rec: Mapping[str, Any]) -> dict:
 
 
 def write_csv(records: Iterable[Mapping[str, Any]], path) -> int:
-    """Write records as CSV with the columns :data:`CSV_COLUMNS` (streaming).
+    """Write records as CSV with the columns :data:`CSV_COLUMNS` (streaming), whole or
+    not at all (a temporary file renamed over ``path``).
 
     Args:
       records: an iterable of records (e.g. ``iter_jsonl("grasps.jsonl")``).
@@ -369,11 +432,14 @@ def write_csv(records: Iterable[Mapping[str, Any]], path) -> int:
 
     Returns:
       The number of rows written.
+
+    Raises:
+      OutputError: the file cannot be written (``path`` keeps its old content).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     n = 0
-    with open(path, "w", newline="", encoding="utf-8") as fh:
+    with writing(path), atomic_open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=list(CSV_COLUMNS), extrasaction="ignore")
         w.writeheader()
         for rec in records:
@@ -514,10 +580,16 @@ def summarize(records: Iterable[Mapping[str, Any]], **meta) -> dict:
 
 
 def write_summary(summary: Mapping[str, Any], path) -> Path:
-    """Write a summary dict as indented JSON (NaN/inf become null)."""
+    """Write a summary dict as indented JSON (NaN/inf become null), whole or not at all.
+
+    Raises:
+      OutputError: the file cannot be written (``path`` keeps its old content).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_json_safe(summary), indent=2) + "\n", encoding="utf-8")
+    text = json.dumps(_json_safe(summary), indent=2) + "\n"
+    with writing(path), atomic_open(path, "w", encoding="utf-8") as fh:
+        fh.write(text)
     return path
 
 

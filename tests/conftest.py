@@ -7,6 +7,7 @@ two devices, the path ``use_cpu_cores`` users get; the tests that need one devic
 second call does not recompile asserts that the count stays at zero.
 """
 import contextlib
+import os
 
 import jax
 import pytest
@@ -14,18 +15,22 @@ import pytest
 import jaxgrasp as jg
 
 jg.use_cpu_cores(2)
+# the command's persistent compilation cache stays off in tests (and in the commands they
+# start): a test must not write into the user's cache folder, nor depend on what is there
+os.environ["JAXGRASP_COMPILE_CACHE"] = "off"
 
 _BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
 
 
 @contextlib.contextmanager
 def count_compiles():
-    """A list that grows by one name for every XLA compilation inside the block."""
+    """A list that grows by one entry, its duration in seconds, for every XLA compilation
+    inside the block (none when a program comes from a persistent compilation cache)."""
     events = []
 
     def listener(name, duration, **kwargs):
         if name == _BACKEND_COMPILE:
-            events.append(name)
+            events.append(duration)
 
     jax.monitoring.register_event_duration_secs_listener(listener)
     try:
@@ -38,3 +43,31 @@ def count_compiles():
 def compiles():
     """``with compiles() as c: ...`` then ``len(c)`` is the number of compilations."""
     return count_compiles
+
+
+@pytest.fixture(scope="session")
+def config(tmp_path_factory):
+    """The path of a TOML file of the tiny GA of the end-to-end tests (tests/helpers.py)."""
+    from helpers import TINY_TOML
+
+    p = tmp_path_factory.mktemp("cfg") / "tiny.toml"
+    p.write_text(TINY_TOML)
+    return str(p)
+
+
+@pytest.fixture
+def run(config, tmp_path, capsys):
+    """``run(*inputs, out=, extra=, chunk=)``: ``jaxgrasp track`` with the tiny GA, ``--chunk 4``
+    and ``--bucket 128`` (so that the runs share one compiled program) -> (exit status, the
+    output folder, stdout, stderr)."""
+    from jaxgrasp import cli
+
+    def go(*inputs, out="out", extra=(), chunk="4"):
+        out_dir = tmp_path / out
+        argv = ["track", *map(str, inputs), "--config", config, "--out", str(out_dir), "--chunk", chunk,
+                "--bucket", "128", *extra]
+        rc = cli.main(argv)
+        cap = capsys.readouterr()
+        return rc, out_dir, cap.out, cap.err
+
+    return go

@@ -22,31 +22,9 @@ from jaxgrasp import results as R
 from jaxgrasp.configs import load_config
 from jaxgrasp.render import render_demo_frames
 
-from helpers import TINY_TOML, image_folder, records  # tests/helpers.py
+from helpers import image_folder, records  # tests/helpers.py
 
 SIZE = 64
-
-
-@pytest.fixture(scope="module")
-def config(tmp_path_factory):
-    p = tmp_path_factory.mktemp("cfg") / "tiny.toml"
-    p.write_text(TINY_TOML)
-    return str(p)
-
-
-@pytest.fixture
-def run(config, tmp_path, capsys):
-    """main(["track", *inputs, common options]) -> (rc, out dir, stdout, stderr)."""
-
-    def go(*inputs, out="out", extra=(), chunk="4"):
-        out_dir = tmp_path / out
-        argv = ["track", *map(str, inputs), "--config", config, "--out", str(out_dir), "--chunk", chunk,
-                "--bucket", "128", *extra]
-        rc = cli.main(argv)
-        cap = capsys.readouterr()
-        return rc, out_dir, cap.out, cap.err
-
-    return go
 
 
 def frames(n, seed=0):
@@ -383,3 +361,46 @@ def test_console_script_subprocess(tmp_path):
     assert p.stderr.strip().startswith("jaxgrasp: error:") and "Traceback" not in p.stderr
     p = subprocess.run(cmd + ["--help"], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0 and "track" in p.stdout and "demo" in p.stdout
+
+
+def test_unknown_options_print_the_subcommands_usage(capsys):
+    assert cli.main(["track", "x.mp4", "--bogus"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage: jaxgrasp track") and "unrecognized arguments: --bogus" in err
+    assert cli.main(["demo", "--bogus"]) == 2
+    assert capsys.readouterr().err.startswith("usage: jaxgrasp demo")
+
+
+def test_object_polarity_defaults_to_auto():
+    args = cli.build_parser().parse_args(["track", "x.mp4"])
+    assert args.object == "auto" and args.min_contrast is None
+
+
+@pytest.mark.slow
+def test_a_faint_16_bit_object_is_reachable_with_min_contrast(run, tmp_path):
+    """A 16-bit frame whose object differs by 2,000 of 65,535 levels (8 grey levels after
+    scaling): it fails with a reason that names --min-contrast, and that option finds it."""
+    frame = np.full((SIZE, SIZE), 30_000, np.uint16)
+    cv2.circle(frame, (32, 32), 18, 28_000, -1)
+    folder = tmp_path / "faint"
+    folder.mkdir()
+    for i in range(4):
+        cv2.imwrite(str(folder / f"t{i:03d}.png"), frame)
+    rc, out, _, err = run(folder)
+    assert rc == 3
+    reason = records(out)[0]["reason"]
+    assert reason.startswith("no object: contrast") and "--min-contrast" in reason
+    rc, out, _, err = run(folder, out="again", extra=["--min-contrast", "4"])
+    assert rc == 0, err
+    assert all(r["status"] == "ok" for r in records(out))
+
+
+@pytest.mark.slow
+def test_the_first_compile_is_announced_and_the_eta_leaves_it_out(config, tmp_path, capsys):
+    video = A.write_video(tmp_path / "rec.mp4", frames(8))
+    rc = cli.main(["track", str(video), "--config", config, "--out", str(tmp_path / "o"), "--chunk", "4",
+                   "--bucket", "192", "--progress"])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert "compiling the GA for chunks of 4 frames of a 192-point bucket" in err
+    assert err.index("compiling the GA") < err.index("frames")  # before any progress line

@@ -19,16 +19,9 @@ from jaxgrasp.regrasp import TrackConfig
 from jaxgrasp.render import render_demo_frames
 from jaxgrasp.vision import SegmentParams, resolve_inputs
 
-from helpers import TINY_TOML, image_folder, records  # tests/helpers.py
+from helpers import image_folder, records  # tests/helpers.py
 
 SIZE = 64
-
-
-@pytest.fixture(scope="module")
-def config(tmp_path_factory):
-    p = tmp_path_factory.mktemp("cfg") / "tiny.toml"
-    p.write_text(TINY_TOML)
-    return str(p)
 
 
 def options(config, **kw) -> P.TrackOptions:
@@ -86,7 +79,8 @@ def test_resumed_run_passes_over_finished_frames(config, tmp_path):
         for n in (0, 1):
             w.write(R.failed_record(n, "no object: made up"))
     (recording,) = resolve_inputs([str(folder)])
-    run = P.RecordingRun(recording, out, options(config, resume=True, annotate=False))
+    with pytest.warns(P.PipelineWarning, match="no input.json"):  # records of a run before input.json
+        run = P.RecordingRun(recording, out, options(config, resume=True, annotate=False))
     assert run.finished == {0, 1} and run.records_before == 2
     chunk = run.read_chunk(2, SegmentParams())
     # finished frames do not count against the chunk's new frames

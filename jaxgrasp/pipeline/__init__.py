@@ -5,6 +5,8 @@
     recording   one recording's part of a run: read, segment, write, resume state
     tracker     the track step: one compiled call per chunk, bucket and carry kept
     run         run_tracking (the steps in order) and the finish step (summaries)
+    identity    what a run's outputs belong to: input.json, checked by --resume
+    interrupts  SIGINT and SIGTERM as a request to stop at the next safe point
 
 The steps, chunk by chunk, all recordings together (S of them)::
 
@@ -15,24 +17,29 @@ The steps, chunk by chunk, all recordings together (S of them)::
               (ChunkTracker.track: vmap over recordings, lax.scan over frames); failed
               frames are left out of the scan and shorter recordings padded with
               ``lengths``; the carry passes to the next chunk
-    write     one record per frame, flushed at once, and its annotated frame
-              (RecordingRun.write_chunk)
-    resume    ``--resume``: finished records are kept and counted, and tracking starts
-              warm from the last recorded grasp (RecordingRun.load_finished,
-              ChunkTracker.seed_resumed)
-    finish    grasps.csv and summary.json per recording and over all (finish)
+    write     one record per frame, flushed at once, after its annotated frame
+              (RecordingRun.write_chunk); every rewritten file is written to a temporary
+              name and renamed (``jaxgrasp.atomic``), so a kill leaves old or new files
+    resume    ``--resume``: the inputs are checked against input.json, finished records
+              are kept, annotated frames missing or cut short are drawn again, and
+              tracking starts warm from the last recorded grasp
+              (RecordingRun.load_finished, ChunkTracker.seed_resumed)
+    finish    grasps.csv and summary.json per recording and over all, from the records
+              on disk, so the JSONL, the CSV and the summaries agree (finish)
 
 so memory stays bounded on long videos. Per-frame time (``seconds``): the frame's
 segmentation time, measured, plus its share of its chunk's GA time: one compiled call
-runs a whole chunk, and the time of scan step t is split by the most generations any
-recording ran at that step (the step's latency). With ``chunk=1`` every frame is its own
-call and its GA time is measured directly.
+runs a whole chunk, and its time is split over the chunk's frames by their generations,
+so the frames' seconds add up to the call's. With ``chunk=1`` and one recording every
+frame is its own call and its GA time is measured directly.
 """
 from .chunk import ChunkFrame, ChunkResult
+from .identity import ResumeError
+from .interrupts import Interrupted
 from .options import PipelineWarning, TrackOptions
 from .recording import RecordingRun, segment_gray
 from .run import finish, print_report, run_tracking
 from .tracker import ChunkTracker
 
-__all__ = ["PipelineWarning", "TrackOptions", "ChunkFrame", "RecordingRun", "segment_gray",
+__all__ = ["PipelineWarning", "ResumeError", "Interrupted", "TrackOptions", "ChunkFrame", "RecordingRun", "segment_gray",
            "ChunkResult", "ChunkTracker", "run_tracking", "finish", "print_report"]

@@ -36,12 +36,13 @@ class ChunkResult(NamedTuple):
 
     Fields:
       tracked: the ``TrackResult`` with numpy fields (leading axes (S, T)), without carry.
-      step_seconds: (T,) the GA time of each scan step (its share of the call).
+      frame_seconds: (S, T) the GA time of each frame: its share of the call, by its
+        generations among all the frames of the call.
       had_grasp: (S,) whether each recording's carry held a grasp before the chunk.
       cold_first: whether the chunk's frame 0 was solved cold.
     """
 
     tracked: TrackResult
-    step_seconds: np.ndarray
+    frame_seconds: np.ndarray
     had_grasp: np.ndarray
     cold_first: bool

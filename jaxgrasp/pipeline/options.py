@@ -34,7 +34,11 @@ class TrackOptions:
       annotate: write annotated frames and a video.
       pngs: write the annotated PNGs (with ``annotate``).
       scale: upscaling of annotated frames (None: about 400 px on the long side).
-      resume: keep the output folder's records and track only the frames without one.
+      resume: keep the output folder's records and track only the frames without one
+        (refused when the folder's records are of another recording), and draw again
+        every annotated frame that is missing or cut short.
+      overwrite: delete an earlier run's results in the output folder first (without
+        ``resume`` or ``overwrite``, a folder that holds a run is refused).
       fps: the annotated video's frame rate (None: the input's, else 10).
       progress: draw the bar in place (None: when stderr is a terminal).
       quiet: no progress and no warnings about re-padding.
@@ -59,6 +63,7 @@ class TrackOptions:
     pngs: bool = True
     scale: int | None = None
     resume: bool = False
+    overwrite: bool = False
     fps: float | None = None
     progress: bool | None = None
     quiet: bool = False

@@ -2,6 +2,7 @@
 annotated frames written, and what an earlier run left (resume)."""
 from __future__ import annotations
 
+import contextlib
 import time
 import warnings
 from pathlib import Path
@@ -10,17 +11,45 @@ from typing import Any, Callable
 import jax
 import numpy as np
 
-from ..annotate import AnnotatedWriter, annotate_frame, frame_name
+from ..annotate import AnnotatedWriter, annotate_frame, frame_name, video_frame_count
+from ..atomic import remove_partials
 from ..boundary import MAX_BUCKET
-from ..results import (ResultsWarning, SummaryAccumulator, JsonlWriter, failed_record, grasp_record, iter_jsonl,
-                       read_jsonl, write_csv)
+from ..results import (OutputError, ResultsWarning, SummaryAccumulator, JsonlWriter, failed_record, grasp_record,
+                       iter_jsonl, write_csv, writing)
 from ..vision import Frame, FrameBoundary, Recording, SegmentParams, frame_boundary, iter_recording
 from .chunk import ChunkFrame, ChunkResult
-from .options import TrackOptions
+from .identity import check_resumable, recording_identity, write_identity
+from .options import PipelineWarning, TrackOptions
 
 #: Frames whose grey image is unknown (unreadable) are drawn as this grey, in the
 #: recording's frame size, or this size before any frame was read.
 _PLACEHOLDER_GREY, _PLACEHOLDER_SHAPE = 128, (100, 100)
+#: The last chunk of every whole PNG file (a killed write leaves a file without it).
+_PNG_END = b"IEND\xaeB`\x82"
+#: The outputs a fresh run (``--overwrite``) removes first.
+_OUTPUT_FILES = ("grasps.jsonl", "grasps.csv", "summary.json", "input.json", "annotated.mp4", "annotated.avi")
+
+
+def whole_png(path: Path) -> bool:
+    """Whether ``path`` is a complete PNG file (it exists and ends with the IEND chunk)."""
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, 2)
+            if fh.tell() < 8 + len(_PNG_END):
+                return False
+            fh.seek(-len(_PNG_END), 2)
+            return fh.read() == _PNG_END
+    except OSError:
+        return False
+
+
+def clear_outputs(out: Path) -> None:
+    """Remove a recording's earlier outputs (``--overwrite``); annotated PNGs are cleared by
+    the writer."""
+    for name in _OUTPUT_FILES:
+        with writing(out / name), contextlib.suppress(FileNotFoundError):
+            (out / name).unlink()
+    remove_partials(out)
 
 
 class RecordingRun:
@@ -34,33 +63,42 @@ class RecordingRun:
 
     def __init__(self, recording: Recording, out: Path, opts: TrackOptions):
         self.recording, self.out, self.opts = recording, out, opts
-        out.mkdir(parents=True, exist_ok=True)
+        with writing(out):
+            out.mkdir(parents=True, exist_ok=True)
         self.jsonl_path = out / "grasps.jsonl"
-        self.summary = SummaryAccumulator()
         self.finished: set[int] = set()
         self.missing_png: dict[int, dict] = {}  # finished frames whose PNG must be redrawn
         self.last_ok_record: dict | None = None  # the grasp a resumed run starts warm from
         self.last_ok_gray: np.ndarray | None = None
-        if opts.resume and self.jsonl_path.exists():
-            self.load_finished()
+        identity = recording_identity(recording)
+        if opts.resume:
+            check_resumable(out, identity)
+            remove_partials(out)
+            if self.jsonl_path.exists():
+                self.load_finished()
+        else:
+            clear_outputs(out)
+        write_identity(out, identity)
         self.records_before = len(self.finished)
-        with warnings.catch_warnings():  # a cut truncated line is the frame redone now
+        with warnings.catch_warnings(), writing(self.jsonl_path):  # a cut truncated line is the frame redone now
             warnings.simplefilter("ignore", ResultsWarning)
             self.jsonl = JsonlWriter(self.jsonl_path, append=opts.resume)
         self.annotated = None
         if opts.annotate:
-            self.annotated = AnnotatedWriter(out, fps=opts.fps or recording.fps or 10.0, pngs=opts.pngs,
-                                             clear=not opts.resume)
+            with writing(out / "annotated"):
+                self.annotated = AnnotatedWriter(out, fps=opts.fps or recording.fps or 10.0, pngs=opts.pngs,
+                                                 clear=not opts.resume)
         self.frames = iter_recording(recording)
         self.done = False
         self.first_shape = None
         self.processed = 0
-        self.in_order = True
-        self.last_written = -1
+        self.output_error: OutputError | None = None  # the video could not be finished (close)
 
     # ----------------------------------------------------------------------- resume
     def load_finished(self) -> None:
-        """Count the records of an earlier run and remember its last grasp."""
+        """Note the frames of an earlier run, those whose annotated frame must be drawn
+        again (missing, or cut short by a kill), and its last grasp."""
+        redraw_all = self.opts.annotate and not self.opts.pngs  # the video needs every frame drawn
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ResultsWarning)
             for record in iter_jsonl(self.jsonl_path):
@@ -68,8 +106,7 @@ class RecordingRun:
                 if n in self.finished:
                     continue
                 self.finished.add(n)
-                self.summary.add(record)
-                if self.opts.annotate and self.opts.pngs and not (self.out / "annotated" / frame_name(n)).exists():
+                if redraw_all or (self.opts.annotate and not whole_png(self.out / "annotated" / frame_name(n))):
                     self.missing_png[n] = record
                 last = self.last_ok_record
                 if (record.get("status") == "ok" and record.get("indices") is not None
@@ -169,7 +206,7 @@ class RecordingRun:
         """The record of the recording's t-th ok frame of the chunk (scan step t)."""
         tracked = result.tracked
         grasp = jax.tree_util.tree_map(lambda x: x[si, t], tracked.grasp)
-        seconds_ga = float(result.step_seconds[t])
+        seconds_ga = float(result.frame_seconds[si, t])
         had_previous = t > 0 or bool(result.had_grasp[si])
         warm = self.opts.warm and (t > 0 or (bool(result.had_grasp[si]) and not result.cold_first))
         fb = item.boundary
@@ -182,52 +219,91 @@ class RecordingRun:
 
     def _emit(self, record: dict, fb: FrameBoundary | None, gray: np.ndarray | None,
               on_record: Callable[[dict, Any], None] | None) -> None:
-        self.jsonl.write(record)
-        self.summary.add(record)
-        if record["frame"] < self.last_written:
-            self.in_order = False
-        self.last_written = record["frame"]
+        # the annotated frame first: a kill between the two leaves a frame without a
+        # record, which the next run redoes, never a record whose frame is missing
         if self.annotated is not None:
             if gray is None:  # an unreadable frame: a placeholder keeps the video in step
                 gray = np.full(self.first_shape or _PLACEHOLDER_SHAPE, _PLACEHOLDER_GREY, np.uint8)
             image = annotate_frame(gray, record, contour_px=None if fb is None else fb.contour_px,
                                    scale=self.opts.scale, mm_per_px=self.opts.mm_per_px)
-            self.annotated.write(record["frame"], image)
+            self._write_annotated(record["frame"], image)
+        self.jsonl.write(record)
         if on_record is not None:
             on_record(record, fb)
 
+    def _write_annotated(self, frame: int, image: np.ndarray, *, png: bool | None = None) -> None:
+        with writing(self.annotated.png_path(frame)):
+            self.annotated.write(frame, image, png=png)
+
     def _redraw_finished(self, item: ChunkFrame) -> None:
-        """A frame finished by an earlier run: its PNG (or a re-drawn one) goes into the video."""
-        if self.annotated is None or not self.annotated.video:
-            return
-        if self.annotated.rewrite_png(item.number):
+        """A frame finished by an earlier run: its PNG goes into the video, or, when it is
+        missing or cut short, the frame is drawn again from its record."""
+        if self.annotated is None:
             return
         record = self.missing_png.pop(item.number, None)
-        if record is not None and item.frame is not None and item.frame.gray is not None:
-            self.annotated.write(item.number, annotate_frame(item.frame.gray, record))
+        if record is None:
+            if self.annotated.video and not self.annotated.rewrite_png(item.number):
+                warnings.warn(f"{self.annotated.png_path(item.number)} is unreadable: frame {item.number} is left "
+                              "out of the video", PipelineWarning, stacklevel=3)
+            return
+        gray = item.frame.gray if item.frame is not None else None
+        if gray is None:
+            gray = np.full(self.first_shape or _PLACEHOLDER_SHAPE, _PLACEHOLDER_GREY, np.uint8)
+        self._write_annotated(item.number, annotate_frame(gray, record, scale=self.opts.scale,
+                                                          mm_per_px=self.opts.mm_per_px))
 
     # ------------------------------------------------------------------------ finish
     def close(self) -> dict:
-        """The finish step of one recording: close its writers and write its grasps.csv
-        (records in frame order).
+        """The finish step of one recording: close its writers, and write its grasps.csv and
+        its summary from the records on disk (one record per frame, in frame order), so the
+        JSONL, the CSV and the summary always agree. A video that could not be finished is
+        kept in :attr:`output_error` (``finish`` raises it after every summary is written).
 
         Returns:
           This recording's summary.
         """
         self.jsonl.close()
-        video = self.annotated.close() if self.annotated is not None else None
-        records = iter_jsonl(self.jsonl_path)
-        if not self.in_order or self.records_before:
-            records = iter(sorted(read_jsonl(self.jsonl_path), key=lambda r: int(r["frame"])))
+        video = None
+        try:
+            with writing(self.out / "annotated.mp4"):
+                video = self.annotated.close() if self.annotated is not None else None
+        except OutputError as err:  # the records, the CSV and the summary are still written; raised after
+            self.output_error = err
+            video = {"video": None, "codec": None, "note": str(err), "frames": 0}
+        if video is not None and video["video"] is None:  # nothing drawn now: the earlier run's video stands
+            video = _existing_video(self.out) or video
+        records = records_by_frame(self.jsonl_path)
         write_csv(records, self.out / "grasps.csv")
+        acc = SummaryAccumulator()
+        for record in records:
+            acc.add(record)
         opts, rec = self.opts, self.recording
-        return self.summary.summary(
+        return acc.summary(
             name=rec.name, input=rec.path, kind=rec.kind, out=str(self.out),
             frames_this_run=self.processed, frames_resumed=self.records_before,
+            frames_expected=rec.n_frames, frames_read=self.frames.frames_read, frames_short=self.frames.shortfall,
             files={"jsonl": "grasps.jsonl", "csv": "grasps.csv",
                    "annotated": "annotated/" if (opts.annotate and opts.pngs) else None,
                    "video": None if not video or not video["video"] else Path(video["video"]).name},
             video=video)
+
+
+def _existing_video(out: Path) -> dict | None:
+    for name in ("annotated.mp4", "annotated.avi"):
+        if (out / name).exists():
+            return {"video": str(out / name), "codec": None, "note": "", "frames": video_frame_count(out / name)}
+    return None
+
+
+def records_by_frame(path: Path) -> list[dict]:
+    """The records of a ``grasps.jsonl`` in frame order, one per frame (the last written
+    wins; a cut last line is skipped)."""
+    if not path.exists():
+        return []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ResultsWarning)
+        by_frame = {int(r["frame"]): r for r in iter_jsonl(path)}
+    return [by_frame[n] for n in sorted(by_frame)]
 
 
 def segment_gray(gray: np.ndarray, opts: TrackOptions, params: SegmentParams, *, index: int) -> FrameBoundary:

@@ -5,25 +5,31 @@ import dataclasses
 import os
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from ..progress import ProgressBar
 from ..regrasp import TrackConfig
-from ..results import write_summary
+from ..results import OutputError, write_summary
 from ..vision import Recording, SegmentParams, scale_xy
-from .options import TrackOptions
+from .identity import check_fresh
+from .interrupts import Interrupted, stop_on_signals
+from .options import PipelineWarning, TrackOptions
 from .recording import RecordingRun
 from .tracker import ChunkTracker
 
 
-def _prepare_output(out_dir: Path) -> None:
+def _prepare_output(out_dir: Path, folders: list[Path], opts: TrackOptions) -> None:
+    """Create DIR; refuse to run over an earlier run unless resuming or overwriting."""
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise OSError(f"cannot create the output folder {out_dir}: {err}") from None
+        raise OutputError(f"cannot create the output folder {out_dir}: {err.strerror or err}", err.errno) from None
     if not os.access(out_dir, os.W_OK):
-        raise PermissionError(f"the output folder {out_dir} is not writable")
+        raise OutputError(f"the output folder {out_dir} is not writable", 13)
+    if not (opts.resume or opts.overwrite):
+        check_fresh(folders)
 
 
 def _chunk_frames(recordings: Sequence[Recording], runs: Sequence[RecordingRun], chunk: int
@@ -49,11 +55,17 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
         record is written (the demo prints its table with it).
 
     Returns:
-      The run's summary (also written to ``DIR/summary.json``), also when interrupted:
-      a KeyboardInterrupt is raised again after the summary is written.
+      The run's summary (also written to ``DIR/summary.json``), also when interrupted.
 
     Raises:
-      OSError: the output folder cannot be created or written.
+      Interrupted: SIGINT or SIGTERM arrived (a ``KeyboardInterrupt``; its ``signum``
+        says which): the run stopped at the next safe point, after writing every output
+        (``pipeline.interrupts``).
+      OutputError: an output cannot be written (a full disk: the message names the
+        file; every finished record is kept).
+      ResumeError: DIR holds an earlier run (without ``resume`` or ``overwrite``), or
+        ``resume`` with other inputs.
+      OSError: an input cannot be read.
       VisionError: a video that no longer opens.
       ValueError: bad vision options.
     """
@@ -62,30 +74,55 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
     if opts.min_points < 4:
         raise ValueError(f"min_points must be >= 4, got {opts.min_points}")
     out_dir = Path(out_dir)
-    _prepare_output(out_dir)
     multi = len(recordings) > 1
-    runs = [RecordingRun(r, out_dir / r.name if multi else out_dir, opts) for r in recordings]
+    folders = [out_dir / r.name if multi else out_dir for r in recordings]
+    _prepare_output(out_dir, [out_dir] + (folders if multi else []), opts)
+    runs = [RecordingRun(r, folder, opts) for r, folder in zip(recordings, folders)]
     tracking = opts.tracking
     chunk_frames, total = _chunk_frames(recordings, runs, opts.chunk)
     progress = ProgressBar(total, tty=opts.progress, quiet=opts.quiet)
     tracker = ChunkTracker(len(runs), chunk_frames, opts, tracking, params)
     t_start = time.perf_counter()
-    interrupted = False
-    try:
-        while not all(run.done for run in runs):
-            chunks = [run.read_chunk(chunk_frames, params) for run in runs]
-            result = tracker.track(runs, chunks)
-            for si, (run, chunk) in enumerate(zip(runs, chunks)):
-                progress.update(*run.write_chunk(chunk, result, si, on_record))
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        stats = dict(wall_seconds=time.perf_counter() - t_start, **tracker.stats(), interrupted=interrupted)
-        summary = finish(runs, out_dir, opts, tracking, stats)
-        progress.update(final=True)
-    if interrupted:
-        raise KeyboardInterrupt
+    stopped: KeyboardInterrupt | None = None
+    failed = False
+    with stop_on_signals() as stop:
+        try:
+            while not all(run.done for run in runs):
+                stop.check()
+                chunks = [run.read_chunk(chunk_frames, params) for run in runs]
+                stop.check()
+                compiled_before = tracker.compile_seconds
+                result = tracker.track(runs, chunks)
+                progress.exclude(tracker.compile_seconds - compiled_before)
+                for si, (run, chunk) in enumerate(zip(runs, chunks)):
+                    progress.update(*run.write_chunk(chunk, result, si, on_record))
+        except KeyboardInterrupt as err:  # Interrupted, or Python's own (a signal outside the main thread)
+            stopped = err
+        except BaseException:
+            failed = True
+            raise
+        finally:
+            stats = dict(wall_seconds=time.perf_counter() - t_start, **tracker.stats(), interrupted=stopped is not None,
+                         signal=None if stopped is None else (str(stopped) if isinstance(stopped, Interrupted)
+                                                              else "SIGINT"))
+            summary = _finish_after(failed, runs, out_dir, opts, tracking, stats)
+            progress.update(final=True)
+    if stopped is not None:
+        raise stopped
     return summary
+
+
+def _finish_after(failed: bool, runs, out_dir, opts, tracking, stats) -> dict | None:
+    """The finish step; after an error, best effort (the error that stopped the run is the
+    one to report; the records on disk are kept, and ``--resume`` finishes the rest)."""
+    if not failed:
+        return finish(runs, out_dir, opts, tracking, stats)
+    try:
+        return finish(runs, out_dir, opts, tracking, stats)
+    except Exception as err:  # noqa: BLE001 (the first error wins)
+        warnings.warn(f"after the error, the summary could not be written either: {err}", PipelineWarning,
+                      stacklevel=2)
+        return None
 
 
 def finish(runs: Sequence[RecordingRun], out_dir: Path, opts: TrackOptions, tracking: TrackConfig,
@@ -102,6 +139,10 @@ def finish(runs: Sequence[RecordingRun], out_dir: Path, opts: TrackOptions, trac
 
     Returns:
       The summary over all recordings.
+
+    Raises:
+      OutputError: a recording's video could not be finished (after every summary is
+        written, and the CSVs).
     """
     per = []
     for run in runs:
@@ -121,6 +162,7 @@ def finish(runs: Sequence[RecordingRun], out_dir: Path, opts: TrackOptions, trac
         "touches_border": sum(p["touches_border"] for p in per),
         "form_closure": sum(p["form_closure"] for p in per),
         "frames_this_run": frames,
+        "frames_short": sum(p["frames_short"] for p in per),
         "fps": frames / busy if frames else None,
         "fps_including_compile": frames / max(stats["wall_seconds"], 1e-9) if frames else None,
         **stats,
@@ -138,6 +180,9 @@ def finish(runs: Sequence[RecordingRun], out_dir: Path, opts: TrackOptions, trac
         "recordings": per,
     }
     write_summary(summary, out_dir / "summary.json")
+    errors = [run.output_error for run in runs if run.output_error is not None]
+    if errors:
+        raise errors[0]
     return summary
 
 

@@ -3,6 +3,7 @@ the bucket, the carry and the timings kept from chunk to chunk."""
 from __future__ import annotations
 
 import math
+import sys
 import time
 import warnings
 from typing import Sequence
@@ -16,6 +17,9 @@ from ..vision import SegmentParams
 from .options import PipelineWarning, TrackOptions
 from .chunk import ChunkFrame, ChunkResult
 from .recording import RecordingRun, segment_gray
+
+#: What the compile line says it takes (measured: docs/performance.md, "Compilation").
+COMPILE_HINT = "about 20-40 s on a 2-core CPU"
 
 
 class ChunkTracker:
@@ -69,7 +73,8 @@ class ChunkTracker:
         idle = (lengths == 0) & ~had_grasp
         carry = self.carry._replace(have_prev=had_grasp | idle) if idle.any() else self.carry
         cold_first = self.opts.warm and not bool(np.all(carry.have_prev))
-        self._compile((n_seq, n_frames, self.bucket, cold_first), frames, lengths, carry)
+        # a chunk with points on the frame's edge runs the GA with the graspable mask: its own program
+        self._compile((n_seq, n_frames, self.bucket, cold_first, frames.all_graspable()), frames, lengths, carry)
         t0 = time.perf_counter()
         out = track(frames, self.opts.config, self.key, warm=self.opts.warm, tracking=self.tracking,
                     refine=self.opts.refine, lengths=lengths, carry=carry, frame_offset=self.offset)
@@ -83,7 +88,7 @@ class ChunkTracker:
         self.carry = _to_host(out.carry)
         if idle.any():
             self.carry = self.carry._replace(have_prev=np.where(idle, False, self.carry.have_prev))
-        return ChunkResult(tracked, _step_seconds(tracked.grasp.generations, lengths, wall), had_grasp, cold_first)
+        return ChunkResult(tracked, frame_seconds(tracked.grasp.generations, lengths, wall), had_grasp, cold_first)
 
     def _fit_bucket(self, need: int) -> None:
         """A bucket for ``need`` points: with room for the object to grow (a new bucket
@@ -157,6 +162,11 @@ class ChunkTracker:
         """Compile a new shape on a one-generation run, so that its time is not the GA's."""
         if shape_key in self.compiled:
             return
+        if not self.opts.quiet:
+            n_seq, n_frames = self.shape
+            print(f"compiling the GA for chunks of {n_frames} frame{'s' * (n_frames > 1)}"
+                  f"{f' x {n_seq} recordings' if n_seq > 1 else ''} of a {self.bucket}-point bucket "
+                  f"(once per bucket and start; {COMPILE_HINT})", file=sys.stderr, flush=True)
         t0 = time.perf_counter()
         one_generation = self.tracking.replace(warm_max_generations=1, warm_stall_generations=1)
         jax.block_until_ready(track(frames, self.opts.config.replace(max_generations=1, stall_generations=1),
@@ -175,9 +185,14 @@ def _to_host(carry: TrackCarry) -> TrackCarry:
     return jax.tree_util.tree_map(np.asarray, carry)
 
 
-def _step_seconds(generations: np.ndarray, lengths: np.ndarray, wall: float) -> np.ndarray:
-    """(T,) the call's time split over its scan steps by the most generations of each step."""
+def frame_seconds(generations: np.ndarray, lengths: np.ndarray, wall: float) -> np.ndarray:
+    """(S, T) the call's time split over its frames by their generations (padded frames get
+    none), so that the frames' seconds add up to the call's.
+
+    >>> frame_seconds(np.array([[3, 1], [4, 9]]), np.array([2, 1]), 1.6).round(2).tolist()
+    [[0.6, 0.2], [0.8, 0.0]]
+    """
     gens = generations.astype(np.float64)
-    n_frames = gens.shape[1]
-    step = np.max(np.where(np.arange(n_frames)[None, :] < lengths[:, None], gens, 0.0), axis=0)
-    return wall * step / max(float(np.sum(np.max(gens, axis=0))), 1.0)
+    real = np.arange(gens.shape[1])[None, :] < lengths[:, None]
+    gens = np.where(real, gens, 0.0)
+    return wall * gens / max(float(gens.sum()), 1.0)

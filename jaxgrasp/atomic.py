@@ -1,0 +1,93 @@
+"""Files written whole or not at all: a kill at any instant leaves the old file or the new one.
+
+Every output of a run that is rewritten (``grasps.csv``, ``summary.json``, annotated PNGs,
+the video) is written to a temporary name beside its target and renamed over it
+(``os.replace`` is atomic on one file system). A leftover temporary file is the trace of a
+kill mid-write; :func:`remove_partials` clears them.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO
+
+__all__ = ["PARTIAL_SUFFIX", "atomic_open", "partial_path", "remove_partials", "write_bytes", "write_text"]
+
+#: The ending of a file being written (``name.part``, ``annotated.mp4.part.mp4``).
+PARTIAL_SUFFIX = ".part"
+
+
+def partial_path(path) -> Path:
+    """The temporary name of ``path`` while it is written: ``.NAME.part`` beside it.
+
+    >>> partial_path("out/summary.json").name
+    '.summary.json.part'
+    """
+    p = Path(path)
+    return p.with_name(f".{p.name}{PARTIAL_SUFFIX}")
+
+
+@contextlib.contextmanager
+def atomic_open(path, mode: str = "w", *, fsync: bool = False, **kwargs) -> Iterator[IO]:
+    """Open a temporary file beside ``path``; on a clean exit, flush it and rename it to
+    ``path``; on an exception, remove it (``path`` keeps its old content).
+
+    The rename makes the write whole under a killed process; ``fsync`` also makes it
+    durable under a power cut (slower: off by default).
+
+    >>> import tempfile; d = Path(tempfile.mkdtemp())
+    >>> with atomic_open(d / "a.txt") as fh:
+    ...     _ = fh.write("new")
+    >>> (d / "a.txt").read_text(), sorted(p.name for p in d.iterdir())
+    ('new', ['a.txt'])
+    """
+    path = Path(path)
+    tmp = partial_path(path)
+    fh = open(tmp, mode, **kwargs)
+    try:
+        yield fh
+        fh.flush()
+        if fsync:
+            os.fsync(fh.fileno())
+        fh.close()
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):  # its flush fails again on a full disk
+            fh.close()
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def write_bytes(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically; returns ``path``."""
+    with atomic_open(path, "wb") as fh:
+        fh.write(data)
+    return Path(path)
+
+
+def write_text(path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; returns ``path``."""
+    with atomic_open(path, "w", encoding="utf-8") as fh:
+        fh.write(text)
+    return Path(path)
+
+
+def remove_partials(folder) -> int:
+    """Remove the temporary files a killed run left in ``folder`` (not recursive).
+
+    Returns:
+      How many were removed.
+    """
+    n = 0
+    folder = Path(folder)
+    if not folder.is_dir():
+        return 0
+    for p in folder.iterdir():
+        if p.name.startswith(".") and PARTIAL_SUFFIX in p.name and p.is_file():
+            with contextlib.suppress(OSError):
+                p.unlink()
+                n += 1
+    return n

@@ -1,0 +1,199 @@
+"""Reruns, resumes and output failures of ``jaxgrasp track`` (issue 13): nothing is lost and
+nothing silently wrong. The runs use the tiny GA of tests/conftest.py (``run``) and are
+slow; the refusals stop before any tracking.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+from helpers import image_folder, records  # tests/helpers.py
+
+from jaxgrasp import annotate as A
+from jaxgrasp import results as R
+from jaxgrasp.pipeline.recording import whole_png
+from jaxgrasp.pipeline.tracker import frame_seconds
+from jaxgrasp.render import render_demo_frames
+
+SIZE = 64
+
+
+def frames(n, seed=0):
+    return render_demo_frames(n, size=SIZE, seed=seed)
+
+
+def video_frames(path) -> int:
+    cap = cv2.VideoCapture(str(path))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    cap.release()
+    return n
+
+
+def assert_outputs_agree(out, n_frames: int) -> None:
+    """One record, one whole PNG and one video frame per input frame; the CSV and the
+    summary say the same as the records."""
+    recs = records(out)
+    assert [r["frame"] for r in recs] == list(range(n_frames))
+    assert all(whole_png(out / "annotated" / A.frame_name(n)) for n in range(n_frames))
+    assert video_frames(out / "annotated.mp4") == n_frames
+    rows = R.read_csv(out / "grasps.csv")
+    assert [int(r["frame"]) for r in rows] == list(range(n_frames))
+    assert [r["objective"] for r in rows] == ["" if r["objective"] is None else str(r["objective"]) for r in recs]
+    s = json.loads((out / "summary.json").read_text())
+    ok = sum(r["status"] == "ok" for r in recs)
+    assert (s["frames"], s["ok"], s["failed"]) == (n_frames, ok, n_frames - ok)
+    assert not [p.name for p in out.iterdir() if ".part" in p.name]
+
+
+# ============================================================================ reruns
+@pytest.mark.slow
+def test_a_rerun_is_refused_unless_resume_or_overwrite(run, tmp_path):
+    folder = image_folder(tmp_path / "seq", frames(4))
+    rc, out, _, err = run(folder)
+    assert rc == 0, err
+    before = (out / "grasps.jsonl").read_bytes()
+    rc, _, _, err = run(folder)
+    assert rc == 2 and "--resume" in err and "--overwrite" in err and "Traceback" not in err
+    assert (out / "grasps.jsonl").read_bytes() == before  # nothing deleted
+    assert len(list((out / "annotated").iterdir())) == 4
+    (out / "annotated" / "00002.png").write_bytes(b"")  # a stale file of the old run
+    rc, _, _, err = run(folder, extra=["--overwrite"])
+    assert rc == 0, err
+    assert_outputs_agree(out, 4)
+    rc, _, _, err = run(folder, extra=["--overwrite", "--resume"])
+    assert rc == 2 and "not allowed with" in err
+
+
+@pytest.mark.slow
+def test_resume_with_another_input_is_refused(run, tmp_path):
+    a = A.write_video(tmp_path / "a.mp4", frames(6, seed=1))
+    b = A.write_video(tmp_path / "b.mp4", frames(5, seed=2))
+    rc, out, _, err = run(a)
+    assert rc == 0, err
+    summary = (out / "summary.json").read_text()
+    rc, _, _, err = run(b, extra=["--resume"])
+    assert rc == 2 and "another recording" in err and "n_frames 6 then, 5 now" in err
+    assert (out / "summary.json").read_text() == summary  # the summary still names a.mp4
+    moved = tmp_path / "moved.mp4"
+    os.replace(a, moved)  # the same recording, moved: resumes, with a warning
+    rc, _, _, err = run(moved, extra=["--resume"])
+    assert rc == 0 and "same content" in err
+
+
+# ============================================================================ resumes
+@pytest.mark.slow
+def test_resume_repairs_cut_and_missing_outputs(run, tmp_path):
+    """What a kill leaves (a zero-byte PNG with its record, a missing PNG, temporary files,
+    a cut JSONL line, no CSV, summary or video): --resume makes every output whole again."""
+    folder = image_folder(tmp_path / "seq", frames(8))
+    rc, out, _, err = run(folder)
+    assert rc == 0, err
+    (out / "annotated" / "00003.png").write_bytes(b"")
+    png = (out / "annotated" / "00005.png").read_bytes()
+    (out / "annotated" / "00005.png").write_bytes(png[: len(png) // 2])
+    (out / "annotated" / "00006.png").unlink()
+    for name in ("grasps.csv", "summary.json", "annotated.mp4"):
+        (out / name).unlink()
+    (out / ".annotated.mp4.part.mp4").write_bytes(b"\0" * 100)
+    lines = (out / "grasps.jsonl").read_text().splitlines(keepends=True)
+    (out / "grasps.jsonl").write_text("".join(lines[:7]) + lines[7][:20])  # frame 7 cut mid-line
+    rc, _, _, err = run(folder, extra=["--resume"])
+    assert rc == 0, err
+    assert_outputs_agree(out, 8)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["frames_this_run"] == 1  # frame 7 tracked again; the others redrawn, not re-tracked
+
+
+@pytest.mark.slow
+def test_summary_agrees_with_the_records_after_an_interrupt(run, config, tmp_path, monkeypatch):
+    from jaxgrasp import cli
+
+    video = A.write_video(tmp_path / "rec.mp4", frames(12))
+    out = tmp_path / "out"
+    real = R.JsonlWriter.write
+    calls = []
+
+    def interrupt_at_the_sixth(self, record):  # Ctrl-C (Python's own) while frame 5 is written
+        calls.append(record["frame"])
+        if len(calls) == 6:
+            raise KeyboardInterrupt
+        real(self, record)
+
+    monkeypatch.setattr(R.JsonlWriter, "write", interrupt_at_the_sixth)
+    rc = cli.main(["track", str(video), "--config", config, "--out", str(out), "--chunk", "4", "--bucket", "128",
+                   "-q"])
+    assert rc == 130
+    s = json.loads((out / "summary.json").read_text())
+    assert s["interrupted"] is True and s["frames"] == len(records(out)) == 5
+    assert len(R.read_csv(out / "grasps.csv")) == 5
+    monkeypatch.setattr(R.JsonlWriter, "write", real)
+    rc, out, _, err = run(video, extra=["--resume"])
+    assert rc == 0, err
+    assert_outputs_agree(out, 12)
+    assert json.loads((out / "summary.json").read_text())["frames_this_run"] == 7
+
+
+# ====================================================================== output errors
+@pytest.mark.slow
+def test_a_file_that_cannot_grow_names_its_path_and_keeps_the_records(config, tmp_path):
+    """A file-size limit (what a full disk looks like to the writer): exit 4, the message
+    names the file, every finished record is whole and the CSV and summary agree with them."""
+    video = A.write_video(tmp_path / "rec.mp4", frames(40))
+    out = tmp_path / "out"
+
+    argv = [sys.executable, "-m", "jaxgrasp.cli", "track", str(video), "--config", config, "--out", str(out),
+            "--chunk", "8", "--bucket", "128", "--no-annotated", "-q"]
+    # files of at most 12 KiB; a write past it fails with EFBIG (SIGXFSZ ignored)
+    limited = ["bash", "-c", 'ulimit -f 12 && trap "" XFSZ && exec "$@"', "limited", *argv]
+    done = subprocess.run(limited, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 4, done.stderr
+    assert f"cannot write {out / 'grasps.jsonl'}" in done.stderr and "Traceback" not in done.stderr
+    recs = records(out)
+    assert 0 < len(recs) < 40 and [r["frame"] for r in recs] == list(range(len(recs)))
+    assert (out / "grasps.jsonl").read_bytes().endswith(b"\n")
+    assert len(R.read_csv(out / "grasps.csv")) == len(recs)
+    assert json.loads((out / "summary.json").read_text())["frames"] == len(recs)
+    done = subprocess.run(argv + ["--resume"], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert [r["frame"] for r in records(out)] == list(range(40))
+
+
+# ============================================================================ records
+def test_frame_seconds_are_each_frames_share():
+    gens = np.array([[10, 30, 5], [20, 40, 99]])
+    share = frame_seconds(gens, np.array([3, 2]), 2.0)
+    assert share.sum() == pytest.approx(2.0)
+    assert share[1, 2] == 0.0  # a padded step of the shorter recording
+    assert share[0, 1] == pytest.approx(2.0 * 30 / 105) and share[1, 1] == pytest.approx(2.0 * 40 / 105)
+
+
+def test_the_csv_holds_every_scalar_field_of_a_record():
+    from types import SimpleNamespace as NS
+
+    g = NS(indices=[0, 5, 9, 14], points=[[1, 98], [6, 98], [9, 90], [1, 90]], normals=[[0, -1]] * 4,
+           objective=-1e20, value=3.0, violations=1, epsilon=0.1, form_closure=True, accessibility_closure=True,
+           generations=12, stop_reason=1)
+    rec = R.grasp_record(3, g, image_shape=(100, 100), points=40)
+    assert rec["feasible"] is False  # a violated constraint: form closure alone is not feasibility
+    scalars = {k for k, v in rec.items() if not isinstance(v, (list, tuple, dict))}
+    assert scalars <= set(R.CSV_COLUMNS)
+
+
+def test_the_eta_leaves_out_compile_time(capsys):
+    from jaxgrasp.progress import ProgressBar
+
+    bar = ProgressBar(100, tty=False)
+    bar.t0 -= 10.0  # 10 s ago, 9 of them compiling
+    bar.exclude(9.0)
+    bar.update(ok=10)
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    rate = float(line.split(" fps")[0].split()[-1])
+    eta = float(line.split("ETA")[1].split()[0])
+    assert 8.0 < rate < 10.5 and 8 <= eta <= 12  # without the exclusion: 1 fps and 90 s
