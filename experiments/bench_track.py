@@ -47,7 +47,7 @@ MEMORY_LIMIT_GIB = 1.5
 
 
 def _track(inputs, out, config, extra=()):
-    argv = ["track", *map(str, inputs), "--config", config, "--out", str(out), "-q", *extra]
+    argv = ["track", *map(str, inputs), "--config", config, "--out", str(out), "-q", "--overwrite", *extra]  # reruns
     t0 = time.perf_counter()
     rc = cli.main(argv)
     wall = time.perf_counter() - t0
