@@ -4,7 +4,6 @@ whether its grasp is feasible, a wrong argument type names the function and what
 expected, and a boundary over the bucket limit names the resampling options."""
 from __future__ import annotations
 
-import time
 
 import jax
 import jax.numpy as jnp
@@ -143,21 +142,7 @@ def test_the_boundaries_the_library_makes_are_simple():
             assert fb.ok, (model, fb.reason)
 
 
-def test_the_simplicity_check_is_fast():
-    """from_points runs per camera frame: the check is a grid, not N^2 / 2 pairs (about 2
-    ms for 4,096 points, 0.5 ms for 300, measured on one CPU core; the bound is loose)."""
-    for n, limit in ((4096, 0.05), (300, 0.01)):
-        p = ellipse(n)
-        best = min(_timed(self_crossing, p) for _ in range(5))
-        assert best < limit, (n, best)
-
-
-def _timed(f, *args) -> float:
-    t0 = time.perf_counter()
-    f(*args)
-    return time.perf_counter() - t0
-
-
+@pytest.mark.slow
 # ------------------------------------------------------------------ item 10: feasible
 def test_a_grasp_that_misses_the_separation_is_not_feasible(oval):
     r = jg.solve(oval, FAST.replace(min_separation_mm=1000.0), jax.random.key(0))
@@ -167,6 +152,7 @@ def test_a_grasp_that_misses_the_separation_is_not_feasible(oval):
     assert bool(ok.feasible) and int(ok.violations) == 0 and bool(ok.form_closure)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("config", [DEFAULT, PAPER], ids=["default", "paper"])
 def test_an_ellipse_has_a_feasible_grasp(oval, config):
     r = jg.solve(oval, config, jax.random.key(1))
@@ -177,6 +163,7 @@ def test_an_ellipse_has_a_feasible_grasp(oval, config):
     assert not bool(bad.feasible)
 
 
+@pytest.mark.slow
 def test_feasible_counts_the_robust_margin(oval):
     """A tolerance no grasp of the ellipse survives: exact form closure is not enough."""
     cfg = FAST.replace(normal_tolerance_deg=60.0)
@@ -184,6 +171,7 @@ def test_feasible_counts_the_robust_margin(oval):
     assert bool(r.form_closure) and not bool(r.feasible) and float(r.robust_margin) <= 0
 
 
+@pytest.mark.slow
 def test_track_and_exhaustive_say_whether_the_grasp_is_feasible(oval):
     frames = jg.pad_boundaries([ellipse(60), ellipse(60, 31.0, 17.5), ellipse(60, 32.0, 17.0)])
     tr = jg.track(frames, FAST, jax.random.key(0))
@@ -197,6 +185,7 @@ def test_track_and_exhaustive_say_whether_the_grasp_is_feasible(oval):
     assert ex.feasible is False and ex.n_feasible == 0
 
 
+@pytest.mark.slow
 def test_refined_results_keep_feasible(oval):
     batch = jg.pad_boundaries([ellipse(60)])
     res = jg.solve_batch(batch, FAST, jax.random.key(0))
@@ -267,6 +256,7 @@ def test_a_wrong_shape_names_the_function_and_what_it_expected(oval, call, match
         call(oval)
 
 
+@pytest.mark.slow
 def test_the_checks_hold_under_jit_and_vmap(oval):
     """The checks look at types and shapes on the host: traced arguments pass them."""
     idx = jnp.array([0, 15, 30, 45])

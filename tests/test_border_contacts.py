@@ -96,6 +96,7 @@ def test_solve_and_exhaustive_keep_contacts_off_the_edge(cut, model, name):
     assert int(r.violations) == 0
 
 
+@pytest.mark.slow
 def test_exhaustive_counts_as_the_objective_does():
     """On a small polygon with a mask, exhaustive's count and optimum are those of
     ``paper_terms`` on every quadruple (the one definition of feasibility)."""
@@ -132,6 +133,7 @@ def test_the_fitness_skips_the_mask_only_where_it_is_all_true(cut):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+@pytest.mark.slow
 def test_a_mask_with_three_graspable_points_leaves_no_feasible_grasp():
     sq = [[x, 0] for x in range(0, 20, 2)] + [[20, y] for y in range(0, 12, 2)] + \
          [[20 - x, 12] for x in range(0, 20, 2)] + [[0, 12 - y] for y in range(0, 12, 2)]

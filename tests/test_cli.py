@@ -327,6 +327,11 @@ def test_bad_config_is_an_input_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "config file not found" in err and "unknown GA key" in err and "not valid TOML" in err
     no_traceback(err)
+    for text in ("[ga]\nmutation_rate = 2\n", "[track]\nwarm_stall_generations = -1\n"):
+        bad.write_text(text)
+        assert cli.main(["track", str(folder), "--config", str(bad)]) == 2
+        line = capsys.readouterr().err.strip()
+        assert line.count(str(bad)) == 1, line  # the path once, not "config X: X: ..."
 
 
 def test_named_configs_load():
