@@ -68,6 +68,7 @@ def test_vision_marks_the_points_on_the_frames_edge(cut, model):
     assert bool(np.all(np.asarray(whole.boundary.graspable)))
 
 
+@pytest.mark.slow
 def test_resampling_carries_the_mask():
     fb = vision.frame_boundary(cut_hexagon(), model="pixels", resample_mm=2.0)
     b = fb.boundary
@@ -117,6 +118,7 @@ def test_exhaustive_counts_as_the_objective_does():
     assert not feasible[on_masked].any() and (np.asarray(terms.violations)[on_masked] >= 1).all()
 
 
+@pytest.mark.slow
 def test_the_fitness_skips_the_mask_only_where_it_is_all_true(cut):
     """``GAStructure.masked=False`` (what solve_batch and track set when every point is
     graspable) drops u5's gather and nothing else: the same terms and fitness where the
