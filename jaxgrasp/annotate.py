@@ -42,7 +42,7 @@ from .results import ResultsWarning, failure_kind
 __all__ = [
     "ARROW_FRACTION", "BAND_BGR", "BORDER_BGR", "BOUNDARY_BGR", "CONTACT_BGR", "FAILED_BGR", "LABEL_BGR", "NORMAL_BGR",
     "TEXT_BGR", "AnnotatedWriter", "annotate_frame", "annotated_shape", "annotation_scale", "band_height",
-    "frame_name", "open_video_writer", "partial_video_path", "video_frame_count", "write_video",
+    "frame_name", "open_video_writer", "partial_video_path", "VIDEO_NAMES", "video_frame_count", "whole_png", "write_video",
 ]
 
 #: BGR colours of the annotation.
@@ -64,6 +64,30 @@ _ONE = 1 << _SHIFT
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 #: The video codecs tried, in order, and the file ending each is written with.
 _CODECS = (("mp4v", ".mp4"), ("MJPG", ".avi"))
+#: The names the annotated video of a run may have (``AnnotatedWriter``).
+VIDEO_NAMES = tuple(f"annotated{ending}" for _, ending in _CODECS)
+#: The last chunk of every whole PNG file (a killed write leaves a file without it).
+_PNG_END = b"IEND\xaeB`\x82"
+
+
+def whole_png(path) -> bool:
+    """Whether ``path`` is a complete PNG file (it exists and ends with the IEND chunk):
+    a cheap test, no decoding, of what a kill mid-write leaves.
+
+    >>> import tempfile; d = Path(tempfile.mkdtemp())
+    >>> _ = (d / "a.png").write_bytes(cv2.imencode(".png", np.zeros((2, 2), np.uint8))[1].tobytes())
+    >>> whole_png(d / "a.png"), whole_png(d / "missing.png")
+    (True, False)
+    """
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, 2)
+            if fh.tell() < 8 + len(_PNG_END):
+                return False
+            fh.seek(-len(_PNG_END), 2)
+            return fh.read() == _PNG_END
+    except OSError:
+        return False
 
 
 def annotation_scale(image_shape, target: int = 400, max_scale: int = 4) -> int:

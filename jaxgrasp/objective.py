@@ -33,14 +33,13 @@ from .checks import check_kernel
 from .closure import (FORM_CLOSURE_TOL, Tolerance, closure_of_cofactors, cofactors_of_contacts, epsilon_of_contacts,
                       robust_of_contacts)
 from .contacts import Contacts, gather_contacts
+from .ga.config import OBJECTIVES  # the one list (config files read it without JAX)
 
 PAPER_EPS = 0.01
 PAPER_PENALTY = -1e20
 #: How much of a violation a grasp's ``near_robust`` (at most 0.5) takes off its penalty:
 #: at most 0.45, so every infeasible fitness stays below ``is_feasible_fitness``'s line.
 NEAR_ROBUST_WEIGHT = 0.9
-#: The values an objective can maximise among feasible grasps.
-OBJECTIVES = ("paper", "epsilon")
 #: Relative tolerance of the zero-area (collinear contacts) test.
 COLLINEAR_RTOL = 1e-6
 

@@ -70,6 +70,7 @@ __all__ = [
     "JsonlWriter",
     "iter_jsonl",
     "read_jsonl",
+    "records_by_frame",
     "finished_frames",
     "write_csv",
     "read_csv",
@@ -389,6 +390,18 @@ def iter_jsonl(path) -> Iterator[dict]:
 def read_jsonl(path) -> list[dict]:
     """All records of a JSON-lines file (see :func:`iter_jsonl`)."""
     return list(iter_jsonl(path))
+
+
+def records_by_frame(path) -> list[dict]:
+    """The records of a ``grasps.jsonl`` in frame order, one per frame (the last written
+    wins; a cut last line is skipped silently: it is the frame a killed run redoes). An
+    absent file gives the empty list."""
+    if not Path(path).exists():
+        return []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ResultsWarning)
+        by_frame = {int(r["frame"]): r for r in iter_jsonl(path)}
+    return [by_frame[n] for n in sorted(by_frame)]
 
 
 def finished_frames(path) -> set[int]:

@@ -25,3 +25,18 @@ def image_folder(path: Path, imgs, start: int = 0) -> Path:
 def records(out: Path) -> list[dict]:
     """The records of a run's ``grasps.jsonl``."""
     return R.read_jsonl(out / "grasps.jsonl")
+
+
+def video_frames(path) -> int | None:
+    """The frames OpenCV decodes from a video (None when it does not open): a stronger
+    check than the container's count."""
+    cap = cv2.VideoCapture(str(path))
+    try:
+        if not cap.isOpened():
+            return None
+        n = 0
+        while cap.read()[0]:
+            n += 1
+        return n
+    finally:
+        cap.release()

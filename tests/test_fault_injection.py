@@ -40,7 +40,7 @@ import jax
 import numpy as np
 import pytest
 from conftest import count_compiles  # tests/conftest.py
-from helpers import TINY_TOML  # tests/helpers.py
+from helpers import TINY_TOML, video_frames  # tests/helpers.py
 
 from jaxgrasp import annotate as A
 from jaxgrasp import atomic, cli
@@ -90,20 +90,6 @@ def whole_png(path: Path) -> bool:
     """The file ends with PNG's IEND chunk and OpenCV decodes it."""
     data = path.read_bytes()
     return data.endswith(_PNG_END) and cv2.imread(str(path), cv2.IMREAD_COLOR) is not None
-
-
-def video_frames(path: Path) -> int | None:
-    """Frames OpenCV decodes from ``path`` (None when it does not open)."""
-    cap = cv2.VideoCapture(str(path))
-    try:
-        if not cap.isOpened():
-            return None
-        n = 0
-        while cap.read()[0]:
-            n += 1
-        return n
-    finally:
-        cap.release()
 
 
 def partials(out: Path) -> list[str]:

@@ -9,14 +9,13 @@ import os
 import subprocess
 import sys
 
-import cv2
 import numpy as np
 import pytest
-from helpers import image_folder, records  # tests/helpers.py
+from helpers import image_folder, records, video_frames  # tests/helpers.py
 
 from jaxgrasp import annotate as A
 from jaxgrasp import results as R
-from jaxgrasp.pipeline.recording import whole_png
+from jaxgrasp.annotate import whole_png
 from jaxgrasp.pipeline.tracker import frame_seconds
 from jaxgrasp.render import render_demo_frames
 
@@ -25,15 +24,6 @@ SIZE = 64
 
 def frames(n, seed=0):
     return render_demo_frames(n, size=SIZE, seed=seed)
-
-
-def video_frames(path) -> int:
-    cap = cv2.VideoCapture(str(path))
-    n = 0
-    while cap.read()[0]:
-        n += 1
-    cap.release()
-    return n
 
 
 def assert_outputs_agree(out, n_frames: int) -> None:

@@ -11,11 +11,11 @@ from typing import Any, Callable
 import jax
 import numpy as np
 
-from ..annotate import AnnotatedWriter, annotate_frame, frame_name, video_frame_count
+from ..annotate import VIDEO_NAMES, AnnotatedWriter, annotate_frame, frame_name, video_frame_count, whole_png
 from ..atomic import remove_partials
 from ..boundary import MAX_BUCKET
-from ..results import (OutputError, ResultsWarning, SummaryAccumulator, JsonlWriter, failed_record, grasp_record,
-                       iter_jsonl, write_csv, writing)
+from ..results import (OutputError, ResultsWarning, JsonlWriter, failed_record, grasp_record, iter_jsonl,
+                       records_by_frame, summarize, write_csv, writing)
 from ..vision import Frame, FrameBoundary, Recording, SegmentParams, frame_boundary, iter_recording
 from .chunk import ChunkFrame, ChunkResult
 from .identity import check_resumable, recording_identity, write_identity
@@ -24,23 +24,8 @@ from .options import PipelineWarning, TrackOptions
 #: Frames whose grey image is unknown (unreadable) are drawn as this grey, in the
 #: recording's frame size, or this size before any frame was read.
 _PLACEHOLDER_GREY, _PLACEHOLDER_SHAPE = 128, (100, 100)
-#: The last chunk of every whole PNG file (a killed write leaves a file without it).
-_PNG_END = b"IEND\xaeB`\x82"
 #: The outputs a fresh run (``--overwrite``) removes first.
-_OUTPUT_FILES = ("grasps.jsonl", "grasps.csv", "summary.json", "input.json", "annotated.mp4", "annotated.avi")
-
-
-def whole_png(path: Path) -> bool:
-    """Whether ``path`` is a complete PNG file (it exists and ends with the IEND chunk)."""
-    try:
-        with open(path, "rb") as fh:
-            fh.seek(0, 2)
-            if fh.tell() < 8 + len(_PNG_END):
-                return False
-            fh.seek(-len(_PNG_END), 2)
-            return fh.read() == _PNG_END
-    except OSError:
-        return False
+_OUTPUT_FILES = ("grasps.jsonl", "grasps.csv", "summary.json", "input.json", *VIDEO_NAMES)
 
 
 def clear_outputs(out: Path) -> None:
@@ -274,12 +259,9 @@ class RecordingRun:
             video = _existing_video(self.out) or video
         records = records_by_frame(self.jsonl_path)
         write_csv(records, self.out / "grasps.csv")
-        acc = SummaryAccumulator()
-        for record in records:
-            acc.add(record)
         opts, rec = self.opts, self.recording
-        return acc.summary(
-            name=rec.name, input=rec.path, kind=rec.kind, out=str(self.out),
+        return summarize(
+            records, name=rec.name, input=rec.path, kind=rec.kind, out=str(self.out),
             frames_this_run=self.processed, frames_resumed=self.records_before,
             frames_expected=rec.n_frames, frames_read=self.frames.frames_read, frames_short=self.frames.shortfall,
             files={"jsonl": "grasps.jsonl", "csv": "grasps.csv",
@@ -289,21 +271,10 @@ class RecordingRun:
 
 
 def _existing_video(out: Path) -> dict | None:
-    for name in ("annotated.mp4", "annotated.avi"):
+    for name in VIDEO_NAMES:
         if (out / name).exists():
             return {"video": str(out / name), "codec": None, "note": "", "frames": video_frame_count(out / name)}
     return None
-
-
-def records_by_frame(path: Path) -> list[dict]:
-    """The records of a ``grasps.jsonl`` in frame order, one per frame (the last written
-    wins; a cut last line is skipped)."""
-    if not path.exists():
-        return []
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ResultsWarning)
-        by_frame = {int(r["frame"]): r for r in iter_jsonl(path)}
-    return [by_frame[n] for n in sorted(by_frame)]
 
 
 def segment_gray(gray: np.ndarray, opts: TrackOptions, params: SegmentParams, *, index: int) -> FrameBoundary:
