@@ -30,7 +30,7 @@ def first_frame_seconds(video: Path, out: Path, env: dict) -> tuple[float, float
     t0 = time.perf_counter()
     proc = subprocess.Popen(JAXGRASP + ["track", str(video), "--out", str(out), "-q"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    jsonl, first = out / "grasps.jsonl", None
+    jsonl, first = out / video.stem / "grasps.jsonl", None
     while proc.poll() is None:
         if first is None and jsonl.exists() and jsonl.stat().st_size > 0:
             first = time.perf_counter() - t0

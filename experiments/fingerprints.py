@@ -90,18 +90,25 @@ def cli_runs() -> dict:
     config, each in a subprocess: the records without their timings."""
     sections = {}
     with tempfile.TemporaryDirectory() as d:
+        cmd = [sys.executable, "-c", "import sys; from jaxgrasp.cli import main; sys.exit(main(sys.argv[1:]))"]
         runs = {"cli/demo": ["demo", "--out", f"{d}/demo"]}
         for config in ("default", "paper"):
-            runs[f"cli/track-{config}"] = ["track", f"{d}/demo/input.mp4", "--out", f"{d}/{config}",
-                                           "--config", config, "-q"]
+            runs[f"cli/track-{config}"] = ["track", None, "--out", f"{d}/{config}", "--config", config, "-q"]
         for name, args in runs.items():
+            if args[1] is None:  # the demo's video (its name differs between versions)
+                args[1] = _recording(Path(d, "demo"))["input"]
             t0 = time.perf_counter()
-            cmd = [sys.executable, "-c", "import sys; from jaxgrasp.cli import main; sys.exit(main(sys.argv[1:]))"]
             subprocess.run(cmd + args, check=True, stdout=subprocess.DEVNULL)
             print(f"{name}: {time.perf_counter() - t0:.1f} s", flush=True)
-            sections[name] = [_record_row(json.loads(line))
-                              for line in Path(args[args.index("--out") + 1], "grasps.jsonl").read_text().splitlines()]
+            jsonl = Path(_recording(Path(args[args.index("--out") + 1]))["out"], "grasps.jsonl")
+            sections[name] = [_record_row(json.loads(line)) for line in jsonl.read_text().splitlines()]
     return sections
+
+
+def _recording(out: Path) -> dict:
+    """The one recording's entry of a run's summary: its input and its output folder (DIR
+    itself before 0.2, DIR/<name>/ since)."""
+    return json.loads((out / "summary.json").read_text())["recordings"][0]
 
 
 def _record_row(r: dict) -> list:

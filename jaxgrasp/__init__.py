@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from .lazy import lazy_attributes
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 #: The public API: each name and the module it lives in.
 _EXPORTS = {

@@ -42,7 +42,8 @@ from .results import ResultsWarning, failure_kind
 __all__ = [
     "ARROW_FRACTION", "BAND_BGR", "BORDER_BGR", "BOUNDARY_BGR", "CONTACT_BGR", "FAILED_BGR", "LABEL_BGR", "NORMAL_BGR",
     "TEXT_BGR", "AnnotatedWriter", "annotate_frame", "annotated_shape", "annotation_scale", "band_height",
-    "frame_name", "open_video_writer", "partial_video_path", "VIDEO_NAMES", "video_frame_count", "whole_png", "write_video",
+    "frame_name", "open_video_writer", "partial_video_path", "remove_frame_pngs", "VIDEO_NAMES", "video_frame_count",
+    "whole_png", "write_video",
 ]
 
 #: BGR colours of the annotation.
@@ -312,6 +313,15 @@ def frame_name(frame: int) -> str:
 _FRAME_PNG = re.compile(r"^\d{5,}\.png$")
 
 
+def remove_frame_pngs(png_dir) -> None:
+    """Delete the annotated frames (``NNNNN.png``) in ``png_dir``, other files kept; a
+    missing folder is nothing to delete."""
+    with contextlib.suppress(FileNotFoundError):
+        for p in Path(png_dir).iterdir():
+            if _FRAME_PNG.match(p.name):
+                p.unlink()
+
+
 def partial_video_path(path) -> Path:
     """The temporary name of a video while it is written: ``.NAME.part.EXT`` beside it
     (:func:`jaxgrasp.atomic.partial_path` with the video's ending kept, by which OpenCV
@@ -407,9 +417,7 @@ class AnnotatedWriter:
             self.png_dir.mkdir(parents=True, exist_ok=True)
             remove_partials(self.png_dir)  # PNGs a killed run did not finish
             if clear:
-                for p in self.png_dir.iterdir():
-                    if _FRAME_PNG.match(p.name):
-                        p.unlink()
+                remove_frame_pngs(self.png_dir)
         for _, ending in _CODECS:  # a killed run's unfinished video
             with contextlib.suppress(OSError):
                 partial_video_path(self.out_dir / f"annotated{ending}").unlink()

@@ -10,7 +10,8 @@ writes, per recording: ``grasps.jsonl`` (one record per frame, appended and flus
 frames finish), ``grasps.csv``, ``annotated/NNNNN.png``, ``annotated.mp4`` and
 ``summary.json``. INPUT is a video file, an image folder, a glob (quote it), a single
 image, or a folder of recordings (``vision.resolve_inputs``); several recordings are
-tracked together, each into its own subfolder of DIR, with one ``summary.json`` over all.
+tracked together; each recording writes into ``DIR/<name>/`` (one recording as several),
+with one ``summary.json`` over all in DIR.
 ``demo`` is ``demo.run_demo``.
 
 Exit status: 0 when every frame got a grasp, 3 when some frames failed (no object, too

@@ -1,7 +1,7 @@
 """``jaxgrasp demo``: render a deforming object, track it, print a table, draw a figure.
 
 The demo is what ``make demo`` runs: it renders 100x100 grey frames of a slowly deforming
-dark blob (``render``), writes them as ``input.mp4``, tracks that video with the pipeline
+dark blob (``render``), writes them as ``deforming_blob.mp4``, tracks that video with the pipeline
 of ``jaxgrasp track`` (``pipeline``), prints a row per frame, and draws six of the frames
 with their grasps as a paper-style panel (``figure.png``; needs matplotlib).
 """
@@ -18,8 +18,10 @@ from .pipeline.tracker import COMPILE_HINT
 from .render import render_demo_frames
 from .vision import resolve_inputs
 
-__all__ = ["FPS", "run_demo"]
+__all__ = ["FPS", "VIDEO_STEM", "run_demo"]
 
+#: The rendered input video's name; its results go into the folder of that name.
+VIDEO_STEM = "deforming_blob"
 #: The frame rate of the rendered input video.
 FPS = 30.0
 _PANELS = 6
@@ -72,7 +74,8 @@ def run_demo(out_dir, config: LoadedConfig, *, frames: int = 90, chunk: int | No
     """Render, track and report the demo.
 
     Args:
-      out_dir: the output folder (created): input.mp4, the outputs of ``jaxgrasp track``
+      out_dir: the output folder (created): deforming_blob.mp4, the outputs of ``jaxgrasp track``
+        in ``deforming_blob/``
         and figure.png; an earlier demo's results there are replaced.
       config: the GA and tracking policy (``configs.load_config``).
       frames: the frames to render.
@@ -95,7 +98,7 @@ def run_demo(out_dir, config: LoadedConfig, *, frames: int = 90, chunk: int | No
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise OSError(f"cannot create {out}: {err}") from None
-    video = write_video(out / "input.mp4", images, fps=FPS)
+    video = write_video(out / f"{VIDEO_STEM}.mp4", images, fps=FPS)
     opts = TrackOptions(config=config.ga, tracking=config.track, config_source=config.source, chunk=chunk or frames,
                         seed=seed, progress=False, quiet=True, fps=FPS, overwrite=True)
     picks = {int(round(i * (frames - 1) / (_PANELS - 1))) for i in range(_PANELS)} if frames > 1 else {0}
@@ -104,6 +107,7 @@ def run_demo(out_dir, config: LoadedConfig, *, frames: int = 90, chunk: int | No
           "a frame) ...\n")
     table.print_header()
     summary = run_tracking(resolve_inputs([str(video)]), out, opts, on_record=table.row)
+    results = Path(summary["recordings"][0]["out"])
     figure = _figure(table.kept, out / "figure.png") if table.kept else None
     print()
     print(f"{summary['frames']} frames: {summary['ok']} ok, {summary['failed']} failed, "
@@ -111,10 +115,12 @@ def run_demo(out_dir, config: LoadedConfig, *, frames: int = 90, chunk: int | No
           f"{summary['compile_seconds']:.1f} s of compilation; total {time.perf_counter() - t0:.1f} s")
     video_out = (summary["recordings"][0].get("video") or {}).get("video")
     print(f"results in {out}/:")
-    print(f"  {video.name:<16} the rendered input video")
-    print(f"  {'grasps.jsonl':<16} one record per frame       {'grasps.csv':<14} the same as a table")
-    print(f"  {'annotated/':<16} NNNNN.png per frame        "
-          f"{(Path(video_out).name if video_out else '-'):<14} the annotated video")
-    print(f"  {'summary.json':<16} counts and timings" + (f"         {'figure.png':<14} paper-style panel (a-f)"
-                                                         if figure else ""))
+    print(f"  {video.name:<24} the rendered input video")
+    print(f"  {'summary.json':<24} counts and timings over all" + (f"; {'figure.png'}: paper-style panel (a-f)"
+                                                                    if figure else ""))
+    print(f"  {results.name + '/':<24} the outputs of `jaxgrasp track` for that video:")
+    print(f"    {'grasps.jsonl':<22} one record per frame; {'grasps.csv'}: the same as a table")
+    print(f"    {'annotated/':<22} NNNNN.png per frame; "
+          f"{(Path(video_out).name if video_out else '-')}: the annotated video")
+    print(f"    {'summary.json':<22} the video's counts and timings")
     return summary

@@ -22,9 +22,19 @@ def image_folder(path: Path, imgs, start: int = 0) -> Path:
     return path
 
 
+def recording_dir(out: Path) -> Path:
+    """The output folder of the one recording a run into ``out`` tracked (``out/<name>/``),
+    or ``out`` itself when it is a recording's folder."""
+    if (out / "input.json").exists():
+        return out
+    found = [p for p in out.iterdir() if (p / "input.json").exists()]
+    assert len(found) == 1, f"{out} holds {len(found)} recordings' folders, not one"
+    return found[0]
+
+
 def records(out: Path) -> list[dict]:
-    """The records of a run's ``grasps.jsonl``."""
-    return R.read_jsonl(out / "grasps.jsonl")
+    """The records of a run's ``grasps.jsonl`` (``out`` as for :func:`recording_dir`)."""
+    return R.read_jsonl(recording_dir(out) / "grasps.jsonl")
 
 
 def video_frames(path) -> int | None:

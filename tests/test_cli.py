@@ -22,7 +22,7 @@ from jaxgrasp import results as R
 from jaxgrasp.configs import load_config
 from jaxgrasp.render import render_demo_frames
 
-from helpers import image_folder, records  # tests/helpers.py
+from helpers import image_folder, recording_dir, records  # tests/helpers.py
 
 SIZE = 64
 
@@ -50,12 +50,12 @@ def test_video_track_writes_every_output(run, tmp_path):
     px = np.asarray([r["contacts_px"] for r in recs])
     assert px.shape == (6, 4, 2) and px.min() >= 0 and px.max() < SIZE
     # CSV: the columns, one row per frame
-    with open(out / "grasps.csv") as fh:
+    with open(recording_dir(out) / "grasps.csv") as fh:
         assert tuple(fh.readline().strip().split(",")) == R.CSV_COLUMNS
-    assert len(R.read_csv(out / "grasps.csv")) == 6
+    assert len(R.read_csv(recording_dir(out) / "grasps.csv")) == 6
     # annotated frames and video
-    assert sorted(p.name for p in (out / "annotated").iterdir()) == [A.frame_name(i) for i in range(6)]
-    video_out = out / "annotated.mp4" if (out / "annotated.mp4").exists() else out / "annotated.avi"
+    assert sorted(p.name for p in (recording_dir(out) / "annotated").iterdir()) == [A.frame_name(i) for i in range(6)]
+    video_out = recording_dir(out) / "annotated.mp4" if (recording_dir(out) / "annotated.mp4").exists() else recording_dir(out) / "annotated.avi"
     cap = cv2.VideoCapture(str(video_out))
     n = 0
     while cap.read()[0]:
@@ -81,7 +81,7 @@ def test_robust_grasps_refined_and_the_boundary_model(run, tmp_path):
     for r in recs:
         assert isinstance(r["refined"], bool)
         assert (r["robust_margin"] > 0) == (r["violations"] == 0)
-    header = (out / "grasps.csv").read_text().splitlines()[0].split(",")
+    header = (recording_dir(out) / "grasps.csv").read_text().splitlines()[0].split(",")
     assert "robust_margin" in header and "refined" in header
     rc, out, _, err = run(video, out="pix", extra=("--boundary", "pixels", "--objective", "epsilon",
                                                     "--normal-tolerance", "0"))
@@ -107,7 +107,7 @@ def test_resume_skips_finished_frames_and_starts_warm(run, tmp_path):
     assert rc == 0, err
     first = records(out)
     image_folder(folder, imgs[4:], start=4)  # the recording grew (or the run was interrupted)
-    with open(out / "grasps.jsonl", "a") as fh:
+    with open(recording_dir(out) / "grasps.jsonl", "a") as fh:
         fh.write('{"frame": 4, "sta')  # and a run was killed mid-line
     rc, out, _, err = run(folder, extra=["--resume"])
     assert rc == 0, err
@@ -117,8 +117,8 @@ def test_resume_skips_finished_frames_and_starts_warm(run, tmp_path):
     assert recs[4]["warm"] is True  # the first resumed frame starts from frame 3's grasp
     s = json.loads((out / "summary.json").read_text())
     assert s["frames_this_run"] == 4 and s["recordings"][0]["frames_resumed"] == 4 and s["frames"] == 8
-    assert len(list((out / "annotated").iterdir())) == 8
-    assert len(R.read_csv(out / "grasps.csv")) == 8
+    assert len(list((recording_dir(out) / "annotated").iterdir())) == 8
+    assert len(R.read_csv(recording_dir(out) / "grasps.csv")) == 8
     # resuming a finished run does nothing and succeeds
     rc, out, _, err = run(folder, extra=["--resume"])
     assert rc == 0 and json.loads((out / "summary.json").read_text())["frames_this_run"] == 0
@@ -248,7 +248,7 @@ def test_frame_without_object_fails_and_the_run_goes_on(run, tmp_path):
     assert [r["status"] for r in recs] == ["ok", "ok", "failed", "ok", "ok"]
     assert recs[2]["reason"].startswith("no object") and recs[2]["contacts_px"] is None
     assert recs[3]["warm"] is True  # warm from frame 1, over the failed frame
-    assert (out / "annotated" / "00002.png").exists()
+    assert (recording_dir(out) / "annotated" / "00002.png").exists()
     s = json.loads((out / "summary.json").read_text())
     assert s["failed"] == 1 and s["recordings"][0]["failure_kinds"] == {"no object": 1}
     assert "1 no object" in err
@@ -349,10 +349,12 @@ def test_demo_runs(tmp_path, capsys):
     rc = cli.main(["demo", "--out", str(out), "--frames", "6", "--chunk", "6"])
     stdout = capsys.readouterr().out
     assert rc == 0
-    for name in ("grasps.jsonl", "grasps.csv", "summary.json", "figure.png"):
+    for name in ("summary.json", "figure.png", "deforming_blob/grasps.jsonl", "deforming_blob/grasps.csv",
+                 "deforming_blob/summary.json"):
         assert (out / name).exists(), name
-    assert (out / "input.mp4").exists() or (out / "input.avi").exists()
-    assert len(list((out / "annotated").iterdir())) == 6
+    assert (out / "deforming_blob.mp4").exists() or (out / "deforming_blob.avi").exists()
+    assert len(list((out / "deforming_blob" / "annotated").iterdir())) == 6
+    assert f"{out}/" in stdout and "deforming_blob/" in stdout
     assert "objective" in stdout and "results in" in stdout
     assert len([line for line in stdout.splitlines() if line.strip()[:1].isdigit()]) >= 6
 

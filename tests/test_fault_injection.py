@@ -40,7 +40,7 @@ import jax
 import numpy as np
 import pytest
 from conftest import count_compiles  # tests/conftest.py
-from helpers import TINY_TOML, video_frames  # tests/helpers.py
+from helpers import TINY_TOML, recording_dir, video_frames  # tests/helpers.py
 
 from jaxgrasp import annotate as A
 from jaxgrasp import atomic, cli
@@ -114,20 +114,21 @@ def check_outputs(out: Path, n_frames: int | None = None, *, video_entry: bool =
     Returns:
       summary.json.
     """
-    recs = strict_records(out)
+    folder = recording_dir(out)
+    recs = strict_records(folder)
     frames = [int(r["frame"]) for r in recs]
     assert len(frames) == len(set(frames)), f"duplicate records: {sorted(frames)}"
     if n_frames is not None:
         assert sorted(frames) == list(range(n_frames)), f"records {sorted(frames)}"
-    pngs = sorted(p.name for p in (out / "annotated").glob("*.png") if not p.name.startswith("."))
+    pngs = sorted(p.name for p in (folder / "annotated").glob("*.png") if not p.name.startswith("."))
     assert pngs == sorted(A.frame_name(f) for f in frames), f"PNGs {pngs} vs records {sorted(frames)}"
-    unreadable = [p for p in pngs if not whole_png(out / "annotated" / p)]
+    unreadable = [p for p in pngs if not whole_png(folder / "annotated" / p)]
     assert not unreadable, f"unreadable PNGs {unreadable}"
     if frames:
-        assert video_frames(the_video(out)) == len(frames), "video frames != records"
+        assert video_frames(the_video(folder)) == len(frames), "video frames != records"
     assert partials(out) == [], f"temporary files left: {partials(out)}"
     by_frame = sorted(recs, key=lambda r: int(r["frame"]))
-    rows = R.read_csv(out / "grasps.csv")
+    rows = R.read_csv(folder / "grasps.csv")
     assert [int(r["frame"]) for r in rows] == [int(r["frame"]) for r in by_frame], "CSV frames != records"
     for row, rec in zip(rows, by_frame):
         want = rec.get("objective")
@@ -142,9 +143,10 @@ def check_outputs(out: Path, n_frames: int | None = None, *, video_entry: bool =
         f"summary {summary['frames'], summary['ok'], summary['failed']} vs records {len(recs), ok, failed}"
     if frames and video_entry:
         rec = summary["recordings"][0]
-        assert rec["files"]["video"] == the_video(out).name and rec["video"]["frames"] == len(frames), \
+        assert rec["files"]["video"] == the_video(folder).name and rec["video"]["frames"] == len(frames), \
             f"summary's video {rec['files']['video']!r} of {rec['video']['frames']} frames, the folder's " \
-            f"{the_video(out).name} of {len(frames)}"
+            f"{the_video(folder).name} of {len(frames)}"
+        assert json.loads((folder / "summary.json").read_text())["frames"] == len(recs)
     return summary
 
 
@@ -460,7 +462,7 @@ def test_sigterm_mid_run_exits_143(inputs, tmp_path, jax_cache):
     _, video, cfg = inputs
     out = tmp_path / "out"
     run = Console(track_argv(video, cfg, out), tmp_path, jax_cache, "sigterm")
-    run.wait_for(lambda: count_lines(out / "grasps.jsonl") >= CHUNK)
+    run.wait_for(lambda: count_lines(out / video.stem / "grasps.jsonl") >= CHUNK)
     run.proc.send_signal(signal.SIGTERM)
     rc = run.wait()
     err = run.stderr()
@@ -490,10 +492,10 @@ def test_two_sigints_stop_at_once_with_130(inputs, tmp_path):
     assert "SIGINT again: stopping now" in err, err
     assert latency < 2.0, f"the second SIGINT took {latency:.1f} s to stop the process"
     assert not (out / "summary.json").exists()
-    assert count_lines(out / "grasps.jsonl") == 0
+    assert count_lines(out / video.stem / "grasps.jsonl") == 0
 
 
-def _kill_when(run: Console, out: Path, rng, n_frames: int, done: int = 0) -> str:
+def _kill_when(run: Console, folder: Path, rng, n_frames: int, done: int = 0) -> str:
     """SIGKILL at a random instant: when the run has written a random number k of its
     ``n_frames`` records (k = 0: during the compile), plus a random fraction of a chunk's
     time (``done``: the records already in the file)."""
@@ -502,32 +504,32 @@ def _kill_when(run: Console, out: Path, rng, n_frames: int, done: int = 0) -> st
     if k == 0:
         run.wait_for(lambda: compile_line_seen(run))
     else:
-        run.wait_for(lambda: count_lines(out / "grasps.jsonl") >= done + k)
+        run.wait_for(lambda: count_lines(folder / "grasps.jsonl") >= done + k)
     time.sleep(extra)
     run.proc.send_signal(signal.SIGKILL)
     return f"after {k} records + {extra * 1000:.0f} ms"
 
 
-def _check_after_kill(out: Path) -> None:
+def _check_after_kill(folder: Path) -> None:
     """What a SIGKILL leaves: every whole record has a whole PNG (drawn before its record,
     written under a temporary name), and every file under its final name is whole."""
-    if (out / "grasps.jsonl").exists():
-        for line in (out / "grasps.jsonl").read_text().splitlines():
+    if (folder / "grasps.jsonl").exists():
+        for line in (folder / "grasps.jsonl").read_text().splitlines():
             try:
                 rec = json.loads(line)
             except json.JSONDecodeError:
                 continue  # a line cut by the kill: the resume cuts it
-            png = out / "annotated" / A.frame_name(int(rec["frame"]))
+            png = folder / "annotated" / A.frame_name(int(rec["frame"]))
             assert png.exists() and whole_png(png), f"record {rec['frame']} without a whole PNG"
     for name in ("summary.json", "input.json"):
-        if (out / name).exists():
-            json.loads((out / name).read_text())
-    if (out / "grasps.csv").exists():
-        R.read_csv(out / "grasps.csv")
+        if (folder / name).exists():
+            json.loads((folder / name).read_text())
+    if (folder / "grasps.csv").exists():
+        R.read_csv(folder / "grasps.csv")
     for name in ("annotated.mp4", "annotated.avi"):
-        if (out / name).exists():
-            assert video_frames(out / name), f"{name} under its final name does not play"
-    pngs = sorted((out / "annotated").glob("[0-9]*.png")) if (out / "annotated").exists() else []
+        if (folder / name).exists():
+            assert video_frames(folder / name), f"{name} under its final name does not play"
+    pngs = sorted((folder / "annotated").glob("[0-9]*.png")) if (folder / "annotated").exists() else []
     cut = [p.name for p in pngs if not whole_png(p)]
     assert not cut, f"PNGs cut under their final name: {cut}"
 
@@ -541,17 +543,18 @@ def test_sigkill_at_random_instants_then_resume_completes(inputs, tmp_path, jax_
     rng = np.random.default_rng(139)
     notes = []
     run = Console(track_argv(video, cfg, out), tmp_path, jax_cache, "kill1")
-    notes.append(_kill_when(run, out, rng, N_SUB))
+    folder = out / video.stem
+    notes.append(_kill_when(run, folder, rng, N_SUB))
     assert run.wait() == -signal.SIGKILL
-    _check_after_kill(out)
+    _check_after_kill(folder)
     notes.append(f"left {partials(out)}")
     run = Console(track_argv(video, cfg, out, "--resume"), tmp_path, jax_cache, "kill2")
-    done = count_lines(out / "grasps.jsonl")
-    notes.append(_kill_when(run, out, rng, N_SUB - done, done) if N_SUB - done > 2 * CHUNK
+    done = count_lines(folder / "grasps.jsonl")
+    notes.append(_kill_when(run, folder, rng, N_SUB - done, done) if N_SUB - done > 2 * CHUNK
                  else "resume not killed")
     rc = run.wait()
     assert rc in (-signal.SIGKILL, cli.EXIT_OK, cli.EXIT_FAILED), run.stderr()
-    _check_after_kill(out)
+    _check_after_kill(folder)
     run = Console(track_argv(video, cfg, out, "--resume"), tmp_path, jax_cache, "final")
     rc = run.wait()
     err = run.stderr()
@@ -612,7 +615,7 @@ def test_resume_on_a_full_disk_keeps_a_playable_video(inputs, tmp_path, jax_cach
     run = Console(track_argv(video, cfg, out), tmp_path, jax_cache, "complete")
     assert run.wait() in (cli.EXIT_OK, cli.EXIT_FAILED), run.stderr()
     check_outputs(out, N_SUB)
-    mp4 = the_video(out)
+    mp4 = the_video(recording_dir(out))
     others = [p.stat().st_size for p in out.rglob("*") if p.is_file() and p != mp4]
     limit = mp4.stat().st_size // 2
     assert max(others) < limit, "the limit must hit the video only"

@@ -19,7 +19,7 @@ from jaxgrasp.regrasp import TrackConfig
 from jaxgrasp.render import render_demo_frames
 from jaxgrasp.vision import SegmentParams, resolve_inputs
 
-from helpers import image_folder, records  # tests/helpers.py
+from helpers import image_folder, recording_dir, records  # tests/helpers.py
 
 SIZE = 64
 
@@ -97,7 +97,7 @@ def test_records_are_appended_as_frames_finish(config, tmp_path):
 
     def check(rec, fb):
         # every finished frame is on disk before the next one is written
-        seen.append(len((out / "grasps.jsonl").read_text().splitlines()))
+        seen.append(len((recording_dir(out) / "grasps.jsonl").read_text().splitlines()))
 
     P.run_tracking(resolve_inputs([str(folder)]), out, options(config), on_record=check)
     assert seen == [1, 2, 3, 4, 5]
@@ -118,7 +118,7 @@ def test_interrupted_run_keeps_finished_frames(config, tmp_path):
     assert [r["frame"] for r in records(out)] == [0, 1, 2, 3]
     s = json.loads((out / "summary.json").read_text())
     assert s["interrupted"] is True and s["frames"] == 4
-    assert len(R.read_csv(out / "grasps.csv")) == 4
+    assert len(R.read_csv(recording_dir(out) / "grasps.csv")) == 4
     # --resume finishes the job
     opts.resume = True
     P.run_tracking(resolve_inputs([str(folder)]), out, opts)

@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import image_folder, records, video_frames  # tests/helpers.py
+from helpers import image_folder, recording_dir, records, video_frames  # tests/helpers.py
 
 from jaxgrasp import annotate as A
 from jaxgrasp import results as R
@@ -31,15 +31,16 @@ def assert_outputs_agree(out, n_frames: int) -> None:
     summary say the same as the records."""
     recs = records(out)
     assert [r["frame"] for r in recs] == list(range(n_frames))
-    assert all(whole_png(out / "annotated" / A.frame_name(n)) for n in range(n_frames))
-    assert video_frames(out / "annotated.mp4") == n_frames
-    rows = R.read_csv(out / "grasps.csv")
+    assert all(whole_png(recording_dir(out) / "annotated" / A.frame_name(n)) for n in range(n_frames))
+    assert video_frames(recording_dir(out) / "annotated.mp4") == n_frames
+    rows = R.read_csv(recording_dir(out) / "grasps.csv")
     assert [int(r["frame"]) for r in rows] == list(range(n_frames))
     assert [r["objective"] for r in rows] == ["" if r["objective"] is None else str(r["objective"]) for r in recs]
     s = json.loads((out / "summary.json").read_text())
     ok = sum(r["status"] == "ok" for r in recs)
     assert (s["frames"], s["ok"], s["failed"]) == (n_frames, ok, n_frames - ok)
-    assert not [p.name for p in out.iterdir() if ".part" in p.name]
+    assert not [p.name for p in out.rglob("*") if ".part" in p.name]
+    assert json.loads((recording_dir(out) / "summary.json").read_text())["frames"] == n_frames
 
 
 # ============================================================================ reruns
@@ -48,12 +49,12 @@ def test_a_rerun_is_refused_unless_resume_or_overwrite(run, tmp_path):
     folder = image_folder(tmp_path / "seq", frames(4))
     rc, out, _, err = run(folder)
     assert rc == 0, err
-    before = (out / "grasps.jsonl").read_bytes()
+    before = (recording_dir(out) / "grasps.jsonl").read_bytes()
     rc, _, _, err = run(folder)
     assert rc == 2 and "--resume" in err and "--overwrite" in err and "Traceback" not in err
-    assert (out / "grasps.jsonl").read_bytes() == before  # nothing deleted
-    assert len(list((out / "annotated").iterdir())) == 4
-    (out / "annotated" / "00002.png").write_bytes(b"")  # a stale file of the old run
+    assert (recording_dir(out) / "grasps.jsonl").read_bytes() == before  # nothing deleted
+    assert len(list((recording_dir(out) / "annotated").iterdir())) == 4
+    (recording_dir(out) / "annotated" / "00002.png").write_bytes(b"")  # a stale file of the old run
     rc, _, _, err = run(folder, extra=["--overwrite"])
     assert rc == 0, err
     assert_outputs_agree(out, 4)
@@ -72,9 +73,31 @@ def test_resume_with_another_input_is_refused(run, tmp_path):
     assert rc == 2 and "another recording" in err and "n_frames 6 then, 5 now" in err
     assert (out / "summary.json").read_text() == summary  # the summary still names a.mp4
     moved = tmp_path / "moved.mp4"
-    os.replace(a, moved)  # the same recording, moved: resumes, with a warning
+    os.replace(a, moved)  # the same recording, moved: resumes in its folder, with a warning
+    rc, _, _, err = run(moved, b, extra=["--resume"])  # not with a recording more
+    assert rc == 2 and f"{b} is another recording" in err
     rc, _, _, err = run(moved, extra=["--resume"])
     assert rc == 0 and "same content" in err
+    assert sorted(p.name for p in out.iterdir()) == ["a", "summary.json"]
+    assert json.loads((out / "summary.json").read_text())["recordings"][0]["name"] == "a"
+
+
+@pytest.mark.slow
+def test_a_run_in_the_layout_before_0_2(run, tmp_path):
+    """One recording's files in DIR itself (before 0.2): --resume refuses and says where the
+    files go now; --overwrite deletes them and writes DIR/<name>/."""
+    folder = image_folder(tmp_path / "seq", frames(3))
+    rc, out, _, err = run(folder)
+    assert rc == 0, err
+    for p in list(recording_dir(out).iterdir()):  # as a single recording was laid out before
+        os.replace(p, out / p.name)
+    (out / "seq").rmdir()
+    rc, _, _, err = run(folder, extra=["--resume"])
+    assert rc == 2 and "layout before jaxgrasp 0.2" in err and str(out / "seq") in err, err
+    rc, _, _, err = run(folder, extra=["--overwrite"])
+    assert rc == 0, err
+    assert sorted(p.name for p in out.iterdir()) == ["seq", "summary.json"]
+    assert_outputs_agree(out, 3)
 
 
 # ============================================================================ resumes
@@ -85,15 +108,16 @@ def test_resume_repairs_cut_and_missing_outputs(run, tmp_path):
     folder = image_folder(tmp_path / "seq", frames(8))
     rc, out, _, err = run(folder)
     assert rc == 0, err
-    (out / "annotated" / "00003.png").write_bytes(b"")
-    png = (out / "annotated" / "00005.png").read_bytes()
-    (out / "annotated" / "00005.png").write_bytes(png[: len(png) // 2])
-    (out / "annotated" / "00006.png").unlink()
+    (recording_dir(out) / "annotated" / "00003.png").write_bytes(b"")
+    png = (recording_dir(out) / "annotated" / "00005.png").read_bytes()
+    (recording_dir(out) / "annotated" / "00005.png").write_bytes(png[: len(png) // 2])
+    (recording_dir(out) / "annotated" / "00006.png").unlink()
     for name in ("grasps.csv", "summary.json", "annotated.mp4"):
-        (out / name).unlink()
-    (out / ".annotated.mp4.part.mp4").write_bytes(b"\0" * 100)
-    lines = (out / "grasps.jsonl").read_text().splitlines(keepends=True)
-    (out / "grasps.jsonl").write_text("".join(lines[:7]) + lines[7][:20])  # frame 7 cut mid-line
+        (recording_dir(out) / name).unlink()
+    (out / "summary.json").unlink()
+    (recording_dir(out) / ".annotated.mp4.part.mp4").write_bytes(b"\0" * 100)
+    lines = (recording_dir(out) / "grasps.jsonl").read_text().splitlines(keepends=True)
+    (recording_dir(out) / "grasps.jsonl").write_text("".join(lines[:7]) + lines[7][:20])  # frame 7 cut mid-line
     rc, _, _, err = run(folder, extra=["--resume"])
     assert rc == 0, err
     assert_outputs_agree(out, 8)
@@ -122,7 +146,7 @@ def test_summary_agrees_with_the_records_after_an_interrupt(run, config, tmp_pat
     assert rc == 130
     s = json.loads((out / "summary.json").read_text())
     assert s["interrupted"] is True and s["frames"] == len(records(out)) == 5
-    assert len(R.read_csv(out / "grasps.csv")) == 5
+    assert len(R.read_csv(recording_dir(out) / "grasps.csv")) == 5
     monkeypatch.setattr(R.JsonlWriter, "write", real)
     rc, out, _, err = run(video, extra=["--resume"])
     assert rc == 0, err
@@ -144,11 +168,11 @@ def test_a_file_that_cannot_grow_names_its_path_and_keeps_the_records(config, tm
     limited = ["bash", "-c", 'ulimit -f 12 && trap "" XFSZ && exec "$@"', "limited", *argv]
     done = subprocess.run(limited, capture_output=True, text=True, timeout=600)
     assert done.returncode == 4, done.stderr
-    assert f"cannot write {out / 'grasps.jsonl'}" in done.stderr and "Traceback" not in done.stderr
+    assert f"cannot write {out / 'rec' / 'grasps.jsonl'}" in done.stderr and "Traceback" not in done.stderr
     recs = records(out)
     assert 0 < len(recs) < 40 and [r["frame"] for r in recs] == list(range(len(recs)))
-    assert (out / "grasps.jsonl").read_bytes().endswith(b"\n")
-    assert len(R.read_csv(out / "grasps.csv")) == len(recs)
+    assert (recording_dir(out) / "grasps.jsonl").read_bytes().endswith(b"\n")
+    assert len(R.read_csv(recording_dir(out) / "grasps.csv")) == len(recs)
     assert json.loads((out / "summary.json").read_text())["frames"] == len(recs)
     done = subprocess.run(argv + ["--resume"], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr

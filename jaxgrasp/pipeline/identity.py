@@ -23,8 +23,11 @@ __all__ = [
     "RUN_FILES",
     "ResumeError",
     "check_fresh",
+    "check_not_flat",
     "check_resumable",
+    "holds_flat_run",
     "recording_identity",
+    "resume_folders",
     "write_identity",
 ]
 
@@ -102,18 +105,84 @@ def check_resumable(out: Path, identity: dict) -> None:
         before = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as err:
         raise ResumeError(f"cannot read {path} ({err}): start afresh with --overwrite") from None
-    differ = [k for k in _CONTENT_FIELDS if before.get(k) != identity.get(k)]
-    if _grew(before, identity, differ):
+    differ = _differences(before, identity)
+    if not differ and before.get("n_frames") != identity.get("n_frames"):
         warnings.warn(f"resuming {out}: the recording grew from {before['n_frames']} to {identity['n_frames']} "
                       "frames", PipelineWarning, stacklevel=3)
-        differ = []
     if differ:
-        said = "; ".join(f"{k} {before.get(k)!r} then, {identity.get(k)!r} now" for k in differ)
+        said = _said(before, identity, differ)
         raise ResumeError(f"--resume: {out} holds the results of another recording ({before.get('path')}): "
                           f"{said}. Resume with the same input, or start afresh with --overwrite")
     if before.get("path") != identity["path"]:
         warnings.warn(f"resuming {out}: the recording was {before.get('path')}, now {identity['path']} "
                       "(same content)", PipelineWarning, stacklevel=3)
+
+
+def _differences(before: dict, now: dict) -> list[str]:
+    """The content fields in which two identities differ; none for an image recording that
+    only grew."""
+    differ = [k for k in _CONTENT_FIELDS if before.get(k) != now.get(k)]
+    return [] if _grew(before, now, differ) else differ
+
+
+def _said(before: dict, now: dict, differ: list[str]) -> str:
+    return "; ".join(f"{k} {before.get(k)!r} then, {now.get(k)!r} now" for k in differ)
+
+
+def _earlier_identities(out: Path) -> dict[str, dict]:
+    """The identities in DIR/<name>/input.json of an earlier run, by folder name (one that
+    cannot be read counts: :func:`check_resumable` reports it)."""
+    found = {}
+    for folder in sorted(p for p in out.iterdir() if (p / IDENTITY_FILE).is_file()):
+        try:
+            found[folder.name] = json.loads((folder / IDENTITY_FILE).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            found[folder.name] = {}
+    return found
+
+
+def resume_folders(out: Path, recordings: list[Recording]) -> list[Path]:
+    """Each recording's output folder for ``--resume``: ``DIR/<name>/`` when the earlier run
+    has it, else the earlier folder of a recording with the same content (a moved or
+    renamed file); a DIR without an earlier run starts afresh.
+
+    Args:
+      out: DIR.
+      recordings: the recordings given now.
+
+    Returns:
+      One folder per recording, in order.
+
+    Raises:
+      ResumeError: a recording is not one of the earlier run's, or one of those is not
+        given now (the summary over all would lose it).
+    """
+    earlier = _earlier_identities(out)
+    if not earlier:
+        return [out / r.name for r in recordings]
+    folders: list[Path] = []
+    for r in recordings:
+        if r.name in earlier:
+            folders.append(out / r.name)
+            continue
+        now = recording_identity(r)
+        same = [name for name, before in earlier.items()
+                if before and not _differences(before, now) and out / name not in folders]
+        if same:
+            folders.append(out / same[0])
+            continue
+        said = ""
+        if len(earlier) == 1 and len(recordings) == 1:
+            ((name, before),) = earlier.items()
+            said = f" ({out / name} holds {before.get('path')}: {_said(before, now, _differences(before, now))})"
+        raise ResumeError(f"--resume: {r.path} is another recording than those of the run in {out}{said}. "
+                          "Resume with the same inputs, track it into another --out, or start afresh with "
+                          "--overwrite")
+    left = sorted(set(earlier) - {f.name for f in folders})
+    if left:
+        raise ResumeError(f"--resume: the run in {out} also tracked {', '.join(left)}, not given now: resume "
+                          "with the same inputs (its summary is over all of them), or start afresh with --overwrite")
+    return folders
 
 
 def _grew(before: dict, now: dict, differ: list[str]) -> bool:
@@ -137,3 +206,26 @@ def check_fresh(folders: list[Path]) -> None:
         if found:
             raise ResumeError(f"{folder} holds an earlier run ({', '.join(found)}): continue it with --resume, or "
                               "start afresh with --overwrite (deletes its results)")
+
+
+def holds_flat_run(out: Path) -> bool:
+    """Whether DIR itself holds a recording's records (the layout before 0.2)."""
+    return (out / "grasps.jsonl").exists() and (out / IDENTITY_FILE).exists()
+
+
+def check_not_flat(out: Path, names: list[str]) -> None:
+    """Refuse to resume a run written in the layout before 0.2, where a single recording's
+    files lay in DIR itself: resuming into ``DIR/<name>/`` would start afresh beside them.
+
+    Args:
+      out: DIR.
+      names: the recordings' folder names.
+
+    Raises:
+      ResumeError: DIR holds a recording's records itself.
+    """
+    if holds_flat_run(out):
+        where = out / names[0] if len(names) == 1 else out / "<name>"
+        raise ResumeError(f"{out} holds a run in the layout before jaxgrasp 0.2 (grasps.jsonl in {out} itself; "
+                          f"each recording now writes into {where}/): move its files there to resume it, or "
+                          "start afresh with --overwrite (deletes its results)")

@@ -11,7 +11,8 @@ from typing import Any, Callable
 import jax
 import numpy as np
 
-from ..annotate import VIDEO_NAMES, AnnotatedWriter, annotate_frame, frame_name, video_frame_count, whole_png
+from ..annotate import (VIDEO_NAMES, AnnotatedWriter, annotate_frame, frame_name, remove_frame_pngs, video_frame_count,
+                        whole_png)
 from ..atomic import remove_partials
 from ..boundary import MAX_BUCKET
 from ..results import (OutputError, ResultsWarning, JsonlWriter, failed_record, grasp_record, iter_jsonl,
@@ -29,8 +30,11 @@ _OUTPUT_FILES = ("grasps.jsonl", "grasps.csv", "summary.json", "input.json", *VI
 
 
 def clear_outputs(out: Path) -> None:
-    """Remove a recording's earlier outputs (``--overwrite``); annotated PNGs are cleared by
-    the writer."""
+    """Remove a recording's earlier outputs (``--overwrite``), its annotated frames too."""
+    with writing(out / "annotated"):
+        remove_frame_pngs(out / "annotated")
+    with contextlib.suppress(OSError):  # (not empty: other files of the user's stay)
+        (out / "annotated").rmdir()
     for name in _OUTPUT_FILES:
         with writing(out / name), contextlib.suppress(FileNotFoundError):
             (out / name).unlink()

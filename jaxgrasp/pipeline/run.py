@@ -13,23 +13,30 @@ from ..progress import ProgressBar
 from ..regrasp import TrackConfig
 from ..results import OutputError, write_summary
 from ..vision import Recording, SegmentParams, scale_xy
-from .identity import check_fresh
+from .identity import check_fresh, check_not_flat, holds_flat_run, resume_folders
 from .interrupts import Interrupted, stop_on_signals
 from .options import PipelineWarning, TrackOptions
-from .recording import RecordingRun
+from .recording import RecordingRun, clear_outputs
 from .tracker import ChunkTracker
 
 
 def _prepare_output(out_dir: Path, folders: list[Path], opts: TrackOptions) -> None:
-    """Create DIR; refuse to run over an earlier run unless resuming or overwriting."""
+    """Create DIR; refuse to run over an earlier run unless resuming or overwriting; an
+    earlier single-recording run in DIR itself (the layout before 0.2) cannot be resumed,
+    and ``--overwrite`` deletes it."""
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise OutputError(f"cannot create the output folder {out_dir}: {err.strerror or err}", err.errno) from None
     if not os.access(out_dir, os.W_OK):
         raise OutputError(f"the output folder {out_dir} is not writable", 13)
-    if not (opts.resume or opts.overwrite):
-        check_fresh(folders)
+    if opts.overwrite:
+        if holds_flat_run(out_dir):
+            clear_outputs(out_dir)
+    elif opts.resume:
+        check_not_flat(out_dir, [f.name for f in folders])
+    else:
+        check_fresh([out_dir, *folders])
 
 
 def _chunk_frames(recordings: Sequence[Recording], runs: Sequence[RecordingRun], chunk: int
@@ -49,7 +56,8 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
 
     Args:
       recordings: from ``vision.resolve_inputs``.
-      out_dir: DIR; with several recordings, each writes into ``DIR/<name>/``.
+      out_dir: DIR; each recording writes into ``DIR/<name>/`` (its ``Recording.name``),
+        one recording as several; ``DIR/summary.json`` sums them all.
       opts: the :class:`TrackOptions`.
       on_record: called as ``on_record(record, frame_boundary_or_None)`` after each
         record is written (the demo prints its table with it).
@@ -74,9 +82,12 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
     if opts.min_points < 4:
         raise ValueError(f"min_points must be >= 4, got {opts.min_points}")
     out_dir = Path(out_dir)
-    multi = len(recordings) > 1
-    folders = [out_dir / r.name if multi else out_dir for r in recordings]
-    _prepare_output(out_dir, [out_dir] + (folders if multi else []), opts)
+    folders = [out_dir / r.name for r in recordings]
+    _prepare_output(out_dir, folders, opts)
+    if opts.resume:  # a moved or renamed recording keeps its folder (and its name)
+        folders = resume_folders(out_dir, list(recordings))
+        recordings = [r if r.name == f.name else dataclasses.replace(r, name=f.name)
+                      for r, f in zip(recordings, folders)]
     runs = [RecordingRun(r, folder, opts) for r, folder in zip(recordings, folders)]
     tracking = opts.tracking
     chunk_frames, total = _chunk_frames(recordings, runs, opts.chunk)
@@ -127,8 +138,8 @@ def _finish_after(failed: bool, runs, out_dir, opts, tracking, stats) -> dict | 
 
 def finish(runs: Sequence[RecordingRun], out_dir: Path, opts: TrackOptions, tracking: TrackConfig,
            stats: dict) -> dict:
-    """The finish step: close every recording (grasps.csv; summary.json of each when there
-    are several) and write DIR/summary.json over all.
+    """The finish step: close every recording (its grasps.csv and summary.json) and write
+    DIR/summary.json over all.
 
     Args:
       runs: the recordings' runs.
@@ -148,8 +159,7 @@ def finish(runs: Sequence[RecordingRun], out_dir: Path, opts: TrackOptions, trac
     for run in runs:
         summary = run.close()
         per.append(summary)
-        if len(runs) > 1:
-            write_summary(summary, run.out / "summary.json")
+        write_summary(summary, run.out / "summary.json")
     frames = sum(p["frames_this_run"] for p in per)
     busy = max(stats["wall_seconds"] - stats["compile_seconds"], 1e-9)
     cfg = opts.config
@@ -192,8 +202,10 @@ def print_report(summary: dict, out_dir) -> None:
     n_rec = summary["recordings_count"]
     border = f", {summary['touches_border']} touching the border" if summary["touches_border"] else ""
     fps = f"; {summary['fps']:.1f} frames/s" if summary.get("fps") else ""
+    where = (f"{summary['recordings'][0]['out']}{os.sep}" if n_rec == 1 else f"{Path(out_dir) / '<name>'}{os.sep} each")
     print(f"tracked {summary['frames']} frames of {n_rec} recording{'s' * (n_rec > 1)}: "
-          f"{summary['ok']} ok, {summary['failed']} failed{border}{fps}; results in {out_dir}")
+          f"{summary['ok']} ok, {summary['failed']} failed{border}{fps}; results in {where}, "
+          f"the summary over all in {Path(out_dir) / 'summary.json'}")
     if summary["failed"]:
         kinds: dict[str, int] = {}
         for p in summary["recordings"]:
