@@ -1,4 +1,4 @@
-"""Baselines for the GA benchmark: the paper's objective in numpy, and PyGAD / DEAP GAs.
+"""Baselines for the GA benchmark: the paper's objective in numpy, PyGAD / DEAP GAs, and evosax.
 
 The objective is written here from docs/design.md alone (not from jaxgrasp/objective.py), in
 vectorised float64 numpy, so it doubles as an independent cross-check of the JAX kernels
@@ -42,6 +42,40 @@ generation. What differs from GA.M, library by library:
   needs non-negative fitness, so selection reads a second fitness attribute holding
   f - min f (GA.M's shift, without its exponent), uniform when all are zero.
 
+evosax (``run_evosax``, the ``bench`` extra, 0.3.x): the JAX-native peer, the library a
+user who knows JAX would try first. Its ``SimpleGA`` runs as it ships, on the project's own
+JAX objective kernel instead of the numpy one above, with the whole run of a frame one
+jitted ``lax.fori_loop`` over ``ask`` / ``tell``:
+
+* genome: four real numbers in units of boundary points, mapped to contacts by
+  ``floor(x) mod N`` (the boundary is closed, so a gene that walks off one end comes in at
+  the other); the first generation is uniform on [0, N), as GA.M's. This is the mapping
+  most natural to a real-valued GA whose mutation adds N(0, std^2) to every gene: a step
+  of std points along the boundary. ``std`` is constant (SimpleGA's default schedule),
+  ``EVOSAX_STD`` = 10 points, the best mean value / optimum of a sweep of 2, 3, 5, 7, 10,
+  15 and 20 points on five shapes of ``synthetic_suite(0)`` that the benchmark does not use
+  (20, 50, 90, 120, 170; 4 seeds each, 1300 generations): 0.898, 0.895, 0.911, 0.893,
+  0.927, 0.906, 0.903. evosax's default, 1 point, is worse (0.86 on the benchmark's quick
+  shapes, where 10 points gives 0.94);
+* fitness: ``jaxgrasp.ga.fitness.evaluate`` with ``GAConfig.paper()``'s structure and
+  parameters, i.e. the fitness the project's GA maximises (``objective.fitness``: a
+  feasible grasp's value, else -1e20 x its number of violations), negated because evosax
+  minimises. SimpleGA's selection is truncation by rank (parents drawn uniformly from the
+  better half after an argsort) and its archive keeps the minimum, so the 1e20 scale costs
+  no precision: the order is the exact lexicographic one (fewer violations, then the
+  larger value) and feasible grasps keep their pressure, unlike roulette on f - min f.
+  Only this fitness (``penalty="paper"``) is offered;
+* generation size 60; ``crossover_rate=0.8`` (SimpleGA's crossover is uniform: each gene
+  comes from the second parent with that probability); no elitism (SimpleGA has none:
+  every child is mutated), the best genome ever evaluated is its archive's ``best_solution``;
+* generations: fixed, no stall rule (SimpleGA has none): the benchmark gives each frame
+  exactly the generations jaxgrasp's ``GAConfig.paper()`` GA evaluated on the same shape
+  and seed (its stall stop), so both evaluate the same number of genomes; the first,
+  random generation counts as one.
+
+Its time is the median of ``repeats`` calls after a first one that compiles (the program
+compiles once per bucket: the boundary and the generation count are traced).
+
 Penalties: ``penalty="paper"`` uses f as above. With -1e20 in the population,
 f - min f is (k_max - k) * 1e20 for a genome with k violations, and every feasible value
 (~1e3..1e4) is below half an ulp of 1e20 in float64: roulette keeps no pressure among
@@ -52,6 +86,7 @@ moment split), so f - min f ranks feasible grasps by value.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import random
 import time
 from typing import NamedTuple
@@ -196,17 +231,19 @@ class BaselineResult:
     violations: int
     generations: int  # generations evaluated, the first (random) one included
     seconds: float
-    stop_reason: str  # "stall" or "max_generations"
+    stop_reason: str  # "stall" or "max_generations" (evosax: "fixed_generations")
+    first_call_s: float | None = None  # evosax: the first call, compilation included
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
 
 
-def _result(library, nb, penalty, genome, generations, seconds, stop_reason) -> BaselineResult:
+def _result(library, nb, penalty, genome, generations, seconds, stop_reason, **extra) -> BaselineResult:
     g = np.sort(np.mod(np.asarray(genome, np.int64), nb.count))
     t = paper_terms_np(nb, g[None])
     return BaselineResult(library, penalty, g.tolist(), float(t.value[0] + t.violations[0] * PAPER_PENALTY),
-                          float(t.value[0]), int(t.violations[0]), int(generations), float(seconds), stop_reason)
+                          float(t.value[0]), int(t.violations[0]), int(generations), float(seconds), stop_reason,
+                          **extra)
 
 
 # ---------------------------------------------------------------------- PyGAD
@@ -331,4 +368,103 @@ def run_deap(nb: NumpyBoundary, seed: int, penalty: str = "paper", *, generation
     return _result("deap", nb, penalty, best, gen, seconds, reason)
 
 
-BASELINES = {"pygad": run_pygad, "deap": run_deap}
+# ---------------------------------------------------------------------- evosax
+#: SimpleGA's mutation step, in boundary points (module docstring).
+EVOSAX_STD = 10.0
+
+
+@functools.cache
+def evosax_program(generation_size: int = 60, std: float = EVOSAX_STD, masked: bool = False):
+    """The jitted run of evosax's ``SimpleGA`` on one frame:
+    ``run(boundary, key, generations, crossover_rate) -> (indices (4,), fitness ())``,
+    ``fitness`` the project's GA fitness of the best genome (not negated). One program per
+    (generation size, std, masked: whether some point is not graspable, u5, as
+    ``GAStructure.masked``); the boundary, the generation count and the rate are traced."""
+    import jax
+    import jax.numpy as jnp
+    import optax
+    from evosax.algorithms import SimpleGA
+
+    from jaxgrasp.contacts import ColumnTable, contact_columns
+    from jaxgrasp.ga.config import GAConfig
+    from jaxgrasp.ga.fitness import evaluate
+
+    config = GAConfig.paper()
+    structure = config.structure()._replace(generation_size=generation_size, masked=masked)
+    params = config.params()
+    m = generation_size
+    es = SimpleGA(population_size=m, solution=jnp.zeros(4, jnp.float32),
+                  std_schedule=optax.constant_schedule(float(std)))
+
+    def indices(x, n):
+        return jnp.mod(jnp.floor(x).astype(jnp.int32), n)  # in [0, n): in_range holds
+
+    @jax.jit
+    def run(boundary, key, generations, crossover_rate):
+        n = boundary.count
+        table = ColumnTable(contact_columns(boundary), 0)
+        es_params = es.default_params.replace(crossover_rate=crossover_rate)
+
+        def loss(x):  # evosax minimises: the negated GA fitness
+            _, fit = evaluate(boundary, indices(x, n), params, structure, table, in_range=True)
+            return -fit
+
+        k_pop, k_init, k_loop = jax.random.split(key, 3)
+        x0 = jax.random.uniform(k_pop, (m, 4), jnp.float32, 0.0, n.astype(jnp.float32))
+        state = es.init(k_init, x0, loss(x0), es_params)
+
+        def generation(_, carry):
+            state, k = carry
+            k, k_ask, k_tell = jax.random.split(k, 3)
+            x, state = es.ask(k_ask, state, es_params)
+            state, _ = es.tell(k_tell, x, loss(x), state, es_params)
+            return state, k
+
+        state, _ = jax.lax.fori_loop(1, generations, generation, (state, k_loop))
+        return indices(state.best_solution, n), -state.best_fitness
+
+    return run
+
+
+def run_evosax(nb: NumpyBoundary, seed: int, penalty: str = "paper", *, boundary, generations=None,
+               generation_size=60, crossover_rate=0.8, std: float = EVOSAX_STD, repeats: int = 3,
+               max_generations=5000, **_ignored) -> BaselineResult:
+    """evosax's ``SimpleGA`` on one frame for ``generations`` generations (default
+    ``max_generations``), one jitted loop (module docstring).
+
+    Args:
+      nb: the frame in numpy (the result's terms are recomputed in float64, as the others').
+      boundary: the same frame as a ``jaxgrasp.Boundary`` (the fitness is the JAX kernel).
+      generations: generations evaluated, the first (random) one included.
+      repeats: timed calls after the first (compiling) one: ``seconds`` is their median.
+      **_ignored: the stall options of the other baselines (SimpleGA has no stall rule).
+    """
+    import jax
+
+    if penalty != "paper":
+        raise ValueError("run_evosax uses the project's GA fitness (penalty='paper') only, got "
+                         f"{penalty!r}")
+    gens = int(max_generations if generations is None else generations)
+    if gens < 1:
+        raise ValueError(f"generations must be >= 1, got {gens}")
+    run = evosax_program(int(generation_size), float(std), not boundary.all_graspable())
+    key = jax.random.key(seed)
+    args = (boundary, key, np.int32(gens), np.float32(crossover_rate))
+    t0 = time.perf_counter()
+    idx, _ = jax.block_until_ready(run(*args))
+    first = time.perf_counter() - t0
+    times = []
+    for _ in range(max(int(repeats), 0)):
+        t0 = time.perf_counter()
+        idx, _ = jax.block_until_ready(run(*args))
+        times.append(time.perf_counter() - t0)
+    seconds = float(np.median(times)) if times else first
+    return _result("evosax", nb, penalty, np.asarray(idx), gens, seconds, "fixed_generations",
+                   first_call_s=first)
+
+
+BASELINES = {"pygad": run_pygad, "deap": run_deap, "evosax": run_evosax}
+#: Baselines on the project's JAX kernel: they take the frame as ``boundary=`` and the
+#: generations to run as ``generations=`` (the speedup targets against the fastest
+#: numpy baseline leave them out).
+JAX_BASELINES = ("evosax",)

@@ -1,4 +1,4 @@
-"""Benchmark the GA: jaxgrasp against PyGAD and DEAP on the same shapes and objective.
+"""Benchmark the GA: jaxgrasp against PyGAD, DEAP and evosax on the same shapes and objective.
 
 Side by side, in one run, on shapes of ``synthetic_suite(0)`` (the paper's 200 synthetic
 shapes, ~150-300 points each, all on one bucket):
@@ -26,6 +26,15 @@ shapes, ~150-300 points each, all on one bucket):
   allows, the objective in vectorised float64 numpy for the whole population each
   generation), per frame on a subset of the shapes, each run up to 5000 generations,
   with the paper's -1e20 penalties and with infeasible fitness 0;
+* evosax's ``SimpleGA`` (experiments/_baselines.py, ``run_evosax``: the JAX-native peer),
+  on the same frames and seeds as PyGAD / DEAP, its fitness the project's own objective
+  kernel (the fitness ``GAConfig.paper()`` maximises, negated), generation size 60, the
+  whole run of a frame one jitted ``lax.fori_loop``; each (shape, seed) runs exactly the
+  generations jaxgrasp's ``GAConfig.paper()`` GA evaluated on it (SimpleGA has no stall
+  rule: equal generations mean equal evaluations, so time per frame and gap to the optimum
+  compare at the same budget); its time is the median of ``--evosax-repeats`` calls after
+  the compiling one. Reported beside PyGAD / DEAP, with its time over jaxgrasp's
+  (``GAConfig.paper()``, same shapes and seeds) and both gaps to the optimum;
 * the exhaustive optimum (``jaxgrasp.exhaustive``)
   of every benchmarked shape, so that each method's value can be read as a fraction of
   the best possible one.
@@ -33,7 +42,8 @@ shapes, ~150-300 points each, all on one bucket):
 Reported: median wall time per frame, generations, the objective reached (the paper's
 value of the best grasp, feasibility, value / optimum), and the speedups (jaxgrasp per
 frame and per frame of the 200-frame batch, against the fastest of PyGAD / DEAP with the
-paper's penalties, on the same shapes). The targets below are printed with PASS / FAIL;
+paper's penalties, on the same shapes; and evosax's time over jaxgrasp's). The targets
+below are printed with PASS / FAIL;
 they are the issue's, not tuned to this machine.
 
     .venv/bin/python experiments/bench_ga.py [--quick] [--paper-batch-repeats 1] [--cpu-devices 2]
@@ -73,6 +83,7 @@ TARGETS = {
     "batch_compile_included_s": 3.0,  # 200-frame batch, compilation included, <= 3 s
     "frame_speedup": 20.0,  # >= 20x the fastest of PyGAD / DEAP per frame
     "batch_speedup": 150.0,  # >= 150x per frame for the 200-frame batch
+    "evosax_ratio": 4.0,  # evosax SimpleGA time / GAConfig.paper() time per frame >= 4, equal generations
 }
 CONFIGS = {"default": jg.GAConfig(), "paper": jg.GAConfig.paper()}
 _COMPILE_EVENTS = (
@@ -121,6 +132,15 @@ def _git() -> dict:
 
     return dict(head=run("git", "rev-parse", "HEAD").strip(),
                 modified=[l[3:] for l in run("git", "status", "--porcelain").splitlines() if l])
+
+
+def _version(dist: str):
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(dist)
+    except PackageNotFoundError:
+        return None
 
 
 def _loadavg():
@@ -251,14 +271,35 @@ def bench_exhaustive(boundaries, shape_ids) -> dict:
 
 
 # ---------------------------------------------------------------------- baselines
-def bench_baselines(boundaries, shape_ids, seeds, libraries, penalties, max_generations) -> list[dict]:
+def generations_of(frame_runs) -> dict:
+    """(shape, seed) -> generations of jaxgrasp's runs, and shape -> their median (for a
+    seed jaxgrasp did not run): the generations evosax gets on that frame."""
+    gens = {(r["shape"], r["seed"]): int(r["generations"]) for r in frame_runs}
+    for i in {r["shape"] for r in frame_runs}:
+        gens[i] = round(_median([r["generations"] for r in frame_runs if r["shape"] == i]))
+    return gens
+
+
+def bench_baselines(boundaries, shape_ids, seeds, libraries, penalties, max_generations,
+                    gens=None, evosax_options=None) -> list[dict]:
+    """Every library on every (shape, seed); the JAX baselines (``BL.JAX_BASELINES``) run
+    with the project's fitness alone and ``gens[(shape, seed)]`` generations."""
     runs = []
+    gens = gens or {}
     for i in shape_ids:
-        nb = BL.NumpyBoundary.from_boundary(boundaries.select(i))
+        frame = boundaries.select(i)
+        nb = BL.NumpyBoundary.from_boundary(frame)
         for lib in libraries:
+            jax_lib = lib in BL.JAX_BASELINES
             for pen in penalties:
+                if jax_lib and pen != "paper":
+                    continue
                 for s in seeds:
-                    r = BL.BASELINES[lib](nb, int(s), pen, max_generations=max_generations)
+                    extra = {}
+                    if jax_lib:
+                        extra = dict(boundary=frame, generations=gens.get((i, s), gens.get(i, max_generations)),
+                                     **(evosax_options or {}))
+                    r = BL.BASELINES[lib](nb, int(s), pen, max_generations=max_generations, **extra)
                     runs.append(dict(shape=int(i), seed=int(s), **r.as_dict()))
                     print(f"  {lib:5s} {pen:5s} shape {i:3d} seed {s}: {r.seconds:6.2f} s, "
                           f"{r.generations} gen, value {r.value:.1f}, violations {r.violations}",
@@ -276,6 +317,12 @@ def _vs_opt(runs, opt):
             continue
         out.append(r["value"] / o["value"] if r["violations"] == 0 else 0.0)
     return out
+
+
+def _gap(runs, opt):
+    """Mean gap to the optimum, 1 - value / optimum (an infeasible run: 1), of the runs."""
+    ratios = _vs_opt(runs, opt)
+    return 1.0 - float(np.mean(ratios)) if ratios else float("nan")
 
 
 def _row(method, runs, opt, ms=None, note=""):
@@ -331,7 +378,11 @@ def summarize(res, shape_ids, base_ids) -> tuple[list, list, dict]:
             runs = [r for r in res["baselines"] if r["library"] == lib and r["penalty"] == pen]
             if not runs:
                 continue
-            rows.append(_row(f"{lib} ({pen} penalty)", runs, opt))
+            note = ""
+            if lib in BL.JAX_BASELINES:
+                note = (f"gens = jaxgrasp paper's per (shape, seed); std {res['evosax']['std']:g} points; "
+                        f"first call {_median([r['first_call_s'] for r in runs]):.2f} s")
+            rows.append(_row(f"{lib} ({pen} penalty)", runs, opt, note=note))
             base_ms[(lib, pen)] = _median([r["seconds"] for r in runs]) * 1e3
     if opt:
         rows.append(dict(method="exhaustive optimum", runs=len(opt),
@@ -340,7 +391,7 @@ def summarize(res, shape_ids, base_ids) -> tuple[list, list, dict]:
                          feasible=f"{sum(o['violations'] == 0 for o in opt.values())}/{len(opt)}",
                          value_over_opt=1.0, note="jaxgrasp.exhaustive, after compile"))
 
-    paper_base = {lib: ms for (lib, pen), ms in base_ms.items() if pen == "paper"}
+    paper_base = {lib: ms for (lib, pen), ms in base_ms.items() if pen == "paper" and lib not in BL.JAX_BASELINES}
     fastest = min(paper_base, key=paper_base.get) if paper_base else None
     fastest_ms = paper_base[fastest] if fastest else float("nan")
     ratios = dict(fastest_baseline=fastest, fastest_baseline_ms=fastest_ms,
@@ -366,16 +417,44 @@ def summarize(res, shape_ids, base_ids) -> tuple[list, list, dict]:
                                    f"(median of {len(fresh['runs'])})", measured=t,
                             limit=f"<= {TARGETS['batch_compile_included_s']:g}",
                             result=_pf(t <= TARGETS["batch_compile_included_s"])))
-    for name, ms in per_frame_ms.items():
+    if fastest is None:  # no PyGAD / DEAP run (--libraries evosax, or not installed): no speedups
+        per_frame_vs, batch_vs = {}, {}
+    else:
+        per_frame_vs, batch_vs = per_frame_ms, batch_ms
+    for name, ms in per_frame_vs.items():
         sp = fastest_ms / ms
         ratios[f"frame_speedup_{name}"] = sp
         targets.append(dict(target=f"1 frame speedup, {name} vs {fastest}", measured=sp,
                             limit=f">= {TARGETS['frame_speedup']:g}", result=_pf(sp >= TARGETS["frame_speedup"])))
-    for name, ms in batch_ms.items():
+    for name, ms in batch_vs.items():
         sp = fastest_ms / ms
         ratios[f"batch_speedup_{name}"] = sp
         targets.append(dict(target=f"200-frame batch per-frame speedup, {name} vs {fastest}", measured=sp,
                             limit=f">= {TARGETS['batch_speedup']:g}", result=_pf(sp >= TARGETS["batch_speedup"])))
+    evo = [r for r in res["baselines"] if r["library"] == "evosax"]
+    if evo and fr:
+        # paired with jaxgrasp's GAConfig.paper() runs on the same (shape, seed): equal generations
+        ours = {(r["shape"], r["seed"]): r for r in fr["runs"]}
+        pairs = [(r, ours[(r["shape"], r["seed"])]) for r in evo if (r["shape"], r["seed"]) in ours]
+        if pairs:
+            evo_ms = _median([e["seconds"] for e, _ in pairs]) * 1e3
+            our_ms = _median([o["seconds"] for _, o in pairs]) * 1e3
+            ratio = evo_ms / our_ms
+            evo_gap, our_gap = _gap([e for e, _ in pairs], opt), _gap([o for _, o in pairs], opt)
+            same_gens = all(e["generations"] == o["generations"] for e, o in pairs)
+            ratios.update(evosax_ms=evo_ms, evosax_paired_jaxgrasp_paper_ms=our_ms, evosax_over_paper=ratio,
+                          evosax_pairs=len(pairs), evosax_equal_generations=same_gens,
+                          evosax_gap=evo_gap, jaxgrasp_paper_gap_same_runs=our_gap,
+                          evosax_per_pair_ratio_median=_median([e["seconds"] / o["seconds"] for e, o in pairs]))
+            if per_frame_ms.get("default"):
+                ratios["evosax_over_default_not_equal_generations"] = evo_ms / per_frame_ms["default"]
+            targets.append({"target": f"evosax SimpleGA / jaxgrasp paper, ms per frame, equal generations "
+                                      f"({len(pairs)} runs: {evo_ms:.1f} / {our_ms:.1f} ms)", "measured": ratio,
+                            "limit": f">= {TARGETS['evosax_ratio']:g}",
+                            "result": _pf(ratio >= TARGETS["evosax_ratio"] and same_gens)})
+            targets.append({"target": "mean gap to the optimum, jaxgrasp paper vs evosax (same runs)",
+                            "measured": f"{our_gap:.4f} vs {evo_gap:.4f}", "limit": "jaxgrasp <= evosax",
+                            "result": _pf(our_gap <= evo_gap + 1e-9)})
     return rows, targets, ratios
 
 
@@ -385,10 +464,13 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer shapes and seeds (about a minute)")
     ap.add_argument("--shapes", type=int, help="shapes for jaxgrasp per frame (default 10, quick 4)")
     ap.add_argument("--seeds", type=int, help="seeds per shape for jaxgrasp per frame (default 3, quick 2)")
-    ap.add_argument("--baseline-shapes", type=int, help="shapes for PyGAD/DEAP (default 5, quick 2)")
-    ap.add_argument("--baseline-seeds", type=int, help="seeds per shape for PyGAD/DEAP (default 2, quick 1)")
+    ap.add_argument("--baseline-shapes", type=int, help="shapes for PyGAD/DEAP/evosax (default 5, quick 2)")
+    ap.add_argument("--baseline-seeds", type=int, help="seeds per shape for PyGAD/DEAP/evosax (default 2, quick 1)")
     ap.add_argument("--penalties", default="paper,zero", help="baseline fitness variants (paper,zero)")
-    ap.add_argument("--libraries", default="pygad,deap")
+    ap.add_argument("--libraries", default="pygad,deap,evosax")
+    ap.add_argument("--evosax-std", type=float, default=None,
+                    help="SimpleGA's mutation std in boundary points (default _baselines.EVOSAX_STD)")
+    ap.add_argument("--evosax-repeats", type=int, help="timed evosax calls after the compiling one (default 5, quick 3)")
     ap.add_argument("--batch-repeats", type=int, help="after-compile calls of the default batch (default 3, quick 1)")
     ap.add_argument("--paper-batch", action="store_true", help="time the paper-config batch also with --quick")
     ap.add_argument("--paper-batch-repeats", type=int, default=0,
@@ -433,8 +515,11 @@ def main(argv=None) -> int:
           f"baselines on {base_ids} x {n_base_seeds} seeds; {jax.local_device_count()} JAX device(s), "
           f"{jg.ga.POOL_SLOTS} slots each; load average {load0}", flush=True)
 
+    evosax_options = {"std": BL.EVOSAX_STD if args.evosax_std is None else args.evosax_std,
+                      "repeats": args.evosax_repeats if args.evosax_repeats is not None else (3 if q else 5)}
     res = dict(frames={}, batch={}, libraries=libraries, penalties=penalties,
-               devices=jax.local_device_count(), slots=jg.ga.POOL_SLOTS, fresh=None)
+               devices=jax.local_device_count(), slots=jg.ga.POOL_SLOTS, fresh=None,
+               evosax=dict(evosax_options, version=_version("evosax")) if "evosax" in libraries else None)
     if n_fresh:
         print(f"jaxgrasp paper: 200-frame batch, first call in {n_fresh} fresh processes ...", flush=True)
         res["fresh"] = bench_fresh(n_fresh, args.cpu_devices)
@@ -457,7 +542,9 @@ def main(argv=None) -> int:
 
     print("baselines ...", flush=True)
     res["baselines"] = bench_baselines(boundaries, base_ids, list(range(n_base_seeds)), libraries,
-                                       penalties, BL.PAPER_GA["max_generations"])
+                                       penalties, BL.PAPER_GA["max_generations"],
+                                       gens=generations_of(res["frames"]["paper"]["runs"]),
+                                       evosax_options=evosax_options)
     if args.no_exhaustive:
         res["exhaustive"] = dict(available=False, reason="--no-exhaustive")
     else:
@@ -483,7 +570,8 @@ def main(argv=None) -> int:
     print()
     print(f"Speedups use the fastest of PyGAD / DEAP with the paper's penalties "
           f"({ratios['fastest_baseline']}, median {ratios['fastest_baseline_ms']:.0f} ms per frame) and "
-          f"jaxgrasp's per-frame median on the same shapes {base_ids}.")
+          f"jaxgrasp's per-frame median on the same shapes {base_ids}; evosax (not in the fastest) is "
+          f"paired with jaxgrasp paper's runs on the same shapes and seeds, at their generations.")
     print_table(targets, ["target", "measured", "limit", "result"])
     payload = dict(
         description=__doc__.split("\n\n")[0],
@@ -492,7 +580,7 @@ def main(argv=None) -> int:
         shapes=dict(frame_ids=shape_ids, baseline_ids=base_ids, counts={i: int(counts[i]) for i in shape_ids},
                     bucket=boundaries.bucket),
         configs={k: str(v) for k, v in CONFIGS.items()},
-        baseline_config=dict(BL.PAPER_GA, libraries=libraries, penalties=penalties),
+        baseline_config=dict(BL.PAPER_GA, libraries=libraries, penalties=penalties, evosax=res["evosax"]),
         loadavg=dict(start=load0, end=load1),
         git=_git(),
         total_seconds=time.perf_counter() - t_start,

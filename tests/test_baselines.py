@@ -1,5 +1,5 @@
 """Tests for experiments/_baselines.py: the numpy objective against the JAX kernels, and
-smoke tests of the PyGAD / DEAP baselines.
+smoke tests of the PyGAD / DEAP / evosax baselines.
 
 The numpy objective (float64, written from docs/design.md, 3x3 determinants by
 numpy.linalg.det) is an independent cross-check of jaxgrasp.paper_terms / paper_objective
@@ -152,3 +152,29 @@ def test_deap_elitism_keeps_the_best(shapes):
     assert short.stop_reason == "max_generations" and short.generations == 30
     assert longer.generations == 200
     assert longer.objective >= short.objective  # same seed: the first 30 generations agree
+
+
+@pytest.mark.slow  # SimpleGA's and exhaustive's compiles: ~5-15 s on 2 cores
+def test_evosax_baseline(shapes):
+    """evosax's SimpleGA on the project's fitness: a valid grasp, the generations asked for,
+    a finite gap to the exhaustive optimum, and the same result from the same seed."""
+    pytest.importorskip("evosax", reason="evosax is not installed (pip install -e '.[bench]')")
+    gaps = []
+    for b in shapes[:2]:
+        nb = B.NumpyBoundary.from_boundary(b)
+        r = B.run_evosax(nb, 0, boundary=b, generations=150, repeats=1)
+        assert r.library == "evosax" and r.penalty == "paper" and r.stop_reason == "fixed_generations"
+        assert r.generations == 150 and r.seconds > 0 and r.first_call_s > 0
+        assert all(0 <= i < nb.count for i in r.indices) and r.indices == sorted(r.indices)
+        t = B.paper_terms_np(nb, np.array(r.indices))
+        assert r.violations == int(t.violations) == 0  # feasible on these small shapes
+        assert r.value == pytest.approx(float(t.value))
+        opt = jg.exhaustive(b)
+        assert int(opt.violations) == 0
+        gap = 1.0 - r.value / float(opt.value)
+        assert np.isfinite(gap) and -1e-4 <= gap < 1.0
+        gaps.append(gap)
+        again = B.run_evosax(nb, 0, boundary=b, generations=150, repeats=0)
+        assert again.indices == r.indices
+    with pytest.raises(ValueError):
+        B.run_evosax(nb, 0, "zero", boundary=shapes[0], generations=10)
