@@ -50,8 +50,37 @@ def _chunk_frames(recordings: Sequence[Recording], runs: Sequence[RecordingRun],
     return (max(1, min(chunk, max(remaining))) if max(remaining) > 0 else chunk), sum(remaining)
 
 
+def prepare_run(recordings: Sequence[Recording], out_dir, opts: TrackOptions) -> tuple[list[Recording], list[Path]]:
+    """The checks before a run touches a file, and each recording's output folder.
+
+    Args:
+      recordings: from ``vision.resolve_inputs``.
+      out_dir: DIR.
+      opts: the run's options.
+
+    Returns:
+      (the recordings, a moved one renamed after its earlier folder; their folders
+      ``DIR/<name>/``).
+
+    Raises:
+      ResumeError, OutputError, ValueError: as :func:`run_tracking`.
+    """
+    SegmentParams.from_kwargs(opts.segment)
+    scale_xy(opts.mm_per_px)
+    if opts.min_points < 4:
+        raise ValueError(f"min_points must be >= 4, got {opts.min_points}")
+    out_dir = Path(out_dir)
+    folders = [out_dir / r.name for r in recordings]
+    _prepare_output(out_dir, folders, opts)
+    if opts.resume:  # a moved or renamed recording keeps its folder (and its name)
+        folders = resume_folders(out_dir, list(recordings))
+    return ([r if r.name == f.name else dataclasses.replace(r, name=f.name) for r, f in zip(recordings, folders)],
+            folders)
+
+
 def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *,
-                 on_record: Callable[[dict, Any], None] | None = None) -> dict:
+                 on_record: Callable[[dict, Any], None] | None = None, folders: Sequence[Path] | None = None,
+                 overall: bool = True) -> dict:
     """Track every recording, writing its records, annotated frames, CSV and summary.
 
     Args:
@@ -61,6 +90,10 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
       opts: the :class:`TrackOptions`.
       on_record: called as ``on_record(record, frame_boundary_or_None)`` after each
         record is written (the demo prints its table with it).
+      folders: the recordings' folders from :func:`prepare_run`, for a driver that
+        checked DIR itself and runs recordings elsewhere (``pipeline.distributed``);
+        None: checked here.
+      overall: write ``DIR/summary.json`` (a driver writes its own over all).
 
     Returns:
       The run's summary (also written to ``DIR/summary.json``), also when interrupted.
@@ -78,16 +111,9 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
       ValueError: bad vision options.
     """
     params = SegmentParams.from_kwargs(opts.segment)
-    scale_xy(opts.mm_per_px)
-    if opts.min_points < 4:
-        raise ValueError(f"min_points must be >= 4, got {opts.min_points}")
     out_dir = Path(out_dir)
-    folders = [out_dir / r.name for r in recordings]
-    _prepare_output(out_dir, folders, opts)
-    if opts.resume:  # a moved or renamed recording keeps its folder (and its name)
-        folders = resume_folders(out_dir, list(recordings))
-        recordings = [r if r.name == f.name else dataclasses.replace(r, name=f.name)
-                      for r, f in zip(recordings, folders)]
+    if folders is None:
+        recordings, folders = prepare_run(recordings, out_dir, opts)
     runs = [RecordingRun(r, folder, opts) for r, folder in zip(recordings, folders)]
     tracking = opts.tracking
     chunk_frames, total = _chunk_frames(recordings, runs, opts.chunk)
@@ -116,7 +142,7 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
             stats = dict(wall_seconds=time.perf_counter() - t_start, **tracker.stats(), interrupted=stopped is not None,
                          signal=None if stopped is None else (str(stopped) if isinstance(stopped, Interrupted)
                                                               else "SIGINT"))
-            summary = _finish_after(failed, runs, out_dir, opts, tracking, stats)
+            summary = _finish_after(failed, runs, out_dir if overall else None, opts, tracking, stats)
             progress.update(final=True)
     if stopped is not None:
         raise stopped
@@ -136,14 +162,14 @@ def _finish_after(failed: bool, runs, out_dir, opts, tracking, stats) -> dict | 
         return None
 
 
-def finish(runs: Sequence[RecordingRun], out_dir: Path, opts: TrackOptions, tracking: TrackConfig,
+def finish(runs: Sequence[RecordingRun], out_dir: Path | None, opts: TrackOptions, tracking: TrackConfig,
            stats: dict) -> dict:
     """The finish step: close every recording (its grasps.csv and summary.json) and write
     DIR/summary.json over all.
 
     Args:
       runs: the recordings' runs.
-      out_dir: DIR.
+      out_dir: DIR (None: no summary over all is written, only returned).
       opts: the run's options.
       tracking: the warm-frame policy used.
       stats: the run's timings and shapes (wall_seconds, compile_seconds, ...).
@@ -160,8 +186,30 @@ def finish(runs: Sequence[RecordingRun], out_dir: Path, opts: TrackOptions, trac
         summary = run.close()
         per.append(summary)
         write_summary(summary, run.out / "summary.json")
+    summary = summary_over(per, opts, tracking, stats)
+    if out_dir is not None:
+        write_summary(summary, out_dir / "summary.json")
+    errors = [run.output_error for run in runs if run.output_error is not None]
+    if errors:
+        raise errors[0]
+    return summary
+
+
+def summary_over(per: list[dict], opts: TrackOptions, tracking: TrackConfig, stats: dict) -> dict:
+    """DIR/summary.json: the recordings' counts summed, the run's timings and its options.
+
+    Args:
+      per: each recording's summary.
+      opts: the run's options.
+      tracking: the warm-frame policy used.
+      stats: the run's timings and shapes (wall_seconds, compile_seconds, ...).
+
+    Returns:
+      The summary over all recordings.
+    """
     frames = sum(p["frames_this_run"] for p in per)
-    busy = max(stats["wall_seconds"] - stats["compile_seconds"], 1e-9)
+    # (tasks on several machines compile at once: their driver says what is busy time)
+    busy = max(stats.get("busy_seconds", stats["wall_seconds"] - stats["compile_seconds"]), 1e-9)
     cfg = opts.config
     summary = {
         "command": "jaxgrasp track",
@@ -189,10 +237,6 @@ def finish(runs: Sequence[RecordingRun], out_dir: Path, opts: TrackOptions, trac
         "resample_mm": opts.resample_mm,
         "recordings": per,
     }
-    write_summary(summary, out_dir / "summary.json")
-    errors = [run.output_error for run in runs if run.output_error is not None]
-    if errors:
-        raise errors[0]
     return summary
 
 

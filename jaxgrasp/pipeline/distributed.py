@@ -1,0 +1,113 @@
+"""``jaxgrasp track --ray``: the recordings of a run tracked as Ray tasks, one recording a
+task, on a local Ray instance or a cluster (``jaxgrasp.ray_engine``).
+
+The driver (this process) checks DIR as :func:`run.run_tracking` does (a rerun refused,
+``--resume`` mapped onto the earlier folders) and writes ``DIR/summary.json``; each task
+runs :func:`run.run_tracking` of its one recording into ``DIR/<name>/`` (its records,
+annotated frames, CSV and summary, crash-safe as in a local run). Tasks read the inputs and
+write DIR themselves: on a cluster both must be on a filesystem every machine sees. The
+records are those of a local run of each recording alone (with several recordings a local
+run batches them in one program, which does not change an answer).
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from ..compile_cache import ENV_VAR, cache_dir_from_env, enable_compile_cache
+from ..ray_engine import ray_map, ray_session
+from ..results import records_by_frame, summarize, write_summary
+from ..vision import Recording
+from .interrupts import Interrupted, stop_on_signals
+from .options import TrackOptions
+from .run import prepare_run, run_tracking, summary_over
+
+__all__ = ["run_tracking_on_ray", "track_one"]
+
+
+def track_one(item: tuple[Recording, Path], opts: TrackOptions) -> dict:
+    """A Ray task: ``run_tracking`` of one recording into its folder (checked by the driver).
+
+    Args:
+      item: (the recording, its output folder ``DIR/<name>/``).
+      opts: the run's options.
+
+    Returns:
+      The task's summary (``recordings`` holds the recording's own).
+    """
+    if os.environ.get(ENV_VAR):  # the driver's command keeps compiled programs there: compile once per machine
+        enable_compile_cache(cache_dir_from_env())
+    recording, folder = item
+    return run_tracking([recording], folder.parent, opts, folders=[folder], overall=False)
+
+
+def _on_disk(recording: Recording, folder: Path) -> dict:
+    """A recording's summary from its records on disk (a task that did not finish)."""
+    return summarize(records_by_frame(folder / "grasps.jsonl"), name=recording.name, input=recording.path,
+                     kind=recording.kind, out=str(folder), frames_this_run=0, frames_resumed=0,
+                     frames_expected=recording.n_frames, frames_read=None, frames_short=0,
+                     files={"jsonl": "grasps.jsonl"}, video=None, unfinished=True)
+
+
+def run_tracking_on_ray(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *,
+                        address: str | None = None, cpus_per_task: int | None = None, env: dict | None = None) -> dict:
+    """Track every recording as a Ray task; the same outputs as :func:`run.run_tracking`.
+
+    Args:
+      recordings: from ``vision.resolve_inputs``.
+      out_dir: DIR.
+      opts: the run's options.
+      address: None (a local Ray instance for this run) or a cluster's address.
+      cpus_per_task: CPUs a task asks for (``ray_engine.cpus_per_task_default``).
+      env: environment variables for the workers.
+
+    Returns:
+      The summary over all (also ``DIR/summary.json``), also when interrupted.
+
+    Raises:
+      Interrupted: SIGINT or SIGTERM: unfinished tasks are cancelled (each stops at its
+        next safe point; ``--resume`` continues).
+      RayUnavailable: no Ray, or no cluster at ``address``.
+      ResumeError, OutputError, ValueError: as :func:`run.run_tracking`.
+    """
+    out_dir = Path(out_dir)
+    recordings, folders = prepare_run(recordings, out_dir, opts)
+    task_opts = dataclasses.replace(opts, progress=False, quiet=True)
+    by_folder: dict[Path, dict] = {}
+    t0 = time.perf_counter()
+    stopped = None
+    try:
+        with stop_on_signals() as stop, ray_session(address, env) as ray:
+            done = 0
+            for (_, folder), summary in ray_map(ray, track_one, list(zip(recordings, folders)), common=task_opts,
+                                                cpus_per_task=cpus_per_task, poll=stop.check):
+                by_folder[folder] = summary
+                done += 1
+                if not opts.quiet:
+                    rec = summary["recordings"][0]
+                    print(f"jaxgrasp: {done}/{len(folders)} recordings: {rec['name']} {rec['frames']} frames, "
+                          f"{rec['ok']} ok", file=sys.stderr, flush=True)
+    except Interrupted as err:
+        stopped = err
+    finally:
+        per = [by_folder[f]["recordings"][0] if f in by_folder else _on_disk(r, f)
+               for r, f in zip(recordings, folders)]
+        finished = list(by_folder.values())
+        wall = time.perf_counter() - t0
+        stats = {"wall_seconds": wall, "busy_seconds": wall,  # the tasks' compiles overlap: fps over the wall time
+                 "compile_seconds": sum(s["compile_seconds"] for s in finished),
+                 "ga_seconds": sum(s["ga_seconds"] for s in finished),
+                 "chunks": sum(s["chunks"] for s in finished), "chunk_frames": opts.chunk,
+                 "bucket": sorted({s["bucket"] for s in finished if s["bucket"]}) or None,
+                 "padded_slots": sum(s["padded_slots"] for s in finished),
+                 "interrupted": stopped is not None, "signal": None if stopped is None else str(stopped),
+                 "engine": {"name": "ray", "address": address, "tasks": len(folders)}}
+        summary = summary_over(per, opts, opts.tracking, stats)
+        write_summary(summary, out_dir / "summary.json")
+    if stopped is not None:
+        raise stopped
+    return summary

@@ -1,0 +1,82 @@
+"""The Ray engine on a local Ray instance: it listens on 127.0.0.1 only, and ``track``
+through it writes the records a local run writes. Slow: a Ray instance takes seconds to
+start and every worker compiles."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from helpers import TINY_TOML, image_folder, records
+
+from jaxgrasp.configs import load_config
+from jaxgrasp.pipeline import TrackOptions, run_tracking
+from jaxgrasp.render import render_demo_frames
+from jaxgrasp.vision import resolve_inputs
+
+ray = pytest.importorskip("ray", reason="the ray extra is not installed (pip install 'jaxgrasp[ray]')")
+
+pytestmark = pytest.mark.slow
+
+
+def _listening() -> set[tuple[str, int]]:
+    """(address, port) of every listening TCP socket of the machine (/proc/net/tcp{,6})."""
+    found = set()
+    for name in ("tcp", "tcp6"):
+        path = Path("/proc/net") / name
+        if not path.exists():
+            continue
+        for line in path.read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            if state == "0A":  # LISTEN
+                addr, port = local.split(":")
+                found.add((addr, int(port, 16)))
+    return found
+
+
+_LOOPBACK = {"0100007F", "0000000000000000FFFF00000100007F", "00000000000000000000000001000000"}
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux's /proc/net/tcp")
+def test_a_local_instance_listens_on_loopback_only():
+    from jaxgrasp.ray_engine import ray_session
+
+    before = _listening()
+    with ray_session(None) as r:
+        assert r.get(r.remote(lambda: 1).remote()) == 1
+        new = _listening() - before
+    assert new, "no listening socket seen: the check would pass on anything"
+    assert {addr for addr, _ in new} <= _LOOPBACK, f"Ray listens beyond 127.0.0.1: {sorted(new)}"
+
+
+def _options(cfg, **kw) -> TrackOptions:
+    return TrackOptions(config=cfg.ga, tracking=cfg.track, config_source=cfg.source, chunk=4, bucket=128,
+                        quiet=True, progress=False, **kw)
+
+
+def _without_timings(recs: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if not k.startswith("seconds")} for r in recs]
+
+
+def test_track_on_ray_writes_what_a_local_run_writes(tmp_path):
+    from jaxgrasp.pipeline.distributed import run_tracking_on_ray
+
+    a = image_folder(tmp_path / "a", render_demo_frames(5, size=64, seed=1))
+    b = image_folder(tmp_path / "b", render_demo_frames(4, size=64, seed=2))
+    (tmp_path / "tiny.toml").write_text(TINY_TOML)
+    cfg = load_config(str(tmp_path / "tiny.toml"))
+    out = tmp_path / "ray"
+    summary = run_tracking_on_ray(resolve_inputs([str(a), str(b)]), out, _options(cfg))
+    assert (summary["frames"], summary["recordings_count"]) == (9, 2)
+    assert summary["engine"]["name"] == "ray"
+    assert json.loads((out / "summary.json").read_text())["frames"] == 9
+    for name, folder in (("a", a), ("b", b)):
+        run_tracking(resolve_inputs([str(folder)]), tmp_path / f"local_{name}", _options(cfg))
+        assert _without_timings(records(out / name)) == _without_timings(records(tmp_path / f"local_{name}"))
+        assert json.loads((out / name / "summary.json").read_text())["frames"] == len(records(out / name))
+    # a rerun is refused by the driver, before any task starts
+    from jaxgrasp.pipeline import ResumeError
+    with pytest.raises(ResumeError, match="--resume"):
+        run_tracking_on_ray(resolve_inputs([str(a), str(b)]), out, _options(cfg))
+    summary = run_tracking_on_ray(resolve_inputs([str(a), str(b)]), out, _options(cfg, resume=True))
+    assert summary["frames_this_run"] == 0 and summary["frames"] == 9
