@@ -4,6 +4,7 @@
                    [--mm-per-px S] [--cold] [--object dark|light|auto] [--resume]
                    [--chunk N] [--seed N] ...
     jaxgrasp demo [--out DIR] [--frames N]
+    jaxgrasp sweep SWEEP.toml|paper|quick [--out DIR] [--resume | --overwrite] [--chunk N]
 
 ``track`` runs the paper's pipeline on every frame of every recording (``pipeline``) and
 writes, per recording: ``grasps.jsonl`` (one record per frame, appended and flushed as
@@ -12,7 +13,10 @@ frames finish), ``grasps.csv``, ``annotated/NNNNN.png``, ``annotated.mp4`` and
 image, or a folder of recordings (``vision.resolve_inputs``); several recordings are
 tracked together; each recording writes into ``DIR/<name>/`` (one recording as several),
 with one ``summary.json`` over all in DIR.
-``demo`` is ``demo.run_demo``.
+``demo`` is ``demo.run_demo``. ``sweep`` runs a grid or a random sample of GA parameters
+over shapes and seeds (``sweep.run_sweep``, docs/sweeps.md) and writes ``rows.jsonl``
+(appended per chunk), ``rows.csv``, ``chunks.jsonl``, ``optima.jsonl`` and ``summary.json``;
+a bad sweep file exits 2 naming the key and the reason, before anything runs.
 
 Exit status: 0 when every frame got a grasp, 3 when some frames failed (no object, too
 small, unreadable, another size: see ``reason``), 2 for usage and input errors (a message
@@ -52,6 +56,7 @@ from .pipeline import (
 from .pipeline.interrupts import exit_status_of_signal
 from .refine import RefineConfig
 from .results import OutputError, ResultsWarning
+from .sweep.spec import SweepSpecError, load_spec
 from .vision import BOUNDARY_MODELS, VisionError, VisionWarning, resolve_inputs
 
 __all__ = [
@@ -131,6 +136,26 @@ def _grasp_options(config: GAConfig, args) -> GAConfig:
 def _demo(args) -> int:
     summary = run_demo(args.out, _config(args.config), frames=args.frames, chunk=args.chunk, seed=args.seed)
     return _exit_status(summary)
+
+
+def _sweep(args) -> int:
+    from .ga import use_cpu_cores
+    from .sweep.run import print_report, run_sweep
+
+    spec = load_spec(args.sweep)  # a bad file stops here: nothing is run or written
+    with contextlib.suppress(RuntimeError):  # one work pool per core, unless JAX has started already
+        use_cpu_cores()
+    try:
+        summary = run_sweep(spec, Path(args.out), resume=args.resume, overwrite=args.overwrite,
+                            progress=True if args.progress else None, quiet=args.quiet, chunk=args.chunk)
+    except KeyboardInterrupt as err:
+        signum = err.signum if isinstance(err, Interrupted) else signal.SIGINT
+        print(f"\n{PROG}: stopped by {signal.Signals(signum).name}; the finished rows are in "
+              f"{Path(args.out) / 'rows.jsonl'} (continue with --resume)", file=sys.stderr)
+        return exit_status_of_signal(signum)
+    if not args.quiet:
+        print_report(summary, args.out)
+    return EXIT_OK
 
 
 # ============================================================================== parser
@@ -265,7 +290,27 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
     _cache_option(d)
     d.set_defaults(func=_demo)
-    p.subcommands = {"track": t, "demo": d}
+
+    w = sub.add_parser("sweep", help="sweep GA parameters over shapes and seeds into a table of rows",
+                       description="Run every configuration of a sweep file (a grid or a random sample of GA "
+                                   "parameters) on every shape with every seed, and write rows.jsonl (one row "
+                                   "per configuration x shape x seed, appended per chunk), rows.csv, "
+                                   "chunks.jsonl, optima.jsonl and summary.json (docs/sweeps.md).")
+    w.add_argument("sweep", metavar="SWEEP", help="a sweep file (TOML), or a shipped one: paper, quick")
+    w.add_argument("--out", default="jaxgrasp_sweep", metavar="DIR", help="output folder (default: jaxgrasp_sweep)")
+    again = w.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true",
+                       help="continue the sweep in DIR: keep its rows, run only the missing ones; refused if the "
+                            "sweep file or its shapes changed")
+    again.add_argument("--overwrite", action="store_true",
+                       help="delete the results of an earlier sweep in DIR first")
+    w.add_argument("--chunk", type=_positive_int, default=None, metavar="N",
+                   help="rows per compiled call (default: the file's [sweep] chunk, else 4000)")
+    w.add_argument("--progress", action="store_true", help="draw the progress bar even when stderr is not a terminal")
+    w.add_argument("-q", "--quiet", action="store_true", help="no progress and no final lines")
+    _cache_option(w)
+    w.set_defaults(func=_sweep)
+    p.subcommands = {"track": t, "demo": d, "sweep": w}
     return p
 
 
@@ -320,7 +365,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OutputError as err:
         print(f"{PROG}: error: {err}; the finished records are kept (continue with --resume)", file=sys.stderr)
         return EXIT_OUTPUT
-    except (CLIError, VisionError, ResumeError, OSError) as err:
+    except (CLIError, VisionError, ResumeError, SweepSpecError, OSError) as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt as err:

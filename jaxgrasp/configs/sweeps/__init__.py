@@ -1,0 +1,29 @@
+"""The sweep files shipped with the package, by name (``jaxgrasp sweep paper``).
+
+``paper`` is a grid around the paper's GA over its 200 synthetic shapes; ``quick`` a
+minute-long grid for trying the command. The format is docs/sweeps.md.
+
+>>> names()
+['paper', 'quick']
+"""
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+
+def names() -> list[str]:
+    """The names of the shipped sweep files."""
+    return sorted(p.name[:-5] for p in resources.files(__name__).iterdir() if p.name.endswith(".toml"))
+
+
+def path(name: str) -> Path:
+    """The file of a shipped sweep (``paper``, ``quick``).
+
+    Raises:
+      ValueError: no shipped sweep has that name.
+    """
+    file = resources.files(__name__) / f"{name}.toml"
+    if not file.is_file():
+        raise ValueError(f"no shipped sweep named {name!r}; shipped: {names()}")
+    return Path(str(file))

@@ -1,0 +1,108 @@
+"""The exhaustive optimum of each shape, once per feasibility setting, cached in the sweep's
+folder (``optima.jsonl``), and every row's gap to it.
+
+What is optimal depends on the objective and on what is feasible: the separation and the
+robust tolerances. The rates and limits do not change it, so a sweep over them needs one
+``exact.exhaustive`` per shape (about 30 ms for the synthetic shapes on a 2-core CPU, after
+one compile per bucket). A shape with more than ``gap_max_points`` points gets none.
+"""
+from __future__ import annotations
+
+import sys
+import time
+import warnings
+from collections.abc import Callable, Iterable
+
+from ..ga.config import GAConfig
+from ..results import JsonlWriter
+from .shapes import ShapeSet, SweepWarning
+from .table import iter_lines
+
+__all__ = ["OptimumCache", "feasibility_key", "gap_of"]
+
+#: The GA fields that change what is feasible or what is maximised.
+FEASIBILITY_FIELDS = ("objective", "min_separation_mm", "normal_tolerance_deg", "slide_tolerance_mm")
+
+
+def feasibility_key(config: GAConfig | dict) -> tuple:
+    """The part of a configuration the optimum depends on (:data:`FEASIBILITY_FIELDS`)."""
+    get = config.get if isinstance(config, dict) else lambda k: getattr(config, k)
+    return (str(get("objective")),) + tuple(float(get(k)) for k in FEASIBILITY_FIELDS[1:])
+
+
+def gap_of(score, feasible: bool, optimum) -> float | None:
+    """The relative gap ``(optimum - score) / |optimum|`` of a row: 0 at the optimum, 1
+    when the GA's grasp is infeasible; None when the optimum is unknown, infeasible or 0.
+
+    >>> gap_of(99.0, True, 100.0), gap_of(5.0, False, 100.0), gap_of(5.0, True, None)
+    (0.01, 1.0, None)
+    """
+    if optimum is None or optimum == 0:
+        return None
+    if not feasible or score is None:
+        return 1.0
+    return round((optimum - score) / abs(optimum), 9)
+
+
+class OptimumCache:
+    """Optima by (shape id, :func:`feasibility_key`), read from and appended to a file.
+
+    Args:
+      path: the ``optima.jsonl`` file.
+    """
+
+    def __init__(self, path):
+        self.path = path
+        self.values: dict[tuple, dict] = {}
+        for rec in iter_lines(path):
+            if "shape" in rec and "key" in rec:
+                self.values[(rec["shape"], tuple(rec["key"]))] = rec
+        self.seconds = 0.0
+
+    def optimum(self, shape: str, key: tuple) -> float | None:
+        """The optimal score of a shape (None: not computed, too large, or nothing feasible)."""
+        rec = self.values.get((shape, tuple(key)))
+        return None if rec is None else rec["optimum"]
+
+    def compute(self, shapes: ShapeSet, needs: Iterable[tuple[str, tuple]], max_points: int, *,
+                check: Callable[[], None] = lambda: None, quiet: bool = False) -> int:
+        """Compute the missing optima, appending each to the file as it finishes.
+
+        Args:
+          shapes: the sweep's shapes.
+          needs: (shape id, feasibility key) pairs the rows need.
+          max_points: shapes with more points are skipped (a warning counts them).
+          check: called between shapes (the stop request: an interrupt stops here).
+          quiet: print nothing.
+
+        Returns:
+          The number computed.
+        """
+        from ..exact import exhaustive
+
+        todo = sorted({(s, tuple(k)) for s, k in needs if (s, tuple(k)) not in self.values})
+        large = sorted({s for s, _ in todo if shapes.points(s) > max_points})
+        todo = [(s, k) for s, k in todo if shapes.points(s) <= max_points]
+        if large:
+            warnings.warn(f"{len(large)} shapes have more than {max_points} points: no exhaustive optimum, gap null "
+                          f"(raise [sweep] gap_max_points to compute them)", SweepWarning, stacklevel=2)
+        if not todo:
+            return 0
+        if not quiet:
+            print(f"exhaustive optima of {len(todo)} shape settings (cached in {self.path.name})",
+                  file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
+        with JsonlWriter(self.path, append=True) as out:
+            for sid, key in todo:
+                check()
+                objective, sep, normal, slide = key
+                r = exhaustive(shapes.boundary(sid), objective, min_separation_mm=sep, normal_tolerance_deg=normal,
+                               slide_tolerance_mm=slide)
+                score = r.epsilon if objective == "epsilon" else r.value
+                rec = {"shape": sid, "key": list(key), "optimum": float(score) if r.feasible else None,
+                       "feasible": bool(r.feasible), "indices": [int(i) for i in r.indices],
+                       "n_within_1pct": int(r.n_within_1pct), "seconds": round(r.seconds, 4)}
+                out.write(rec)
+                self.values[(sid, key)] = rec
+        self.seconds = time.perf_counter() - t0
+        return len(todo)

@@ -1,0 +1,306 @@
+"""``jaxgrasp sweep``: bad sweep files, a tiny sweep end to end, rows that do not depend on
+the chunking, interrupt and resume, refused reruns, the exhaustive gap."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+
+import pytest
+
+from jaxgrasp import cli
+from jaxgrasp.ga import GAConfig
+from jaxgrasp.sweep import ROW_COLUMNS, load_spec, make_plan, parse_spec, run_sweep
+from jaxgrasp.sweep import backend as sweep_backend
+from jaxgrasp.sweep.shapes import load_shapes
+from jaxgrasp.sweep.table import iter_lines
+
+#: A tiny sweep: 2 configurations x 6 small shapes x 2 seeds = 24 rows, short GA runs.
+TINY = """
+[sweep]
+base = "paper"
+seeds = 2
+gap = false
+[ga]
+max_generations = 60
+stall_generations = 20
+[grid]
+crossover_rate = [0.8, 1.0]
+[[shapes]]
+source = "synthetic"
+count = 6
+spacing_mm = 4.0
+"""
+N_ROWS = 24
+
+
+def _write(tmp_path, text, name="sweep.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _sweep(path, out, *extra):
+    return cli.main(["sweep", str(path), "--out", str(out), "-q", *extra])
+
+
+def _rows(out):
+    return list(iter_lines(out / "rows.jsonl"))
+
+
+def _by_key(rows, drop=("seconds",)):
+    return {(r["config"], r["shape"], r["seed"]): {k: v for k, v in r.items() if k not in drop} for r in rows}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """An uninterrupted run of the tiny sweep in one chunk: (folder, rows by key)."""
+    d = tmp_path_factory.mktemp("sweep_ref")
+    path = _write(d, TINY)
+    assert _sweep(path, d / "out", "--chunk", "100") == 0
+    return d / "out", _by_key(_rows(d / "out"))
+
+
+# ========================================================================== bad files
+BAD = [
+    ("[sweep]\nsamplez = 3\n", "[sweep] samplez", "unknown key"),
+    ("[grid]\ncrossover_rat = [0.5]\n", "[grid] crossover_rat", "unknown GA field"),
+    ("[gird]\ncrossover_rate = [0.5]\n", "gird", "unknown table"),
+    ('[grid]\ncrossover_rate = ["high"]\n', "[grid] crossover_rate", "wrong type"),
+    ("[grid]\ncrossover_rate = 0.5\n", "[grid] crossover_rate", "wrong type"),
+    ('[sweep]\nseeds = "3"\n', "[sweep] seeds", "wrong type"),
+    ("[ga]\nmax_generations = 10.5\n", "[ga] max_generations", "wrong type"),
+    ("[grid]\nmutation_rate = []\n", "[grid] mutation_rate", "empty grid"),
+    ("[grid]\n", "[grid]", "empty grid"),
+    ("[grid]\nmutation_rate = [0.1, 1.5]\n", "[grid] mutation_rate", "out of range"),
+    ("[grid]\ngeneration_size = [60, 61]\n", "[grid] generation_size", "out of range"),
+    ("[ga]\nstall_generations = 0\n", "[ga] stall_generations", "out of range"),
+    ("[sweep]\nchunk = 0\n", "[sweep] chunk", "out of range"),
+    ('[sweep]\nmode = "random"\nsamples = 3\n[random]\nmutation_rate = {min = 0.5, max = 0.1}\n',
+     "[random] mutation_rate", "empty range"),
+    ('[sweep]\nmode = "random"\n[random]\nmutation_rate = [0.1]\n', "[sweep] samples", "needs samples"),
+    ('[[shapes]]\nsource = "synthetc"\n', "[[shapes]] #1 source", "unknown source"),
+    ('[[shapes]]\nsource = "synthetic"\nspacing_mm = -1.0\n', "[[shapes]] #1 spacing_mm", "out of range"),
+    ('[[shapes]]\nsource = "synthetic"\npath = "x"\n', "[[shapes]] #1 path", "unknown key"),
+    ("[sweep]\nseeds = []\n", "[sweep] seeds", "empty list"),
+    ("[grid]\ncrossover_rate = [0.5, 0.5]\n", "[grid] crossover_rate", "repeated"),
+    ("[ga]\ncrossover_rate = 0.5\n[grid]\ncrossover_rate = [0.5]\n", "[grid] crossover_rate", "also given in [ga]"),
+    ("[sweep\n", "", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("text,key,reason", BAD, ids=[f"{b[1] or 'toml'}-{b[2]}" for b in BAD])
+def test_bad_sweep_file_exits_2_naming_the_key(tmp_path, capsys, text, key, reason):
+    path = _write(tmp_path, text)
+    out = tmp_path / "out"
+    assert _sweep(path, out) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("jaxgrasp: error: "), err
+    assert key in err and reason in err, err
+    assert "Traceback" not in err
+    assert not out.exists()  # nothing ran, nothing was written
+
+
+def test_missing_sweep_file_and_unknown_name(tmp_path, capsys):
+    assert _sweep(tmp_path / "nope.toml", tmp_path / "out") == 2
+    err = capsys.readouterr().err
+    assert "sweep file not found" in err and "paper" in err
+
+
+def test_spec_error_names_the_key():
+    from jaxgrasp.sweep import SweepSpecError
+
+    with pytest.raises(SweepSpecError) as info:
+        parse_spec({"grid": {"mutation_rate": [2.0]}}, source="s.toml")
+    assert info.value.key == "[grid] mutation_rate"
+    assert str(info.value).startswith("s.toml: [grid] mutation_rate: out of range")
+
+
+# ============================================================================= specs
+def test_shipped_paper_sweep():
+    spec = load_spec("paper")
+    configs = spec.configurations()
+    assert len(configs) == 100 and spec.seeds == (0, 1, 2) and spec.gap
+    paper = GAConfig.paper()
+    assert spec.base_config == paper
+    assert {c.structure() for c in configs} == {paper.structure()}  # one compiled program
+    assert paper in configs  # the paper's own parameters are a point of the grid
+    assert spec.shapes[0].source == "synthetic" and spec.shapes[0].count is None
+
+
+def test_random_sweep_is_seeded_and_in_range():
+    data = {"sweep": {"mode": "random", "samples": 7, "seed": 3},
+            "random": {"mutation_rate": {"min": 0.01, "max": 0.5, "log": True},
+                       "stall_generations": {"min": 100, "max": 1000, "step": 100},
+                       "selection": ["paper", "feasible"]}}
+    a, b = parse_spec(data).configurations(), parse_spec(data).configurations()
+    assert a == b and len(a) == 7
+    assert all(0.01 <= c.mutation_rate <= 0.5 and c.stall_generations % 100 == 0 for c in a)
+    other = parse_spec({**data, "sweep": {**data["sweep"], "seed": 4}}).configurations()
+    assert other != a
+
+
+def test_plan_groups_by_structure_and_bucket():
+    spec = parse_spec({"ga": {"max_generations": 10, "stall_generations": 5},
+                       "grid": {"polish": ["none", "single"], "mutation_rate": [0.1, 0.2, 0.3]},
+                       "shapes": [{"source": "synthetic", "count": 4, "spacing_mm": 4.0, "bucket": "shape"},
+                                  {"source": "synthetic", "name": "fine", "count": 2, "bucket": "common"}]})
+    shapes = load_shapes(spec.shapes)
+    plan = make_plan(spec, shapes, chunk=5)
+    buckets = {shapes.bucket(s) for s in shapes.ids}
+    assert len(plan.groups) == 2 * len(buckets)  # one compile per structure and bucket
+    assert plan.total_rows == 6 * 6 * 1
+    for task in plan.tasks:
+        group = plan.groups[task.group]
+        assert len(task.rows) <= task.frames == group.frames <= 5
+        assert {shapes.bucket(s) for _, s, _ in task.rows} == {task.bucket}
+        assert {plan.configs[c].structure() for c, _, _ in task.rows} == {group.structure}
+    keys = [r for t in plan.tasks for r in t.rows]
+    assert len(keys) == len(set(keys)) == plan.total_rows
+    again = make_plan(spec, shapes, done=set(keys[:7]), chunk=5)
+    assert again.done_rows == 7 and again.remaining_rows == plan.total_rows - 7
+
+
+# ======================================================================== end to end
+def test_tiny_sweep_end_to_end(reference, capsys):
+    out, rows = reference
+    assert len(rows) == N_ROWS
+    assert {(c, s) for c, _, s in rows} == {(c, s) for c in (0, 1) for s in (0, 1)}
+    row = next(iter(_rows(out)))
+    assert tuple(row) == ROW_COLUMNS
+    assert row["generation_size"] == 60 and row["max_generations"] == 60
+    assert all(r["generations"] <= 60 and r["evaluations"] == 60 * r["generations"] for r in rows.values())
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] and summary["rows"] == N_ROWS and summary["configs_count"] == 2
+    assert summary["evaluations_per_second"] > 0 and summary["quality"] == "score"
+    assert set(summary["pareto"]) <= {0, 1} and summary["best_by_quality"] and summary["best_by_time"]
+    assert len((out / "rows.csv").read_text().splitlines()) == N_ROWS + 1
+    assert sum(c["rows"] for c in iter_lines(out / "chunks.jsonl")) == N_ROWS
+
+
+def test_final_lines_say_where_and_how_fast(tmp_path, capsys):
+    path = _write(tmp_path, TINY)
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "o")]) == 0
+    cap = capsys.readouterr()
+    assert "genome evaluations/s" in cap.out and str(tmp_path / "o" / "rows.csv") in cap.out
+    assert "24 rows" in cap.err  # the plan line
+
+
+def test_rows_do_not_depend_on_chunking(reference, tmp_path):
+    path = _write(tmp_path, TINY)
+    assert _sweep(path, tmp_path / "out", "--chunk", "5") == 0
+    chunks = list(iter_lines(tmp_path / "out" / "chunks.jsonl"))
+    assert len(chunks) == 5 and all(c["frames"] == 5 for c in chunks)
+    assert _by_key(_rows(tmp_path / "out")) == reference[1]
+
+
+def test_rerun_refused_then_overwrite(reference, tmp_path, capsys):
+    path = _write(tmp_path, TINY)
+    out = tmp_path / "out"
+    assert _sweep(path, out, "--chunk", "100") == 0
+    before = (out / "rows.jsonl").read_text()
+    assert _sweep(path, out) == 2
+    assert "holds an earlier sweep" in capsys.readouterr().err
+    assert (out / "rows.jsonl").read_text() == before
+    assert _sweep(path, out, "--overwrite", "--chunk", "100") == 0
+    assert len(_rows(out)) == N_ROWS
+
+
+def test_resume_with_a_changed_file_refused(tmp_path, capsys):
+    path = _write(tmp_path, TINY)
+    out = tmp_path / "out"
+    assert _sweep(path, out, "--chunk", "100") == 0
+    _write(tmp_path, TINY.replace("[0.8, 1.0]", "[0.8, 0.9]"))
+    assert _sweep(path, out, "--resume") == 2
+    err = capsys.readouterr().err
+    assert "changed" in err and "crossover_rate" in err and "0.9" in err
+
+
+def test_interrupt_after_a_chunk_then_resume(reference, tmp_path, monkeypatch, capsys):
+    path = _write(tmp_path, TINY)
+    out = tmp_path / "out"
+    real = sweep_backend.execute_chunk
+
+    def first_then_sigint(task, shapes):
+        result = real(task, shapes)
+        os.kill(os.getpid(), signal.SIGINT)  # as Ctrl-C: the run stops after this chunk
+        return result
+
+    monkeypatch.setattr(sweep_backend, "execute_chunk", first_then_sigint)
+    assert _sweep(path, out, "--chunk", "10") == 130
+    assert "--resume" in capsys.readouterr().err
+    assert len(_rows(out)) == 10  # the finished chunk, and nothing else
+    summary = json.loads((out / "summary.json").read_text())
+    assert not summary["complete"] and summary["rows"] == 10
+    monkeypatch.setattr(sweep_backend, "execute_chunk", real)
+    assert _sweep(path, out, "--resume", "--chunk", "10") == 0
+    rows = _rows(out)
+    assert len(rows) == N_ROWS and _by_key(rows) == reference[1]  # one row per key, the same rows
+    assert json.loads((out / "summary.json").read_text())["complete"]
+
+
+def test_a_killed_sweep_keeps_its_finished_rows(reference, tmp_path, monkeypatch):
+    spec = load_spec(str(_write(tmp_path, TINY)))
+    out = tmp_path / "out"
+    real, calls = sweep_backend.execute_chunk, []
+
+    def crash_on_second(task, shapes):
+        calls.append(task.chunk)
+        if len(calls) == 2:
+            raise RuntimeError("killed")
+        return real(task, shapes)
+
+    monkeypatch.setattr(sweep_backend, "execute_chunk", crash_on_second)
+    with pytest.raises(RuntimeError, match="killed"):
+        run_sweep(spec, out, quiet=True, chunk=8)
+    assert len(_rows(out)) == 8
+    with open(out / "rows.jsonl", "a") as fh:  # a kill in the middle of the next line
+        fh.write('{"config": 1, "shape": "synth')
+    monkeypatch.setattr(sweep_backend, "execute_chunk", real)
+    with pytest.warns(UserWarning, match="truncated"):
+        summary = run_sweep(spec, out, resume=True, quiet=True, chunk=8)
+    assert summary["complete"] and summary["resumed_rows"] == 8
+    assert _by_key(_rows(out)) == reference[1]
+
+
+# ============================================================================== gaps
+@pytest.mark.slow
+def test_gap_to_the_exhaustive_optimum_is_cached(tmp_path):
+    text = TINY.replace("gap = false", "gap = true").replace("count = 6", "count = 3")
+    path = _write(tmp_path, text)
+    out = tmp_path / "out"
+    assert _sweep(path, out) == 0
+    rows = _rows(out)
+    assert all(r["optimum"] is not None and r["gap"] is not None and r["gap"] >= -1e-6 for r in rows)
+    assert all(r["gap"] == 1.0 for r in rows if not r["feasible"])
+    optima = list(iter_lines(out / "optima.jsonl"))
+    assert len(optima) == 3  # one per shape: the rates do not change what is optimal
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["quality"] == "gap" and summary["configs"][0]["within_1pct"] is not None
+    # a resume computes no optimum again
+    (out / "rows.jsonl").write_text("".join(line + "\n" for line in (out / "rows.jsonl").read_text().splitlines()[:5]))
+    assert _sweep(path, out, "--resume") == 0
+    assert len(list(iter_lines(out / "optima.jsonl"))) == 3 and len(_rows(out)) == 12
+
+
+def test_structure_groups_and_a_folder_of_frames(tmp_path):
+    import numpy as np
+    from helpers import image_folder
+
+    frames = []
+    for k in range(3):  # a dark rectangle on a light background, growing
+        img = np.full((48, 48), 220, np.uint8)
+        img[10:36, 8:30 + 3 * k] = 30
+        frames.append(img)
+    image_folder(tmp_path / "frames", frames)
+    text = ('[sweep]\nmode = "random"\nsamples = 3\nseed = 1\n[ga]\nmax_generations = 40\nstall_generations = 10\n'
+            'normal_tolerance_deg = 0.0\nslide_tolerance_mm = 0.0\n'
+            '[random]\npolish = ["none", "single"]\nmutation_rate = {min = 0.05, max = 0.3}\n'
+            '[[shapes]]\nsource = "recordings"\npaths = ["frames"]\nboundary = "pixels"\n')
+    spec = load_spec(str(_write(tmp_path, text)))
+    summary = run_sweep(spec, tmp_path / "out", quiet=True)
+    rows = _rows(tmp_path / "out")
+    assert summary["complete"] and len(rows) == 3 * 3
+    assert {r["shape"] for r in rows} == {f"recordings:frames/{i:05d}" for i in range(3)}
+    assert len(summary["groups"]) == len({c.structure() for c in spec.configurations()})
+    assert all(r["optimum"] is None and r["gap"] is None for r in rows)  # gap is off for recordings
