@@ -56,6 +56,7 @@ from .pipeline import (
 from .pipeline.interrupts import exit_status_of_signal
 from .refine import RefineConfig
 from .results import OutputError, ResultsWarning
+from .ray_engine import RayUnavailable
 from .sweep.spec import SweepSpecError, load_spec
 from .vision import BOUNDARY_MODELS, VisionError, VisionWarning, resolve_inputs
 
@@ -117,10 +118,22 @@ def _track(args) -> int:
         pngs=not args.no_pngs, scale=args.annotate_scale, resume=args.resume, overwrite=args.overwrite, fps=args.fps,
         progress=True if args.progress else None, quiet=args.quiet, boundary_model=args.boundary,
         refine=RefineConfig() if args.refine else None)
-    summary = run_tracking(recordings, Path(args.out), opts)
+    if args.ray is None:
+        summary = run_tracking(recordings, Path(args.out), opts)
+    else:
+        from .pipeline.distributed import run_tracking_on_ray
+
+        summary = run_tracking_on_ray(recordings, Path(args.out), opts, **_ray_options(args))
     if not args.quiet:
         print_report(summary, args.out)
     return _exit_status(summary)
+
+
+def _ray_options(args) -> dict:
+    """``--ray [ADDRESS]`` and ``--ray-cpus``: where Ray tasks run, and the compilation
+    cache folder the workers share."""
+    env = {COMPILE_CACHE_ENV: str(args.compile_cache)} if args.compile_cache else {COMPILE_CACHE_ENV: "off"}
+    return {"address": None if args.ray == _LOCAL_RAY else args.ray, "cpus_per_task": args.ray_cpus, "env": env}
 
 
 def _grasp_options(config: GAConfig, args) -> GAConfig:
@@ -145,8 +158,13 @@ def _sweep(args) -> int:
     spec = load_spec(args.sweep)  # a bad file stops here: nothing is run or written
     with contextlib.suppress(RuntimeError):  # one work pool per core, unless JAX has started already
         use_cpu_cores()
+    backend = None
+    if args.ray is not None:
+        from .sweep.backend import RayBackend
+
+        backend = RayBackend(**_ray_options(args))
     try:
-        summary = run_sweep(spec, Path(args.out), resume=args.resume, overwrite=args.overwrite,
+        summary = run_sweep(spec, Path(args.out), resume=args.resume, overwrite=args.overwrite, backend=backend,
                             progress=True if args.progress else None, quiet=args.quiet, chunk=args.chunk)
     except KeyboardInterrupt as err:
         signum = err.signum if isinstance(err, Interrupted) else signal.SIGINT
@@ -176,6 +194,17 @@ def _positive_float(s: str) -> float:
 
 def _nonnegative_float(s: str) -> float:
     return _number(s, lambda v: v >= 0, "a number >= 0")
+
+
+_LOCAL_RAY = "local"
+
+
+def _ray_option(parser, what: str) -> None:
+    parser.add_argument("--ray", nargs="?", const=_LOCAL_RAY, default=None, metavar="ADDRESS",
+                        help=f"run {what} as Ray tasks (the ray extra): on a local Ray instance (127.0.0.1 only), "
+                             "or on the cluster at ADDRESS (HOST:PORT of its head, or auto)")
+    parser.add_argument("--ray-cpus", type=_positive_int, default=None, metavar="N",
+                        help="CPUs a Ray task asks for (default: all of this machine's)")
 
 
 def _positive_int(s: str) -> int:
@@ -276,6 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--progress", action="store_true", help="draw the progress bar even when stderr is not a terminal")
     t.add_argument("-q", "--quiet", action="store_true", help="no progress and no final line")
     _cache_option(t)
+    _ray_option(t, "the recordings (one task each; inputs and DIR on a filesystem every machine sees)")
     t.set_defaults(func=_track)
 
     d = sub.add_parser("demo", help="render a synthetic deforming object, track it, write results and a figure",
@@ -309,6 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--progress", action="store_true", help="draw the progress bar even when stderr is not a terminal")
     w.add_argument("-q", "--quiet", action="store_true", help="no progress and no final lines")
     _cache_option(w)
+    _ray_option(w, "the chunks")
     w.set_defaults(func=_sweep)
     p.subcommands = {"track": t, "demo": d, "sweep": w}
     return p
@@ -357,15 +388,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "command", None):
         parser.print_help(sys.stderr)
         return EXIT_ERROR
-    if not args.no_compile_cache:
-        enable_compile_cache(cache_dir_from_env())
+    args.compile_cache = None if args.no_compile_cache else enable_compile_cache(cache_dir_from_env())
     try:
         with _warnings_as_lines():
             return args.func(args)
     except OutputError as err:
         print(f"{PROG}: error: {err}; the finished records are kept (continue with --resume)", file=sys.stderr)
         return EXIT_OUTPUT
-    except (CLIError, VisionError, ResumeError, SweepSpecError, OSError) as err:
+    except (CLIError, VisionError, ResumeError, SweepSpecError, RayUnavailable, OSError) as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt as err:

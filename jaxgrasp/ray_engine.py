@@ -22,6 +22,7 @@ see, so a program compiles once per machine.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
@@ -93,16 +94,22 @@ class ray_session:
             self.ray = ray
             return ray
         try:
-            if self.address is None:
-                ray.init(address="local", _node_ip_address="127.0.0.1", include_dashboard=False,
-                         num_cpus=os.cpu_count(), **kwargs)
-            else:
-                ray.init(address=self.address, **kwargs)
+            with warnings.catch_warnings():
+                # JAX warns at every fork; Ray forks only to exec its own processes
+                warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning)
+                self._init(ray, kwargs)
         except (ConnectionError, RuntimeError, ValueError) as err:
             where = "a local Ray instance" if self.address is None else f"the Ray cluster at {self.address}"
             raise RayUnavailable(f"cannot start {where}: {err}") from None
         self.ray, self.started = ray, True
         return ray
+
+    def _init(self, ray, kwargs: dict) -> None:
+        if self.address is None:
+            ray.init(address="local", _node_ip_address="127.0.0.1", include_dashboard=False, num_cpus=os.cpu_count(),
+                     **kwargs)
+        else:
+            ray.init(address=self.address, **kwargs)
 
     def __exit__(self, *exc):
         if self.started:

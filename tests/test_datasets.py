@@ -93,6 +93,7 @@ def test_ctc_wkt_matches_derived_masks():
         assert {tuple(p) for p in c.tolist()} == want
 
 
+@pytest.mark.slow  # every frame of the sequence through the sub-pixel model
 def test_ctc_derived_masks_folder():
     folder = needs("ctc-u373", "masks_02_ST_cell3_crop128")
     frames = V.load_frames(folder)
@@ -106,6 +107,7 @@ def test_ctc_derived_masks_folder():
     np.testing.assert_array_equal(cam[40].contour_px, res[40].contour_px)
 
 
+@pytest.mark.slow  # every frame of the sequence through the sub-pixel model
 def test_davis_blackswan_masks():
     folder = needs("davis2016", "blackswan", "Annotations")
     masks = D.read_mask_folder(folder, object="light")

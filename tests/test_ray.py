@@ -80,3 +80,54 @@ def test_track_on_ray_writes_what_a_local_run_writes(tmp_path):
         run_tracking_on_ray(resolve_inputs([str(a), str(b)]), out, _options(cfg))
     summary = run_tracking_on_ray(resolve_inputs([str(a), str(b)]), out, _options(cfg, resume=True))
     assert summary["frames_this_run"] == 0 and summary["frames"] == 9
+
+
+#: Two configurations of two structures (two groups, two compiles) x 6 shapes x 2 seeds.
+SWEEP = """
+[sweep]
+base = "paper"
+seeds = 2
+gap = false
+[ga]
+max_generations = 60
+stall_generations = 20
+[grid]
+crossover_rate = [0.8, 1.0]
+elitism = ["paper", "gordy"]
+[[shapes]]
+source = "synthetic"
+count = 6
+spacing_mm = 4.0
+"""
+
+
+def test_sweep_on_ray_writes_the_rows_of_a_local_sweep(tmp_path):
+    from jaxgrasp import cli
+    from jaxgrasp.sweep.table import iter_lines
+
+    path = tmp_path / "sweep.toml"
+    path.write_text(SWEEP)
+
+    def rows(out):
+        return {(r["config"], r["shape"], r["seed"]): {k: v for k, v in r.items() if k != "seconds"}
+                for r in iter_lines(out / "rows.jsonl")}
+
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "local"), "-q", "--chunk", "8"]) == 0
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "ray"), "-q", "--chunk", "10", "--ray"]) == 0
+    local, on_ray = rows(tmp_path / "local"), rows(tmp_path / "ray")
+    assert len(local) == 4 * 6 * 2 and on_ray == local
+    backends = {json.loads(line)["backend"] for line in (tmp_path / "ray" / "chunks.jsonl").read_text().splitlines()}
+    assert backends == {"ray"}
+
+
+def test_track_through_the_command_with_ray(tmp_path, capsys):
+    from jaxgrasp import cli
+
+    a = image_folder(tmp_path / "a", render_demo_frames(3, size=64, seed=3))
+    (tmp_path / "tiny.toml").write_text(TINY_TOML)
+    out = tmp_path / "out"
+    rc = cli.main(["track", str(a), "--config", str(tmp_path / "tiny.toml"), "--out", str(out), "--bucket", "128",
+                   "--ray", "-q"])
+    assert rc == 0, capsys.readouterr().err
+    assert [r["frame"] for r in records(out / "a")] == [0, 1, 2]
+    assert json.loads((out / "summary.json").read_text())["engine"]["name"] == "ray"

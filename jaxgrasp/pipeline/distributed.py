@@ -82,11 +82,10 @@ def run_tracking_on_ray(recordings: Sequence[Recording], out_dir, opts: TrackOpt
     stopped = None
     try:
         with stop_on_signals() as stop, ray_session(address, env) as ray:
-            done = 0
-            for (_, folder), summary in ray_map(ray, track_one, list(zip(recordings, folders)), common=task_opts,
-                                                cpus_per_task=cpus_per_task, poll=stop.check):
+            finished = ray_map(ray, track_one, list(zip(recordings, folders)), common=task_opts,
+                               cpus_per_task=cpus_per_task, poll=stop.check)
+            for done, ((_, folder), summary) in enumerate(finished, 1):
                 by_folder[folder] = summary
-                done += 1
                 if not opts.quiet:
                     rec = summary["recordings"][0]
                     print(f"jaxgrasp: {done}/{len(folders)} recordings: {rec['name']} {rec['frames']} frames, "

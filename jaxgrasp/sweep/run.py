@@ -17,6 +17,7 @@ from ..pipeline.interrupts import stop_on_signals
 from ..progress import ProgressBar
 from ..results import JsonlWriter, write_summary
 from .backend import Backend, LocalBackend
+from .figures import write_figures
 from .optimum import OptimumCache, feasibility_key, gap_of
 from .plan import Plan, make_plan
 from .shapes import ShapeSet, load_shapes
@@ -115,6 +116,10 @@ def _finish(folder: SweepFolder, spec: SweepSpec, plan: Plan, rows: list, run: d
                                         for g in plan.groups],
         resumed_rows=plan.done_rows, wall_seconds=round(wall, 3),
         optimum_seconds=round(run["optimum_seconds"], 3))
+    try:
+        summary["figures"] = [p.name for p in write_figures(rows, folder.out)]
+    except ImportError:  # the plot extra is optional: the table is the result
+        summary["figures"] = []
     write_summary(summary, folder.summary)
     run["summary"] = summary
 
@@ -148,5 +153,6 @@ def print_report(summary: dict, out) -> None:
             print(f"{label}: config {e['config']} {e['changes']}: {quality}, {e['mean_seconds'] * 1e3:.2f} ms a row")
     print(f"pareto front: configs {summary['pareto']}")
     out = Path(out)
-    print(f"results: {out / 'rows.csv'}, {out / 'summary.json'}"
+    figures = "".join(f", {out / name}" for name in summary.get("figures", []))
+    print(f"results: {out / 'rows.csv'}, {out / 'summary.json'}{figures}"
           + (f"; {eps:.3g} genome evaluations/s" if eps else ""))

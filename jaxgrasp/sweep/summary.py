@@ -92,7 +92,9 @@ def summarize(rows: list[Mapping], changes: list[dict], chunks: list[Mapping], *
     solve = sum(float(c["solve_seconds"]) for c in chunks)
     evaluations = sum(int(c["evaluations"]) for c in chunks)
     best_q = sorted(table, key=lambda e: (_quality(e, by_gap), e["mean_seconds"]))[:TOP]
-    best_t = sorted(table, key=lambda e: (e["mean_seconds"], _quality(e, by_gap)))[:TOP]
+    # a configuration that found no feasible grasp is not fast at anything
+    found = [e for e in table if math.isfinite(_quality(e, by_gap))]
+    best_t = sorted(found, key=lambda e: (e["mean_seconds"], _quality(e, by_gap)))[:TOP]
     return {
         **meta,
         "rows": len(rows),
@@ -105,6 +107,6 @@ def summarize(rows: list[Mapping], changes: list[dict], chunks: list[Mapping], *
         "evaluations_per_second": evaluations / solve if solve > 0 else None,
         "best_by_quality": [e["config"] for e in best_q],
         "best_by_time": [e["config"] for e in best_t],
-        "pareto": [e["config"] for e in pareto_front(table, by_gap)],
+        "pareto": [e["config"] for e in pareto_front(found, by_gap)],
         "configs": table,
     }

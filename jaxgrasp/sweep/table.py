@@ -7,6 +7,7 @@ log, the identity that ``--resume`` checks, and the refusal to run over an earli
     chunks.jsonl  one line per compiled call: rows, frames, compile and solve seconds
     optima.jsonl  the exhaustive optimum of each shape and feasibility setting (a cache)
     summary.json  the best configurations and the throughput (summary.py)
+    tradeoff.png, gaps.png   the figures (figures.py; with matplotlib)
 
 A killed sweep leaves every finished chunk's rows (a cut last line is dropped on resume);
 ``--resume`` reads ``rows.jsonl`` and runs only the rows it lacks.
@@ -22,6 +23,7 @@ from pathlib import Path
 from ..atomic import atomic_open, remove_partials, write_text
 from ..pipeline.identity import ResumeError
 from ..results import ResultsWarning, writing
+from .figures import GAPS_FILE, TRADEOFF_FILE
 from .plan import row_key
 from .spec import GA_FIELDS
 
@@ -35,7 +37,7 @@ ROW_COLUMNS = (("config", "shape", "seed") + tuple(GA_FIELDS)
 IDENTITY = "sweep.json"
 ROWS, CSV_FILE, CHUNKS, OPTIMA, SUMMARY = "rows.jsonl", "rows.csv", "chunks.jsonl", "optima.jsonl", "summary.json"
 #: Every file a sweep writes into its folder.
-SWEEP_FILES = (IDENTITY, ROWS, CSV_FILE, CHUNKS, OPTIMA, SUMMARY)
+SWEEP_FILES = (IDENTITY, ROWS, CSV_FILE, CHUNKS, OPTIMA, SUMMARY, TRADEOFF_FILE, GAPS_FILE)
 
 
 def iter_lines(path) -> Iterator[dict]:
