@@ -4,7 +4,7 @@
                    [--mm-per-px S] [--cold] [--object dark|light|auto] [--resume]
                    [--chunk N] [--seed N] ...
     jaxgrasp demo [--out DIR] [--frames N]
-    jaxgrasp sweep SWEEP.toml|paper|quick [--out DIR] [--resume | --overwrite] [--chunk N]
+    jaxgrasp sweep SWEEP.toml|paper|quick|realtime [--out DIR] [--resume | --overwrite] [--chunk N]
 
 ``track`` runs the paper's pipeline on every frame of every recording (``pipeline``) and
 writes, per recording: ``grasps.jsonl`` (one record per frame, appended and flushed as
@@ -326,7 +326,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "parameters) on every shape with every seed, and write rows.jsonl (one row "
                                    "per configuration x shape x seed, appended per chunk), rows.csv, "
                                    "chunks.jsonl, optima.jsonl and summary.json (docs/sweeps.md).")
-    w.add_argument("sweep", metavar="SWEEP", help="a sweep file (TOML), or a shipped one: paper, quick")
+    w.add_argument("sweep", metavar="SWEEP", help="a sweep file (TOML), or a shipped one: paper, quick, realtime")
     w.add_argument("--out", default="jaxgrasp_sweep", metavar="DIR", help="output folder (default: jaxgrasp_sweep)")
     again = w.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true",

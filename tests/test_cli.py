@@ -336,7 +336,8 @@ def test_bad_config_is_an_input_error(tmp_path, capsys):
 
 def test_named_configs_load():
     realtime = load_config("realtime")
-    assert realtime.ga.max_generations == 1000 and realtime.track.warm_stall_generations == 50
+    assert realtime.ga.max_generations == 400 and realtime.ga.mutation_rate == 0.3  # chosen by `jaxgrasp sweep realtime`
+    assert realtime.track.warm_stall_generations == 50
     assert "realtime" in realtime.source
     paper = load_config("paper").ga
     assert paper.max_generations == 5000 and paper.stall_generations == 1000 and paper.selection == "paper"

@@ -186,6 +186,7 @@ def test_final_lines_say_where_and_how_fast(tmp_path, capsys):
     assert "24 rows" in cap.err  # the plan line
 
 
+@pytest.mark.slow
 def test_rows_do_not_depend_on_chunking(reference, tmp_path):
     path = _write(tmp_path, TINY)
     assert _sweep(path, tmp_path / "out", "--chunk", "5") == 0
@@ -216,6 +217,7 @@ def test_resume_with_a_changed_file_refused(tmp_path, capsys):
     assert "changed" in err and "crossover_rate" in err and "0.9" in err
 
 
+@pytest.mark.slow
 def test_interrupt_after_a_chunk_then_resume(reference, tmp_path, monkeypatch, capsys):
     path = _write(tmp_path, TINY)
     out = tmp_path / "out"
@@ -239,6 +241,7 @@ def test_interrupt_after_a_chunk_then_resume(reference, tmp_path, monkeypatch, c
     assert json.loads((out / "summary.json").read_text())["complete"]
 
 
+@pytest.mark.slow
 def test_a_killed_sweep_keeps_its_finished_rows(reference, tmp_path, monkeypatch):
     spec = load_spec(str(_write(tmp_path, TINY)))
     out = tmp_path / "out"
@@ -283,6 +286,7 @@ def test_gap_to_the_exhaustive_optimum_is_cached(tmp_path):
     assert len(list(iter_lines(out / "optima.jsonl"))) == 3 and len(_rows(out)) == 12
 
 
+@pytest.mark.slow
 def test_structure_groups_and_a_folder_of_frames(tmp_path):
     import numpy as np
     from helpers import image_folder

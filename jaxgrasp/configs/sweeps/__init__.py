@@ -1,10 +1,11 @@
 """The sweep files shipped with the package, by name (``jaxgrasp sweep paper``).
 
 ``paper`` is a grid around the paper's GA over its 200 synthetic shapes; ``quick`` a
-minute-long grid for trying the command. The format is docs/sweeps.md.
+minute-long grid for trying the command; ``realtime`` the sweep that chose
+``configs/realtime.toml``. The format is docs/sweeps.md.
 
 >>> names()
-['paper', 'quick']
+['paper', 'quick', 'realtime']
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ def names() -> list[str]:
 
 
 def path(name: str) -> Path:
-    """The file of a shipped sweep (``paper``, ``quick``).
+    """The file of a shipped sweep (``paper``, ``quick``, ``realtime``).
 
     Raises:
       ValueError: no shipped sweep has that name.
