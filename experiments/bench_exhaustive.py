@@ -10,25 +10,39 @@ Baselines, on the same machine in the same run: the per-quadruple objective kern
 evaluation of the same constraints on precomputed quadruples (index generation not timed),
 both extrapolated to C(256, 4).
 
-    python experiments/bench_exhaustive.py [--sizes 64 128 256] [--repeats 5] [--quick]
+Warm-started and batched proofs (section ``warm``, issue 15): on every frame after the
+first of the synthetic suite's 20 sequences (200 shapes, 1 mm spacing, one 320-point
+bucket) and of the recorded CTC U373 tracks (``../shared/data``; skipped when absent), the
+cold proof (``exhaustive``, counts included), the proof without counts, and the warm proof
+(incumbent: the previous frame's optimum carried over by ``warm_incumbents``, counts
+skipped); per sequence the ratio of summed warm to summed cold times, and its median over
+the sequences; every warm answer is checked against the cold one. Then (section
+``batch``) the 200 synthetic shapes proved in one ``exhaustive_batch`` call, cold and warm,
+after compilation.
 
-Writes results/bench_exhaustive.json.
+    python experiments/bench_exhaustive.py [--sizes 64 128 256] [--repeats 5] [--quick]
+    python experiments/bench_exhaustive.py --sections warm batch [--recorded-frames 10]
+
+Writes results/bench_exhaustive.json (section ``sizes``) and
+results/bench_exhaustive_warm.json (sections ``warm`` and ``batch``).
 """
 from __future__ import annotations
 
 import argparse
 import itertools
 import math
+import os
 import time
+from functools import partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from _common import print_table, time_call, write_json
+from _common import machine, print_table, time_call, write_json
 from jaxgrasp.boundary import Boundary
 from jaxgrasp.closure import FORM_CLOSURE_TOL
-from jaxgrasp.exact import DEFAULT_TILE, exhaustive, exhaustive_program
+from jaxgrasp.exact import DEFAULT_TILE, exhaustive, exhaustive_batch, exhaustive_program, warm_incumbents
 from jaxgrasp.objective import COLLINEAR_RTOL, PAPER_EPS, paper_objective
 from jaxgrasp.shapes import synthetic_suite
 
@@ -102,14 +116,175 @@ def bench_kernel(b: Boundary, size: int = 600_000) -> dict:
     return dict(quadruples=size, seconds=float(np.median(times)), rate=size / float(np.median(times)))
 
 
+ANSWER = ("indices", "objective", "value", "violations", "epsilon", "robust_margin", "top_indices", "top_fitness")
+
+
+def same_answer(a, b) -> bool:
+    """Bit for bit, every answer field (counts excluded)."""
+    return all(np.array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f))) for f in ANSWER)
+
+
+def median_time(fn, repeats: int) -> float:
+    return float(np.median(time_call(fn, repeats=repeats, warmup=0)))
+
+
+def warm_sequence(name: str, frames: list, repeats: int) -> dict:
+    """Cold (counts), cold without counts, warm without counts and warm with counts, on
+    every frame after the first of one sequence (boundaries of one bucket)."""
+    kinds = ("cold", "cold_nocount", "warm", "warm_count")
+    times = {k: [] for k in kinds}
+    opened = {k: [] for k in kinds}
+    scanned = {k: [] for k in kinds}
+    mismatches = 0
+    prev = (frames[0], exhaustive(frames[0]))
+    for b in frames[1:]:
+        inc = np.asarray(warm_incumbents(prev[0], jnp.asarray(prev[1].indices), b))
+        calls = {"cold": partial(exhaustive, b), "cold_nocount": partial(exhaustive, b, count=False),
+                 "warm": partial(exhaustive, b, incumbent=inc, count=False),
+                 "warm_count": partial(exhaustive, b, incumbent=inc)}
+        results = {k: f() for k, f in calls.items()}  # (the first call of a bucket compiles)
+        for k, f in calls.items():
+            times[k].append(median_time(f, repeats))
+            opened[k].append(results[k].boxes_opened)
+            scanned[k].append(results[k].boxes_scanned)
+            mismatches += not same_answer(results[k], results["cold"])
+        prev = (b, results["cold"])
+    total = {k: float(np.sum(v)) for k, v in times.items()}
+    return dict(
+        sequence=name, frames=len(frames) - 1, bucket=frames[0].bucket,
+        points=int(np.median([int(b.count) for b in frames])), boxes=int(results["cold"].n_boxes),
+        cold_ms=1e3 * float(np.median(times["cold"])), cold_nocount_ms=1e3 * float(np.median(times["cold_nocount"])),
+        warm_ms=1e3 * float(np.median(times["warm"])), warm_count_ms=1e3 * float(np.median(times["warm_count"])),
+        warm_over_cold=total["warm"] / total["cold"], nocount_over_cold=total["cold_nocount"] / total["cold"],
+        warm_over_nocount=total["warm"] / total["cold_nocount"], warm_count_over_cold=total["warm_count"] / total["cold"],
+        opened_cold_nocount=float(np.median(opened["cold_nocount"])), opened_warm=float(np.median(opened["warm"])),
+        scanned_cold=float(np.median(scanned["cold"])), scanned_warm=float(np.median(scanned["warm"])),
+        mismatches=mismatches,
+    )
+
+
+def recorded_sequences(max_frames: int) -> list:
+    """The CTC U373 ST tracks of at least 20 frames (their first ``max_frames``, native
+    resolution, 1 px = 1 mm), each repadded to its largest bucket; [] without the data."""
+    from jaxgrasp import datasets
+
+    try:
+        root = datasets.data_path("ctc-u373", "wkt")
+    except datasets.DataNotFoundError as err:
+        print(f"recorded sequences skipped: {err}")
+        return []
+    out = []
+    for seq in ("01_ST", "02_ST"):
+        for path in sorted((root / seq / "SEG").glob("cell*.wkt")):
+            track = datasets.read_ctc_track(path)
+            if len(track) < 20:
+                continue
+            fbs = [f.boundary for f in datasets.ctc_boundaries(track[:max_frames]) if f.boundary is not None]
+            if len(fbs) < 2:
+                continue
+            bucket = max(b.bucket for b in fbs)
+            if bucket > 1024:
+                continue
+            out.append((f"ctc {seq} {path.stem}", [b.repad(bucket) for b in fbs]))
+    return out
+
+
+def bench_warm(args) -> list[dict]:
+    from jaxgrasp.shapes import synthetic_suite
+
+    suite = synthetic_suite(0)
+    batch = suite.boundaries()
+    rows = []
+    seqs = [(f"synthetic {s} {suite.kinds[s % len(suite.kinds)]}", [batch.select(s * 10 + t) for t in range(10)])
+            for s in range(20)]
+    seqs += recorded_sequences(args.recorded_frames)
+    for name, frames in seqs:
+        rows.append(warm_sequence(name, frames, args.warm_repeats))
+        r = rows[-1]
+        print(f"{name:22s} N~{r['points']:4d} cold {r['cold_ms']:7.2f} ms  no count {r['cold_nocount_ms']:6.2f}  "
+              f"warm {r['warm_ms']:6.2f}  warm/cold {r['warm_over_cold']:.3f}  opened {r['opened_warm']:.0f}/"
+              f"{r['boxes']}  mismatches {r['mismatches']}", flush=True)
+    return rows
+
+
+def bench_batch(args) -> dict:
+    """The 200 synthetic shapes (one 320-point bucket) in one exhaustive_batch call."""
+    from jaxgrasp.shapes import synthetic_suite
+
+    suite = synthetic_suite(0)
+    batch = suite.boundaries()
+    n = batch.points.shape[0]
+    out = {}
+    t0 = time.perf_counter()
+    cold = exhaustive_batch(batch)
+    out["compile_s"] = time.perf_counter() - t0
+    out["cold_s"] = median_time(lambda: exhaustive_batch(batch), args.repeats)
+    prev_idx = np.concatenate([cold.indices[:1], cold.indices[:-1]])
+    prev = jax.tree_util.tree_map(lambda x: np.concatenate([x[:1], x[:-1]]), batch)
+    inc = np.array(warm_incumbents(prev, prev_idx, batch))
+    inc[np.arange(n) % 10 == 0] = -1  # the first frame of each sequence: no previous grasp
+    warm = exhaustive_batch(batch, incumbents=inc)
+    out["warm_s"] = median_time(lambda: exhaustive_batch(batch, incumbents=inc), args.repeats)
+    counted = exhaustive_batch(batch, count=True)
+    out["count_s"] = median_time(lambda: exhaustive_batch(batch, count=True), 1)
+    singles = [exhaustive(batch.select(i), count=False) for i in range(0, n, 20)]
+    out["mismatches"] = int(sum(not same_answer(warm.frame(i), cold.frame(i)) for i in range(n))
+                            + sum(not same_answer(counted.frame(i), cold.frame(i)) for i in range(n))
+                            + sum(not same_answer(s, cold.frame(20 * q)) for q, s in enumerate(singles)))
+    out.update(frames=n, bucket=int(batch.points.shape[1]), opened_cold=float(np.median(cold.boxes_opened)),
+               opened_warm=float(np.median(warm.boxes_opened)), devices=len(jax.devices()))
+    print(f"batch of {n}: compile {out['compile_s']:.1f} s, cold {out['cold_s']:.3f} s, warm {out['warm_s']:.3f} s, "
+          f"with counts {out['count_s']:.2f} s, mismatches {out['mismatches']}")
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sections", nargs="+", choices=("sizes", "warm", "batch"), default=["sizes", "warm", "batch"])
     parser.add_argument("--sizes", type=int, nargs="+", default=[64, 128, 192, 256, 512])
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--warm-repeats", type=int, default=3, help="timed calls per frame in section warm")
+    parser.add_argument("--recorded-frames", type=int, default=10, help="frames per recorded track in section warm")
     parser.add_argument("--objectives", nargs="+", default=["paper", "epsilon"])
     parser.add_argument("--quick", action="store_true", help="one shape per size, no baselines")
     args = parser.parse_args()
+    if "sizes" in args.sections:
+        bench_sizes(args)
+    if "warm" in args.sections or "batch" in args.sections:
+        load = os.getloadavg()[0]
+        warm = bench_warm(args) if "warm" in args.sections else []
+        batch = bench_batch(args) if "batch" in args.sections else {}
+        summary = {}
+        for group in ("synthetic", "ctc"):
+            rs = [r for r in warm if r["sequence"].startswith(group)]
+            if rs:
+                summary[group] = {k: float(np.median([r[k] for r in rs])) for k in (
+                    "warm_over_cold", "nocount_over_cold", "warm_over_nocount", "warm_count_over_cold",
+                    "cold_ms", "cold_nocount_ms", "warm_ms", "warm_count_ms", "opened_warm")}
+                summary[group]["sequences"] = len(rs)
+                summary[group]["mismatches"] = int(sum(r["mismatches"] for r in rs))
+        if warm:
+            print()
+            print_table(warm, ["sequence", "points", "cold_ms", "cold_nocount_ms", "warm_ms", "warm_count_ms",
+                               "warm_over_cold", "opened_warm", "scanned_warm", "mismatches"])
+            for group, v in summary.items():
+                print(f"{group}: median over {v['sequences']} sequences: warm/cold {v['warm_over_cold']:.3f} "
+                      f"(target <= 0.25), no count/cold {v['nocount_over_cold']:.3f}, warm/no count "
+                      f"{v['warm_over_nocount']:.3f}, warm with counts/cold {v['warm_count_over_cold']:.3f}")
+        if batch:
+            print(f"200 shapes in one batch: {batch['warm_s']:.3f} s warm, {batch['cold_s']:.3f} s cold "
+                  "(target <= 2 s after compile)")
+        load_after = os.getloadavg()[0]
+        path = write_json("bench_exhaustive_warm.json", dict(
+            tile=DEFAULT_TILE, sequences=warm, summary=summary, batch=batch, machine=machine(),
+            load_before=load, load_after=load_after,
+            note="wall seconds after compilation (median of repeats per frame); ratios are summed warm over "
+                 "summed cold times per sequence, medians over sequences; other processes may share the CPU",
+        ))
+        print(f"load average {load:.2f} -> {load_after:.2f}; wrote {path}")
 
+
+def bench_sizes(args) -> None:
     suite = synthetic_suite(0, n_sequences=3, frames=1)
     kinds = suite.kinds if not args.quick else suite.kinds[:1]
     rows = []

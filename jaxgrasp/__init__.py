@@ -37,7 +37,7 @@ _EXPORTS = {
     **dict.fromkeys(["GAConfig", "GAParams", "GAStructure", "GAState", "SolveResult", "solve", "solve_batch",
                      "polish", "STOP_REASONS", "use_cpu_cores"], "ga"),
     **dict.fromkeys(["TrackConfig", "TrackCarry", "TrackResult", "map_contacts", "track"], "regrasp"),
-    **dict.fromkeys(["ExhaustiveResult", "exhaustive"], "exact"),
+    **dict.fromkeys(["ExhaustiveResult", "exhaustive", "exhaustive_batch", "warm_incumbents"], "exact"),
     **dict.fromkeys(["RefineConfig", "RefineResult", "refine_frames"], "refine"),
     **dict.fromkeys(["SyntheticSuite", "synthetic_suite"], "shapes"),
     **dict.fromkeys(["load_config"], "configs"),

@@ -56,6 +56,7 @@ from .pipeline import (
 from .pipeline.interrupts import exit_status_of_signal
 from .refine import RefineConfig
 from .results import OutputError, ResultsWarning
+from .certified import AUTO_MAX_POINTS, SOLVERS
 from .ray_engine import RayUnavailable
 from .sweep.spec import SweepSpecError, load_spec
 from .vision import BOUNDARY_MODELS, VisionError, VisionWarning, resolve_inputs
@@ -117,7 +118,7 @@ def _track(args) -> int:
         segment=segment, chunk=args.chunk, seed=args.seed, bucket=args.bucket, annotate=not args.no_annotated,
         pngs=not args.no_pngs, scale=args.annotate_scale, resume=args.resume, overwrite=args.overwrite, fps=args.fps,
         progress=True if args.progress else None, quiet=args.quiet, boundary_model=args.boundary,
-        refine=RefineConfig() if args.refine else None)
+        refine=RefineConfig() if args.refine else None, solver=args.solver)
     if args.ray is None:
         summary = run_tracking(recordings, Path(args.out), opts)
     else:
@@ -298,6 +299,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--slide-tolerance", dest="slide_tolerance_mm", type=_nonnegative_float, default=None,
                    metavar="MM", help="robust closure: ... and every contact slides by up to MM along the boundary "
                                       "(default the config's)")
+    t.add_argument("--solver", choices=SOLVERS, default="ga",
+                   help="ga (default); exact: every frame's proven optimum (warm-started proofs); auto: exact where "
+                        f"a frame's bucket holds at most {AUTO_MAX_POINTS} points, the GA beyond")
     t.add_argument("--refine", action="store_true",
                    help="refine every grasp by moving its contacts continuously along the boundary (optax)")
     t.add_argument("--no-annotated", action="store_true", help="write no annotated frames or video")

@@ -89,6 +89,7 @@ RECORD_KEYS = (
 EXTRA_KEYS = (
     "indices", "points", "value", "violations", "robust_margin", "refined", "stop_reason", "warm", "retried",
     "travel_mm", "touches_border", "image_shape", "seconds_vision", "seconds_ga", "source", "notes",
+    "solver", "n_feasible", "n_quadruples", "incumbent",
 )
 #: The columns of ``grasps.csv``: contacts flattened (x1, y1 .. x4, y4 in pixels,
 #: x1_mm .. y4_mm, nx1 .. ny4), the rest as in the record.
@@ -99,7 +100,7 @@ CSV_COLUMNS = (
     + tuple(f"{a}{i}" for i in range(1, 5) for a in ("nx", "ny"))
     + ("objective", "feasible", "epsilon", "form_closure", "accessibility_closure", "generations",
        "seconds", "points", "value", "violations", "robust_margin", "refined", "stop_reason", "warm", "retried", "travel_mm",
-       "touches_border", "seconds_vision", "seconds_ga", "source")
+       "touches_border", "seconds_vision", "seconds_ga", "source", "solver", "n_feasible", "n_quadruples", "incumbent")
 )
 
 
@@ -163,7 +164,8 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
                  seconds_vision: float | None = None, seconds_ga: float | None = None,
                  points: int | None = None, touches_border: bool = False,
                  travel_mm: float | None = None, warm: bool | None = None, retried: bool = False,
-                 source: str | None = None, notes: Iterable[str] = ()) -> dict:
+                 source: str | None = None, notes: Iterable[str] = (), solver: str = "ga",
+                 certificate=None) -> dict:
     """The record of a frame whose grasp was found (``status`` "ok").
 
     Args:
@@ -184,6 +186,9 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
       retried: whether the warm frame was solved again cold (``TrackConfig.cold_retry``).
       source: the frame's file, for image folders.
       notes: remarks (several objects...).
+      solver: ``"ga"``, or ``"exact"`` for a proven optimum.
+      certificate: the exact solver's ``certified.Certificate`` (its ``n_feasible``, -1
+        when not counted, ``n_quadruples`` and ``incumbent``, the warm start's objective).
 
     Returns:
       A dict with :data:`RECORD_KEYS` then :data:`EXTRA_KEYS`.
@@ -229,6 +234,10 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
         "seconds_ga": None if seconds_ga is None else _f(seconds_ga, 6),
         "source": source,
         "notes": list(notes),
+        "solver": solver,
+        "n_feasible": None if certificate is None or certificate.n_feasible < 0 else int(certificate.n_feasible),
+        "n_quadruples": None if certificate is None else int(certificate.n_quadruples),
+        "incumbent": None if certificate is None or not np.isfinite(certificate.incumbent) else _f(certificate.incumbent),
     }
 
 

@@ -258,3 +258,28 @@ def test_rejects_bad_arguments(shapes):
         exhaustive(big)
     with pytest.raises(ValueError, match="larger tile"):  # too many boxes
         exhaustive(Boundary.from_points(np.asarray(big.points)[:600:2]), tile=2)
+
+
+@pytest.mark.slow
+def test_paper_bound_holds_on_every_feasible_quadruple(shapes):
+    """boxes.paper_bounds (sign patterns), with the search's 1e-5 padding, >= the key of
+    every feasible quadruple of its box (unpadded it can be an ulp short: XLA may turn the
+    division by a constant into a product)."""
+    from jaxgrasp.exact.boxes import paper_bounds
+
+    b = shapes[1]
+    tile, n = 8, int(b.count)
+    ref = brute_force(b)
+    n_tiles = -(-b.bucket // tile)
+    take = np.arange(n_tiles * tile) % n
+    boxes = np.array(list(itertools.combinations_with_replacement(range(n_tiles), 4)), np.int32)
+    moments, graspable = np.asarray(b.moments)[take], np.asarray(b.graspable)[take]
+    bounds = np.asarray(paper_bounds(jnp.asarray(moments), jnp.asarray(graspable), jnp.asarray(boxes), tile, 0.01))
+    where = {tuple(box): q for q, box in enumerate(boxes.tolist())}
+    feas = ref["feasible"]
+    owner = np.array([where[tuple(t)] for t in (ref["quads"][feas] // tile).tolist()])
+    assert np.all(ref["key"][feas] <= bounds[owner] + 1e-5 * np.abs(bounds[owner]))
+    # tighter than the sign-blind bound (sum of the tiles' largest |m| over 0.01) somewhere
+    am = np.abs(np.asarray(b.moments)[take]).reshape(n_tiles, tile).max(axis=1)
+    blind = am[boxes].sum(axis=1) / np.float32(0.01)
+    assert np.all(bounds <= blind * (1 + 1e-6)) and np.any(bounds < 0.5 * blind)

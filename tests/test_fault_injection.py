@@ -339,8 +339,16 @@ def _interrupt_and_resume(harness, sig: int, reference: dict, inputs, tmp_path):
         if kind == "compile":  # the kill had a real compile to land in
             assert compiled and max(compiled) > 1.0, f"no compile of the GA after jax.clear_caches(): {compiled}"
         hit, note = _check_interrupted(first, sig, out)
-        landed += hit
         steps = [f"{kind} {delay:.3f}s -> {first['rc']} ({first['where']}: {note})"]
+        for retry in range(2 if kind == "run" else 0):  # a run faster than the reference's: sooner, in a new folder
+            if hit:
+                break
+            delay *= 0.4
+            out = tmp_path / f"{name}_{trial:02d}_{retry + 1}"
+            first = harness.main(track_argv(video, cfg, out), sig, delay)
+            hit, note = _check_interrupted(first, sig, out)
+            steps.append(f"again {delay:.3f}s -> {first['rc']} ({first['where']}: {note})")
+        landed += hit
         if rng.random() < 0.5:  # the resume interrupted too
             delay2 = rng.uniform(0.0, reference["warm"])
             second = harness.main(track_argv(video, cfg, out, "--resume"), sig, delay2)
@@ -354,7 +362,8 @@ def _interrupt_and_resume(harness, sig: int, reference: dict, inputs, tmp_path):
         steps.append(f"resume -> {last['rc']}")
         log.append(f"{name} {trial:02d}: " + "; ".join(steps))
     print("\n".join(log))
-    # most must land (the others came after the run finished: noted in the log)
+    # most must land (a run trial tries up to three instants, each sooner; the others came
+    # after the run finished or before its handlers: noted in the log)
     assert landed > TRIALS // 2, f"only {landed} of {TRIALS} {name}s interrupted a run:\n" + "\n".join(log)
 
 

@@ -3,7 +3,8 @@
     tiles     colex ranks of tile multisets (the boxes and the triples), 64-bit counts
     triples   the triple cache: every test of a quadruple as a function of its triples
     boxes     one box of quadruples: counted, scanned for its best, or evaluated exactly
-    search    ``exhaustive``: the enumeration as one compiled program, and its API
+    search    ``exhaustive``: the enumeration as one compiled program (``prove``), and its API
+    batch     ``exhaustive_batch``: many frames in one program, over devices; ``warm_incumbents``
 
 :func:`exhaustive` enumerates every grasp i < j < k < l of a boundary with N points inside
 one jit-compiled program and returns the best one under the GA's own ranking
@@ -41,10 +42,8 @@ at which the quadruple is in form closure; popcount counts them. A box thus cost
 word operations for T^4 quadruples, and for most boxes nothing but the count is needed:
 the objective is evaluated quadruple by quadruple (exactly as ``objective.terms_of_contacts`` does:
 (|m_i| + |m_j| + |m_k| + |m_l|) / (N_cw - N_ccw + 0.01), or the smallest face epsilon)
-only in boxes whose upper bound reaches the running best (paper: the sum of the tiles'
-largest |m| over 0.01; epsilon: the smallest of the four tile triples' largest face
-epsilon); the boxes are visited in decreasing order of that bound, so few are. The boxes
-form one ``lax.fori_loop`` whose carry holds the running best and the counts: nothing
+only in boxes whose upper bound reaches the running best (see Bounds below); the boxes are visited in decreasing order of that bound, so few
+are. The boxes form one ``lax.while_loop`` whose carry holds the running best and the counts: nothing
 returns to the host between boxes; N (``boundary.count``) and the separation are traced,
 so every boundary of a bucket shares one compiled program.
 
@@ -63,12 +62,69 @@ reaches 99% of the optimum (paper: quadruple by quadruple; epsilon: epsilon >= t
 four faces reach t, so it is the popcount of codes rebuilt with the faces below t
 cleared).
 
+Bounds: paper: for each box the largest, over the moment-sign patterns a feasible
+quadruple may have (u3: both senses; N_cw - N_ccw = d >= 0, else the value is <= 0), of
+(M_s1(I) + M_s2(J) + M_s3(K) + M_s4(L)) / (d + 0.01), M_s(t) the largest |m| of sign s in
+tile t (``boxes.paper_bounds``: summed in the keys' own float32 order, so it holds in
+float32 up to an ulp of the quotient); epsilon: the smallest of the four tile triples' largest face epsilon. Both are
+padded by 1e-5 of their magnitude.
+
+Warm starts and proofs without counts: ``exhaustive(..., incumbent=, count=False)``
+evaluates candidate quadruples (e.g. the previous frame's grasp carried onto this boundary,
+``warm_incumbents``) exactly first; the top_k-th best feasible key q among them, less a
+1e-5 relative slack, is a floor phi. The boxes are visited in decreasing bound order and
+the search stops at the first box whose bound U is below max(running top_k-th key, phi):
+every later box has U no larger, so none can hold a quadruple of the answer. A box whose
+bound *equals* the floor is still opened, so a tie with smaller indices than the incumbent
+is found and the lexicographic rule gives the cold answer, bit for bit. The stop is
+certified when the search ends with its top_k-th key >= phi (then the cold optimum, being
+>= that key, lies in an opened box); otherwise (the incumbent's exact evaluation and the
+box path disagreeing beyond the slack: never seen) it runs again without the floor. Without
+counts the paper objective also needs no triple cache (its bound is per tile): each opened
+box computes its four tile triples' codes. ``exhaustive_batch`` proves many frames of a
+bucket in one program (``lax.map`` over frames, so each keeps its own branch and bound),
+split over devices as ``ga.solve_batch`` is.
+
 Memory: the triple cache holds about C(N/T + 2, 3) (T^3 + 12 T^2) bytes, the box tables
 about 40 bytes a box (43 MB in all for a 512-point bucket, 342 MB for 1024, the largest
 bucket accepted); a box's work arrays are a few hundred kB.
 """
-from .search import (DEFAULT_TILE, MAX_EXHAUSTIVE_BUCKET, MAX_TABLE_BYTES, MAX_TILE, OBJECTIVES, ExhaustiveResult,
-                     exhaustive, exhaustive_program)
+from .batch import (
+                     WARM_REACH,
+                     exhaustive_batch,
+                     exhaustive_batch_program,
+                     warm_incumbents,
+)
+from .search import (
+                     DEFAULT_TILE,
+                     INCUMBENT_ROWS,
+                     INCUMBENT_SLACK,
+                     MAX_EXHAUSTIVE_BUCKET,
+                     MAX_TABLE_BYTES,
+                     MAX_TILE,
+                     OBJECTIVES,
+                     ExhaustiveResult,
+                     exhaustive,
+                     exhaustive_program,
+                     incumbent_floor,
+                     prove,
+)
 
-__all__ = ["exhaustive", "ExhaustiveResult", "exhaustive_program", "OBJECTIVES", "DEFAULT_TILE", "MAX_TILE",
-           "MAX_EXHAUSTIVE_BUCKET", "MAX_TABLE_BYTES"]
+__all__ = [
+                     "DEFAULT_TILE",
+                     "INCUMBENT_ROWS",
+                     "INCUMBENT_SLACK",
+                     "MAX_EXHAUSTIVE_BUCKET",
+                     "MAX_TABLE_BYTES",
+                     "MAX_TILE",
+                     "OBJECTIVES",
+                     "WARM_REACH",
+                     "ExhaustiveResult",
+                     "exhaustive",
+                     "exhaustive_batch",
+                     "exhaustive_batch_program",
+                     "exhaustive_program",
+                     "incumbent_floor",
+                     "prove",
+                     "warm_incumbents",
+]

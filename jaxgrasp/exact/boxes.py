@@ -3,8 +3,11 @@ four tile triples' codes, scanned for its best quadruples, or evaluated exactly.
 """
 from __future__ import annotations
 
+import itertools
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..closure import FORM_CLOSURE_TOL, epsilon_quality
 from ..contacts import gather_contacts
@@ -127,3 +130,51 @@ def merge_candidates(best_keys, best_idx, keys, idx):
         return jnp.where(better, keys, best_keys), jnp.where(better, idx, best_idx)
     order = jnp.lexsort((all_idx[:, 3], all_idx[:, 2], all_idx[:, 1], all_idx[:, 0], -all_keys))[:k]
     return all_keys[order], all_idx[order]
+
+
+def sign_patterns():
+    """The moment signs (0: cw, m < 0; 1: ccw, m > 0; 2: zero) a feasible quadruple's four
+    slots can take with N_cw - N_ccw >= 0, and that difference: (patterns (P, 4), diffs (P,)).
+    u3 asks for both senses; a difference < 0 makes the value <= 0."""
+    pats, diffs = [], []
+    for s in itertools.product(range(3), repeat=4):
+        cw, ccw = s.count(0), s.count(1)
+        if cw >= 1 and ccw >= 1 and cw >= ccw:
+            pats.append(s)
+            diffs.append(cw - ccw)
+    return np.array(pats, np.int32), np.array(diffs, np.float32)
+
+
+def paper_bounds(moments, graspable, boxes, tile: int, eps: float):
+    """An upper bound on the paper value (|m_i| + |m_j| + |m_k| + |m_l|) / (N_cw - N_ccw + eps)
+    of every feasible quadruple of each box (I, J, K, L), (n_boxes,).
+
+    With M_s(t) the largest |m| of sign s (cw, ccw, zero) over tile t's points that may be
+    contacts (-inf for none), a quadruple whose slots have signs (s_1..s_4) has a value
+    <= ((M_s1(I) + M_s2(J)) + M_s3(K)) + M_s4(L) over (d + eps), d = N_cw - N_ccw: the
+    float32 sums are monotone and taken in the order the keys are (``dense_box``'s
+    key_parts), so the bound holds in float32 up to the rounding of the quotient (an ulp:
+    the search pads every bound by 1e-5 of its magnitude). The bound is the
+    largest over the sign patterns a feasible quadruple may have (``sign_patterns``), and
+    0 for boxes where only d < 0 is possible (values <= 0).
+
+    Args:
+      moments: (padded,) float32 moments of the points, tile by tile.
+      graspable: (padded,) bool: may the point be a contact.
+      boxes: (n_boxes, 4) int32 tile numbers I <= J <= K <= L.
+      tile: the tile size T.
+      eps: the paper's 0.01.
+
+    Returns:
+      (n_boxes,) float32.
+    """
+    am = jnp.abs(moments)
+    signs = [moments < 0, moments > 0, moments == 0]
+    per_tile = jnp.stack([jnp.max(jnp.where(graspable & s, am, -jnp.inf).reshape(-1, tile), axis=1)
+                          for s in signs])  # (3, n_tiles)
+    rows = per_tile.T[boxes]  # (n_boxes, 4, 3): one gather (per pattern, static slices)
+    best = jnp.zeros(boxes.shape[:1], jnp.float32)
+    for pat, d in zip(*sign_patterns()):
+        total = ((rows[:, 0, pat[0]] + rows[:, 1, pat[1]]) + rows[:, 2, pat[2]]) + rows[:, 3, pat[3]]
+        best = jnp.maximum(best, total / (jnp.float32(d) + jnp.float32(eps)))
+    return best

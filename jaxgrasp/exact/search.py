@@ -12,12 +12,36 @@ import numpy as np
 
 from ..boundary import TURN_REACH_MM, Boundary
 from ..checks import check_boundary
-from ..closure import FORM_CLOSURE_TOL, Tolerance, epsilon_of_contacts, margin_of_contacts, point_reach, tolerance
+from ..closure import (
+    FORM_CLOSURE_TOL,
+    Tolerance,
+    epsilon_of_contacts,
+    margin_of_contacts,
+    point_reach,
+    tolerance,
+)
 from ..contacts import gather_contacts
+from ..ga.arrays import sort4
 from ..objective import COLLINEAR_RTOL, PAPER_EPS, penalized, terms_of_contacts
-from .boxes import box_candidates, count_box, dense_box, exact_box, merge_candidates
-from .tiles import add_count, binomials, colex_decode, rank3, u64
-from .triples import CACHE_CHUNK, TilePoints, build_cache, float_max, materialized, triple_tensors
+from .boxes import (
+    box_candidates,
+    count_box,
+    dense_box,
+    exact_box,
+    merge_candidates,
+    paper_bounds,
+)
+from .tiles import add_count, binomials, colex_decode, rank3
+from .triples import (
+    CACHE_CHUNK,
+    TilePoints,
+    TripleCache,
+    build_cache,
+    float_max,
+    materialized,
+    pack_codes,
+    triple_tensors,
+)
 
 OBJECTIVES = ("paper", "epsilon")
 #: Default tile (box edge) T: boxes of T^4 = 65,536 quadruple slots.
@@ -54,6 +78,24 @@ class ExhaustiveResult(NamedTuple):
         ``indices``); rows of -1 where fewer quadruples exist.
       top_fitness: (top_k,) their fitness (``objective.fitness``): the value (or epsilon)
         when feasible, else -1e20 * violations; -inf for missing rows.
+      n_boxes: the boxes of tiles I <= J <= K <= L the quadruples are enumerated in.
+      boxes_opened: the boxes the search visited, in decreasing order of their bound (all
+        of them with ``count=True``).
+      boxes_pruned: n_boxes - boxes_opened: boxes never looked at, each with a bound <=
+        ``closing_bound``.
+      boxes_scanned: the boxes whose quadruples were evaluated one by one.
+      closing_bound: the certificate: the largest bound of a pruned box (-inf when none
+        was pruned). It is below ``top_fitness[-1]`` (and below max(top_fitness[-1],
+        incumbent floor) at the stop), so no pruned box holds a quadruple that could enter
+        the top list.
+      incumbent_fitness: the best key (value, or epsilon) of a feasible incumbent row;
+        -inf without one.
+      restarted: the incumbent's floor was not confirmed by the search and it ran again
+        without it (never expected; the answer is exact either way).
+
+    With ``count=False`` the counts ``n_feasible`` and ``n_within_1pct`` are -1 (not
+    computed). A batch (``exhaustive_batch``) holds the same fields with a leading frame
+    axis (``frame(i)`` gives frame i's).
     """
 
     indices: np.ndarray
@@ -70,6 +112,86 @@ class ExhaustiveResult(NamedTuple):
     seconds: float
     top_indices: np.ndarray
     top_fitness: np.ndarray
+    n_boxes: int
+    boxes_opened: int
+    boxes_pruned: int
+    boxes_scanned: int
+    closing_bound: float
+    incumbent_fitness: float
+    restarted: bool
+
+    def frame(self, i: int) -> ExhaustiveResult:
+        """Frame i of a batched result (``exhaustive_batch``) as one frame's result."""
+        scalar = {"indices", "top_indices", "top_fitness"}
+        out = {}
+        for name, v in self._asdict().items():
+            if name == "seconds":
+                out[name] = float(v)
+            elif name in scalar:
+                out[name] = np.asarray(v[i])
+            else:
+                out[name] = np.asarray(v[i]).item()
+        return ExhaustiveResult(**out)
+
+
+def result_fields(out: dict, n_quadruples, seconds: float, count: bool) -> dict:
+    """The fields of an ``ExhaustiveResult`` from a program's host values (a frame, or a
+    batch with a leading axis on every value): counts as int64 (-1 without ``count``)."""
+    u64s = lambda words: (np.asarray(words[1], np.uint64) << np.uint64(32)) | np.asarray(words[0], np.uint64)
+    n_feasible = u64s(out["n_feasible"]).astype(np.int64) if count else np.full(np.shape(out["value"]), -1, np.int64)
+    if count:
+        n_within = np.where(n_feasible > 0, u64s(out["n_within"]).astype(np.int64), 0)
+    else:
+        n_within = np.full(np.shape(out["value"]), -1, np.int64)
+    violations = np.asarray(out["violations"], np.int32)
+    n_boxes = np.asarray(out["n_boxes"], np.int64)
+    opened = np.asarray(out["n_opened_boxes"], np.int64)
+    return dict(
+        indices=np.asarray(out["indices"], np.int32),
+        objective=np.asarray(out["objective"], np.float32),
+        value=np.asarray(out["value"], np.float32),
+        violations=violations,
+        feasible=violations == 0,
+        form_closure=np.asarray(out["form_closure"], bool),
+        epsilon=np.asarray(out["epsilon"], np.float32),
+        robust_margin=np.asarray(out["robust_margin"], np.float32),
+        n_quadruples=np.asarray(n_quadruples, np.int64),
+        n_feasible=n_feasible,
+        n_within_1pct=n_within,
+        seconds=seconds,
+        top_indices=np.asarray(out["top_indices"], np.int32),
+        top_fitness=np.asarray(out["top_fitness"], np.float32),
+        n_boxes=n_boxes,
+        boxes_opened=opened,
+        boxes_pruned=n_boxes - opened,
+        boxes_scanned=np.asarray(out["n_dense_boxes"], np.int64) + np.asarray(out["n_exact_boxes"], np.int64),
+        closing_bound=np.asarray(out["closing_bound"], np.float32),
+        incumbent_fitness=np.asarray(out["incumbent_best"], np.float32),
+        restarted=np.asarray(out["restarts"]) > 0,
+    )
+
+
+def check_incumbent(incumbent, lead: tuple = ()) -> np.ndarray | None:
+    """Incumbent quadruples as int32 (*lead, k, 4) with k padded (rows of -1, ignored) to a
+    multiple of ``INCUMBENT_ROWS``; (*lead, 4) is one row. None gives all -1 rows (a cold
+    search: the same compiled program as a warm one)."""
+    if incumbent is None:
+        return np.full(lead + (INCUMBENT_ROWS, 4), -1, np.int32)
+    arr = np.asarray(incumbent)
+    if arr.dtype.kind not in "iu" and not (arr.dtype.kind == "f" and arr.size == 0):
+        raise ValueError(f"incumbent must hold integer indices, got dtype {arr.dtype}")
+    if arr.shape == lead + (4,):
+        arr = arr[..., None, :]
+    if arr.ndim != len(lead) + 2 or arr.shape[:len(lead)] != lead or arr.shape[-1] != 4:
+        want = "(4,) or (k, 4)" if not lead else f"({', '.join(map(str, lead))}, k, 4)"
+        raise ValueError(f"incumbent must have shape {want}, got {arr.shape}")
+    arr = np.clip(arr.astype(np.int64), -1, 2**31 - 1).astype(np.int32)
+    k = arr.shape[-2]
+    rows = max(INCUMBENT_ROWS, -(-k // INCUMBENT_ROWS) * INCUMBENT_ROWS)
+    if rows > k:
+        pad = np.full(lead + (rows - k, 4), -1, np.int32)
+        arr = np.concatenate([arr, pad], axis=-2)
+    return arr
 
 
 def table_bytes(bucket: int, tile: int) -> int:
@@ -79,30 +201,97 @@ def table_bytes(bucket: int, tile: int) -> int:
     return triples * (tile**3 + 12 * tile**2 + 4) + 40 * math.comb(n_tiles + 3, 4)
 
 
-@partial(jax.jit, static_argnames=("tile", "objective", "top_k", "exact_only", "robust"))
-def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objective: str,
-                       top_k: int = 1, exact_only: bool = False, robust: bool = False,
-                       tolerance: Tolerance | None = None) -> dict:
-    """The whole enumeration (see the package docstring), as device values: the optimum,
-    the top list, counts as (lo, hi) uint32 words, and the numbers of boxes each path took.
-    ``exact_only`` (testing) sends every box through objective.terms_of_contacts. With
-    ``robust``, feasibility includes robust closure under ``tolerance``: every box whose
-    bits allow a closed quadruple is then evaluated quadruple by quadruple (the dense
-    path), since the margin depends on all four contacts."""
+#: The incumbent's bound is lowered by this fraction of its magnitude before it prunes: the
+#: incumbent is evaluated by ``objective.terms_of_contacts`` and the boxes by the triple
+#: path, which agree to a few float32 ulps (far below 1e-5).
+INCUMBENT_SLACK = 1e-5
+#: Boxes ordered by ``lax.top_k`` before a search without counts sorts them all.
+HEAD_BOXES = 256
+#: Incumbent lists are padded (with rows of -1, ignored) to a multiple of this many rows,
+#: so that a cold call and warm calls with a few candidates share one compiled program.
+INCUMBENT_ROWS = 8
+
+
+def incumbent_floor(boundary: Boundary, incumbent, min_sep, objective: str, top_k: int,
+                    robust: Tolerance | None = None):
+    """(floor, best): the bound below which a box cannot change the answer, from candidate
+    quadruples evaluated exactly.
+
+    Each row of ``incumbent`` (k, 4) is sorted; a row with an index outside [0, count) or two
+    equal indices, or that violates a constraint (``objective.terms_of_contacts``, with the
+    separation and the robust tolerance), is ignored, and repeated rows count once. The
+    feasible rows' keys (the paper's value, or epsilon) are q_1 >= q_2 >= ...; with at least
+    ``top_k`` of them, floor = q_topk - INCUMBENT_SLACK |q_topk|, else -inf. ``best`` is q_1
+    (-inf without a feasible row).
+
+    Why it is exact: the k-th best key K* of the cold search is >= q_topk up to float
+    rounding of the two paths (which the slack absorbs), so every box holding a quadruple
+    of key >= K* has bound >= K* >= floor and is opened (``prove`` re-runs the search
+    without the floor in the case the slack did not absorb).
+    """
+    count = boundary.count
+    idx = sort4(jnp.asarray(incumbent, jnp.int32).reshape(-1, 4))
+    valid = (idx[:, 0] >= 0) & (idx[:, 3] < count) & (idx[:, 0] < idx[:, 1]) & (idx[:, 1] < idx[:, 2]) & (
+        idx[:, 2] < idx[:, 3])
+    safe = jnp.where(valid[:, None], idx, jnp.arange(4, dtype=jnp.int32))
+    con = gather_contacts(boundary, safe, turn=robust is not None)
+    terms = terms_of_contacts(con, boundary.rho, min_sep, FORM_CLOSURE_TOL, robust=robust)
+    key = terms.value if objective == "paper" else epsilon_of_contacts(con, boundary.rho, FORM_CLOSURE_TOL)
+    feasible = valid & (terms.violations == 0)
+    # repeated rows count once: after a lexicographic sort a repeat equals its predecessor
+    order = jnp.lexsort((safe[:, 3], safe[:, 2], safe[:, 1], safe[:, 0]))
+    s_idx, s_ok = safe[order], feasible[order]
+    repeat = jnp.concatenate([jnp.zeros((1,), bool), jnp.all(s_idx[1:] == s_idx[:-1], axis=-1) & s_ok[:-1]])
+    keys = jnp.where(s_ok & ~repeat, key[order], -jnp.inf)
+    keys = -jnp.sort(-keys)
+    if keys.shape[0] < top_k:
+        return jnp.float32(-jnp.inf), keys[0]
+    q = keys[top_k - 1]
+    return q - INCUMBENT_SLACK * jnp.abs(q), keys[0]
+
+
+def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_k: int = 1,
+          exact_only: bool = False, robust: bool = False, tolerance: Tolerance | None = None,
+          incumbent=None, count: bool = True) -> dict:
+    """The whole enumeration of one boundary (see the package docstring), traceable: the
+    body of ``exhaustive_program`` and of every frame of ``exhaustive_batch``.
+
+    Branch and bound: the boxes are visited in decreasing order of their bound U (an upper
+    bound on the key of every feasible quadruple in the box, padded by 1e-5 |U|). Let q be
+    the running top_k-th best key and phi the incumbent's floor (``incumbent_floor``). A box
+    is scanned only if U >= max(q, phi): a box with U < max(q, phi) holds no quadruple that
+    could enter the top list, and a box with U equal to it is scanned, since it may hold a
+    tie of smaller indices. With ``count`` every box is still visited (its feasible
+    quadruples counted from its triples' bits) and the within-1% pass runs; without, the
+    loop stops at the first box with U < max(q, phi) (all later boxes have smaller U) and
+    the counts are not computed. The search is certified when it ends with q >= phi: the
+    optimum of the full search is >= q >= phi, so no pruned box held it. Should the
+    incumbent's exact evaluation and the box path disagree by more than the slack (q < phi
+    at the end), the search runs again with phi = -inf (``restarts``).
+
+    Args:
+      boundary, min_separation_mm, tile, objective, top_k, exact_only, robust, tolerance: as
+        ``exhaustive_program``.
+      incumbent: (k, 4) int32 candidate quadruples (rows outside [0, count) ignored) or None.
+      count: count the feasible and within-1% quadruples (False: prune, counts -1).
+
+    Returns:
+      A dict of device values (``exhaustive_program``).
+    """
     bucket = boundary.points.shape[-2]
     n_tiles_max = -(-bucket // tile)
     padded = n_tiles_max * tile
-    count = boundary.count
+    count_n = boundary.count
     rho = boundary.rho
     f32 = jnp.float32
-    take = jnp.arange(padded, dtype=jnp.int32) % count
+    take = jnp.arange(padded, dtype=jnp.int32) % count_n
     graspable = boundary.graspable[take]
     columns = [boundary.points[take, 0], boundary.points[take, 1], boundary.normals[take, 0],
                boundary.normals[take, 1], boundary.moments[take], graspable.astype(f32)]
     pts = TilePoints(jnp.stack(columns, axis=-1).reshape(n_tiles_max, tile, len(columns)))
     min_sep = jnp.asarray(min_separation_mm, f32)
     min_sep2 = jnp.square(min_sep)
-    valid_pt = jnp.arange(padded) < count
+    valid_pt = jnp.arange(padded) < count_n
     # collinearity pre-test: |cross| <= RTOL * max_d2 (the quadruple's) <= RTOL * D2
     px, py = columns[0], columns[1]
     d2 = jnp.square(px[:, None] - px[None, :]) + jnp.square(py[:, None] - py[None, :])
@@ -114,7 +303,7 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
     if robust:  # every point's bound on its wrench's perturbation
         eta = jnp.where(valid_pt, point_reach(boundary, tolerance)[take], jnp.inf)
 
-    n_tiles = (count + tile - 1) // tile
+    n_tiles = (count_n + tile - 1) // tile
     tables4 = [jnp.asarray(binomials(n_tiles_max + 3, r)) for r in (4, 3, 2, 1)]
     tables3 = [jnp.asarray(binomials(n_tiles_max + 2, r)) for r in (3, 2, 1)]
     n_boxes_max = math.comb(n_tiles_max + 3, 4)
@@ -122,24 +311,32 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
     n_boxes = tables4[0][n_tiles + 3]
     n_triples = tables3[0][n_tiles + 2]
 
-    tensors = partial(triple_tensors, pts, tile=tile, rho=rho, count=count, min_sep2=min_sep2,
+    tensors = partial(triple_tensors, pts, tile=tile, rho=rho, count=count_n, min_sep2=min_sep2,
                       flat_tol=flat_tol, objective=objective)
-    cache = build_cache(n_triples, n_triples_max, tables3, tile, tensors, objective)
+    # without counts the paper bound needs no triple: each opened box computes its own four
+    lazy = not count and objective == "paper"
+    cache = None if lazy else build_cache(n_triples, n_triples_max, tables3, tile, tensors, objective)
 
     # every box, its tile triples and its bound, best bound first
     boxes = jnp.stack(colex_decode(jnp.arange(n_boxes_max, dtype=jnp.int32), tables4), axis=-1)
     bi, bj, bk, bl = (boxes[:, q] for q in range(4))
     ranks = jnp.stack([rank3(bi, bj, bk, tables3), rank3(bi, bj, bl, tables3),
                        rank3(bi, bk, bl, tables3), rank3(bj, bk, bl, tables3)], axis=-1)
-    if objective == "paper":  # f <= (|m_i| + |m_j| + |m_k| + |m_l|) / 0.01, over points that may be contacts
-        tile_max = jnp.max(jnp.where(graspable, am, 0.0).reshape(n_tiles_max, tile), axis=1)
-        bound = jnp.sum(tile_max[boxes], axis=1) / PAPER_EPS
+    if objective == "paper":  # f <= the largest |m| sums of the sign patterns over (N_cw - N_ccw + 0.01)
+        bound = paper_bounds(columns[4], graspable, boxes, tile, PAPER_EPS)
     else:  # epsilon <= the smallest of the four triples' largest face epsilon
         bound = jnp.min(cache.top[ranks], axis=1)
     bound = bound + 1e-5 * jnp.abs(bound)
     live_box = jnp.arange(n_boxes_max) < n_boxes
     bound = jnp.where(live_box, bound, -jnp.inf)
-    order = jnp.argsort(-bound, stable=True).astype(jnp.int32)
+    full_order = lambda: jnp.argsort(-bound, stable=True).astype(jnp.int32)
+    # without counts few boxes are opened: the first HEAD_BOXES in order come from top_k
+    # (ties: the lower rank first, as the stable sort), the full sort only when needed
+    head = min(HEAD_BOXES, n_boxes_max)
+    if count or head == n_boxes_max:
+        order0 = full_order()
+    else:
+        order0 = jnp.zeros((n_boxes_max,), jnp.int32).at[:head].set(jax.lax.top_k(bound, head)[1].astype(jnp.int32))
 
     def key_parts(box, tile):
         """The objective of every quadruple of a box, (l, i, j, k) layout."""
@@ -161,7 +358,7 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
         e0 = e0[:, None, :, :]  # (l, 1, j, k)
         return jnp.minimum(jnp.minimum(e0, e1), jnp.minimum(e2, e3))
 
-    face_tensors = partial(triple_tensors, pts, tile=tile, rho=rho, count=count, min_sep2=min_sep2,
+    face_tensors = partial(triple_tensors, pts, tile=tile, rho=rho, count=count_n, min_sep2=min_sep2,
                            flat_tol=flat_tol, objective="epsilon")
 
     def robust_ok(box):
@@ -178,14 +375,27 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
                               jnp.maximum(hk[None, None, None, :], h_l[:, None, None, None]))
         return smallest > largest
 
-    def dense(rk, box):
-        feasible, key = dense_box(cache, rk, box, key_parts)
+    def box_cache(box, rk):
+        """(cache, ranks) holding a box's four tile triples: the shared cache, or (lazy)
+        the four computed now, the same ``triple_tensors`` as ``build_cache`` computes."""
+        if not lazy:
+            return cache, rk
+        i, j, k, l = box
+
+        def four():
+            codes = jnp.stack([tensors(t).code for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))])
+            return TripleCache(codes, jax.vmap(pack_codes)(codes), jnp.zeros((4,), f32))
+
+        return materialized(four, i >= 0), jnp.arange(4, dtype=jnp.int32)
+
+    def dense(c, rk, box):
+        feasible, key = dense_box(c, rk, box, key_parts)
         if robust:
             feasible = feasible & jnp.transpose(robust_ok(box), (1, 2, 3, 0))
         return feasible, key
 
     def exact(box):
-        return exact_box(boundary, box, tile, count, min_sep, objective, robust=robust_tol)
+        return exact_box(boundary, box, tile, count_n, min_sep, objective, robust=robust_tol)
 
     def offer(feasible, key, box, best_keys, best_idx):
         """Merge a box's best quadruples into the running list if its maximum reaches the
@@ -198,16 +408,35 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
         return jax.lax.cond(kmax >= best_keys[-1], merge, lambda _: (best_keys, best_idx), None)
 
     big = jnp.iinfo(jnp.int32).max
+    if incumbent is None:
+        floor0, incumbent_best = jnp.float32(-jnp.inf), jnp.float32(-jnp.inf)
+    else:
+        floor0, incumbent_best = incumbent_floor(boundary, incumbent, min_sep, objective, top_k, robust_tol)
+    # the robust count comes from the dense scans: with counts, every box with a closed quadruple is scanned
+    scan_all = robust and count
 
-    # ---------------- pass 1: counts and the best feasible quadruples
-    def body1(b, carry):
-        lo, hi, n_exact, n_dense, best_keys, best_idx = carry
+    # ---------------- pass 1: the best feasible quadruples (and the counts)
+    def stop(carry):
+        """No box left that could matter: all visited, or (without counts) the next
+        box's bound is below what the list and the incumbent already hold."""
+        b, floor, best_keys, order = carry[0], carry[1], carry[6], carry[9]
+        past = b >= n_boxes
+        if count:
+            return past
+        return past | (bound[order[jnp.minimum(b, n_boxes_max - 1)]] < jnp.maximum(best_keys[-1], floor))
+
+    def certified(carry):
+        return carry[6][-1] >= carry[1]
+
+    def visit(carry):
+        b, floor, lo, hi, n_exact, n_dense, best_keys, best_idx, restarts, order = carry
         rank = order[b]
         box = boxes[rank]
-        rk = ranks[rank]
-        n, unsure = count_box(cache, rk)
+        c, rk = box_cache(box, ranks[rank])
+        n, unsure = count_box(c, rk)
         if exact_only:
             unsure = jnp.bool_(True)
+        thr = jnp.maximum(best_keys[-1], floor)
 
         def slow(_):
             f, k = exact(box)
@@ -216,71 +445,90 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
 
         def quick(_):
             def scan(_):
-                f, k = dense(rk, box)
+                f, k = dense(c, rk, box)
                 bk, bidx = offer(f, k, box, best_keys, best_idx)
                 return jnp.sum(f, dtype=jnp.int32) if robust else n, bk, bidx, jnp.int32(1)
 
             # robust: the bits count closed quadruples, the dense pass the robust ones
-            hopeful = (n > 0) & ((bound[rank] >= best_keys[-1]) | robust)
+            hopeful = (n > 0) & ((bound[rank] >= thr) | scan_all)
             return jax.lax.cond(hopeful, scan, lambda _: (jnp.int32(0) if robust else n, best_keys, best_idx,
                                                           jnp.int32(0)), None)
 
         n, best_keys, best_idx, used = jax.lax.cond(unsure, slow, quick, None)
         lo, hi = add_count(lo, hi, n)
-        return lo, hi, n_exact + unsure.astype(jnp.int32), n_dense + used, best_keys, best_idx
+        if not count and head < n_boxes_max:  # the head is used up: sort all (once)
+            order = jax.lax.cond(b + 1 == head, lambda o: full_order(), lambda o: o, order)
+        return (b + 1, floor, lo, hi, n_exact + unsure.astype(jnp.int32), n_dense + used, best_keys, best_idx,
+                restarts, order)
 
-    init = (jnp.uint32(0), jnp.uint32(0), jnp.int32(0), jnp.int32(0),
-            jnp.full((top_k,), -jnp.inf, f32), jnp.full((top_k, 4), big, jnp.int32))
-    lo, hi, n_exact, n_dense, best_keys, best_idx = jax.lax.fori_loop(0, n_boxes, body1, init)
-    any_feasible = (lo > 0) | (hi > 0)
+    best_init = (jnp.full((top_k,), -jnp.inf, f32), jnp.full((top_k, 4), big, jnp.int32))
+
+    def restart(carry):
+        """The floor was not confirmed (q < phi): the search again from scratch without it."""
+        return (jnp.int32(0), jnp.float32(-jnp.inf), jnp.uint32(0), jnp.uint32(0), jnp.int32(0), jnp.int32(0),
+                *best_init, carry[8] + 1, carry[9])
+
+    init = (jnp.int32(0), floor0, jnp.uint32(0), jnp.uint32(0), jnp.int32(0), jnp.int32(0), *best_init,
+            jnp.int32(0), order0)
+    carry = jax.lax.while_loop(lambda c: ~(stop(c) & certified(c)),
+                               lambda c: jax.lax.cond(stop(c), restart, visit, c), init)
+    n_opened, floor, lo, hi, n_exact, n_dense, best_keys, best_idx, restarts, order = carry
+    closing = jnp.where(n_opened < n_boxes, bound[order[jnp.minimum(n_opened, n_boxes_max - 1)]], -jnp.inf)
+    any_feasible = ((lo > 0) | (hi > 0)) if count else jnp.isfinite(best_keys[0])
 
     # ---------------- pass 2: feasible quadruples within 1% of the optimum, over the
     # boxes whose bound reaches the threshold (they come first in ``order``)
     best = best_keys[0]
     threshold = best - 0.01 * jnp.abs(best)
+    if count:
+        def cond2(carry):
+            b = carry[0]
+            return any_feasible & (b < n_boxes) & (bound[order[jnp.minimum(b, n_boxes_max - 1)]] >= threshold)
 
-    def cond2(carry):
-        b = carry[0]
-        return any_feasible & (b < n_boxes) & (bound[order[jnp.minimum(b, n_boxes_max - 1)]] >= threshold)
-
-    if objective == "epsilon" and not robust:  # epsilon >= t iff all four faces reach t: count bits
-        count_cache = build_cache(n_triples, n_triples_max, tables3, tile,
-                                   partial(tensors, threshold=threshold), objective, reuse=cache)
-    else:
-        count_cache = cache
-
-    def body2(carry):
-        b, lo2, hi2 = carry
-        rank = order[b]
-        box = boxes[rank]
-        rk = ranks[rank]
-        n, unsure = count_box(count_cache, rk)
-        if exact_only:
-            unsure = jnp.bool_(True)
-
-        def within(fk):
-            f, k = fk
-            return jnp.sum(f & (k >= threshold), dtype=jnp.int32)
-
-        if objective == "epsilon" and not robust:
-            fast = lambda _: n
+        if objective == "epsilon" and not robust:  # epsilon >= t iff all four faces reach t: count bits
+            count_cache = build_cache(n_triples, n_triples_max, tables3, tile,
+                                      partial(tensors, threshold=threshold), objective, reuse=cache)
         else:
-            fast = lambda _: jax.lax.cond(n > 0, lambda _: within(dense(rk, box)), lambda _: jnp.int32(0), None)
-        c = jax.lax.cond(unsure, lambda _: within(exact(box)), fast, None)
-        lo2, hi2 = add_count(lo2, hi2, c)
-        return b + 1, lo2, hi2
+            count_cache = cache
 
-    n_pass2, lo2, hi2 = jax.lax.while_loop(cond2, body2, (jnp.int32(0), jnp.uint32(0), jnp.uint32(0)))
+        def body2(carry):
+            b, lo2, hi2 = carry
+            rank = order[b]
+            box = boxes[rank]
+            rk = ranks[rank]
+            n, unsure = count_box(count_cache, rk)
+            if exact_only:
+                unsure = jnp.bool_(True)
+
+            def within(fk):
+                f, k = fk
+                return jnp.sum(f & (k >= threshold), dtype=jnp.int32)
+
+            if objective == "epsilon" and not robust:
+                fast = lambda _: n
+            else:
+                fast = lambda _: jax.lax.cond(n > 0, lambda _: within(dense(cache, rk, box)), lambda _: jnp.int32(0),
+                                              None)
+            c = jax.lax.cond(unsure, lambda _: within(exact(box)), fast, None)
+            lo2, hi2 = add_count(lo2, hi2, c)
+            return b + 1, lo2, hi2
+
+        n_pass2, lo2, hi2 = jax.lax.while_loop(cond2, body2, (jnp.int32(0), jnp.uint32(0), jnp.uint32(0)))
+        n_feasible, n_within = (lo, hi), (lo2, hi2)
+    else:
+        n_pass2 = jnp.int32(0)
+        n_feasible = n_within = (jnp.uint32(0xFFFFFFFF), jnp.uint32(0xFFFFFFFF))  # -1: not counted
 
     # ---------------- nothing feasible: rank all by violations (exact, slow)
     def rank_all(_):
         def body3(b, carry):
             bk, bidx = carry
             box = boxes[b]
-            valid, key = exact_box(boundary, box, tile, count, min_sep, objective, rank_all=True, robust=robust_tol)
+            valid, key = exact_box(boundary, box, tile, count_n, min_sep, objective, rank_all=True,
+                                   robust=robust_tol)
             return offer(valid, key, box, bk, bidx)
 
-        return jax.lax.fori_loop(0, n_boxes, body3, init[4:])
+        return jax.lax.fori_loop(0, n_boxes, body3, best_init)
 
     best_keys, best_idx = jax.lax.cond(any_feasible, lambda _: (best_keys, best_idx), rank_all, None)
     best_idx = jnp.where(jnp.isfinite(best_keys)[:, None], best_idx, -1)
@@ -300,14 +548,124 @@ def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objecti
         robust_margin=margin,
         top_fitness=best_keys,
         top_indices=best_idx,
-        n_feasible=(lo, hi),
-        n_within=(lo2, hi2),
+        n_feasible=n_feasible,
+        n_within=n_within,
         n_boxes=n_boxes,
         n_triples=n_triples,
         n_exact_boxes=n_exact,
         n_dense_boxes=n_dense,
         n_pass2_boxes=n_pass2,
+        n_opened_boxes=n_opened,
+        closing_bound=closing,
+        floor=floor,
+        incumbent_best=incumbent_best,
+        restarts=restarts,
     )
+
+
+@partial(jax.jit, static_argnames=("tile", "objective", "top_k", "exact_only", "robust", "count"))
+def exhaustive_program(boundary: Boundary, min_separation_mm, tile: int, objective: str,
+                       top_k: int = 1, exact_only: bool = False, robust: bool = False,
+                       tolerance: Tolerance | None = None, incumbent=None, count: bool = True) -> dict:
+    """The whole enumeration (``prove``), as device values: the optimum, the top list,
+    counts as (lo, hi) uint32 words (both 0xFFFFFFFF, i.e. -1, without ``count``), the
+    numbers of boxes each path took, and the certificate (below).
+    ``exact_only`` (testing) sends every box through objective.terms_of_contacts. With
+    ``robust``, feasibility includes robust closure under ``tolerance``: every box whose
+    bits allow a closed quadruple is then evaluated quadruple by quadruple (the dense
+    path), since the margin depends on all four contacts (without ``count``, only those
+    whose bound passes). ``incumbent``: (k, 4) candidate quadruples (``incumbent_floor``).
+
+    The certificate: ``n_opened_boxes`` boxes were visited in decreasing bound order;
+    every other box has bound <= ``closing_bound`` (-inf when all were visited), which is
+    below ``top_fitness[-1]`` (the search stops only there), so none holds a quadruple
+    that could enter the top list. ``floor``: the incumbent's bound the search kept (-inf
+    without one, or after a restart), ``incumbent_best`` its best key, ``restarts`` how
+    often the floor was dropped (0 unless the two evaluations disagree beyond the slack).
+    """
+    return prove(boundary, min_separation_mm, tile, objective, top_k, exact_only, robust, tolerance, incumbent,
+                 count)
+
+
+#: The fields of ``prove``'s dict, packed into one int32 and one float32 vector for the
+#: host (one transfer each instead of one per field: a warm proof takes a few ms).
+PACKED_INTS = ("indices", "violations", "form_closure", "n_feasible", "n_within", "n_boxes", "n_triples",
+               "n_exact_boxes", "n_dense_boxes", "n_pass2_boxes", "n_opened_boxes", "restarts", "top_indices")
+PACKED_FLOATS = ("objective", "value", "epsilon", "robust_margin", "closing_bound", "floor", "incumbent_best",
+                 "top_fitness")
+
+
+def pack_outputs(out: dict):
+    """(ints, floats): ``prove``'s dict as two vectors (uint32 words bitcast to int32)."""
+    def ints(v):
+        v = jnp.asarray(v)
+        v = jax.lax.bitcast_convert_type(v, jnp.int32) if v.dtype == jnp.uint32 else v.astype(jnp.int32)
+        return v.reshape(-1)
+
+    flat_i = [ints(w) for name in PACKED_INTS for w in (out[name] if isinstance(out[name], tuple) else (out[name],))]
+    flat_f = [jnp.asarray(out[name], jnp.float32).reshape(-1) for name in PACKED_FLOATS]
+    return jnp.concatenate(flat_i), jnp.concatenate(flat_f)
+
+
+def unpack_outputs(ints: np.ndarray, floats: np.ndarray, top_k: int) -> dict:
+    """``pack_outputs`` undone on the host (numpy values)."""
+    sizes = {"indices": 4, "top_indices": 4 * top_k, "n_feasible": 2, "n_within": 2, "top_fitness": top_k}
+    out, at = {}, 0
+    for name in PACKED_INTS:
+        n = sizes.get(name, 1)
+        v = ints[at:at + n]
+        at += n
+        if name in ("n_feasible", "n_within"):
+            out[name] = tuple(v.view(np.uint32))
+        elif name == "top_indices":
+            out[name] = v.reshape(top_k, 4)
+        else:
+            out[name] = v if n > 1 else v[0]
+    at = 0
+    for name in PACKED_FLOATS:
+        n = sizes.get(name, 1)
+        out[name] = floats[at:at + n] if n > 1 or name == "top_fitness" else floats[at]
+        at += n
+    out["form_closure"] = bool(out["form_closure"])
+    return out
+
+
+@partial(jax.jit, static_argnames=("tile", "objective", "top_k", "robust", "count"))
+def exhaustive_packed_program(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_k: int,
+                              robust: bool, tolerance: Tolerance, incumbent, count: bool):
+    """``exhaustive_program``'s answer as ``pack_outputs``' two vectors (``exhaustive``'s program)."""
+    return pack_outputs(prove(boundary, min_separation_mm, tile, objective, top_k, False, robust, tolerance,
+                              incumbent, count))
+
+
+def check_options(name: str, objective: str, bucket: int, tile, top_k, min_separation_mm, normal_tolerance_deg,
+                  slide_tolerance_mm) -> tuple[float, bool]:
+    """Validate the options ``exhaustive`` and ``exhaustive_batch`` share: (the separation
+    as a float, whether a robust tolerance is asked)."""
+    if objective not in OBJECTIVES:
+        raise ValueError(f"unknown objective {objective!r}; choose one of {OBJECTIVES}")
+    if bucket > MAX_EXHAUSTIVE_BUCKET:
+        raise ValueError(
+            f"{name} accepts buckets up to {MAX_EXHAUSTIVE_BUCKET} points, got {bucket}; "
+            "resample the boundary to fewer points"
+        )
+    if not isinstance(tile, (int, np.integer)) or isinstance(tile, bool) or not 1 <= tile <= MAX_TILE:
+        raise ValueError(f"tile must be an integer in [1, {MAX_TILE}], got {tile!r}")
+    if not isinstance(top_k, (int, np.integer)) or isinstance(top_k, bool) or top_k < 1:
+        raise ValueError(f"top_k must be a positive integer, got {top_k!r}")
+    ms = float(min_separation_mm)
+    if not math.isfinite(ms) or ms < 0:
+        raise ValueError(f"min_separation_mm must be a finite number >= 0, got {min_separation_mm!r}")
+    need = table_bytes(bucket, int(tile))
+    if need > MAX_TABLE_BYTES:
+        raise ValueError(
+            f"tile {tile} on a {bucket}-point bucket needs {need / 2**20:.0f} MB of "
+            f"tables (limit {MAX_TABLE_BYTES / 2**20:.0f} MB): use a larger tile"
+        )
+    if not 0 <= float(normal_tolerance_deg) < 90 or not 0 <= float(slide_tolerance_mm) <= TURN_REACH_MM:
+        raise ValueError(f"normal_tolerance_deg must be in [0, 90) and slide_tolerance_mm in [0, {TURN_REACH_MM}], "
+                         f"got {normal_tolerance_deg!r}, {slide_tolerance_mm!r}")
+    return ms, normal_tolerance_deg > 0 or slide_tolerance_mm > 0
 
 
 def exhaustive(
@@ -319,6 +677,8 @@ def exhaustive(
     slide_tolerance_mm: float = 0.0,
     tile: int = DEFAULT_TILE,
     top_k: int = 1,
+    incumbent=None,
+    count: bool = True,
 ) -> ExhaustiveResult:
     """The global optimum over all C(N, 4) quadruples i < j < k < l of one boundary.
 
@@ -327,8 +687,17 @@ def exhaustive(
     ``objective="epsilon"``, by the Ferrari-Canny epsilon quality; every feasible grasp
     ranks above every infeasible one, and those rank by their number of violations. Ties
     go to the lexicographically smallest quadruple. One compiled program per (bucket,
-    tile, objective, top_k); N and the separation are traced, so another boundary of
-    the same bucket reuses it. Memory stays below ~50 MB for a 512-point bucket.
+    tile, objective, top_k, count, robust, incumbent rows rounded up to 8); N, the
+    separation, the tolerance and the incumbent are traced, so another boundary of the same
+    bucket, cold or warm, reuses it. Memory stays below ~50 MB for a 512-point bucket.
+
+    Warm start: the ``incumbent`` rows are evaluated exactly first; the top_k-th best key
+    q among the feasible ones (less a 1e-5 relative slack) prunes every box whose bound is
+    below it (``prove``). A box whose bound equals it is still scanned, so a tie of smaller
+    indices is found: the answer is the cold one, bit for bit, whatever the incumbent
+    (infeasible, repeated, far from the optimum: it then only prunes less). The pruning
+    that skips whole boxes needs ``count=False``: with ``count=True`` every box is still
+    counted, and the incumbent only spares the scans of hopeless boxes.
 
     Args:
       boundary: one (unbatched) ``Boundary`` (bucket <= 1024 points).
@@ -337,20 +706,30 @@ def exhaustive(
       min_separation_mm: the smallest distance between two contacts (as in GAConfig).
       normal_tolerance_deg, slide_tolerance_mm: robust closure, as in GAConfig: a feasible
         grasp stays in form closure under these perception errors (0, 0: the exact test;
-        otherwise every box with a closed quadruple is scanned quadruple by quadruple).
+        otherwise every box with a closed quadruple is scanned quadruple by quadruple, with
+        ``count=False`` only those whose bound passes).
       tile: the tile T: the quadruples are enumerated in boxes of T^4 slots (tiles
         I <= J <= K <= L); 1 <= T <= 32, default 16 (65,536 slots a box, the fastest
         measured on a CPU: docs/performance.md, "Exhaustive"). Any T gives the same
         answer (T need not divide N).
       top_k: also return the ``top_k`` best quadruples (``top_indices``, ``top_fitness``).
+      incumbent: candidate quadruples, (4,) or (k, 4) integers in any order (e.g. the
+        previous frame's grasp mapped onto this boundary and its neighbours:
+        ``warm_incumbents``); rows with an index outside [0, count) or a repeated index
+        are ignored. None: a cold search.
+      count: count the feasible quadruples and those within 1% of the optimum
+        (``n_feasible``, ``n_within_1pct``). False: only the optimum is wanted; the counts
+        are -1 and the search stops at the first box whose bound cannot reach the top list
+        (the paper objective then also skips the triple cache: each opened box computes its
+        four triples).
 
     Returns:
       An :class:`ExhaustiveResult` of host values.
 
     Raises:
       TypeError: if ``boundary`` is not a ``Boundary``.
-      ValueError: for an unknown objective, a batched boundary, a bucket above 1024, or
-        a tile or top_k out of range.
+      ValueError: for an unknown objective, a batched boundary, a bucket above 1024, a
+        tile or top_k out of range, or an incumbent of the wrong shape or type.
 
     >>> import jaxgrasp as jg
     >>> pts = [[x, 0] for x in range(0, 40, 4)] + [[40, y] for y in range(0, 24, 4)] + \\
@@ -360,51 +739,20 @@ def exhaustive(
     (35960, 1849, 0, 4800.0)
     >>> r.indices.tolist(), r.n_within_1pct  # two mirror-image optima: the smaller is kept
     ([1, 15, 17, 31], 2)
+    >>> w = exhaustive(jg.Boundary.from_points(pts, window=1), incumbent=[31, 17, 15, 1], count=False)
+    >>> w.indices.tolist(), w.value, w.n_feasible  # the tie's smaller quadruple again
+    ([1, 15, 17, 31], 4800.0, -1)
     """
-    if objective not in OBJECTIVES:
-        raise ValueError(f"unknown objective {objective!r}; choose one of {OBJECTIVES}")
     check_boundary("exhaustive", boundary, (2,), hint="index a batch with .select(i)")
-    if boundary.bucket > MAX_EXHAUSTIVE_BUCKET:
-        raise ValueError(
-            f"exhaustive accepts buckets up to {MAX_EXHAUSTIVE_BUCKET} points, got {boundary.bucket}; "
-            "resample the boundary to fewer points"
-        )
-    if not isinstance(tile, (int, np.integer)) or isinstance(tile, bool) or not 1 <= tile <= MAX_TILE:
-        raise ValueError(f"tile must be an integer in [1, {MAX_TILE}], got {tile!r}")
-    if not isinstance(top_k, (int, np.integer)) or isinstance(top_k, bool) or top_k < 1:
-        raise ValueError(f"top_k must be a positive integer, got {top_k!r}")
-    ms = float(min_separation_mm)
-    if not math.isfinite(ms) or ms < 0:
-        raise ValueError(f"min_separation_mm must be a finite number >= 0, got {min_separation_mm!r}")
-    need = table_bytes(boundary.bucket, int(tile))
-    if need > MAX_TABLE_BYTES:
-        raise ValueError(
-            f"tile {tile} on a {boundary.bucket}-point bucket needs {need / 2**20:.0f} MB of "
-            f"tables (limit {MAX_TABLE_BYTES / 2**20:.0f} MB): use a larger tile"
-        )
-    if not 0 <= float(normal_tolerance_deg) < 90 or not 0 <= float(slide_tolerance_mm) <= TURN_REACH_MM:
-        raise ValueError(f"normal_tolerance_deg must be in [0, 90) and slide_tolerance_mm in [0, {TURN_REACH_MM}], "
-                         f"got {normal_tolerance_deg!r}, {slide_tolerance_mm!r}")
-    robust = normal_tolerance_deg > 0 or slide_tolerance_mm > 0
+    ms, robust = check_options("exhaustive", objective, boundary.bucket, tile, top_k, min_separation_mm,
+                               normal_tolerance_deg, slide_tolerance_mm)
+    inc = check_incumbent(incumbent)
     t0 = time.perf_counter()
-    out = exhaustive_program(boundary, jnp.float32(ms), int(tile), objective, int(top_k), robust=robust,
-                             tolerance=tolerance(normal_tolerance_deg, slide_tolerance_mm))
-    out = jax.device_get(out)
+    tol = tolerance(normal_tolerance_deg, slide_tolerance_mm)  # (the GA's conversion, bit for bit)
+    packed = exhaustive_packed_program(boundary, np.float32(ms), int(tile), objective, int(top_k), robust, tol, inc,
+                                       bool(count))
+    out = unpack_outputs(*(np.asarray(v) for v in packed), int(top_k))
     seconds = time.perf_counter() - t0
-    n_feasible = u64(out["n_feasible"])
-    return ExhaustiveResult(
-        indices=np.asarray(out["indices"], np.int32),
-        objective=float(out["objective"]),
-        value=float(out["value"]),
-        violations=int(out["violations"]),
-        feasible=int(out["violations"]) == 0,
-        form_closure=bool(out["form_closure"]),
-        epsilon=float(out["epsilon"]),
-        robust_margin=float(out["robust_margin"]),
-        n_quadruples=math.comb(int(boundary.count), 4),
-        n_feasible=n_feasible,
-        n_within_1pct=u64(out["n_within"]) if n_feasible else 0,
-        seconds=seconds,
-        top_indices=np.asarray(out["top_indices"], np.int32),
-        top_fitness=np.asarray(out["top_fitness"], np.float32),
-    )
+    fields = result_fields(out, math.comb(int(boundary.count), 4), seconds, bool(count))
+    batch = ExhaustiveResult(**{k: v if k == "seconds" else np.asarray(v)[None] for k, v in fields.items()})
+    return batch.frame(0)

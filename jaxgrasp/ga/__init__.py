@@ -20,7 +20,7 @@ from ..lazy import lazy_attributes
 
 _EXPORTS = {
     **dict.fromkeys(["GAConfig", "GAParams", "GAStructure", "STOP_REASONS", "STOP_RUNNING", "STOP_STALL",
-                     "STOP_MAX_GENERATIONS", "ENCODINGS", "SELECTIONS", "ELITISMS", "POLISHES", "GENE_SAMPLINGS",
+                     "STOP_MAX_GENERATIONS", "STOP_PROVEN", "ENCODINGS", "SELECTIONS", "ELITISMS", "POLISHES", "GENE_SAMPLINGS",
                      "read_toml"], "config"),
     **dict.fromkeys(["use_cpu_cores"], "devices"),
     **dict.fromkeys(["evaluate", "matched_travel"], "fitness"),

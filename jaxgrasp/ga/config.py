@@ -39,7 +39,10 @@ MAX_SLIDE_TOLERANCE_MM = 1.0
 
 #: ``stop_reason`` codes of a solve result, and their names (in records).
 STOP_RUNNING, STOP_STALL, STOP_MAX_GENERATIONS = 0, 1, 2
-STOP_REASONS = {STOP_RUNNING: "running", STOP_STALL: "stall", STOP_MAX_GENERATIONS: "max_generations"}
+#: A frame solved by the exact solver (``certified``): its grasp is the proven optimum.
+STOP_PROVEN = 3
+STOP_REASONS = {STOP_RUNNING: "running", STOP_STALL: "stall", STOP_MAX_GENERATIONS: "max_generations",
+                STOP_PROVEN: "proven"}
 
 
 def read_toml(path) -> dict:

@@ -40,9 +40,13 @@ class ChunkResult(NamedTuple):
         generations among all the frames of the call.
       had_grasp: (S,) whether each recording's carry held a grasp before the chunk.
       cold_first: whether the chunk's frame 0 was solved cold.
+      solver: ``"ga"`` or ``"exact"`` (the chunk's frames were proved).
+      certificates: with ``"exact"``, ``[s][t]`` each frame's ``certified.Certificate``.
     """
 
     tracked: TrackResult
     frame_seconds: np.ndarray
     had_grasp: np.ndarray
     cold_first: bool
+    solver: str = "ga"
+    certificates: list | None = None

@@ -45,6 +45,9 @@ class TrackOptions:
       boundary_model: ``"subpixel"`` (default) or ``"pixels"`` (``vision.frame_boundary``).
       refine: a ``refine.RefineConfig``: every grasp is refined along the boundary; None:
         the GA's grasp.
+      solver: ``"ga"``; ``"exact"``, every frame's proven optimum (``certified``); or
+        ``"auto"``, exact where the bucket holds at most ``certified.AUTO_MAX_POINTS``
+        points, the GA beyond.
     """
 
     config: GAConfig = dataclasses.field(default_factory=GAConfig)
@@ -69,3 +72,4 @@ class TrackOptions:
     quiet: bool = False
     boundary_model: str = "subpixel"
     refine: RefineConfig | None = None
+    solver: str = "ga"

@@ -204,7 +204,8 @@ class RecordingRun:
             seconds=item.seconds + seconds_ga, seconds_vision=item.seconds, seconds_ga=seconds_ga,
             points=int(fb.boundary.count), touches_border=fb.touches_border,
             travel_mm=float(tracked.total_travel[si, t]) if had_previous else None,
-            warm=warm, retried=bool(tracked.retried[si, t]), source=item.frame.source, notes=fb.notes)
+            warm=warm, retried=bool(tracked.retried[si, t]), source=item.frame.source, notes=fb.notes,
+            solver=result.solver, certificate=None if result.certificates is None else result.certificates[si][t])
 
     def _emit(self, record: dict, fb: FrameBoundary | None, gray: np.ndarray | None,
               on_record: Callable[[dict, Any], None] | None) -> None:

@@ -12,6 +12,7 @@ import jax
 import numpy as np
 
 from ..boundary import MAX_BUCKET, Boundary, bucket_for, pad_boundaries
+from ..certified import solver_for, track_exact
 from ..regrasp import TrackCarry, TrackConfig, initial_carry, track
 from ..vision import SegmentParams
 from .options import PipelineWarning, TrackOptions
@@ -73,6 +74,8 @@ class ChunkTracker:
         idle = (lengths == 0) & ~had_grasp
         carry = self.carry._replace(have_prev=had_grasp | idle) if idle.any() else self.carry
         cold_first = self.opts.warm and not bool(np.all(carry.have_prev))
+        if solver_for(self.opts.solver, self.bucket) == "exact":
+            return self._prove(frames, lengths, carry, idle, had_grasp, cold_first)
         # a chunk with points on the frame's edge runs the GA with the graspable mask: its own program
         self._compile((n_seq, n_frames, self.bucket, cold_first, frames.all_graspable()), frames, lengths, carry)
         t0 = time.perf_counter()
@@ -89,6 +92,29 @@ class ChunkTracker:
         if idle.any():
             self.carry = self.carry._replace(have_prev=np.where(idle, False, self.carry.have_prev))
         return ChunkResult(tracked, frame_seconds(tracked.grasp.generations, lengths, wall), had_grasp, cold_first)
+
+    def _prove(self, frames: Boundary, lengths: np.ndarray, carry: TrackCarry, idle: np.ndarray,
+               had_grasp: np.ndarray, cold_first: bool) -> ChunkResult:
+        """The track step with the exact solver: every frame's proven optimum, each proof
+        warm-started from the previous frame's (``certified.track_exact``); a frame's time
+        is its own proof's. A bucket's first proof compiles: its time counts as compile."""
+        first = ("exact", self.bucket) not in self.compiled
+        self.compiled.add(("exact", self.bucket))
+        t0 = time.perf_counter()
+        tracked, certs = track_exact(frames, self.opts.config, warm=self.opts.warm, lengths=lengths, carry=carry,
+                                     mapping=self.tracking.mapping)
+        wall = time.perf_counter() - t0
+        seconds = np.array([[0.0 if c is None else c.seconds for c in row] for row in certs])
+        compiling = float(seconds[int(np.argmax(lengths > 0)), 0]) if first else 0.0  # the first recording with frames
+        self.compile_seconds += compiling
+        self.ga_seconds += wall - compiling
+        self.chunks += 1
+        self.offset += self.shape[1]
+        self.padded_slots += self.shape[0] * self.shape[1] - int(lengths.sum())
+        self.carry = _to_host(tracked.carry)
+        if idle.any():
+            self.carry = self.carry._replace(have_prev=np.where(idle, False, self.carry.have_prev))
+        return ChunkResult(tracked._replace(carry=None), seconds, had_grasp, cold_first, "exact", certs)
 
     def _fit_bucket(self, need: int) -> None:
         """A bucket for ``need`` points: with room for the object to grow (a new bucket

@@ -1,0 +1,195 @@
+"""Certified tracking: the proven global optimum of every frame (``exact.exhaustive``), in
+the shape of ``regrasp.track``'s results, each frame's proof warm-started from the previous
+frame's optimum mapped onto its boundary.
+
+``track_exact`` is ``track`` with the exact solver: the same inputs and outputs
+(``TrackResult``, ``TrackCarry``), so the pipeline and the records take either. A frame's
+grasp is the optimum under the config's feasibility (objective, minimum separation, robust
+closure tolerances, graspable points), ``stop_reason`` is ``"proven"`` and
+``generations`` 0; :class:`Certificate` says what proved it. ``solver_for`` is the
+``auto`` rule: the exact solver where the bucket is small enough for a proof within the
+frame budget, the GA beyond.
+"""
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .boundary import Boundary
+from .closure import accessibility_closure
+from .exact import exhaustive, warm_incumbents
+from .ga import GAConfig, SolveResult
+from .ga.config import STOP_PROVEN
+from .ga.fitness import matched_travel
+from .regrasp import MAPPINGS, TrackCarry, TrackResult, initial_carry
+
+__all__ = ["AUTO_MAX_POINTS", "SOLVERS", "Certificate", "exact_frame", "solver_for", "track_exact"]
+
+#: The solvers a grasp can be planned with.
+SOLVERS = ("ga", "exact", "auto")
+#: ``auto`` proves frames whose bucket holds at most this many points (a proof's time grows
+#: about as N^4 / tile^4 boxes: docs/performance.md, "Exhaustive"), and runs the GA beyond.
+AUTO_MAX_POINTS = 320
+
+
+class Certificate(NamedTuple):
+    """What proved a frame's optimum (host values).
+
+    Fields:
+      optimum: the optimum's objective (the proven maximum of the config's fitness).
+      n_feasible: the number of feasible quadruples, or -1 where it was not counted.
+      n_quadruples: C(N, 4), every quadruple the proof covers.
+      incumbent: the fitness of the warm start (the previous optimum mapped and its
+        neighbours, ``exact.warm_incumbents``: the best value, or epsilon for the epsilon
+        objective), the floor the proof prunes with from its first box; nan for a cold
+        proof, -inf when no warm candidate is feasible.
+      closing_bound: the largest upper bound of a box the proof never opened (below the
+        optimum: no quadruple there can beat it); -inf when every box was opened.
+      boxes_opened: the boxes of quadruples the proof looked into, of ``n_boxes``.
+      n_boxes: every box of the enumeration.
+      seconds: the proof's wall time.
+    """
+
+    optimum: float
+    n_feasible: int
+    n_quadruples: int
+    incumbent: float
+    closing_bound: float
+    boxes_opened: int
+    n_boxes: int
+    seconds: float
+
+
+def solver_for(solver: str, bucket: int, max_points: int = AUTO_MAX_POINTS) -> str:
+    """The solver a frame of ``bucket`` points gets: ``ga`` or ``exact``.
+
+    >>> solver_for("auto", 256), solver_for("auto", 512), solver_for("ga", 64)
+    ('exact', 'ga', 'ga')
+    """
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown solver {solver!r}; choose one of {SOLVERS}")
+    if solver == "auto":
+        return "exact" if bucket <= max_points else "ga"
+    return solver
+
+
+_warm_incumbents = jax.jit(warm_incumbents, static_argnames=("reach", "mapping"))
+_accessibility = jax.jit(accessibility_closure)
+_travel = jax.jit(lambda points, reference: matched_travel(points, reference)[0])
+
+
+def exact_frame(boundary: Boundary, config: GAConfig, incumbent=None, *, count: bool = True
+                ) -> tuple[SolveResult, Certificate]:
+    """The proven optimum of one frame under ``config``'s feasibility.
+
+    Args:
+      boundary: one (unbatched) boundary.
+      config: the objective, the minimum separation and the robust tolerances to honour.
+      incumbent: (k, 4) candidate quadruples (``exact.warm_incumbents`` of the previous
+        grasp) tried first, so the proof prunes from its first box; the answer does not
+        depend on them.
+      count: also count the feasible quadruples (a proof that only wants the optimum
+        skips it where the kernel can).
+
+    Returns:
+      (the frame's ``SolveResult``, unbatched host values, and its :class:`Certificate`).
+    """
+    kwargs = {"min_separation_mm": config.min_separation_mm, "normal_tolerance_deg": config.normal_tolerance_deg,
+              "slide_tolerance_mm": config.slide_tolerance_mm}
+    if incumbent is not None:
+        kwargs["incumbent"] = np.asarray(incumbent, np.int32).reshape(-1, 4)
+    t0 = time.perf_counter()
+    r = exhaustive(boundary, config.objective, count=count, **kwargs)
+    seconds = time.perf_counter() - t0
+    idx = np.asarray(r.indices, np.int32)
+    pts = np.asarray(boundary.points)[idx]
+    nrm = np.asarray(boundary.normals)[idx]
+    access = bool(_accessibility(boundary, jnp.asarray(idx)))
+    grasp = SolveResult(
+        indices=idx, points=pts, normals=nrm, objective=np.float64(r.objective), value=np.float64(r.value),
+        violations=np.int32(r.violations), feasible=np.bool_(r.feasible), epsilon=np.float64(r.epsilon),
+        robust_margin=np.float64(r.robust_margin), form_closure=np.bool_(r.form_closure),
+        accessibility_closure=np.bool_(access), generations=np.int32(0), stop_reason=np.int32(STOP_PROVEN),
+        refined=np.bool_(False), history=None)
+    n_feasible = r.n_feasible if r.n_feasible is not None else -1
+    incumbent_value = float(r.incumbent_fitness) if incumbent is not None else np.nan
+    return grasp, Certificate(float(r.objective), int(n_feasible), int(r.n_quadruples), incumbent_value,
+                              float(r.closing_bound), int(r.boxes_opened), int(r.n_boxes), seconds)
+
+
+def track_exact(frames: Boundary, config: GAConfig | None = None, *, warm: bool = True, lengths=None,
+                carry: TrackCarry | None = None, mapping: str = "position", count: bool = False
+                ) -> tuple[TrackResult, list[list[Certificate | None]]]:
+    """``regrasp.track`` with the exact solver: every frame's proven optimum.
+
+    Args:
+      frames: (S, T) boundaries on one bucket (``pad_boundaries(..., shape=(S, T))``).
+      config: the feasibility and objective to honour (default ``GAConfig()``).
+      warm: seed each frame's proof with the previous frame's optimum mapped onto it
+        and its neighbours (``exact.warm_incumbents``); the answer is the same, only the
+        time differs.
+      lengths: (S,) frames of each sequence that are real (default all T).
+      carry: the state after an earlier chunk (``TrackResult.carry``).
+      mapping: how the previous optimum is carried onto a new boundary (``position``,
+        ``arclength``).
+      count: also count every frame's feasible quadruples (slower: no pruning).
+
+    Returns:
+      (a ``TrackResult`` of host arrays with leading axes (S, T): ``retried`` False,
+      ``mapped_indices`` the warm start; the certificates, ``[s][t]``, None for padding).
+    """
+    config = GAConfig() if config is None else config
+    if mapping not in MAPPINGS:
+        raise ValueError(f"unknown mapping {mapping!r}; choose one of {MAPPINGS}")
+    n_seq, n_frames = frames.points.shape[:2]
+    lengths = np.full(n_seq, n_frames, np.int32) if lengths is None else np.asarray(lengths, np.int32)
+    carry = initial_carry(frames) if carry is None else carry
+    host = jax.tree_util.tree_map(np.asarray, frames)
+    carried = jax.tree_util.tree_map(np.asarray, carry)
+    grasps, mapped, travel, certs = [], [], [], []
+    next_carry = [jax.tree_util.tree_map(lambda x, s=s: x[s], carried) for s in range(n_seq)]
+    for s in range(n_seq):
+        row_g, row_m, row_t, row_c = [], [], [], []
+        state = next_carry[s]
+        for t in range(n_frames):
+            b = jax.tree_util.tree_map(lambda x, s=s, t=t: x[s, t], host)
+            have_prev = bool(state.have_prev)
+            seeds = np.asarray(_warm_incumbents(state.boundary, state.indices, b, mapping=mapping)) if have_prev else None
+            m = seeds[0] if have_prev else np.zeros(4, np.int32)  # row 0: the previous grasp mapped
+            if t < lengths[s]:
+                grasp, cert = exact_frame(b, config, seeds if warm else None, count=count)
+                tr = np.asarray(_travel(grasp.points, state.points)) if have_prev else np.zeros(4)
+                state = TrackCarry(b, grasp.indices, grasp.points, np.bool_(True))
+            else:  # padding: the last real frame's answer, not a frame
+                grasp, cert, tr = row_g[-1] if row_g else _empty(b), None, np.zeros(4)
+            row_g.append(grasp)
+            row_m.append(m)
+            row_t.append(tr)
+            row_c.append(cert)
+        next_carry[s] = state
+        grasps.append(row_g)
+        mapped.append(row_m)
+        travel.append(row_t)
+        certs.append(row_c)
+    stacked = SolveResult(*(None if f == "history" else np.stack([np.stack([getattr(g, f) for g in row])
+                                                                  for row in grasps])
+                            for f in SolveResult._fields))
+    travel_arr = np.asarray(travel, np.float64)
+    valid = np.arange(n_frames)[None, :] < lengths[:, None]
+    new_carry = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *next_carry)
+    result = TrackResult(grasp=stacked, travel=travel_arr, total_travel=travel_arr.sum(-1),
+                         mapped_indices=np.asarray(mapped, np.int32), valid=valid, carry=new_carry,
+                         retried=np.zeros((n_seq, n_frames), bool))
+    return result, certs
+
+
+def _empty(b: Boundary) -> SolveResult:
+    """A placeholder answer for a padded slot before any real frame (never recorded)."""
+    z4 = np.zeros(4, np.int32)
+    return SolveResult(z4, np.zeros((4, 2)), np.zeros((4, 2)), np.float64(0), np.float64(0), np.int32(0),
+                       np.bool_(False), np.float64(0), np.float64(0), np.bool_(False), np.bool_(False), np.int32(0),
+                       np.int32(STOP_PROVEN), np.bool_(False), None)
