@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+from pathlib import Path
 
 import pytest
 
@@ -308,3 +309,46 @@ def test_structure_groups_and_a_folder_of_frames(tmp_path):
     assert {r["shape"] for r in rows} == {f"recordings:frames/{i:05d}" for i in range(3)}
     assert len(summary["groups"]) == len({c.structure() for c in spec.configurations()})
     assert all(r["optimum"] is None and r["gap"] is None for r in rows)  # gap is off for recordings
+
+
+_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (_DATA / "ctc-u373").exists() or not (_DATA / "mpeg7").exists(),
+                    reason="the real data (../shared/data: ctc-u373, mpeg7) is not on this machine")
+def test_dataset_reader_sources(tmp_path):
+    """The ctc, masks and mpeg7 sources through the command: every shape of each source
+    gets its rows, ids say the source."""
+    text = f"""
+[sweep]
+base = "paper"
+seeds = 1
+gap = false
+[ga]
+max_generations = 40
+stall_generations = 10
+[grid]
+mutation_rate = [0.12, 0.3]
+[[shapes]]
+source = "ctc"
+count = 3
+data_dir = "{_DATA}"
+[[shapes]]
+source = "masks"
+path = "{_DATA / 'ctc-u373' / 'masks_02_ST_cell3_crop128'}"
+object = "dark"
+count = 2
+[[shapes]]
+source = "mpeg7"
+classes = ["apple"]
+count = 2
+resample_mm = 3.0
+data_dir = "{_DATA}"
+"""
+    path = _write(tmp_path, text)
+    assert _sweep(path, tmp_path / "out") == 0
+    rows = _rows(tmp_path / "out")
+    sources = sorted({r["shape"].split(":")[0] for r in rows})
+    assert sources == ["ctc", "masks", "mpeg7"]
+    assert len(rows) == 2 * (3 + 2 + 2) and all(r["points"] >= 4 for r in rows)
