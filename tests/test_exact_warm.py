@@ -61,9 +61,9 @@ def rectangle(w=40, h=24, step=4):
 
 @pytest.fixture(scope="module")
 def sequences():
-    """The synthetic suite's 20 sequences, 3 frames each (4 mm spacing: 40-90 points), one
-    bucket: 60 shapes."""
-    suite = synthetic_suite(0, n_sequences=20, frames=3, spacing_mm=4.0)
+    """8 of the synthetic suite's sequences, 3 frames each (4 mm spacing: 40-90 points), one
+    bucket: 24 shapes (experiments/certified.py checks every frame of the whole suite)."""
+    suite = synthetic_suite(0, n_sequences=8, frames=3, spacing_mm=4.0)
     return [[Boundary.from_points(p).repad(128) for p in seq] for seq in suite.sequences]
 
 
@@ -197,12 +197,11 @@ def run_sequences(sequences, **kw):
 @pytest.mark.parametrize("kw", [
     {},
     {"min_separation_mm": 8.0},
-    {"objective": "epsilon"},
     {"normal_tolerance_deg": 3.0, "slide_tolerance_mm": 0.5},
     {"objective": "epsilon", "min_separation_mm": 4.0, "normal_tolerance_deg": 3.0, "slide_tolerance_mm": 0.5},
-], ids=["paper", "separation", "epsilon", "robust", "epsilon-robust-separation"])
+], ids=["paper", "separation", "robust", "epsilon-robust-separation"])
 def test_warm_equals_cold_on_the_synthetic_suite(sequences, kw):
-    assert run_sequences(sequences, **kw) == 40
+    assert run_sequences(sequences, **kw) == 16
 
 
 @pytest.mark.slow
@@ -288,9 +287,9 @@ def recorded_sequence(frames: int = 6):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kw", [{}, {"objective": "epsilon", "min_separation_mm": 5.0},
-                                {"normal_tolerance_deg": 3.0, "slide_tolerance_mm": 0.5}],
-                         ids=["paper", "epsilon-separation", "robust"])
+@pytest.mark.parametrize("kw", [{}, {"objective": "epsilon", "min_separation_mm": 5.0, "normal_tolerance_deg": 3.0,
+                                     "slide_tolerance_mm": 0.5}],
+                         ids=["paper", "epsilon-robust-separation"])
 def test_warm_equals_cold_on_recorded_frames(kw):
     seq = recorded_sequence()
     assert len(seq) >= 5
