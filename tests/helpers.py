@@ -14,6 +14,24 @@ TINY_TOML = ('[ga]\nstall_generations = 50\nmax_generations = 200\npolish = "non
              "[track]\nwarm_stall_generations = 20\n")
 
 
+#: A tiny sweep: 2 configurations x 6 small shapes x 2 seeds = 24 rows, short GA runs.
+TINY_SWEEP = """
+[sweep]
+base = "paper"
+seeds = 2
+gap = false
+[ga]
+max_generations = 60
+stall_generations = 20
+[grid]
+crossover_rate = [0.8, 1.0]
+[[shapes]]
+source = "synthetic"
+count = 6
+spacing_mm = 4.0
+"""
+
+
 def image_folder(path: Path, imgs, start: int = 0) -> Path:
     """Write frames as ``tNNN.png`` into ``path`` (created); returns ``path``."""
     path.mkdir(parents=True, exist_ok=True)

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
-from helpers import TINY_TOML, image_folder, records
+from helpers import TINY_SWEEP, TINY_TOML, image_folder, records
 
 from jaxgrasp.configs import load_config
 from jaxgrasp.pipeline import TrackOptions, run_tracking
@@ -83,22 +83,8 @@ def test_track_on_ray_writes_what_a_local_run_writes(tmp_path):
 
 
 #: Two configurations of two structures (two groups, two compiles) x 6 shapes x 2 seeds.
-SWEEP = """
-[sweep]
-base = "paper"
-seeds = 2
-gap = false
-[ga]
-max_generations = 60
-stall_generations = 20
-[grid]
-crossover_rate = [0.8, 1.0]
-elitism = ["paper", "gordy"]
-[[shapes]]
-source = "synthetic"
-count = 6
-spacing_mm = 4.0
-"""
+SWEEP = TINY_SWEEP.replace("crossover_rate = [0.8, 1.0]\n", 'crossover_rate = [0.8, 1.0]\nelitism = ["paper", "gordy"]\n')
+assert SWEEP != TINY_SWEEP
 
 
 def test_sweep_on_ray_writes_the_rows_of_a_local_sweep(tmp_path):

@@ -8,6 +8,7 @@ import signal
 from pathlib import Path
 
 import pytest
+from helpers import TINY_SWEEP as TINY  # tests/helpers.py
 
 from jaxgrasp import cli
 from jaxgrasp.ga import GAConfig
@@ -16,22 +17,6 @@ from jaxgrasp.sweep import backend as sweep_backend
 from jaxgrasp.sweep.shapes import load_shapes
 from jaxgrasp.sweep.table import iter_lines
 
-#: A tiny sweep: 2 configurations x 6 small shapes x 2 seeds = 24 rows, short GA runs.
-TINY = """
-[sweep]
-base = "paper"
-seeds = 2
-gap = false
-[ga]
-max_generations = 60
-stall_generations = 20
-[grid]
-crossover_rate = [0.8, 1.0]
-[[shapes]]
-source = "synthetic"
-count = 6
-spacing_mm = 4.0
-"""
 N_ROWS = 24
 
 

@@ -4,6 +4,7 @@
     triples   the triple cache: every test of a quadruple as a function of its triples
     boxes     one box of quadruples: counted, scanned for its best, or evaluated exactly
     search    ``exhaustive``: the enumeration as one compiled program (``prove``), and its API
+    result    ``ExhaustiveResult``, and the program's outputs packed for one host transfer
     batch     ``exhaustive_batch``: many frames in one program, over devices; ``warm_incumbents``
 
 :func:`exhaustive` enumerates every grasp i < j < k < l of a boundary with N points inside
@@ -95,6 +96,7 @@ from .batch import (
                      exhaustive_batch_program,
                      warm_incumbents,
 )
+from .result import ExhaustiveResult
 from .search import (
                      DEFAULT_TILE,
                      INCUMBENT_ROWS,
@@ -103,7 +105,6 @@ from .search import (
                      MAX_TABLE_BYTES,
                      MAX_TILE,
                      OBJECTIVES,
-                     ExhaustiveResult,
                      exhaustive,
                      exhaustive_program,
                      incumbent_floor,

@@ -75,8 +75,8 @@ class RecordingRun:
         self.annotated = None
         if opts.annotate:
             with writing(out / "annotated"):
-                self.annotated = AnnotatedWriter(out, fps=opts.fps or recording.fps or 10.0, pngs=opts.pngs,
-                                                 clear=not opts.resume)
+                # (a fresh run's old PNGs went with clear_outputs above)
+                self.annotated = AnnotatedWriter(out, fps=opts.fps or recording.fps or 10.0, pngs=opts.pngs)
         self.frames = iter_recording(recording)
         self.done = False
         self.first_shape = None
