@@ -21,13 +21,13 @@ import numpy as np
 
 from .boundary import Boundary
 from .closure import accessibility_closure
-from .exact import exhaustive, warm_incumbents
+from .exact import DEFAULT_TILE, exhaustive, warm_incumbents
 from .ga import GAConfig, SolveResult
 from .ga.config import STOP_PROVEN
 from .ga.fitness import matched_travel
 from .regrasp import MAPPINGS, TrackCarry, TrackResult, initial_carry
 
-__all__ = ["AUTO_MAX_POINTS", "SOLVERS", "Certificate", "exact_frame", "solver_for", "track_exact"]
+__all__ = ["AUTO_MAX_POINTS", "SOLVERS", "Certificate", "exact_frame", "exact_tile", "solver_for", "track_exact"]
 
 #: The solvers a grasp can be planned with.
 SOLVERS = ("ga", "exact", "auto")
@@ -77,6 +77,24 @@ def solver_for(solver: str, bucket: int, max_points: int = AUTO_MAX_POINTS) -> s
     return solver
 
 
+#: Robust proofs of buckets up to this many points run on tiles of ``ROBUST_SMALL_TILE``:
+#: a robust box costs more than a plain one (its faces), so smaller boxes pay while there
+#: are few of them (docs/performance.md, "Certified tracking": 2x on 100x100 frames).
+ROBUST_SMALL_BUCKET = 192
+ROBUST_SMALL_TILE = 8
+
+
+def exact_tile(bucket: int, config: GAConfig) -> int:
+    """The tile ``exact_frame`` proves a frame of ``bucket`` points with (any tile gives the
+    same answer; only the time differs).
+
+    >>> exact_tile(192, GAConfig()), exact_tile(256, GAConfig()), exact_tile(192, GAConfig.paper())
+    (8, 16, 16)
+    """
+    robust = config.normal_tolerance_deg > 0 or config.slide_tolerance_mm > 0
+    return ROBUST_SMALL_TILE if robust and bucket <= ROBUST_SMALL_BUCKET else DEFAULT_TILE
+
+
 _warm_incumbents = jax.jit(warm_incumbents, static_argnames=("reach", "mapping"))
 _accessibility = jax.jit(accessibility_closure)
 _travel = jax.jit(lambda points, reference: matched_travel(points, reference)[0])
@@ -103,7 +121,7 @@ def exact_frame(boundary: Boundary, config: GAConfig, incumbent=None, *, count: 
     if incumbent is not None:
         kwargs["incumbent"] = np.asarray(incumbent, np.int32).reshape(-1, 4)
     t0 = time.perf_counter()
-    r = exhaustive(boundary, config.objective, count=count, **kwargs)
+    r = exhaustive(boundary, config.objective, count=count, tile=exact_tile(boundary.bucket, config), **kwargs)
     seconds = time.perf_counter() - t0
     idx = np.asarray(r.indices, np.int32)
     pts = np.asarray(boundary.points)[idx]

@@ -3,6 +3,8 @@
     tiles     colex ranks of tile multisets (the boxes and the triples), 64-bit counts
     triples   the triple cache: every test of a quadruple as a function of its triples
     boxes     one box of quadruples: counted, scanned for its best, or evaluated exactly
+    robust    robust closure box by box: the face filter, and the bounds that rank a frame
+              where nothing is feasible
     search    ``exhaustive``: the enumeration as one compiled program (``prove``), and its API
     result    ``ExhaustiveResult``, and the program's outputs packed for one host transfer
     batch     ``exhaustive_batch``: many frames in one program, over devices; ``warm_incumbents``
@@ -85,6 +87,18 @@ counts the paper objective also needs no triple cache (its bound is per tile): e
 box computes its four tile triples' codes. ``exhaustive_batch`` proves many frames of a
 bucket in one program (``lax.map`` over frames, so each keeps its own branch and bound),
 split over devices as ``ga.solve_batch`` is.
+
+Robust closure (``robust``): a closed quadruple is robust when its smallest face distance
+exceeds the largest eta of its four contacts, which every box with a closed quadruple must
+test quadruple by quadruple. Each face must then also exceed the eta of its own three
+points: an opened box's four triples with the sign bits of the faces that do not cleared
+are counted first, and a box whose count is 0 holds no robust quadruple and is not scanned.
+A frame where nothing is feasible ranks its grasps by the GA's fitness, in which a closed
+grasp short of the margin is one violation less 0.9 r^2 / (1 + r^2), r = epsilon / eta:
+while nothing is feasible each box with a closed quadruple records the largest r among them
+(its dense scan), and the exact ranking visits the boxes in decreasing order of the fitness
+that bounds, stopping below the list (boxes without a closed quadruple bound it by -1e20,
+one violation; with none anywhere every box is ranked, as without robust closure).
 
 Memory: the triple cache holds about C(N/T + 2, 3) (T^3 + 12 T^2) bytes, the box tables
 about 40 bytes a box (43 MB in all for a 512-point bucket, 342 MB for 1024, the largest

@@ -31,6 +31,7 @@ from .boxes import (
     paper_bounds,
 )
 from .result import ExhaustiveResult, pack_outputs, result_fields, unpack_outputs
+from .robust import face_eta, fallback_bound, near_bound, robust_codes, triple_ratio
 from .tiles import add_count, binomials, colex_decode, rank3
 from .triples import (
     CACHE_CHUNK,
@@ -244,37 +245,71 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     face_tensors = partial(triple_tensors, pts, tile=tile, rho=rho, count=count_n, min_sep2=min_sep2,
                            flat_tol=flat_tol, objective="epsilon")
 
-    def robust_ok(box):
-        """Robust closure of every quadruple of a box, (l, i, j, k): its smallest face
-        distance (the epsilon of a closed one) beyond the largest eta of its contacts."""
+    def box_faces(box, needed):
+        """Robust: the four face-distance tensors of a box's triples (``triple_tensors``
+        with the epsilon part: their codes are the same), computed only where ``needed``."""
         i, j, k, l = box
-        faces = lambda: [face_tensors(t).part for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))]
-        e3, e2, e1, e0 = materialized(faces, i >= 0)
+        four = lambda: [face_tensors(t) for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))]
+        return jax.lax.cond(needed, four, lambda: jax.tree_util.tree_map(
+            lambda a: jnp.zeros(a.shape, a.dtype), jax.eval_shape(four)))
+
+    def extremes(box, faces):
+        """(smallest face distance, largest eta of the contacts) of every quadruple of a
+        box, (l, i, j, k): robust closure is the first beyond the second."""
+        e3, e2, e1, e0 = (f.part for f in faces)
         smallest = jnp.minimum(jnp.minimum(e0[:, None, :, :], e1[:, :, None, :]),
                                jnp.minimum(e2[:, :, :, None], jnp.transpose(e3, (1, 2, 0))[None]))
         sl = lambda t: jax.lax.dynamic_slice_in_dim(eta, t * tile, tile)
         hi, hj, hk, h_l = (sl(t) for t in box)
         largest = jnp.maximum(jnp.maximum(hi[None, :, None, None], hj[None, None, :, None]),
                               jnp.maximum(hk[None, None, None, :], h_l[:, None, None, None]))
+        return smallest, largest
+
+    def robust_ok(box, faces):
+        """Robust closure of every quadruple of a box, (l, i, j, k)."""
+        smallest, largest = extremes(box, faces)
         return smallest > largest
 
-    def box_cache(box, rk):
+    def closed_ratio(c, rk, box, faces):
+        """The largest epsilon / eta of the closed quadruples of a box the dense path
+        decides (no collinearity bit): what bounds their fitness when none is feasible."""
+        closed, _ = dense_box(c, rk, box, key_parts)
+        smallest, largest = extremes(box, faces)
+        ratio = jnp.transpose(smallest / jnp.where(largest > 0, largest, 1.0), (1, 2, 3, 0))
+        return float_max(jnp.where(closed, ratio, -jnp.inf))
+
+    def robust_filter(box, faces):
+        """Robust: (the count of the box's quadruples whose every face passes its own
+        points' eta, 0 only if none is robust; the bound on their epsilon / eta)."""
+        i, j, k, l = box
+        tris = ((i, j, k), (i, j, l), (i, k, l), (j, k, l))
+        eta3 = [face_eta(eta, t, tile) for t in tris]
+        codes = jnp.stack([robust_codes(f.code, f.part, e) for f, e in zip(faces, eta3)])
+        n_robust, _ = count_box(TripleCache(codes, jax.vmap(pack_codes)(codes), jnp.zeros((4,), f32)),
+                                jnp.arange(4, dtype=jnp.int32))
+        return n_robust, near_bound([triple_ratio(f.code, f.part, e) for f, e in zip(faces, eta3)])
+
+    def box_cache(box, rk, faces=None):
         """(cache, ranks) holding a box's four tile triples: the shared cache, or (lazy)
-        the four computed now, the same ``triple_tensors`` as ``build_cache`` computes."""
+        the four computed now, the same ``triple_tensors`` as ``build_cache`` computes (or
+        the codes of the robust ``faces``, the same codes)."""
         if not lazy:
             return cache, rk
         i, j, k, l = box
 
         def four():
-            codes = jnp.stack([tensors(t).code for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))])
+            if faces is not None:
+                codes = jnp.stack([f.code for f in faces])
+            else:
+                codes = jnp.stack([tensors(t).code for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))])
             return TripleCache(codes, jax.vmap(pack_codes)(codes), jnp.zeros((4,), f32))
 
         return materialized(four, i >= 0), jnp.arange(4, dtype=jnp.int32)
 
-    def dense(c, rk, box):
+    def dense(c, rk, box, faces=None):
         feasible, key = dense_box(c, rk, box, key_parts)
         if robust:
-            feasible = feasible & jnp.transpose(robust_ok(box), (1, 2, 3, 0))
+            feasible = feasible & jnp.transpose(robust_ok(box, faces), (1, 2, 3, 0))
         return feasible, key
 
     def exact(box):
@@ -312,11 +347,24 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
         return carry[6][-1] >= carry[1]
 
     def visit(carry):
-        b, floor, lo, hi, n_exact, n_dense, best_keys, best_idx, restarts, order = carry
+        b, floor, lo, hi, n_exact, n_dense, best_keys, best_idx, restarts, order, near = carry
         rank = order[b]
         box = boxes[rank]
-        c, rk = box_cache(box, ranks[rank])
+        faces = None
+        if robust and lazy:  # the faces' codes are the lazy codes
+            faces = box_faces(box, box[0] >= 0)
+        c, rk = box_cache(box, ranks[rank], faces)
         n, unsure = count_box(c, rk)
+        if robust:
+            if not lazy:
+                faces = box_faces(box, (n > 0) | unsure)
+            n_robust, loose = robust_filter(box, faces)
+            # while nothing is feasible, the box's tight bound for the fallback (its dense
+            # scan decides every closed quadruple unless one is maybe collinear)
+            tight = lambda _: jax.lax.cond(jnp.isfinite(best_keys[0]) | jnp.isfinite(floor) | unsure, lambda _: loose,
+                                           lambda _: closed_ratio(c, rk, box, faces), None)
+            near = near.at[rank].set(jax.lax.cond((n > 0) | unsure, tight, lambda _: -jnp.inf * jnp.ones((), f32),
+                                                  None))
         if exact_only:
             unsure = jnp.bool_(True)
         thr = jnp.maximum(best_keys[-1], floor)
@@ -328,12 +376,13 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
 
         def quick(_):
             def scan(_):
-                f, k = dense(c, rk, box)
+                f, k = dense(c, rk, box, faces)
                 bk, bidx = offer(f, k, box, best_keys, best_idx)
                 return jnp.sum(f, dtype=jnp.int32) if robust else n, bk, bidx, jnp.int32(1)
 
-            # robust: the bits count closed quadruples, the dense pass the robust ones
-            hopeful = (n > 0) & ((bound[rank] >= thr) | scan_all)
+            # robust: the bits count closed quadruples, the dense pass the robust ones (of
+            # the boxes where the faces allow one)
+            hopeful = ((n_robust if robust else n) > 0) & ((bound[rank] >= thr) | scan_all)
             return jax.lax.cond(hopeful, scan, lambda _: (jnp.int32(0) if robust else n, best_keys, best_idx,
                                                           jnp.int32(0)), None)
 
@@ -342,20 +391,23 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
         if not count and head < n_boxes_max:  # the head is used up: sort all (once)
             order = jax.lax.cond(b + 1 == head, lambda o: full_order(), lambda o: o, order)
         return (b + 1, floor, lo, hi, n_exact + unsure.astype(jnp.int32), n_dense + used, best_keys, best_idx,
-                restarts, order)
+                restarts, order, near)
 
     best_init = (jnp.full((top_k,), -jnp.inf, f32), jnp.full((top_k, 4), big, jnp.int32))
 
     def restart(carry):
         """The floor was not confirmed (q < phi): the search again from scratch without it."""
         return (jnp.int32(0), jnp.float32(-jnp.inf), jnp.uint32(0), jnp.uint32(0), jnp.int32(0), jnp.int32(0),
-                *best_init, carry[8] + 1, carry[9])
+                *best_init, carry[8] + 1, carry[9], carry[10])
 
+    # robust: each visited box's bound on epsilon / eta (robust.near_bound), for a frame
+    # where nothing is feasible
+    near0 = jnp.full((n_boxes_max if robust else 1,), -jnp.inf, f32)
     init = (jnp.int32(0), floor0, jnp.uint32(0), jnp.uint32(0), jnp.int32(0), jnp.int32(0), *best_init,
-            jnp.int32(0), order0)
+            jnp.int32(0), order0, near0)
     carry = jax.lax.while_loop(lambda c: ~(stop(c) & certified(c)),
                                lambda c: jax.lax.cond(stop(c), restart, visit, c), init)
-    n_opened, floor, lo, hi, n_exact, n_dense, best_keys, best_idx, restarts, order = carry
+    n_opened, floor, lo, hi, n_exact, n_dense, best_keys, best_idx, restarts, order, near = carry
     closing = jnp.where(n_opened < n_boxes, bound[order[jnp.minimum(n_opened, n_boxes_max - 1)]], -jnp.inf)
     any_feasible = ((lo > 0) | (hi > 0)) if count else jnp.isfinite(best_keys[0])
 
@@ -387,11 +439,13 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
                 f, k = fk
                 return jnp.sum(f & (k >= threshold), dtype=jnp.int32)
 
+            def scan_within(_):
+                return within(dense(cache, rk, box, box_faces(box, box[0] >= 0) if robust else None))
+
             if objective == "epsilon" and not robust:
                 fast = lambda _: n
             else:
-                fast = lambda _: jax.lax.cond(n > 0, lambda _: within(dense(cache, rk, box)), lambda _: jnp.int32(0),
-                                              None)
+                fast = lambda _: jax.lax.cond(n > 0, scan_within, lambda _: jnp.int32(0), None)
             c = jax.lax.cond(unsure, lambda _: within(exact(box)), fast, None)
             lo2, hi2 = add_count(lo2, hi2, c)
             return b + 1, lo2, hi2
@@ -402,16 +456,29 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
         n_pass2 = jnp.int32(0)
         n_feasible = n_within = (jnp.uint32(0xFFFFFFFF), jnp.uint32(0xFFFFFFFF))  # -1: not counted
 
-    # ---------------- nothing feasible: rank all by violations (exact, slow)
-    def rank_all(_):
-        def body3(b, carry):
-            bk, bidx = carry
-            box = boxes[b]
-            valid, key = exact_box(boundary, box, tile, count_n, min_sep, objective, rank_all=True,
-                                   robust=robust_tol)
-            return offer(valid, key, box, bk, bidx)
+    # ---------------- nothing feasible: rank by violations (exact, slow), every box, or
+    # (robust) the boxes in decreasing order of their bound on the fitness until it falls
+    # below the list (every box was visited in pass 1, so each has its ``near`` bound)
+    def ranked(box, carry):
+        valid, key = exact_box(boundary, box, tile, count_n, min_sep, objective, rank_all=True, robust=robust_tol)
+        return offer(valid, key, box, *carry)
 
-        return jax.lax.fori_loop(0, n_boxes, body3, best_init)
+    def rank_all(_):
+        if not robust:
+            return jax.lax.fori_loop(0, n_boxes, lambda b, c: ranked(boxes[b], c), best_init)
+        fit = jnp.where(live_box, fallback_bound(near), -jnp.inf)
+        order3 = jnp.argsort(-fit, stable=True).astype(jnp.int32)
+        at = lambda b: order3[jnp.minimum(b, n_boxes_max - 1)]
+
+        def cond3(carry):
+            b, bk, _ = carry
+            return (b < n_boxes) & (fit[at(b)] >= bk[-1])
+
+        def body3(carry):
+            b, bk, bidx = carry
+            return (b + 1, *ranked(boxes[at(b)], (bk, bidx)))
+
+        return jax.lax.while_loop(cond3, body3, (jnp.int32(0), *best_init))[1:]
 
     best_keys, best_idx = jax.lax.cond(any_feasible, lambda _: (best_keys, best_idx), rank_all, None)
     best_idx = jnp.where(jnp.isfinite(best_keys)[:, None], best_idx, -1)
