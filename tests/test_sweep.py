@@ -1,5 +1,6 @@
 """``jaxgrasp sweep``: bad sweep files, a tiny sweep end to end, rows that do not depend on
-the chunking, interrupt and resume, refused reruns, the exhaustive gap."""
+the chunking, interrupt and resume, refused reruns, the exhaustive gap, the solver key
+(GA rows and proven rows in one sweep)."""
 from __future__ import annotations
 
 import json
@@ -72,6 +73,16 @@ BAD = [
     ("[grid]\ncrossover_rate = [0.5, 0.5]\n", "[grid] crossover_rate", "repeated"),
     ("[ga]\ncrossover_rate = 0.5\n[grid]\ncrossover_rate = [0.5]\n", "[grid] crossover_rate", "also given in [ga]"),
     ("[sweep\n", "", "not valid TOML"),
+    ('[sweep]\nsolver = "exhaustive"\n', "[sweep] solver", "not one of"),
+    ('[grid]\nsolver = ["ga", "fast"]\n', "[grid] solver", "not one of"),
+    ('[grid]\nsolver = "exact"\n', "[grid] solver", "wrong type"),
+    ("[ga]\nsolver = 1\n", "[ga] solver", "wrong type"),
+    ('[grid]\nsolver = ["ga", "ga"]\n', "[grid] solver", "repeated"),
+    ('[sweep]\nsolver = "exact"\n[ga]\nsolver = "ga"\n', "[ga] solver", "also given in [sweep]"),
+    ('[sweep]\nsolver = "exact"\n[grid]\nsolver = ["ga"]\n', "[grid] solver", "also given in [sweep]"),
+    ('[ga]\nsolver = "exact"\n[grid]\nsolver = ["ga"]\n', "[grid] solver", "also given in [ga]"),
+    ('[sweep]\nmode = "random"\nsamples = 2\n[random]\nsolver = {min = "ga", max = "exact"}\n', "[random] solver",
+     "wrong type"),
 ]
 
 
@@ -337,3 +348,150 @@ data_dir = "{_DATA}"
     sources = sorted({r["shape"].split(":")[0] for r in rows})
     assert sources == ["ctc", "masks", "mpeg7"]
     assert len(rows) == 2 * (3 + 2 + 2) and all(r["points"] >= 4 for r in rows)
+
+
+# ============================================================================ solver
+#: The tiny sweep, every configuration once with the GA and once proved, with the gap:
+#: 4 configurations x 6 shapes x 2 seeds = 48 rows, one GA chunk and one proof chunk.
+MIXED = TINY.replace("gap = false", "gap = true").replace(
+    "crossover_rate = [0.8, 1.0]\n", 'crossover_rate = [0.8, 1.0]\nsolver = ["ga", "exact"]\n')
+CERTIFICATE = ("n_feasible", "closing_bound", "boxes_opened")
+
+
+@pytest.fixture(scope="module")
+def mixed(tmp_path_factory):
+    """The mixed sweep in one chunk a group: (folder, rows by key)."""
+    d = tmp_path_factory.mktemp("sweep_mixed")
+    assert _sweep(_write(d, MIXED), d / "out", "--chunk", "100") == 0
+    return d / "out", _by_key(_rows(d / "out"))
+
+
+def test_solver_key_fixed_or_varied():
+    from jaxgrasp.certified import SOLVERS
+    from jaxgrasp.sweep.spec import SOLVERS as SPEC_SOLVERS
+
+    assert SPEC_SOLVERS == SOLVERS  # the spec's copy (no JAX there) is the solvers' own list
+    plain = parse_spec({"grid": {"crossover_rate": [0.8, 1.0]}})
+    assert plain.solvers() == ["ga", "ga"] and "solver" not in json.dumps(plain.data)  # an older file's identity
+    for table in ("sweep", "ga"):
+        fixed = parse_spec({table: {"solver": "exact"}, "grid": {"crossover_rate": [0.8, 1.0]}})
+        assert fixed.solvers() == ["exact", "exact"] and fixed.configurations() == plain.configurations()
+        assert fixed.changes() == plain.changes() and fixed.digest() != plain.digest()
+    grid = parse_spec({"grid": {"crossover_rate": [0.8, 1.0], "solver": ["ga", "auto"]}})
+    assert grid.solvers() == ["ga", "auto", "ga", "auto"]
+    assert grid.changes()[1] == {"crossover_rate": 0.8, "solver": "auto"}
+    assert [c.crossover_rate for c in grid.configurations()] == [0.8, 0.8, 1.0, 1.0]
+    drawn = parse_spec({"sweep": {"mode": "random", "samples": 6}, "random": {"solver": ["ga", "exact"]}})
+    assert set(drawn.solvers()) <= {"ga", "exact"} and drawn.solvers() == drawn.solvers()
+
+
+def test_auto_resolves_by_bucket(tmp_path, capsys):
+    from jaxgrasp.certified import AUTO_MAX_POINTS, solver_for
+
+    shapes_toml = ('[[shapes]]\nsource = "synthetic"\ncount = 2\nspacing_mm = 4.0\n'
+                   '[[shapes]]\nsource = "synthetic"\nname = "big"\ncount = 1\nspacing_mm = 4.0\nbucket = {big}\n')
+    big = AUTO_MAX_POINTS + 64  # a multiple of 64 beyond what auto proves
+    spec = load_spec(str(_write(tmp_path, '[sweep]\nsolver = "auto"\nseeds = 2\n' + shapes_toml.format(big=big))))
+    shapes = load_shapes(spec.shapes)
+    plan = make_plan(spec, shapes)
+    assert sorted((g.solver, g.bucket) for g in plan.groups) == [("exact", 128), ("ga", big)]
+    assert all(t.solver == solver_for("auto", t.bucket) for t in plan.tasks)
+    exact = next(t for t in plan.tasks if t.solver == "exact")
+    assert exact.frames == 2 and len(exact.rows) == 4  # each shape proved once for its 2 seeds
+    # "exact" on a bucket the exact solver does not take: refused before anything runs
+    path = _write(tmp_path, '[sweep]\nsolver = "exact"\n' + shapes_toml.format(big=1088), "big.toml")
+    assert _sweep(path, tmp_path / "out") == 2
+    err = capsys.readouterr().err
+    assert "[sweep] solver" in err and "1088" in err and "'auto'" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_mixed_sweep_proves_the_exact_rows(mixed):
+    out, rows = mixed
+    assert len(rows) == 48
+    optima = {o["shape"]: o for o in iter_lines(out / "optima.jsonl")}
+    exact = [r for r in rows.values() if r["solver"] == "exact"]
+    ga = [r for r in rows.values() if r["solver"] == "ga"]
+    assert {r["config"] for r in exact} == {1, 3} and {r["config"] for r in ga} == {0, 2} and len(exact) == 24
+    for r in exact:
+        assert r["gap"] == 0 and r["score"] == r["optimum"] and r["feasible"]  # the optimum, to the bit
+        assert r["indices"] == optima[r["shape"]]["indices"]
+        assert (r["generations"], r["stop_reason"], r["evaluations"], r["n_feasible"]) == (0, "proven", 0, -1)
+        assert r["boxes_opened"] >= 1 and (r["closing_bound"] is None or r["closing_bound"] < r["score"])
+    by_shape = {}
+    for r in _rows(out):  # the same proof (and its time) for every seed and both configurations
+        if r["solver"] == "exact":
+            by_shape.setdefault(r["shape"], set()).add((tuple(r["indices"]), r["score"], r["seconds"]))
+    assert all(len(v) == 1 for v in by_shape.values())
+    assert all(r["generations"] > 0 and all(r[k] is None for k in CERTIFICATE) for r in ga)
+    assert all(r["gap"] >= 0 for r in ga)
+    chunks = list(iter_lines(out / "chunks.jsonl"))
+    assert [(c["solver"], c["rows"]) for c in chunks] == [("ga", 24), ("exact", 24)] and chunks[1]["proofs"] == 6
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["quality"] == "gap" and summary["proof_seconds"] > 0 and summary["solve_seconds"] > 0
+    assert [e["solvers"] for e in summary["configs"]] == [["ga"], ["exact"], ["ga"], ["exact"]]
+    assert set(summary["best_by_quality"][:2]) == {1, 3}  # the proofs: gap 0
+    assert [g["solver"] for g in summary["groups"]] == ["ga", "exact"]
+    assert len((out / "rows.csv").read_text().splitlines()) == 49
+
+
+def test_mixed_sweep_figures(mixed):
+    pytest.importorskip("matplotlib")
+    from jaxgrasp.sweep import figures
+
+    out, _ = mixed
+    rows = list(iter_lines(out / "rows.jsonl"))
+    assert figures.swept_params(rows) == ["crossover_rate", "solver"]
+    points = {p["config"]: p for p in figures.tradeoff_data(rows)["points"]}
+    assert sorted(points) == [0, 1, 2, 3] and points[1]["y"] == points[3]["y"] == 1.0
+    panel = figures.gap_data(rows)["params"]["solver"]
+    assert panel["values"] == ["exact", "ga"] and panel["median"][0] == 0 and panel["n"] == [24, 24]
+    assert (out / "tradeoff.png").exists() and (out / "gaps.png").exists()
+
+
+def test_resume_of_a_mixed_sweep(mixed, tmp_path):
+    import shutil
+
+    ref, rows = mixed
+    out = tmp_path / "out"
+    shutil.copytree(ref, out)
+    lines = (out / "rows.jsonl").read_text().splitlines()
+    kept = [line for i, line in enumerate(lines) if i % 3]  # GA rows and single seeds of proofs gone
+    (out / "rows.jsonl").write_text("".join(line + "\n" for line in kept))
+    assert _sweep(_write(tmp_path, MIXED), out, "--resume", "--chunk", "100") == 0
+    again = _rows(out)
+    assert len(again) == 48 and _by_key(again) == rows  # every row once, the same rows
+    new = list(iter_lines(out / "chunks.jsonl"))[2:]
+    assert [c["solver"] for c in new] == ["ga", "exact"] and sum(c["rows"] for c in new) == 16
+
+
+def test_resume_of_a_sweep_written_before_the_solver_key(reference, tmp_path):
+    import shutil
+
+    ref, rows = reference
+    out = tmp_path / "out"
+    shutil.copytree(ref, out)
+    old = [{k: v for k, v in r.items() if k not in ("solver", *CERTIFICATE)} for r in _rows(out)[:10]]
+    (out / "rows.jsonl").write_text("".join(json.dumps(r) + "\n" for r in old))
+    assert _sweep(_write(tmp_path, TINY), out, "--resume", "--chunk", "100") == 0
+    assert _by_key(_rows(out), drop=("seconds", "solver", *CERTIFICATE)) == _by_key(
+        rows.values(), drop=("seconds", "solver", *CERTIFICATE))
+    import csv
+
+    with open(out / "rows.csv", newline="") as fh:
+        assert {r["solver"] for r in csv.DictReader(fh)} == {"ga"}  # an older row is a GA row
+
+
+@pytest.mark.slow
+def test_exact_rows_do_not_depend_on_chunking(mixed, tmp_path):
+    text = TINY.replace("[sweep]\n", '[sweep]\nsolver = "exact"\n')  # the mixed sweep's proofs alone
+    out = tmp_path / "out"
+    assert _sweep(_write(tmp_path, text), out, "--chunk", "8") == 0
+    chunks = list(iter_lines(out / "chunks.jsonl"))
+    assert [(c["solver"], c["frames"], c["rows"]) for c in chunks] == [("exact", 2, 8)] * 3  # 2 shapes x 4 rows
+    drop = ("seconds", "optimum", "gap")
+    rows = _by_key(_rows(out), drop=drop)
+    # the mixed sweep's configurations 1 and 3 (solver exact) are this one's 0 and 1
+    expect = {(c // 2, s, seed): {k: v for k, v in r.items() if k not in drop} | {"config": c // 2}
+              for (c, s, seed), r in mixed[1].items() if r["solver"] == "exact"}
+    assert rows == expect

@@ -139,6 +139,22 @@ def test_gap_figure_bins_a_random_sweeps_values(tmp_path):
     assert data["front"] == [0] and cv2.imread(str(data["path"])) is not None
 
 
+def test_proven_rows_are_points_like_any_configuration(tmp_path):
+    rows = [r | {"solver": "ga"} for r in _rows()]
+    # configuration 5: configuration 0 proved (solver exact: generations 0, gap 0), the slowest
+    rows += [_row(5, s, seed, 0.8, 250, "paper", 0.02, 0.0) | {"solver": "exact", "generations": 0}
+             for seed in SEEDS for s in SHAPES]
+    assert figures.swept_params(rows)[-1] == "solver"
+    data = figures.tradeoff_figure(rows, tmp_path / "t.png")
+    by = {p["config"]: p for p in data["points"]}
+    assert by[5]["y"] == 1.0 and by[5]["changes"]["solver"] == "exact" and "solver exact" in by[5]["label"]
+    assert data["front"] == [*FRONT, 5] and (data["best_by_quality"], data["best_by_time"]) == (5, BEST_TIME)
+    panel = figures.gap_figure(rows, tmp_path / "g.png")["params"]["solver"]
+    assert panel["values"] == ["exact", "ga"] and panel["n"] == [len(SHAPES) * len(SEEDS), len(rows) - 6]
+    assert panel["median"][0] == 0.0
+    assert cv2.imread(str(tmp_path / "t.png")) is not None and cv2.imread(str(tmp_path / "g.png")) is not None
+
+
 def test_write_figures(tmp_path):
     out = tmp_path / "sweep"
     written = figures.write_figures(_rows(), out)

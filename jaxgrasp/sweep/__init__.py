@@ -1,9 +1,11 @@
-"""Parameter sweeps of the GA over shapes and seeds (``jaxgrasp sweep``; docs/sweeps.md).
+"""Parameter sweeps of the GA (and of the solver: GA or proof) over shapes and seeds
+(``jaxgrasp sweep``; docs/sweeps.md).
 
     spec      the sweep file: read, checked key by key (SweepSpecError), expanded
     shapes    the shape sources (synthetic suite, datasets, recordings) as a ShapeSet
     plan      configurations grouped by compiled program and bucket; ChunkTasks
     execute   one chunk: one solve_batch call with per-frame parameters -> rows
+    prove     one exact chunk (solver "exact"/"auto"): exhaustive_batch over its shapes -> rows
     backend   where chunks run (LocalBackend; the seam for a distributed one)
     optimum   the exhaustive optimum per shape and feasibility setting, cached; the gap
     table     the output folder: rows.jsonl / rows.csv, chunks.jsonl, sweep.json, resume
@@ -21,6 +23,7 @@ _EXPORTS = {
     **dict.fromkeys(["ShapeSet", "SweepWarning", "load_shapes"], "shapes"),
     **dict.fromkeys(["ChunkTask", "Plan", "make_plan", "row_key"], "plan"),
     **dict.fromkeys(["ChunkResult", "execute_chunk", "row_keys"], "execute"),
+    **dict.fromkeys(["prove_chunk"], "prove"),
     **dict.fromkeys(["Backend", "LocalBackend"], "backend"),
     **dict.fromkeys(["OptimumCache", "gap_of"], "optimum"),
     **dict.fromkeys(["ROW_COLUMNS", "SweepFolder"], "table"),
@@ -50,6 +53,7 @@ __all__ = [
     "pareto_front",
     "parse_spec",
     "print_report",
+    "prove_chunk",
     "row_key",
     "row_keys",
     "run_sweep",

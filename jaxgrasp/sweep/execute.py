@@ -1,5 +1,5 @@
 """One chunk of a sweep: its rows' boundaries, per-frame parameters and keys, one
-``solve_batch`` call, and the rows.
+``solve_batch`` call, and the rows (an exact chunk is proved instead: ``prove``).
 
 :func:`execute_chunk` is a pure function of its task and the shapes (a row's key comes
 from the sweep's seed, the row's seed and its shape id alone), so a row is the same
@@ -23,7 +23,7 @@ from .plan import ChunkTask
 from .shapes import ShapeSet
 from .spec import GA_FIELDS
 
-__all__ = ["ChunkResult", "execute_chunk", "row_keys", "shape_word"]
+__all__ = ["ChunkResult", "execute_chunk", "json_number", "row_keys", "shape_word"]
 
 # compiled shapes of this process: (structure, bucket, frames, slots, masked, devices)
 _COMPILED: set = set()
@@ -36,7 +36,8 @@ class ChunkResult(NamedTuple):
       rows: one dict per row of the task, in its order (the table's columns, without the
         optimum and the gap: the runner adds those).
       stats: the chunk's ``chunk``, ``group``, ``bucket``, ``frames``, ``rows``,
-        ``compile_seconds``, ``solve_seconds``, ``generations`` and ``evaluations``.
+        ``compile_seconds``, ``solve_seconds``, ``generations``, ``evaluations`` and
+        ``solver`` (an exact chunk's also ``proofs``).
     """
 
     rows: list
@@ -74,7 +75,8 @@ def row_keys(sweep_seed: int, seeds, shape_ids) -> jax.Array:
 
 
 def execute_chunk(task: ChunkTask, shapes: ShapeSet) -> ChunkResult:
-    """Run one chunk: its rows as the frames of one ``solve_batch`` call.
+    """Run one chunk: its rows as the frames of one ``solve_batch`` call, or, for
+    ``task.solver == "exact"``, its shapes proved (``prove.prove_chunk``).
 
     Args:
       task: the chunk (``plan.ChunkTask``).
@@ -83,6 +85,11 @@ def execute_chunk(task: ChunkTask, shapes: ShapeSet) -> ChunkResult:
     Returns:
       A :class:`ChunkResult`.
     """
+    if task.solver == "exact":
+        # prove imports ChunkResult from here: imported on use
+        from .prove import prove_chunk
+
+        return prove_chunk(task, shapes)
     n = len(task.rows)
     fill = [task.rows[-1]] * (task.frames - n)  # copies of the last row, run one generation
     rows = list(task.rows) + fill
@@ -125,22 +132,24 @@ def execute_chunk(task: ChunkTask, shapes: ShapeSet) -> ChunkResult:
         row = {"config": c, "shape": sid, "seed": seed}
         row.update((name, getattr(cfg, name)) for name in GA_FIELDS)
         row.update(
-            points=shapes.points(sid), bucket=task.bucket, score=_num(score), value=_num(out.value[j]),
-            penalized=_num(out.objective[j]), feasible=bool(out.feasible[j]), violations=int(out.violations[j]),
-            epsilon=_num(out.epsilon[j]), robust_margin=_num(out.robust_margin[j]),
+            solver="ga", points=shapes.points(sid), bucket=task.bucket, score=json_number(score),
+            value=json_number(out.value[j]), penalized=json_number(out.objective[j]), feasible=bool(out.feasible[j]),
+            violations=int(out.violations[j]), epsilon=json_number(out.epsilon[j]),
+            robust_margin=json_number(out.robust_margin[j]),
             form_closure=bool(out.form_closure[j]), generations=int(out.generations[j]),
             stop_reason=STOP_REASONS.get(int(out.stop_reason[j]), str(int(out.stop_reason[j]))),
             evaluations=int(out.generations[j]) * cfg.generation_size,
-            indices=[int(i) for i in out.indices[j]], seconds=round(float(share[j]), 6))
+            indices=[int(i) for i in out.indices[j]], seconds=round(float(share[j]), 6), n_feasible=None,
+            closing_bound=None, boxes_opened=None)
         result.append(row)
     m = first.generation_size
     stats = {"chunk": task.chunk, "group": task.group, "bucket": task.bucket, "frames": task.frames, "rows": n,
              "compile_seconds": round(compile_seconds, 4), "solve_seconds": round(wall, 4),
-             "generations": int(gens.sum()), "evaluations": int(gens.sum()) * m}
+             "generations": int(gens.sum()), "evaluations": int(gens.sum()) * m, "solver": "ga"}
     return ChunkResult(result, stats)
 
 
-def _num(x) -> float | None:
+def json_number(x) -> float | None:
     """A float for JSON (non-finite: None)."""
     v = float(x)
     return v if math.isfinite(v) else None

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..atomic import write_bytes
 from ..results import writing
-from .spec import GA_FIELDS
+from .spec import CONFIG_FIELDS
 from .summary import summarize
 
 __all__ = [
@@ -74,7 +74,8 @@ def _fmt(v) -> str:
 
 
 def swept_params(rows: Iterable[Mapping]) -> list[str]:
-    """The GA fields whose value varies among the rows, in ``GAConfig`` order.
+    """The GA fields (and the solver) whose value varies among the rows, in ``GAConfig``
+    order, the solver last.
 
     >>> swept_params([{"crossover_rate": 0.8, "mutation_rate": 0.1},
     ...               {"crossover_rate": 1.0, "mutation_rate": 0.1}])
@@ -82,10 +83,10 @@ def swept_params(rows: Iterable[Mapping]) -> list[str]:
     """
     seen: dict[str, set] = {}
     for r in rows:
-        for name in GA_FIELDS:
+        for name in CONFIG_FIELDS:
             if name in r:
                 seen.setdefault(name, set()).add(repr(r[name]))  # repr: 1 and True stay apart
-    return [name for name in GA_FIELDS if len(seen.get(name, ())) > 1]
+    return [name for name in CONFIG_FIELDS if len(seen.get(name, ())) > 1]
 
 
 def short_label(changes: Mapping) -> str:
@@ -338,7 +339,8 @@ def tradeoff_figure(rows: Sequence[Mapping], path, *, dpi: int = 150) -> dict:
     for i in front:
         ax.annotate(f"#{pts[i]['config']}", (x[i], y[i]), xytext=(5, -11), textcoords="offset points",
                     fontsize=7, color="tab:red")
-    ax.set_xlabel(f"mean GA time per shape run ({unit}, compile excluded)")
+    proved = any(r.get("solver") == "exact" for r in rows)  # then a point's time may be a proof's
+    ax.set_xlabel(f"mean {'GA or proof' if proved else 'GA'} time per shape run ({unit}, compile excluded)")
     ax.set_ylabel(data["y_label"])
     title = f"{len(pts)} configurations: quality against time"
     if data["left_out"]:

@@ -8,17 +8,27 @@ sampling, objective, robust or not), or whose shapes lie on another bucket, form
 group: one compile each. A group's rows (configuration-major, then seed, then shape) are
 cut into :class:`ChunkTask` s of at most ``chunk`` rows; every chunk of a group runs the
 same number of frames (the last one filled up), so a group compiles once, on a resume too.
+
+A configuration whose ``solver`` is ``"exact"`` (or ``"auto"`` on a bucket that
+``certified.solver_for`` proves) is proved instead (``exact.exhaustive_batch``): such
+configurations form groups of their own, by objective, robust or not, and bucket (what
+the proof compiles). The answer does not depend on the seed nor on the GA's parameters,
+only on the shape and the feasibility (``optimum.feasibility_key``), so an exact chunk
+holds the rows of up to ``frames`` shapes of one feasibility, every seed and every
+configuration of it, and proves each shape once.
 """
 from __future__ import annotations
 
 import dataclasses
 from typing import NamedTuple
 
+from ..certified import AUTO_MAX_POINTS, solver_for
+from ..exact import MAX_EXHAUSTIVE_BUCKET
 from ..ga.config import GAConfig
 from .shapes import ShapeSet
-from .spec import SweepSpec
+from .spec import SOLVER_KEY, SweepSpec, SweepSpecError
 
-__all__ = ["ChunkTask", "Group", "Plan", "make_plan", "row_key"]
+__all__ = ["ChunkTask", "Group", "Plan", "check_solvers", "exact_structure", "make_plan", "row_key"]
 
 
 class ChunkTask(NamedTuple):
@@ -28,12 +38,15 @@ class ChunkTask(NamedTuple):
       chunk: the chunk's number in this run.
       group: its group's number.
       bucket: the boundary bucket of its shapes.
-      frames: the frames the call runs (rows filled up with copies of the last one).
+      frames: the frames the call runs (rows filled up with copies of the last one); for
+        ``solver = "exact"``, the proofs (its shapes filled up with copies of the last).
       configs: the configurations its rows use, by number: ``GAConfig`` fields as a dict.
       rows: (configuration number, shape id, seed) per row.
       sweep_seed: the sweep's seed (each row's key is derived from it, the row's seed and
         its shape id, never from its position).
       slots: work-pool slots per device.
+      solver: ``"ga"`` (one ``solve_batch`` call) or ``"exact"`` (one
+        ``exhaustive_batch`` call over its shapes, all of one feasibility).
     """
 
     chunk: int
@@ -44,6 +57,7 @@ class ChunkTask(NamedTuple):
     rows: tuple
     sweep_seed: int
     slots: int
+    solver: str = "ga"
 
 
 class Group(NamedTuple):
@@ -51,11 +65,15 @@ class Group(NamedTuple):
 
     Fields:
       number: the group's number.
-      structure: the ``GAStructure`` of its configurations.
+      structure: the ``GAStructure`` of its configurations; for ``solver = "exact"``,
+        (objective, robust): what the proof compiles.
       bucket: the bucket of its shapes.
       configs: its configuration numbers.
       shapes: its shape ids.
-      frames: frames per call (min(chunk, the group's rows)).
+      frames: frames per call (min(chunk, the group's rows)); for ``solver = "exact"``,
+        shapes proved per call (min(shapes, max(1, chunk // the most rows a shape has
+        of one feasibility))).
+      solver: ``"ga"`` or ``"exact"``.
     """
 
     number: int
@@ -64,6 +82,7 @@ class Group(NamedTuple):
     configs: tuple
     shapes: tuple
     frames: int
+    solver: str = "ga"
 
 
 @dataclasses.dataclass
@@ -78,6 +97,7 @@ class Plan:
       total_rows: rows of the whole sweep.
       done_rows: rows already in the table.
       seeds: the GA seeds.
+      solvers: each configuration's solver as given (``"ga"``, ``"exact"``, ``"auto"``).
     """
 
     configs: list[GAConfig]
@@ -87,6 +107,7 @@ class Plan:
     total_rows: int
     done_rows: int
     seeds: tuple
+    solvers: list = dataclasses.field(default_factory=list)
 
     @property
     def remaining_rows(self) -> int:
@@ -97,6 +118,26 @@ class Plan:
 def row_key(config: int, shape: str, seed: int) -> tuple:
     """The identity of a row (one per configuration x shape x seed)."""
     return (int(config), str(shape), int(seed))
+
+
+def exact_structure(config: GAConfig) -> tuple:
+    """What a proof of ``config``'s feasibility compiles: (objective, robust or not)."""
+    return (config.objective, bool(config.robust))
+
+
+def check_solvers(spec: SweepSpec, shapes: ShapeSet) -> None:
+    """Refuse, before anything runs, an exact configuration on a bucket the exact solver
+    does not take.
+
+    Raises:
+      SweepSpecError: naming the solver's key and the buckets.
+    """
+    too_large = sorted({b for b in map(shapes.bucket, shapes.ids) if b > MAX_EXHAUSTIVE_BUCKET})
+    if too_large and "exact" in spec.solvers():
+        table = spec.mode if SOLVER_KEY in spec.axes else "ga" if SOLVER_KEY in spec.data.get("ga", {}) else "sweep"
+        raise SweepSpecError(spec.source, f"[{table}] {SOLVER_KEY}",
+                             f"'exact' proves buckets of up to {MAX_EXHAUSTIVE_BUCKET} points, but shapes lie on "
+                             f"{too_large} (use 'auto': proofs up to {AUTO_MAX_POINTS}, the GA beyond)")
 
 
 def make_plan(spec: SweepSpec, shapes: ShapeSet, done: set = frozenset(), *, chunk: int | None = None) -> Plan:
@@ -114,25 +155,67 @@ def make_plan(spec: SweepSpec, shapes: ShapeSet, done: set = frozenset(), *, chu
     chunk = spec.chunk if chunk is None else chunk
     configs = spec.configurations()
     changes = spec.changes()
-    by_structure: dict = {}
-    for i, cfg in enumerate(configs):
-        by_structure.setdefault(tuple(cfg.structure()), []).append(i)
+    solvers = spec.solvers()
     by_bucket: dict = {}
     for sid in shapes.ids:
         by_bucket.setdefault(shapes.bucket(sid), []).append(sid)
-    groups, tasks, total, n_done = [], [], 0, 0
-    for structure, members in by_structure.items():
-        for bucket, sids in sorted(by_bucket.items()):
-            rows = [row_key(c, s, seed) for c in members for seed in spec.seeds for s in sids]
-            group = Group(len(groups), structure, bucket, tuple(members), tuple(sids), min(chunk, len(rows)))
+    # (solver, compiled structure) -> bucket -> configurations; "auto" resolves per bucket
+    by_program: dict = {}
+    for i, cfg in enumerate(configs):
+        for bucket in sorted(by_bucket):
+            solver = solver_for(solvers[i], bucket)
+            structure = tuple(cfg.structure()) if solver == "ga" else exact_structure(cfg)
+            by_program.setdefault((solver, structure), {}).setdefault(bucket, []).append(i)
+    groups, tasks = [], []
+    total = n_done = 0
+    for (solver, structure), buckets in by_program.items():
+        for bucket, members in sorted(buckets.items()):
+            sids = by_bucket[bucket]
+            number = len(groups)
+            if solver == "ga":
+                rows = [row_key(c, s, seed) for c in members for seed in spec.seeds for s in sids]
+                group = Group(number, structure, bucket, tuple(members), tuple(sids), min(chunk, len(rows)))
+                parts = _ga_parts([r for r in rows if r not in done], group.frames)
+            else:
+                group, rows, parts = _exact_group(number, structure, bucket, members, sids, configs, spec.seeds,
+                                                  chunk, done)
             groups.append(group)
             total += len(rows)
-            todo = [r for r in rows if r not in done]
-            n_done += len(rows) - len(todo)
-            for start in range(0, len(todo), group.frames):
-                part = tuple(todo[start: start + group.frames])
+            n_done += len(rows) - sum(len(p) for p in parts)
+            for part in parts:
                 used = sorted({c for c, _, _ in part})
-                tasks.append(ChunkTask(len(tasks), group.number, bucket, group.frames,
+                tasks.append(ChunkTask(len(tasks), number, bucket, group.frames,
                                        {c: dataclasses.asdict(configs[c]) for c in used}, part, spec.seed,
-                                       spec.slots))
-    return Plan(configs, changes, groups, tasks, total, n_done, spec.seeds)
+                                       spec.slots, solver))
+    return Plan(configs, changes, groups, tasks, total, n_done, spec.seeds, solvers)
+
+
+def _ga_parts(todo: list, frames: int) -> list[tuple]:
+    """A GA group's missing rows cut into chunks of ``frames`` rows."""
+    return [tuple(todo[start: start + frames]) for start in range(0, len(todo), frames)]
+
+
+def _exact_group(number, structure, bucket, members, sids, configs, seeds, chunk, done):
+    """An exact group, its rows, and its missing rows as chunks: per feasibility, up to
+    ``frames`` shapes a chunk, each with all its rows (every configuration of that
+    feasibility x every seed), so that each shape is proved once a chunk."""
+    # optimum imports table, which imports this module: imported on use
+    from .optimum import feasibility_key
+
+    by_key: dict = {}
+    for c in members:
+        by_key.setdefault(feasibility_key(configs[c]), []).append(c)
+    per_shape = max(len(cs) for cs in by_key.values()) * len(seeds)
+    frames = min(len(sids), max(1, chunk // per_shape))
+    group = Group(number, structure, bucket, tuple(members), tuple(sids), frames, "exact")
+    rows, parts = [], []
+    for cs in by_key.values():
+        todo = []
+        for s in sids:
+            mine = [row_key(c, s, seed) for c in cs for seed in seeds]
+            rows.extend(mine)
+            if any(r not in done for r in mine):
+                todo.append(tuple(r for r in mine if r not in done))
+        parts.extend(tuple(r for shape_rows in todo[start: start + frames] for r in shape_rows)
+                     for start in range(0, len(todo), frames))
+    return group, rows, parts

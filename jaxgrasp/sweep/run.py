@@ -19,7 +19,7 @@ from ..results import JsonlWriter, write_summary
 from .backend import Backend, LocalBackend
 from .figures import write_figures
 from .optimum import OptimumCache, feasibility_key, gap_of
-from .plan import Plan, make_plan
+from .plan import Plan, check_solvers, make_plan
 from .shapes import ShapeSet, load_shapes
 from .spec import SweepSpec
 from .summary import summarize
@@ -46,6 +46,8 @@ def run_sweep(spec: SweepSpec, out, *, resume: bool = False, overwrite: bool = F
       The summary (also ``out/summary.json``).
 
     Raises:
+      SweepSpecError: ``solver = "exact"`` on shapes whose bucket the exact solver does
+        not take (``plan.check_solvers``).
       ResumeError: an earlier sweep in ``out`` without ``resume``/``overwrite``, or
         ``resume`` with another sweep file.
       OutputError: a file cannot be written (the finished rows are kept).
@@ -54,16 +56,18 @@ def run_sweep(spec: SweepSpec, out, *, resume: bool = False, overwrite: bool = F
     t_start = time.perf_counter()
     backend = LocalBackend() if backend is None else backend
     shapes = load_shapes(spec.shapes, spec.source)
+    check_solvers(spec, shapes)  # an exact configuration on a bucket too large: refused before the folder is touched
     folder = SweepFolder(out)
     identity = {"source": spec.source, "digest": spec.digest(), "data": spec.data, "shapes": shapes.fingerprint(),
                 "jaxgrasp": __version__}
     folder.prepare(identity, resume=resume, overwrite=overwrite)
     done = folder.done() if resume else {}
     plan = make_plan(spec, shapes, set(done), chunk=chunk)
-    rows = [done[k] for k in sorted(done, key=lambda k: (k[0], k[2], k[1]))]
     if not quiet:
         print(_plan_line(spec, plan, shapes), file=sys.stderr, flush=True)
     cache = OptimumCache(folder.optima) if spec.gap else None
+    # rows of an earlier run in the table's columns (one written before the solver key lacks it)
+    rows = [_with_gap(done[k], cache) for k in sorted(done, key=lambda k: (k[0], k[2], k[1]))]
     run = {"optimum_seconds": 0.0, "stopped": True}
     try:
         with stop_on_signals() as stop:
@@ -98,6 +102,7 @@ def run_sweep(spec: SweepSpec, out, *, resume: bool = False, overwrite: bool = F
 def _with_gap(row: dict, cache: OptimumCache | None) -> dict:
     optimum = None if cache is None else cache.optimum(row["shape"], feasibility_key(row))
     row = dict(row, optimum=optimum, gap=gap_of(row["score"], row["feasible"], optimum))
+    row.setdefault("solver", "ga")  # a row of a sweep before the solver key: the GA's
     return {k: row.get(k) for k in ROW_COLUMNS}  # the table's column order
 
 
@@ -111,7 +116,8 @@ def _finish(folder: SweepFolder, spec: SweepSpec, plan: Plan, rows: list, run: d
         rows, plan.changes, chunks, sweep=spec.name, source=spec.source, out=str(folder.out),
         complete=len(rows) == plan.total_rows and not run["stopped"], total_rows=plan.total_rows,
         configs_count=len(plan.configs), shapes_count=len({s for g in plan.groups for s in g.shapes}),
-        seeds=list(plan.seeds), groups=[{"group": g.number, "structure": dict(zip(_STRUCTURE, g.structure)),
+        seeds=list(plan.seeds), groups=[{"group": g.number, "solver": g.solver,
+                                         "structure": dict(zip(_STRUCTURE if g.solver == "ga" else _EXACT, g.structure)),
                                          "bucket": g.bucket, "configs": len(g.configs), "frames": g.frames}
                                         for g in plan.groups],
         resumed_rows=plan.done_rows, wall_seconds=round(wall, 3),
@@ -126,6 +132,7 @@ def _finish(folder: SweepFolder, spec: SweepSpec, plan: Plan, rows: list, run: d
 
 _STRUCTURE = ("generation_size", "encoding", "selection", "elitism", "polish", "gene_sampling", "objective", "robust",
               "masked")
+_EXACT = ("objective", "robust")  # plan.exact_structure
 
 
 def _plan_line(spec: SweepSpec, plan: Plan, shapes: ShapeSet) -> str:
@@ -141,16 +148,19 @@ def _plan_line(spec: SweepSpec, plan: Plan, shapes: ShapeSet) -> str:
 def print_report(summary: dict, out) -> None:
     """The final lines: rows, times, throughput, the best configurations, where the files are."""
     eps = summary["evaluations_per_second"]
+    proofs = f", proofs {summary['proof_seconds']:.1f} s" if summary.get("proof_seconds") else ""
     print(f"{summary['rows']} rows{'' if summary['complete'] else ' (incomplete: continue with --resume)'} "
           f"in {summary['wall_seconds']:.1f} s: compile {summary['compile_seconds']:.1f} s, exhaustive optima "
-          f"{summary['optimum_seconds']:.1f} s, GA {summary['solve_seconds']:.1f} s")
+          f"{summary['optimum_seconds']:.1f} s, GA {summary['solve_seconds']:.1f} s{proofs}")
     by = {e["config"]: e for e in summary["configs"]}
     for label, key in (("best by quality", "best_by_quality"), ("best by time", "best_by_time")):
         if summary[key]:
             e = by[summary[key][0]]
             quality = (f"mean gap {e['mean_gap']:.4%}" if summary["quality"] == "gap" and e["mean_gap"] is not None
                        else f"mean score {e['mean_score']}")
-            print(f"{label}: config {e['config']} {e['changes']}: {quality}, {e['mean_seconds'] * 1e3:.2f} ms a row")
+            # the solver, when the changes do not say it (fixed, and not the GA's alone)
+            how = "" if "solver" in e["changes"] or e.get("solvers", ["ga"]) == ["ga"] else f" ({'+'.join(e['solvers'])})"
+            print(f"{label}: config {e['config']} {e['changes']}{how}: {quality}, {e['mean_seconds'] * 1e3:.2f} ms a row")
     print(f"pareto front: configs {summary['pareto']}")
     out = Path(out)
     figures = "".join(f", {out / name}" for name in summary.get("figures", []))

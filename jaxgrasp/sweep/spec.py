@@ -4,9 +4,11 @@ A sweep file is TOML (docs/sweeps.md): ``[sweep]`` (mode, seeds, base config, ch
 ``[ga]`` (fixed ``GAConfig`` fields over the base), ``[grid]`` (a list of values per
 field: the cartesian product) or ``[random]`` (a list to choose from, or a
 ``{min, max}`` range, per field: ``samples`` seeded draws), and ``[[shapes]]`` (the shape
-sources). Every key is checked before anything runs: an unknown key, a value of the wrong
-type, an empty grid or list, or a value out of range raises a :class:`SweepSpecError`
-that names the key and the reason. The ranges are ``GAConfig``'s own: every configuration
+sources). Besides the GA fields, a configuration has a ``solver`` (:data:`SOLVERS`:
+``"ga"`` by default), fixed in ``[sweep]`` or ``[ga]`` or varied like a field. Every key
+is checked before anything runs: an unknown key, a value of the wrong type, an empty grid
+or list, or a value out of range raises a :class:`SweepSpecError` that names the key and
+the reason. The ranges are ``GAConfig``'s own: every configuration
 of the sweep is constructed here.
 
 This module imports no JAX.
@@ -30,8 +32,11 @@ from ..configs.sweeps import path as shipped_path
 from ..ga.config import GAConfig, read_toml
 
 __all__ = [
+    "CONFIG_FIELDS",
     "GA_FIELDS",
     "SHAPE_SOURCES",
+    "SOLVERS",
+    "SOLVER_KEY",
     "Choice",
     "Range",
     "ShapeSpec",
@@ -43,6 +48,11 @@ __all__ = [
 
 #: The ``GAConfig`` fields a sweep may fix or vary, and their default values (the type).
 GA_FIELDS = {f.name: f.default for f in dataclasses.fields(GAConfig)}
+#: The key that picks how a configuration's grasps are planned, and its choices:
+#: ``certified.SOLVERS`` (repeated so that this module needs no JAX; a test checks they agree).
+SOLVER_KEY, SOLVERS = "solver", ("ga", "exact", "auto")
+#: What a configuration fixes or varies: the GA fields, then the solver.
+CONFIG_FIELDS = (*GA_FIELDS, SOLVER_KEY)
 #: The shape sources and the keys each takes besides ``source``, ``name``, ``count``,
 #: ``bucket`` and ``window``.
 SHAPE_SOURCES = {
@@ -53,7 +63,8 @@ SHAPE_SOURCES = {
     "recordings": ("paths", "object", "mm_per_px", "resample_mm", "boundary", "min_points"),
 }
 _SHAPE_COMMON = ("source", "name", "count", "bucket", "window")
-_SWEEP_KEYS = ("name", "mode", "samples", "seed", "seeds", "base", "chunk", "slots", "gap", "gap_max_points")
+_SWEEP_KEYS = ("name", "mode", "samples", "seed", "seeds", "base", "chunk", "slots", "gap", "gap_max_points",
+               SOLVER_KEY)
 _TABLES = ("sweep", "ga", "grid", "random", "shapes")
 _RANGE_KEYS = ("min", "max", "log", "step")
 #: Rows per compiled call by default: large enough that a call's fixed costs vanish,
@@ -133,13 +144,15 @@ class SweepSpec:
       base: the config the sweep starts from (a ``load_config`` spec).
       base_config: the base with the ``[ga]`` table applied.
       axes: each varied field's values (grid: a tuple; random: a :class:`Choice` or
-        :class:`Range`), in file order.
+        :class:`Range`), in file order; ``solver`` may be one of them.
       shapes: the shape sources.
       chunk: rows per compiled call.
       slots: work-pool slots per device.
       gap: compute the exhaustive optimum of each shape (and every row's gap to it).
       gap_max_points: shapes with more points get no optimum (gap null).
       data: the file's tables as read, with the base config's fields: the sweep's identity.
+      solver: the solver of every configuration unless ``solver`` is an axis (``"ga"``,
+        ``"exact"`` or ``"auto"``).
     """
 
     source: str
@@ -157,6 +170,7 @@ class SweepSpec:
     gap: bool
     gap_max_points: int
     data: dict
+    solver: str = "ga"
 
     def configurations(self) -> list[GAConfig]:
         """The sweep's configurations in a fixed order: the grid's cartesian product (the
@@ -168,15 +182,21 @@ class SweepSpec:
         table = "[grid]" if self.mode == "grid" else "[random]"
         out = []
         for changes in self.changes():
+            fields = {k: v for k, v in changes.items() if k != SOLVER_KEY}  # the solver is not a GA field
             try:
-                out.append(self.base_config.replace(**changes))
+                out.append(self.base_config.replace(**fields))
             except ValueError as err:
                 keys = ", ".join(f"{k} = {v!r}" for k, v in changes.items())
                 raise SweepSpecError(self.source, f"{table} {keys}", str(err)) from None
         return out
 
+    def solvers(self) -> list[str]:
+        """Each configuration's solver (``"ga"``, ``"exact"`` or ``"auto"``), in order."""
+        return [changes.get(SOLVER_KEY, self.solver) for changes in self.changes()]
+
     def changes(self) -> list[dict]:
-        """Each configuration as its varied fields (``{field: value}``), in order."""
+        """Each configuration as its varied fields (``{field: value}``, the solver among
+        them when it is varied), in order."""
         if not self.axes:
             return [{}]
         names = list(self.axes)
@@ -273,6 +293,7 @@ def parse_spec(data: dict, *, source: str = "sweep", folder: Path | None = None)
     except ValueError as e:
         raise err("[sweep] base", f"{e} (a GA config: {', '.join(config_names())} or a TOML file)") from None
     fixed = _ga_table(data.get("ga", {}), "[ga]", loaded, err)
+    solver = _fixed_solver(sweep, fixed, err)
     try:
         base_config = loaded.replace(**fixed)
     except ValueError as e:
@@ -284,10 +305,12 @@ def parse_spec(data: dict, *, source: str = "sweep", folder: Path | None = None)
     axes = {}
     for key, value in axes_data.items():
         where = f"[{table}] {key}"
-        if key not in GA_FIELDS:
-            raise err(where, f"unknown GA field; known: {sorted(GA_FIELDS)}")
-        if key in fixed:
+        if key not in CONFIG_FIELDS:
+            raise err(where, f"unknown GA field; known: {sorted(CONFIG_FIELDS)}")
+        if key in data.get("ga", {}):
             raise err(where, "also given in [ga] (a field is either fixed or varied)")
+        if key == SOLVER_KEY and SOLVER_KEY in sweep:
+            raise err(where, "also given in [sweep] (a field is either fixed or varied)")
         axes[key] = (_grid_axis if mode == "grid" else _random_axis)(value, key, where, base_config, err)
     shapes = _shape_specs(data.get("shapes", [{"source": "synthetic"}]), folder or Path("."), err)
     gap = get("gap", "bool", all(s.source == "synthetic" for s in shapes))
@@ -296,7 +319,7 @@ def parse_spec(data: dict, *, source: str = "sweep", folder: Path | None = None)
         seed=seed, seeds=seeds, base=base, base_config=base_config, axes=axes, shapes=shapes,
         chunk=get("chunk", "int>=1", DEFAULT_CHUNK), slots=get("slots", "int>=1", DEFAULT_SLOTS), gap=gap,
         gap_max_points=get("gap_max_points", "int>=4", DEFAULT_GAP_MAX_POINTS),
-        data={**_plain(data), "base_config": dataclasses.asdict(loaded)})
+        data={**_plain(data), "base_config": dataclasses.asdict(loaded)}, solver=solver)
     spec.configurations()  # every configuration constructed before anything runs
     return spec
 
@@ -320,17 +343,35 @@ def _seeds(value, err) -> tuple[int, ...]:
 
 
 def _ga_table(table: dict, name: str, base: GAConfig, err) -> dict:
-    """The ``[ga]`` table: each key a GA field of the right type, in range on its own."""
+    """The ``[ga]`` table: each key a GA field (or the solver) of the right type, in range
+    on its own."""
     for key, value in table.items():
         where = f"{name} {key}"
-        if key not in GA_FIELDS:
-            raise err(where, f"unknown GA field; known: {sorted(GA_FIELDS)}")
+        if key not in CONFIG_FIELDS:
+            raise err(where, f"unknown GA field; known: {sorted(CONFIG_FIELDS)}")
         _ga_value(value, key, where, base, err)
     return dict(table)
 
 
-def _ga_value(value, key: str, where: str, base: GAConfig, err) -> None:
-    """One GA value: of the field's type, and accepted by ``GAConfig`` on the base."""
+def _fixed_solver(sweep: dict, fixed: dict, err) -> str:
+    """The solver fixed in ``[sweep]`` or ``[ga]`` (taken out of ``fixed``), else ``"ga"``."""
+    if SOLVER_KEY in sweep and SOLVER_KEY in fixed:
+        raise err(f"[ga] {SOLVER_KEY}", "also given in [sweep] (give the solver once)")
+    if SOLVER_KEY in sweep:
+        _ga_value(sweep[SOLVER_KEY], SOLVER_KEY, f"[sweep] {SOLVER_KEY}", None, err)
+        return sweep[SOLVER_KEY]
+    return fixed.pop(SOLVER_KEY, "ga")
+
+
+def _ga_value(value, key: str, where: str, base: GAConfig | None, err) -> None:
+    """One GA value (or solver): of the field's type, and accepted by ``GAConfig`` on the
+    base (a solver: one of :data:`SOLVERS`)."""
+    if key == SOLVER_KEY:
+        if not isinstance(value, str):
+            raise err(where, f"wrong type: expected a str, got {_kind(value)} {value!r}")
+        if value not in SOLVERS:
+            raise err(where, f"out of range: {value!r} is not one of {list(SOLVERS)}")
+        return
     default = GA_FIELDS[key]
     if isinstance(default, (bool, str)):
         ok, want = isinstance(value, type(default)), f"a {type(default).__name__}"
@@ -366,9 +407,9 @@ def _random_axis(value, key: str, where: str, base: GAConfig, err):
         for v in value:
             _ga_value(v, key, where, base, err)
         return Choice(tuple(value))
-    if not isinstance(value, dict):
-        raise err(where, f"wrong type: a random axis is a list of values or a {{min, max}} range, "
-                         f"got {_kind(value)} {value!r}")
+    if not isinstance(value, dict) or key == SOLVER_KEY:
+        want = "a list of solvers" if key == SOLVER_KEY else "a list of values or a {min, max} range"
+        raise err(where, f"wrong type: a random axis is {want}, got {_kind(value)} {value!r}")
     for k in value:
         if k not in _RANGE_KEYS:
             raise err(f"{where}.{k}", f"unknown range key; known: {list(_RANGE_KEYS)}")

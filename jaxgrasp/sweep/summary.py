@@ -3,7 +3,8 @@ Pareto front of quality against time, and the throughput (``summary.json``).
 
 Quality is the mean gap to the exhaustive optimum when every row of the configuration has
 one (lower is better), else the mean score (higher is better); time is the mean seconds
-per row. A configuration is on the Pareto front when no other is at least as good in both
+per row (a GA run, or a proof for ``solver = "exact"``: such configurations are points
+like any other). A configuration is on the Pareto front when no other is at least as good in both
 and better in one.
 """
 from __future__ import annotations
@@ -30,7 +31,8 @@ def config_table(rows: Iterable[Mapping], changes: list[dict]) -> list[dict]:
       changes: each configuration's varied fields (``Plan.changes``).
 
     Returns:
-      Dicts with ``config``, ``changes``, ``rows``, ``feasible_rate``, ``mean_score``,
+      Dicts with ``config``, ``changes``, ``solvers`` (the solvers its rows ran: ``ga``,
+      ``exact``, both for ``auto`` over buckets), ``rows``, ``feasible_rate``, ``mean_score``,
       ``mean_gap`` (None unless every row has a gap), ``within_0.1pct`` and ``within_1pct``
       (shares of rows with a gap at most 0.001 and 0.01), ``mean_generations``,
       ``mean_seconds`` and ``seconds``.
@@ -45,7 +47,8 @@ def config_table(rows: Iterable[Mapping], changes: list[dict]) -> list[dict]:
         known = all(g is not None for g in gaps)
         secs = [r["seconds"] for r in rs]
         out.append({
-            "config": c, "changes": changes[c] if c < len(changes) else {}, "rows": len(rs),
+            "config": c, "changes": changes[c] if c < len(changes) else {},
+            "solvers": sorted({r.get("solver") or "ga" for r in rs}), "rows": len(rs),
             "feasible_rate": sum(bool(r["feasible"]) for r in rs) / len(rs),
             "mean_score": _mean([r["score"] if r["feasible"] else None for r in rs]),
             "mean_gap": _mean(gaps) if known else None,
@@ -84,12 +87,15 @@ def summarize(rows: list[Mapping], changes: list[dict], chunks: list[Mapping], *
 
     Returns:
       A dict: ``meta``, ``rows``, ``quality`` ("gap" or "score"), ``compile_seconds``,
-      ``solve_seconds``, ``evaluations``, ``evaluations_per_second``, ``configs`` (the
+      ``solve_seconds`` (the GA's chunks), ``proof_seconds`` (the exact chunks'),
+      ``evaluations``, ``evaluations_per_second`` (of GA solve time), ``configs`` (the
       table of :func:`config_table`), ``best_by_quality``, ``best_by_time`` and ``pareto``.
     """
     table = config_table(rows, changes)
     by_gap = bool(table) and all(e["mean_gap"] is not None for e in table)
-    solve = sum(float(c["solve_seconds"]) for c in chunks)
+    exact = [c.get("solver") == "exact" for c in chunks]  # a chunk line without a solver: the GA's
+    solve = sum(float(c["solve_seconds"]) for c, e in zip(chunks, exact) if not e)
+    proofs = sum(float(c["solve_seconds"]) for c, e in zip(chunks, exact) if e)
     evaluations = sum(int(c["evaluations"]) for c in chunks)
     best_q = sorted(table, key=lambda e: (_quality(e, by_gap), e["mean_seconds"]))[:TOP]
     # a configuration that found no feasible grasp is not fast at anything
@@ -103,6 +109,7 @@ def summarize(rows: list[Mapping], changes: list[dict], chunks: list[Mapping], *
         "chunks": len(chunks),
         "compile_seconds": round(sum(float(c["compile_seconds"]) for c in chunks), 3),
         "solve_seconds": round(solve, 3),
+        "proof_seconds": round(proofs, 3),
         "evaluations": evaluations,
         "evaluations_per_second": evaluations / solve if solve > 0 else None,
         "best_by_quality": [e["config"] for e in best_q],

@@ -2,10 +2,11 @@
 
 ``paper`` is a grid around the paper's GA over its 200 synthetic shapes; ``quick`` a
 minute-long grid for trying the command; ``realtime`` the sweep that chose
-``configs/realtime.toml``. The format is docs/sweeps.md.
+``configs/realtime.toml``; ``solvers`` the GA against the exact solver, with and without
+robust closure. The format is docs/sweeps.md.
 
 >>> names()
-['paper', 'quick', 'realtime']
+['paper', 'quick', 'realtime', 'solvers']
 """
 from __future__ import annotations
 
