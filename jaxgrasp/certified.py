@@ -100,8 +100,8 @@ _accessibility = jax.jit(accessibility_closure)
 _travel = jax.jit(lambda points, reference: matched_travel(points, reference)[0])
 
 
-def exact_frame(boundary: Boundary, config: GAConfig, incumbent=None, *, count: bool = True
-                ) -> tuple[SolveResult, Certificate]:
+def exact_frame(boundary: Boundary, config: GAConfig, incumbent=None, *, count: bool = True,
+                tile: int | None = None) -> tuple[SolveResult, Certificate]:
     """The proven optimum of one frame under ``config``'s feasibility.
 
     Args:
@@ -112,6 +112,7 @@ def exact_frame(boundary: Boundary, config: GAConfig, incumbent=None, *, count: 
         depend on them.
       count: also count the feasible quadruples (a proof that only wants the optimum
         skips it where the kernel can).
+      tile: the proof's tile (None: ``exact_tile``'s choice; the answer does not depend on it).
 
     Returns:
       (the frame's ``SolveResult``, unbatched host values, and its :class:`Certificate`).
@@ -121,7 +122,8 @@ def exact_frame(boundary: Boundary, config: GAConfig, incumbent=None, *, count: 
     if incumbent is not None:
         kwargs["incumbent"] = np.asarray(incumbent, np.int32).reshape(-1, 4)
     t0 = time.perf_counter()
-    r = exhaustive(boundary, config.objective, count=count, tile=exact_tile(boundary.bucket, config), **kwargs)
+    tile = exact_tile(boundary.bucket, config) if tile is None else tile
+    r = exhaustive(boundary, config.objective, count=count, tile=tile, **kwargs)
     seconds = time.perf_counter() - t0
     idx = np.asarray(r.indices, np.int32)
     pts = np.asarray(boundary.points)[idx]
@@ -140,8 +142,8 @@ def exact_frame(boundary: Boundary, config: GAConfig, incumbent=None, *, count: 
 
 
 def track_exact(frames: Boundary, config: GAConfig | None = None, *, warm: bool = True, lengths=None,
-                carry: TrackCarry | None = None, mapping: str = "position", count: bool = False
-                ) -> tuple[TrackResult, list[list[Certificate | None]]]:
+                carry: TrackCarry | None = None, mapping: str = "position", count: bool = False,
+                tile: int | None = None) -> tuple[TrackResult, list[list[Certificate | None]]]:
     """``regrasp.track`` with the exact solver: every frame's proven optimum.
 
     Args:
@@ -155,6 +157,7 @@ def track_exact(frames: Boundary, config: GAConfig | None = None, *, warm: bool 
       mapping: how the previous optimum is carried onto a new boundary (``position``,
         ``arclength``).
       count: also count every frame's feasible quadruples (slower: no pruning).
+      tile: every proof's tile (None: ``exact_tile``'s choice per bucket).
 
     Returns:
       (a ``TrackResult`` of host arrays with leading axes (S, T): ``retried`` False,
@@ -179,7 +182,7 @@ def track_exact(frames: Boundary, config: GAConfig | None = None, *, warm: bool 
             seeds = np.asarray(_warm_incumbents(state.boundary, state.indices, b, mapping=mapping)) if have_prev else None
             m = seeds[0] if have_prev else np.zeros(4, np.int32)  # row 0: the previous grasp mapped
             if t < lengths[s]:
-                grasp, cert = exact_frame(b, config, seeds if warm else None, count=count)
+                grasp, cert = exact_frame(b, config, seeds if warm else None, count=count, tile=tile)
                 tr = np.asarray(_travel(grasp.points, state.points)) if have_prev else np.zeros(4)
                 state = TrackCarry(b, grasp.indices, grasp.points, np.bool_(True))
             else:  # padding: the last real frame's answer, not a frame
