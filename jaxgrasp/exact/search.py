@@ -249,9 +249,8 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
         """Robust: the four face-distance tensors of a box's triples (``triple_tensors``
         with the epsilon part: their codes are the same), computed only where ``needed``."""
         i, j, k, l = box
-        four = lambda: [face_tensors(t) for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))]
-        return jax.lax.cond(needed, four, lambda: jax.tree_util.tree_map(
-            lambda a: jnp.zeros(a.shape, a.dtype), jax.eval_shape(four)))
+        return materialized(lambda: [face_tensors(t) for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))],
+                            needed)
 
     def extremes(box, faces):
         """(smallest face distance, largest eta of the contacts) of every quadruple of a
@@ -278,16 +277,21 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
         ratio = jnp.transpose(smallest / jnp.where(largest > 0, largest, 1.0), (1, 2, 3, 0))
         return float_max(jnp.where(closed, ratio, -jnp.inf))
 
-    def robust_filter(box, faces):
-        """Robust: (the count of the box's quadruples whose every face passes its own
-        points' eta, 0 only if none is robust; the bound on their epsilon / eta)."""
+    def faces_eta(box):
+        """The largest eta of each face's own three points, for a box's four triples."""
         i, j, k, l = box
-        tris = ((i, j, k), (i, j, l), (i, k, l), (j, k, l))
-        eta3 = [face_eta(eta, t, tile) for t in tris]
-        codes = jnp.stack([robust_codes(f.code, f.part, e) for f, e in zip(faces, eta3)])
-        n_robust, _ = count_box(TripleCache(codes, jax.vmap(pack_codes)(codes), jnp.zeros((4,), f32)),
-                                jnp.arange(4, dtype=jnp.int32))
-        return n_robust, near_bound([triple_ratio(f.code, f.part, e) for f, e in zip(faces, eta3)])
+        return [face_eta(eta, t, tile) for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))]
+
+    def robust_count(box, faces):
+        """The count of a box's quadruples whose every face passes its own points' eta: 0
+        only if none is robust."""
+        codes = jnp.stack([robust_codes(f.code, f.part, e) for f, e in zip(faces, faces_eta(box))])
+        return count_box(TripleCache(codes, jax.vmap(pack_codes)(codes), jnp.zeros((4,), f32)),
+                         jnp.arange(4, dtype=jnp.int32))[0]
+
+    def triples_ratio(box, faces):
+        """The triples' bound on epsilon / eta of every closed quadruple of a box."""
+        return near_bound([triple_ratio(f.code, f.part, e) for f, e in zip(faces, faces_eta(box))])
 
     def box_cache(box, rk, faces=None):
         """(cache, ranks) holding a box's four tile triples: the shared cache, or (lazy)
@@ -358,13 +362,16 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
         if robust:
             if not lazy:
                 faces = box_faces(box, (n > 0) | unsure)
-            n_robust, loose = robust_filter(box, faces)
-            # while nothing is feasible, the box's tight bound for the fallback (its dense
-            # scan decides every closed quadruple unless one is maybe collinear)
-            tight = lambda _: jax.lax.cond(jnp.isfinite(best_keys[0]) | jnp.isfinite(floor) | unsure, lambda _: loose,
-                                           lambda _: closed_ratio(c, rk, box, faces), None)
-            near = near.at[rank].set(jax.lax.cond((n > 0) | unsure, tight, lambda _: -jnp.inf * jnp.ones((), f32),
-                                                  None))
+            n_robust = robust_count(box, faces)
+            # the box's bound for a frame where nothing is feasible: the triples' where a
+            # closed quadruple may be collinear, else its dense scan's while nothing is
+            # feasible yet (once something is, or the incumbent is, the bound is never read)
+            pending = ~jnp.isfinite(best_keys[0]) & ~jnp.isfinite(floor) & (n > 0)
+            near_box = jax.lax.cond(
+                unsure, lambda _: triples_ratio(box, faces),
+                lambda _: jax.lax.cond(pending, lambda _: closed_ratio(c, rk, box, faces),
+                                       lambda _: jnp.float32(-jnp.inf), None), None)
+            near = near.at[rank].set(near_box)
         if exact_only:
             unsure = jnp.bool_(True)
         thr = jnp.maximum(best_keys[-1], floor)

@@ -112,14 +112,15 @@ class TripleCache(NamedTuple):
 CACHE_CHUNK = 32
 
 
-def materialized(fn, always_true):
-    """fn() computed inside a conditional on ``always_true`` (a traced predicate, true at
-    run time, that XLA cannot fold): its outputs are materialized, so XLA cannot fuse the
-    computation into (and recompute it in) each of several consumers. (On the CPU
-    jax.lax.optimization_barrier does not prevent that fusion.)"""
+def materialized(fn, pred):
+    """fn() computed inside a conditional on ``pred`` (a traced predicate XLA cannot fold;
+    zeros of fn's shapes where it is false): its outputs are materialized, so XLA cannot
+    fuse the computation into (and recompute it in) each of several consumers. (On the CPU
+    jax.lax.optimization_barrier does not prevent that fusion.) Callers that only want the
+    materialization pass a predicate true at run time."""
     shapes = jax.eval_shape(fn)
     zeros = lambda: jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
-    return jax.lax.cond(always_true, fn, zeros)
+    return jax.lax.cond(pred, fn, zeros)
 
 
 def float_max(x):

@@ -23,7 +23,7 @@ from .plan import ChunkTask
 from .shapes import ShapeSet
 from .spec import GA_FIELDS
 
-__all__ = ["ChunkResult", "execute_chunk", "json_number", "row_keys", "shape_word"]
+__all__ = ["ChunkResult", "answer_row", "execute_chunk", "json_number", "row_keys", "shape_word"]
 
 # compiled shapes of this process: (structure, bucket, frames, slots, masked, devices)
 _COMPILED: set = set()
@@ -128,15 +128,9 @@ def execute_chunk(task: ChunkTask, shapes: ShapeSet) -> ChunkResult:
     result = []
     for j, (c, sid, seed) in enumerate(task.rows):
         cfg = configs[c]
-        score = out.epsilon[j] if cfg.objective == "epsilon" else out.value[j]
-        row = {"config": c, "shape": sid, "seed": seed}
-        row.update((name, getattr(cfg, name)) for name in GA_FIELDS)
+        row = answer_row(c, sid, seed, cfg, "ga", shapes, task.bucket, out, j)
         row.update(
-            solver="ga", points=shapes.points(sid), bucket=task.bucket, score=json_number(score),
-            value=json_number(out.value[j]), penalized=json_number(out.objective[j]), feasible=bool(out.feasible[j]),
-            violations=int(out.violations[j]), epsilon=json_number(out.epsilon[j]),
-            robust_margin=json_number(out.robust_margin[j]),
-            form_closure=bool(out.form_closure[j]), generations=int(out.generations[j]),
+            generations=int(out.generations[j]),
             stop_reason=STOP_REASONS.get(int(out.stop_reason[j]), str(int(out.stop_reason[j]))),
             evaluations=int(out.generations[j]) * cfg.generation_size,
             indices=[int(i) for i in out.indices[j]], seconds=round(float(share[j]), 6), n_feasible=None,
@@ -147,6 +141,22 @@ def execute_chunk(task: ChunkTask, shapes: ShapeSet) -> ChunkResult:
              "compile_seconds": round(compile_seconds, 4), "solve_seconds": round(wall, 4),
              "generations": int(gens.sum()), "evaluations": int(gens.sum()) * m, "solver": "ga"}
     return ChunkResult(result, stats)
+
+
+def answer_row(config: int, shape: str, seed: int, cfg: GAConfig, solver: str, shapes: ShapeSet, bucket: int,
+               out, j: int) -> dict:
+    """The columns a row shares whatever planned it: its key, its configuration's fields,
+    its shape, and the answer ``j`` of ``out`` (a batch ``SolveResult`` or
+    ``ExhaustiveResult``: the score is epsilon for the epsilon objective, else the value)."""
+    score = out.epsilon[j] if cfg.objective == "epsilon" else out.value[j]
+    row = {"config": config, "shape": shape, "seed": seed}
+    row.update((name, getattr(cfg, name)) for name in GA_FIELDS)
+    row.update(
+        solver=solver, points=shapes.points(shape), bucket=bucket, score=json_number(score),
+        value=json_number(out.value[j]), penalized=json_number(out.objective[j]), feasible=bool(out.feasible[j]),
+        violations=int(out.violations[j]), epsilon=json_number(out.epsilon[j]),
+        robust_margin=json_number(out.robust_margin[j]), form_closure=bool(out.form_closure[j]))
+    return row
 
 
 def json_number(x) -> float | None:

@@ -23,11 +23,10 @@ import numpy as np
 from ..exact import exhaustive_batch
 from ..ga import GAConfig
 from ..ga.config import STOP_PROVEN, STOP_REASONS
-from .execute import ChunkResult, json_number
+from .execute import ChunkResult, answer_row, json_number
 from .optimum import feasibility_key
 from .plan import ChunkTask, exact_structure
 from .shapes import ShapeSet
-from .spec import GA_FIELDS
 
 __all__ = ["prove_chunk"]
 
@@ -82,17 +81,11 @@ def prove_chunk(task: ChunkTask, shapes: ShapeSet) -> ChunkResult:
     at = {s: j for j, s in enumerate(sids)}
     rows = []
     for c, sid, seed in task.rows:
-        cfg, j = configs[c], at[sid]
-        score = r.epsilon[j] if cfg.objective == "epsilon" else r.value[j]
-        row = {"config": c, "shape": sid, "seed": seed}
-        row.update((name, getattr(cfg, name)) for name in GA_FIELDS)
+        j = at[sid]
+        row = answer_row(c, sid, seed, configs[c], "exact", shapes, task.bucket, r, j)
         row.update(
-            solver="exact", points=shapes.points(sid), bucket=task.bucket, score=json_number(score),
-            value=json_number(r.value[j]), penalized=json_number(r.objective[j]), feasible=bool(r.feasible[j]),
-            violations=int(r.violations[j]), epsilon=json_number(r.epsilon[j]),
-            robust_margin=json_number(r.robust_margin[j]),
-            form_closure=bool(r.form_closure[j]), generations=0, stop_reason=STOP_REASONS[STOP_PROVEN],
-            evaluations=0, seconds=round(float(share[j]), 6), indices=[int(i) for i in r.indices[j]],
+            generations=0, stop_reason=STOP_REASONS[STOP_PROVEN], evaluations=0,
+            indices=[int(i) for i in r.indices[j]], seconds=round(float(share[j]), 6),
             n_feasible=int(r.n_feasible[j]), closing_bound=json_number(r.closing_bound[j]),
             boxes_opened=int(r.boxes_opened[j]))
         rows.append(row)
