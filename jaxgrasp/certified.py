@@ -79,8 +79,9 @@ def solver_for(solver: str, bucket: int, max_points: int = AUTO_MAX_POINTS) -> s
 
 #: Robust proofs of buckets up to this many points run on tiles of ``ROBUST_SMALL_TILE``:
 #: a robust box costs more than a plain one (its faces), so smaller boxes pay while there
-#: are few of them (docs/performance.md, "Certified tracking": 2x on 100x100 frames).
-ROBUST_SMALL_BUCKET = 192
+#: are few of them (docs/performance.md, "Certified tracking": 1.5-3.5x on the demo's and
+#: the CTC cell's outlines on buckets of 192 to 384 points).
+ROBUST_SMALL_BUCKET = 384
 ROBUST_SMALL_TILE = 8
 
 
@@ -88,7 +89,7 @@ def exact_tile(bucket: int, config: GAConfig) -> int:
     """The tile ``exact_frame`` proves a frame of ``bucket`` points with (any tile gives the
     same answer; only the time differs).
 
-    >>> exact_tile(192, GAConfig()), exact_tile(256, GAConfig()), exact_tile(192, GAConfig.paper())
+    >>> exact_tile(384, GAConfig()), exact_tile(448, GAConfig()), exact_tile(192, GAConfig.paper())
     (8, 16, 16)
     """
     robust = config.normal_tolerance_deg > 0 or config.slide_tolerance_mm > 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 import time
 from functools import partial
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -32,7 +33,7 @@ from .boxes import (
 )
 from .result import ExhaustiveResult, pack_outputs, result_fields, unpack_outputs
 from .robust import face_eta, fallback_bound, near_bound, robust_codes, triple_ratio
-from .tiles import add_count, binomials, colex_decode, rank3
+from .tiles import add_count, binomials, box_table
 from .triples import (
     CACHE_CHUNK,
     TilePoints,
@@ -89,11 +90,39 @@ def table_bytes(bucket: int, tile: int) -> int:
 #: incumbent is evaluated by ``objective.terms_of_contacts`` and the boxes by the triple
 #: path, which agree to a few float32 ulps (far below 1e-5).
 INCUMBENT_SLACK = 1e-5
-#: Boxes ordered by ``lax.top_k`` before a search without counts sorts them all.
+#: A search without counts orders its boxes this many at a time (``lax.top_k``): most stop
+#: within the first few hundred, and the full sort takes 11.7 ms at 52,360 boxes.
 HEAD_BOXES = 256
 #: Incumbent lists are padded (with rows of -1, ignored) to a multiple of this many rows,
 #: so that a cold call and warm calls with a few candidates share one compiled program.
 INCUMBENT_ROWS = 8
+
+
+#: The ``sortable_keys`` value of a visited (or absent) box: below every live box's.
+VISITED = -float("inf")
+
+
+def sortable_keys(bound):
+    """The bounds as ``lax.top_k`` keys above ``VISITED``: -inf as the lowest finite
+    float32 (no live box ties with a visited one), -0.0 as 0.0. (A float32 key: top_k of
+    int32 keys is a full sort on the CPU, 11 ms at 52,360 boxes against 0.17.)"""
+    lowest = jnp.float32(jnp.finfo(jnp.float32).min)
+    return jnp.where(bound == 0, jnp.float32(0), jnp.where(bound == -jnp.inf, lowest, bound))
+
+
+class SearchState(NamedTuple):
+    """The branch and bound between boxes (``prove``'s first pass)."""
+    opened: jax.Array  # boxes visited
+    floor: jax.Array  # the incumbent's bound (``incumbent_floor``)
+    lo: jax.Array  # the feasible count, two uint32 words
+    hi: jax.Array
+    n_exact: jax.Array  # boxes taken by the exact path
+    n_dense: jax.Array  # boxes scanned quadruple by quadruple
+    best_keys: jax.Array  # (top_k,) the list, best first
+    best_idx: jax.Array  # (top_k, 4)
+    restarts: jax.Array
+    near: jax.Array  # robust: each visited box's bound on epsilon / eta
+    unvisited: jax.Array  # (n_boxes,) the bounds' sortable_keys, VISITED once opened
 
 
 def incumbent_floor(boundary: Boundary, incumbent, min_sep, objective: str, top_k: int,
@@ -188,11 +217,10 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
         eta = jnp.where(valid_pt, point_reach(boundary, tolerance)[take], jnp.inf)
 
     n_tiles = (count_n + tile - 1) // tile
-    tables4 = [jnp.asarray(binomials(n_tiles_max + 3, r)) for r in (4, 3, 2, 1)]
     tables3 = [jnp.asarray(binomials(n_tiles_max + 2, r)) for r in (3, 2, 1)]
     n_boxes_max = math.comb(n_tiles_max + 3, 4)
     n_triples_max = math.comb(n_tiles_max + 2, 3)
-    n_boxes = tables4[0][n_tiles + 3]
+    n_boxes = jnp.asarray(binomials(n_tiles_max + 3, 4))[n_tiles + 3]
     n_triples = tables3[0][n_tiles + 2]
 
     tensors = partial(triple_tensors, pts, tile=tile, rho=rho, count=count_n, min_sep2=min_sep2,
@@ -202,10 +230,7 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     cache = None if lazy else build_cache(n_triples, n_triples_max, tables3, tile, tensors, objective)
 
     # every box, its tile triples and its bound, best bound first
-    boxes = jnp.stack(colex_decode(jnp.arange(n_boxes_max, dtype=jnp.int32), tables4), axis=-1)
-    bi, bj, bk, bl = (boxes[:, q] for q in range(4))
-    ranks = jnp.stack([rank3(bi, bj, bk, tables3), rank3(bi, bj, bl, tables3),
-                       rank3(bi, bk, bl, tables3), rank3(bj, bk, bl, tables3)], axis=-1)
+    boxes, ranks = (jnp.asarray(a) for a in box_table(n_tiles_max))
     if objective == "paper":  # f <= the largest |m| sums of the sign patterns over (N_cw - N_ccw + 0.01)
         bound = paper_bounds(columns[4], graspable, boxes, tile, PAPER_EPS)
     else:  # epsilon <= the smallest of the four triples' largest face epsilon
@@ -213,14 +238,12 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     bound = bound + 1e-5 * jnp.abs(bound)
     live_box = jnp.arange(n_boxes_max) < n_boxes
     bound = jnp.where(live_box, bound, -jnp.inf)
-    full_order = lambda: jnp.argsort(-bound, stable=True).astype(jnp.int32)
-    # without counts few boxes are opened: the first HEAD_BOXES in order come from top_k
-    # (ties: the lower rank first, as the stable sort), the full sort only when needed
-    head = min(HEAD_BOXES, n_boxes_max)
-    if count or head == n_boxes_max:
-        order0 = full_order()
-    else:
-        order0 = jnp.zeros((n_boxes_max,), jnp.int32).at[:head].set(jax.lax.top_k(bound, head)[1].astype(jnp.int32))
+    # with counts every box is visited: one chunk, the stable sort. Without, few are: the
+    # order is made HEAD_BOXES at a time by top_k over the boxes not yet visited (ties:
+    # the lower rank first, as the stable sort)
+    chunk = n_boxes_max if count else min(HEAD_BOXES, n_boxes_max)
+    full_order = jnp.argsort(-bound, stable=True).astype(jnp.int32) if chunk == n_boxes_max else None
+    unvisited0 = jnp.where(live_box, sortable_keys(bound), VISITED)
 
     def key_parts(box, tile):
         """The objective of every quadruple of a box, (l, i, j, k) layout."""
@@ -338,22 +361,11 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     scan_all = robust and count
 
     # ---------------- pass 1: the best feasible quadruples (and the counts)
-    def stop(carry):
-        """No box left that could matter: all visited, or (without counts) the next
-        box's bound is below what the list and the incumbent already hold."""
-        b, floor, best_keys, order = carry[0], carry[1], carry[6], carry[9]
-        past = b >= n_boxes
-        if count:
-            return past
-        return past | (bound[order[jnp.minimum(b, n_boxes_max - 1)]] < jnp.maximum(best_keys[-1], floor))
-
-    def certified(carry):
-        return carry[6][-1] >= carry[1]
-
-    def visit(carry):
-        b, floor, lo, hi, n_exact, n_dense, best_keys, best_idx, restarts, order, near = carry
-        rank = order[b]
+    def visit(state, rank):
+        """Open box ``rank``: count it, scan it if it may hold a quadruple that can enter
+        the list, and (robust) record its bound for a frame where nothing is feasible."""
         box = boxes[rank]
+        best_keys, best_idx, floor, near = state.best_keys, state.best_idx, state.floor, state.near
         faces = None
         if robust and lazy:  # the faces' codes are the lazy codes
             faces = box_faces(box, box[0] >= 0)
@@ -394,38 +406,59 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
                                                           jnp.int32(0)), None)
 
         n, best_keys, best_idx, used = jax.lax.cond(unsure, slow, quick, None)
-        lo, hi = add_count(lo, hi, n)
-        if not count and head < n_boxes_max:  # the head is used up: sort all (once)
-            order = jax.lax.cond(b + 1 == head, lambda o: full_order(), lambda o: o, order)
-        return (b + 1, floor, lo, hi, n_exact + unsure.astype(jnp.int32), n_dense + used, best_keys, best_idx,
-                restarts, order, near)
+        lo, hi = add_count(state.lo, state.hi, n)
+        return state._replace(opened=state.opened + 1, lo=lo, hi=hi, n_exact=state.n_exact + unsure.astype(jnp.int32),
+                              n_dense=state.n_dense + used, best_keys=best_keys, best_idx=best_idx, near=near)
+
+    def wanted(state, rank):
+        """Whether box ``rank`` (the next in order) must be opened: always with counts;
+        without, while its bound reaches what the list and the incumbent hold."""
+        live = state.opened < n_boxes
+        return live if count else live & (bound[rank] >= jnp.maximum(state.best_keys[-1], state.floor))
+
+    def visit_chunk(carry):
+        """The next ``chunk`` boxes in order, opened until one is not wanted."""
+        state, _ = carry
+        ranks_next = full_order if full_order is not None else jax.lax.top_k(state.unvisited, chunk)[1].astype(jnp.int32)
+
+        def more(c):
+            i, st = c
+            return (i < chunk) & wanted(st, ranks_next[jnp.minimum(i, chunk - 1)])
+
+        i, state = jax.lax.while_loop(more, lambda c: (c[0] + 1, visit(c[1], ranks_next[c[0]])), (jnp.int32(0), state))
+        # the opened ones marked once a chunk (a scatter in the box loop copies the array every box)
+        opened = jnp.where(jnp.arange(chunk) < i, ranks_next, n_boxes_max)
+        state = state._replace(unvisited=state.unvisited.at[opened].set(VISITED, mode="drop"))
+        return state, i == chunk  # a chunk used up: the next may hold wanted boxes
+
+    def search(floor, restarts):
+        state = SearchState(jnp.int32(0), floor, jnp.uint32(0), jnp.uint32(0), jnp.int32(0), jnp.int32(0),
+                            *best_init, restarts, near0, unvisited0)
+        return jax.lax.while_loop(lambda c: c[1] & (c[0].opened < n_boxes), visit_chunk, (state, jnp.bool_(True)))[0]
 
     best_init = (jnp.full((top_k,), -jnp.inf, f32), jnp.full((top_k, 4), big, jnp.int32))
-
-    def restart(carry):
-        """The floor was not confirmed (q < phi): the search again from scratch without it."""
-        return (jnp.int32(0), jnp.float32(-jnp.inf), jnp.uint32(0), jnp.uint32(0), jnp.int32(0), jnp.int32(0),
-                *best_init, carry[8] + 1, carry[9], carry[10])
-
     # robust: each visited box's bound on epsilon / eta (robust.near_bound), for a frame
     # where nothing is feasible
     near0 = jnp.full((n_boxes_max if robust else 1,), -jnp.inf, f32)
-    init = (jnp.int32(0), floor0, jnp.uint32(0), jnp.uint32(0), jnp.int32(0), jnp.int32(0), *best_init,
-            jnp.int32(0), order0, near0)
-    carry = jax.lax.while_loop(lambda c: ~(stop(c) & certified(c)),
-                               lambda c: jax.lax.cond(stop(c), restart, visit, c), init)
-    n_opened, floor, lo, hi, n_exact, n_dense, best_keys, best_idx, restarts, order, near = carry
-    closing = jnp.where(n_opened < n_boxes, bound[order[jnp.minimum(n_opened, n_boxes_max - 1)]], -jnp.inf)
+    state = search(floor0, jnp.int32(0))
+    # the floor not confirmed (q < phi): the search again from scratch without it
+    state = jax.lax.cond(state.best_keys[-1] >= state.floor, lambda s: s,
+                         lambda s: search(jnp.float32(-jnp.inf), jnp.int32(1)), state)
+    n_opened, floor, lo, hi, n_exact, n_dense = state[:6]
+    best_keys, best_idx, restarts, near = state.best_keys, state.best_idx, state.restarts, state.near
+    # the certificate: the best bound of the boxes not opened
+    next_box = jnp.argmax(state.unvisited)
+    closing = jnp.where(n_opened < n_boxes, bound[next_box], -jnp.inf)
     any_feasible = ((lo > 0) | (hi > 0)) if count else jnp.isfinite(best_keys[0])
 
     # ---------------- pass 2: feasible quadruples within 1% of the optimum, over the
-    # boxes whose bound reaches the threshold (they come first in ``order``)
+    # boxes whose bound reaches the threshold (they come first in ``full_order``)
     best = best_keys[0]
     threshold = best - 0.01 * jnp.abs(best)
     if count:
         def cond2(carry):
             b = carry[0]
-            return any_feasible & (b < n_boxes) & (bound[order[jnp.minimum(b, n_boxes_max - 1)]] >= threshold)
+            return any_feasible & (b < n_boxes) & (bound[full_order[jnp.minimum(b, n_boxes_max - 1)]] >= threshold)
 
         if objective == "epsilon" and not robust:  # epsilon >= t iff all four faces reach t: count bits
             count_cache = build_cache(n_triples, n_triples_max, tables3, tile,
@@ -435,7 +468,7 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
 
         def body2(carry):
             b, lo2, hi2 = carry
-            rank = order[b]
+            rank = full_order[b]
             box = boxes[rank]
             rk = ranks[rank]
             n, unsure = count_box(count_cache, rk)

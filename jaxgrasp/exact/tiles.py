@@ -6,6 +6,7 @@ prefix of those of a larger one): a rank is decoded through tables of binomials.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import jax.numpy as jnp
@@ -20,13 +21,14 @@ def binomials(n_max: int, r: int) -> np.ndarray:
     return table.astype(np.int32)
 
 
-def colex_decode(rank, tables):
+def colex_decode(rank, tables, xp=jnp):
     """Colex rank -> the multiset t_1 <= .. <= t_r (via the strictly increasing
-    t_1 < t_2 + 1 < .. < t_r + r - 1), ``tables`` = [C(x, r), C(x, r - 1), .., C(x, 1)]."""
+    t_1 < t_2 + 1 < .. < t_r + r - 1), ``tables`` = [C(x, r), C(x, r - 1), .., C(x, 1)];
+    ``xp``: the array module (numpy for host constants)."""
     out = []
     t = rank
     for table in tables:
-        x = jnp.searchsorted(table, t, side="right").astype(jnp.int32) - 1
+        x = xp.searchsorted(table, t, side="right").astype(xp.int32) - 1
         t = t - table[x]
         out.append(x)
     r = len(tables)
@@ -37,6 +39,29 @@ def rank3(a, b, c, tables3):
     """Colex rank of the tile triple a <= b <= c."""
     t3, t2, t1 = tables3
     return t1[a] + t2[b + 1] + t3[c + 2]
+
+
+@functools.cache
+def box_table(n_tiles: int) -> tuple[np.ndarray, np.ndarray]:
+    """(boxes, ranks) of ``n_tiles`` tiles, host constants (a proof need not decode them on
+    every call: 2.8 ms at 32 tiles): every box I <= J <= K <= L in colex order, (n_boxes, 4)
+    int32, and the colex ranks of its tile triples (I, J, K), (I, J, L), (I, K, L), (J, K, L).
+
+    >>> boxes, ranks = box_table(2)
+    >>> boxes.tolist()
+    [[0, 0, 0, 0], [0, 0, 0, 1], [0, 0, 1, 1], [0, 1, 1, 1], [1, 1, 1, 1]]
+    >>> ranks[1].tolist()  # (0,0,0) (0,0,1) (0,0,1) (0,0,1)
+    [0, 1, 1, 1]
+    """
+    tables4 = [binomials(n_tiles + 3, r) for r in (4, 3, 2, 1)]
+    tables3 = [binomials(n_tiles + 2, r) for r in (3, 2, 1)]
+    boxes = np.stack(colex_decode(np.arange(math.comb(n_tiles + 3, 4), dtype=np.int32), tables4, np), axis=-1)
+    bi, bj, bk, bl = (boxes[:, q] for q in range(4))
+    ranks = np.stack([rank3(bi, bj, bk, tables3), rank3(bi, bj, bl, tables3), rank3(bi, bk, bl, tables3),
+                      rank3(bj, bk, bl, tables3)], axis=-1).astype(np.int32)
+    boxes = boxes.astype(np.int32)
+    boxes.flags.writeable = ranks.flags.writeable = False
+    return boxes, ranks
 
 
 def lex_less(a, b):

@@ -7,7 +7,7 @@ the robust tolerances) alone, not on the seed nor on the GA's parameters, so eac
 of the chunk is proved once and its rows are written from that proof: ``generations`` 0,
 ``stop_reason`` ``"proven"``, and the certificate (``n_feasible``: -1, the proof does not
 count; ``closing_bound``: the largest bound of a box never opened, null when every box was
-opened; ``boxes_opened``). A row's ``seconds`` is its shape's proof time: the call's time
+opened; ``boxes_opened``, on ``certified.exact_tile``'s tiles). A row's ``seconds`` is its shape's proof time: the call's time
 split over its shapes by the boxes each opened (compile excluded), the same on every row
 of the shape. The first call of a program in this process is preceded by one that
 compiles it, timed apart (``compile_seconds``): every frame cut to its first four points,
@@ -20,6 +20,7 @@ import time
 import jax
 import numpy as np
 
+from ..certified import exact_tile
 from ..exact import exhaustive_batch
 from ..ga import GAConfig
 from ..ga.config import STOP_PROVEN, STOP_REASONS
@@ -62,7 +63,7 @@ def prove_chunk(task: ChunkTask, shapes: ShapeSet) -> ChunkResult:
         raise ValueError(f"chunk {task.chunk} has {n} shapes for {task.frames} proofs")
     boundaries = shapes.batch(sids + [sids[-1]] * (task.frames - n))  # filled up: one program a group
     options = {"min_separation_mm": first.min_separation_mm, "normal_tolerance_deg": first.normal_tolerance_deg,
-               "slide_tolerance_mm": first.slide_tolerance_mm}
+               "slide_tolerance_mm": first.slide_tolerance_mm, "tile": exact_tile(task.bucket, first)}
 
     compile_seconds = 0.0
     signature = (*exact_structure(first), task.bucket, task.frames, jax.local_device_count())
