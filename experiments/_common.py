@@ -12,6 +12,20 @@ import numpy as np
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 
 
+def use_checkout() -> str | None:
+    """Import ``jaxgrasp`` from the checkout ``$JAXGRASP_CHECKOUT`` names (another commit's
+    work tree, to time it against this one with this script), not from the installed one:
+    call before the first ``import jaxgrasp``. Returns the checkout, or None."""
+    import sys
+
+    root = os.environ.get("JAXGRASP_CHECKOUT")
+    if root and str(Path(root).resolve()) not in sys.path:
+        # an editable install's finder answers before sys.path: leave it out
+        sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in repr(f).lower()]
+        sys.path.insert(0, str(Path(root).resolve()))
+    return root
+
+
 def machine() -> dict:
     import jax
 

@@ -16,6 +16,13 @@ answers differ and the time ratios per setting (docs/performance.md, "Certified 
     python experiments/bench_robust_proofs.py [--repeats 3] [--out results/bench_robust_proofs.json]
     python experiments/bench_robust_proofs.py --compare OLD.json NEW.json
     python experiments/bench_robust_proofs.py --tiles   # certified.exact_tile's choice
+    python experiments/bench_robust_proofs.py --tracking [--out F]  # proofs a second, per bucket and tile
+
+``--tracking``: ``certified.track_exact`` (default robust config, warm) of the demo's 300
+frames and of 60 CTC cell masks (180-256 points) on buckets of 192-384 points and tiles 8
+and 16: frames over the sum of each frame's fastest proof of three rounds, the median
+proof, the answers' digest. With ``JAXGRASP_CHECKOUT=DIR`` the package is imported from
+another checkout (``_common.use_checkout``): run both, interleaved, to compare commits.
 """
 from __future__ import annotations
 
@@ -30,6 +37,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402
+
+_common.use_checkout()
 
 import jaxgrasp as jg  # noqa: E402
 from jaxgrasp import datasets, render, vision  # noqa: E402
@@ -107,6 +116,41 @@ def tiles(rounds: int = 2) -> dict:
     return out
 
 
+def tracking(rounds: int = 3) -> list[dict]:
+    """``certified.track_exact`` of the demo's and a CTC cell's frames per bucket and tile
+    (``--tracking`` in the module docstring)."""
+    import hashlib
+
+    from jaxgrasp import certified
+
+    seqs = {"demo": [fb.boundary for fb in vision.boundaries_from_frames(render.render_demo_frames(300)) if fb.ok]}
+    cell = DATA / "ctc-u373" / "masks_02_ST_cell3_crop128"
+    if cell.exists():
+        res = [r for r in datasets.mask_boundaries(cell, object="dark") if r.ok]
+        seqs["ctc"] = [r.boundary for r in res if int(r.boundary.count) <= 256][:60]
+    rows = []
+    for name, bs in seqs.items():
+        for bucket in (192, 256, 320, 384):
+            if max(int(b.count) for b in bs) > bucket:
+                continue
+            seq = jg.pad_boundaries(bs, shape=(1, len(bs)), bucket=bucket)
+            for tile in (8, 16):
+                certified.track_exact(seq, jg.GAConfig(), tile=tile)  # compiles
+                times = []
+                for _ in range(rounds):
+                    out, certs = certified.track_exact(seq, jg.GAConfig(), tile=tile)
+                    times.append([c.seconds for c in certs[0]])
+                best = np.min(np.array(times), axis=0)
+                digest = hashlib.sha256(np.asarray(out.grasp.indices).tobytes()
+                                        + np.asarray(out.grasp.objective, np.float32).tobytes()).hexdigest()[:16]
+                rows.append({"sequence": name, "bucket": bucket, "tile": tile, "frames": len(bs),
+                             "proofs_per_second": len(bs) / float(best.sum()),
+                             "median_ms": 1e3 * float(np.median(best)), "answers": digest})
+                print(f"{name:5s} bucket {bucket} tile {tile:2d}: {rows[-1]['proofs_per_second']:6.1f} proofs/s, "
+                      f"median {rows[-1]['median_ms']:5.2f} ms, answers {digest}", flush=True)
+    return rows
+
+
 def compare(old_path: Path, new_path: Path) -> None:
     old, new = (json.loads(Path(p).read_text())["rows"] for p in (old_path, new_path))
     def key(r):
@@ -133,7 +177,15 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None, help="default results/bench_robust_proofs.json")
     ap.add_argument("--compare", nargs=2, type=Path, metavar=("OLD", "NEW"))
     ap.add_argument("--tiles", action="store_true", help="only the tile comparison of certified tracking")
+    ap.add_argument("--tracking", action="store_true", help="proofs a second of certified tracking per bucket and tile")
     args = ap.parse_args()
+    if args.tracking:
+        result = {"rows": tracking(), "checkout": _common.use_checkout(), "machine": _common.machine()}
+        path = args.out or _common.RESULTS / "bench_robust_tracking.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result, indent=1))
+        print(f"wrote {path}")
+        return
     if args.compare:
         compare(*args.compare)
         return

@@ -16,8 +16,12 @@ paper's exact closure) and ``GAConfig()`` (robust closure):
 Then ``jaxgrasp track --solver exact --no-annotated`` end to end on a 300-frame 100x100
 render, the second of two runs in one process (compile excluded; target: at least 60
 frames per second). Writes results/certified.json and docs/figures/certified.png.
+``--end-to-end N``: only the end-to-end runs, the paper's closure and the default config
+alternated N times (results/certified_end_to_end.json; ``JAXGRASP_CHECKOUT=DIR`` runs
+another checkout's package, ``_common.use_checkout``).
 
     python experiments/certified.py [--quick]
+    python experiments/certified.py --end-to-end 3
 """
 from __future__ import annotations
 
@@ -35,6 +39,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common  # noqa: E402
 
+_common.use_checkout()
 import jaxgrasp as jg  # noqa: E402
 from jaxgrasp import cli, datasets, render, vision  # noqa: E402
 from jaxgrasp.annotate import write_video  # noqa: E402
@@ -113,7 +118,20 @@ def figure(gaps: dict, path: Path) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--end-to-end", type=int, default=0, metavar="N", help="only the end-to-end runs, N rounds")
     args = ap.parse_args()
+    if args.end_to_end:
+        runs = []
+        for _ in range(args.end_to_end):
+            for c in ("paper", "default"):
+                runs.append({"config": c, "fps": end_to_end_fps(300, c), "load": os.getloadavg()[0]})
+                print(runs[-1], flush=True)
+        medians = {c: float(np.median([r["fps"] for r in runs if r["config"] == c])) for c in ("paper", "default")}
+        print(f"jaxgrasp track --solver exact end to end (compile excluded), median fps: {medians}")
+        path = _common.write_json("certified_end_to_end.json", {"runs": runs, "median_fps": medians,
+                                                                  "checkout": _common.use_checkout()})
+        print(f"wrote {path}")
+        return
     inputs = sequences(args.quick)
     rows, gaps = [], {}
     for cname, config in (("paper", jg.GAConfig.paper()), ("default", jg.GAConfig())):

@@ -6,8 +6,11 @@ two devices, the path ``use_cpu_cores`` users get; the tests that need one devic
 ``compiles`` counts XLA compilations through JAX's public monitoring events: a test that a
 second call does not recompile asserts that the count stays at zero.
 """
+import atexit
 import contextlib
 import os
+import shutil
+import tempfile
 
 import jax
 import pytest
@@ -18,6 +21,13 @@ jg.use_cpu_cores(2)
 # the command's persistent compilation cache stays off in tests (and in the commands they
 # start): a test must not write into the user's cache folder, nor depend on what is there
 os.environ["JAXGRASP_COMPILE_CACHE"] = "off"
+# this process compiles every program itself (no persistent cache, whatever the
+# environment says), so that the counts of `compiles` see every compilation
+jax.config.update("jax_compilation_cache_dir", None)
+# the processes the tests start (commands, fresh interpreters, Ray workers) share one
+# persistent compilation cache, new for each session (a clean clone compiles as CI does)
+os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="jaxgrasp-tests-jax-cache-")
+atexit.register(shutil.rmtree, os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
 
 _BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
 

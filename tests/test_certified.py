@@ -30,7 +30,8 @@ def test_track_exact_is_every_frames_cold_proof():
         for s in range(2):
             for t in range(3):
                 b = frames.select((s, t))
-                cold, cert = exact_frame(b, config, count=True)
+                # uncounted as track_exact's own proofs, to reuse their programs (counts: test_exact_warm.py)
+                cold, cert = exact_frame(b, config, count=False)
                 assert np.asarray(out.grasp.indices[s, t]).tolist() == np.asarray(cold.indices).tolist()
                 assert float(out.grasp.objective[s, t]) == float(cold.objective)
                 assert int(out.grasp.stop_reason[s, t]) == jg.ga.STOP_PROVEN

@@ -61,9 +61,9 @@ def rectangle(w=40, h=24, step=4):
 
 @pytest.fixture(scope="module")
 def sequences():
-    """8 of the synthetic suite's sequences, 3 frames each (4 mm spacing: 40-90 points), one
-    bucket: 24 shapes (experiments/certified.py checks every frame of the whole suite)."""
-    suite = synthetic_suite(0, n_sequences=8, frames=3, spacing_mm=4.0)
+    """8 of the synthetic suite's sequences, 2 frames each (4 mm spacing: 40-90 points), one
+    bucket: 16 shapes (experiments/certified.py checks every frame of the whole suite)."""
+    suite = synthetic_suite(0, n_sequences=8, frames=2, spacing_mm=4.0)
     return [[Boundary.from_points(p).repad(128) for p in seq] for seq in suite.sequences]
 
 
@@ -99,18 +99,18 @@ def test_tie_with_the_larger_quadruple_as_incumbent():
 @pytest.mark.slow
 def test_bad_incumbents_change_nothing():
     b = rectangle()
-    cold = exhaustive(b, top_k=3)
+    cold = exhaustive(b, top_k=2)  # top_k=2 as in the tie test above, to reuse its program
     rng = np.random.default_rng(0)
     bad = [
         np.array([0, 0, 0, 0]),  # repeated index
         np.array([[5, 2, 9, 1], [5, 2, 9, 1], [1, 2, 9, 5]]),  # repeats, unsorted
         np.array([[-1, 2, 3, 4], [0, 1, 2, 99]]),  # outside [0, count): ignored
         rng.integers(0, 32, (50, 4)),  # random, mostly infeasible
-        np.array([cold.top_indices[2], cold.top_indices[0], cold.top_indices[1]]),  # the top list itself
+        np.array([cold.top_indices[1], cold.top_indices[0], cold.top_indices[1]]),  # the top list itself
     ]
     for inc in bad:
         for count in (False, True):
-            r = exhaustive(b, top_k=3, incumbent=inc, count=count)
+            r = exhaustive(b, top_k=2, incumbent=inc, count=count)
             same_answer(r, cold, counts=count)
             certified(r)
             assert not r.restarted
@@ -201,19 +201,20 @@ def run_sequences(sequences, **kw):
     {"objective": "epsilon", "min_separation_mm": 4.0, "normal_tolerance_deg": 3.0, "slide_tolerance_mm": 0.5},
 ], ids=["paper", "separation", "robust", "epsilon-robust-separation"])
 def test_warm_equals_cold_on_the_synthetic_suite(sequences, kw):
-    assert run_sequences(sequences, **kw) == 16
+    assert run_sequences(sequences, **kw) == sum(len(seq) - 1 for seq in sequences) > 0
 
 
 @pytest.mark.slow
 def test_random_incumbents_on_the_synthetic_suite(sequences):
+    # top_k=1 as in the "separation" case, to reuse its programs (longer top lists: the tie and bad-incumbent tests)
     rng = np.random.default_rng(1)
     for seq in sequences[:8]:
         b = seq[1]
-        cold = exhaustive(b, min_separation_mm=4.0, top_k=2)
+        cold = exhaustive(b, min_separation_mm=4.0)
         n = int(b.count)
         for inc in (rng.integers(0, n, (16, 4)), rng.integers(-3, n + 3, (3, 4)),
                     np.repeat(cold.top_indices[:1], 5, axis=0)):
-            r = exhaustive(b, min_separation_mm=4.0, top_k=2, incumbent=inc, count=False)
+            r = exhaustive(b, min_separation_mm=4.0, incumbent=inc, count=False)
             same_answer(r, cold)
             certified(r)
 
@@ -230,13 +231,13 @@ def test_no_feasible_grasp_with_an_incumbent(sequences):
 # ---------------------------------------------------------------- batches
 @pytest.mark.slow
 def test_batch_equals_per_frame(sequences):
-    frames = [b for seq in sequences[:4] for b in seq]  # 12 frames of one bucket
+    frames = [b for seq in sequences[:4] for b in seq]  # 8 frames of one bucket
     batch = pad_boundaries(frames)
     cold = [exhaustive(b, min_separation_mm=2.0) for b in frames]
     prev = pad_boundaries([frames[max(i - 1, 0)] for i in range(len(frames))])
     inc = np.array(warm_incumbents(prev, np.stack([cold[max(i - 1, 0)].indices for i in range(len(frames))]),
                                    batch))
-    inc[::3] = -1  # the first frame of each sequence: cold
+    inc[::len(sequences[0])] = -1  # the first frame of each sequence: cold
     for count, incumbents in ((False, None), (False, inc), (True, inc)):
         r = exhaustive_batch(batch, min_separation_mm=2.0, incumbents=incumbents, count=count)
         assert r.indices.shape == (len(frames), 4) and r.value.shape == (len(frames),)
@@ -277,13 +278,15 @@ def test_batch_split_over_two_devices(tmp_path):
 
 # ---------------------------------------------------------------- recorded frames
 def recorded_sequence(frames: int = 6):
+    """The first frames of a recorded cell track, resampled every 2.5 mm (113-127 points):
+    they fit the synthetic suite's 128 bucket, so the proofs reuse its compiled programs."""
     from jaxgrasp import datasets
     try:
         path = datasets.ctc_track_path()
     except datasets.DataNotFoundError as err:
         pytest.skip(f"recorded frames absent (../shared/data/ctc-u373): {err}")
-    fbs = datasets.ctc_boundaries(path, resample_mm=2.0)[:frames]
-    return [f.boundary.repad(256) for f in fbs if f.boundary is not None]
+    fbs = datasets.ctc_boundaries(path, resample_mm=2.5)[:frames]
+    return [f.boundary.repad(128) for f in fbs if f.boundary is not None]
 
 
 @pytest.mark.slow

@@ -49,6 +49,17 @@ def test_a_local_instance_listens_on_loopback_only():
     assert {addr for addr, _ in new} <= _LOOPBACK, f"Ray listens beyond 127.0.0.1: {sorted(new)}"
 
 
+@pytest.fixture(scope="module")
+def ray_instance():
+    """One local Ray instance for the runs below: each run joins it (``ray_session`` keeps a
+    caller's session) instead of starting its own, and its workers keep what they compiled.
+    The test above starts and stops its own, which is what it checks."""
+    from jaxgrasp.ray_engine import ray_session
+
+    with ray_session(None) as r:
+        yield r
+
+
 def _options(cfg, **kw) -> TrackOptions:
     return TrackOptions(config=cfg.ga, tracking=cfg.track, config_source=cfg.source, chunk=4, bucket=128,
                         quiet=True, progress=False, **kw)
@@ -58,7 +69,7 @@ def _without_timings(recs: list[dict]) -> list[dict]:
     return [{k: v for k, v in r.items() if not k.startswith("seconds")} for r in recs]
 
 
-def test_track_on_ray_writes_what_a_local_run_writes(tmp_path):
+def test_track_on_ray_writes_what_a_local_run_writes(ray_instance, tmp_path):
     from jaxgrasp.pipeline.distributed import run_tracking_on_ray
 
     a = image_folder(tmp_path / "a", render_demo_frames(5, size=64, seed=1))
@@ -87,7 +98,7 @@ SWEEP = TINY_SWEEP.replace("crossover_rate = [0.8, 1.0]\n", 'crossover_rate = [0
 assert SWEEP != TINY_SWEEP
 
 
-def test_sweep_on_ray_writes_the_rows_of_a_local_sweep(tmp_path):
+def test_sweep_on_ray_writes_the_rows_of_a_local_sweep(ray_instance, tmp_path):
     from jaxgrasp import cli
     from jaxgrasp.sweep.table import iter_lines
 
@@ -106,7 +117,7 @@ def test_sweep_on_ray_writes_the_rows_of_a_local_sweep(tmp_path):
     assert backends == {"ray"}
 
 
-def test_track_through_the_command_with_ray(tmp_path, capsys):
+def test_track_through_the_command_with_ray(ray_instance, tmp_path, capsys):
     from jaxgrasp import cli
 
     a = image_folder(tmp_path / "a", render_demo_frames(3, size=64, seed=3))

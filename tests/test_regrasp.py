@@ -86,10 +86,12 @@ def test_padded_frames_do_not_run_or_change_the_carry(frames):
 @pytest.mark.slow
 def test_chunks_give_the_same_answer_as_one_piece(frames):
     whole = jg.track(frames, CFG, jax.random.key(4))
+    # frames 0-1 then 2-3: two chunks of one shape, so one compiled program for both
     a = jg.track(jax.tree_util.tree_map(lambda x: x[:, :2], frames), CFG, jax.random.key(4))
-    b = jg.track(jax.tree_util.tree_map(lambda x: x[:, 2:], frames), CFG, jax.random.key(4),
+    b = jg.track(jax.tree_util.tree_map(lambda x: x[:, 2:4], frames), CFG, jax.random.key(4),
                  carry=a.carry, frame_offset=2)
-    assert np.asarray(whole.grasp.indices[:, 2:]).tolist() == np.asarray(b.grasp.indices).tolist()
+    assert np.asarray(whole.grasp.indices[:, :2]).tolist() == np.asarray(a.grasp.indices).tolist()
+    assert np.asarray(whole.grasp.indices[:, 2:4]).tolist() == np.asarray(b.grasp.indices).tolist()
 
 
 @pytest.mark.slow

@@ -166,7 +166,9 @@ def test_a_file_that_cannot_grow_names_its_path_and_keeps_the_records(config, tm
             "--chunk", "8", "--bucket", "128", "--no-annotated", "-q"]
     # files of at most 12 KiB; a write past it fails with EFBIG (SIGXFSZ ignored)
     limited = ["bash", "-c", 'ulimit -f 12 && trap "" XFSZ && exec "$@"', "limited", *argv]
-    done = subprocess.run(limited, capture_output=True, text=True, timeout=600)
+    # no persistent compilation cache: its entries would be cut at the limit too (tests/conftest.py sets one)
+    env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+    done = subprocess.run(limited, capture_output=True, text=True, timeout=600, env=env)
     assert done.returncode == 4, done.stderr
     assert f"cannot write {out / 'rec' / 'grasps.jsonl'}" in done.stderr and "Traceback" not in done.stderr
     recs = records(out)

@@ -110,6 +110,28 @@ def sortable_keys(bound):
     return jnp.where(bound == 0, jnp.float32(0), jnp.where(bound == -jnp.inf, lowest, bound))
 
 
+#: Box bounds are computed this many boxes at a time, up to the live ones.
+BOUND_CHUNK = 4096
+
+
+def live_bounds(fn, boxes, ranks, n_live):
+    """``fn(boxes, ranks)`` of the first ``n_live`` boxes (the live ones: colex order puts
+    the boxes of fewer tiles first), ``BOUND_CHUNK`` at a time; -inf beyond (a bucket's
+    boxes are ~5x its outline's at 160 of 256 points)."""
+    n_max = boxes.shape[0]
+    size = min(BOUND_CHUNK, n_max)
+    n_chunks = -(-n_max // size)
+    pad = n_chunks * size - n_max
+    boxes_p, ranks_p = (jnp.concatenate([a, jnp.zeros((pad, 4), a.dtype)]) for a in (boxes, ranks))
+
+    def chunk(c, out):
+        part = lambda a: jax.lax.dynamic_slice_in_dim(a, c * size, size)
+        return jax.lax.dynamic_update_slice_in_dim(out, fn(part(boxes_p), part(ranks_p)).astype(out.dtype), c * size, 0)
+
+    out = jax.lax.fori_loop(0, (n_live + size - 1) // size, chunk, jnp.full((n_chunks * size,), -jnp.inf, jnp.float32))
+    return out[:n_max]
+
+
 class SearchState(NamedTuple):
     """The branch and bound between boxes (``prove``'s first pass)."""
     opened: jax.Array  # boxes visited
@@ -232,9 +254,10 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     # every box, its tile triples and its bound, best bound first
     boxes, ranks = (jnp.asarray(a) for a in box_table(n_tiles_max))
     if objective == "paper":  # f <= the largest |m| sums of the sign patterns over (N_cw - N_ccw + 0.01)
-        bound = paper_bounds(columns[4], graspable, boxes, tile, PAPER_EPS)
+        bound = live_bounds(lambda bx, rk: paper_bounds(columns[4], graspable, bx, tile, PAPER_EPS), boxes, ranks,
+                            n_boxes)
     else:  # epsilon <= the smallest of the four triples' largest face epsilon
-        bound = jnp.min(cache.top[ranks], axis=1)
+        bound = live_bounds(lambda bx, rk: jnp.min(cache.top[rk], axis=1), boxes, ranks, n_boxes)
     bound = bound + 1e-5 * jnp.abs(bound)
     live_box = jnp.arange(n_boxes_max) < n_boxes
     bound = jnp.where(live_box, bound, -jnp.inf)
