@@ -37,15 +37,14 @@ def test_no_feasible_grasp_ranks_the_infeasible_ones_as_brute_force(angle, slide
     want_idx, want_fit = brute_top(b, angle, slide, sep, 3)
     assert not is_feasible_fitness(want_fit[0])  # nothing feasible...
     assert want_fit[0] > PAPER_PENALTY  # ...but a closed grasp short of the margin
-    for count in (False, True):
-        for k in (1, 3):
-            r = jg.exhaustive(b, normal_tolerance_deg=angle, slide_tolerance_mm=slide, min_separation_mm=sep,
-                              top_k=k, count=count)
-            assert not r.feasible
-            assert r.top_indices.tolist() == want_idx[:k].tolist()
-            assert r.top_fitness.tolist() == want_fit[:k].tolist()
-            if count:
-                assert r.n_feasible == 0
+    for count, k in ((False, 1), (False, 3), (True, 3)):  # counts: one program (the top list's path is shared)
+        r = jg.exhaustive(b, normal_tolerance_deg=angle, slide_tolerance_mm=slide, min_separation_mm=sep,
+                          top_k=k, count=count)
+        assert not r.feasible
+        assert r.top_indices.tolist() == want_idx[:k].tolist()
+        assert r.top_fitness.tolist() == want_fit[:k].tolist()
+        if count:
+            assert r.n_feasible == 0
 
 
 def test_no_closed_grasp_at_all_ranks_every_box():

@@ -171,12 +171,16 @@ def test_warm_incumbents_map_and_neighbours():
 def run_sequences(sequences, **kw):
     """Per sequence: the cold proof of every frame (count=True), and for frames >= 1 the
     warm proofs (incumbent: the previous frame's optimum mapped onto the frame), with and
-    without counts, checked bit for bit. Returns the number of frames checked."""
+    without counts, checked bit for bit. Returns the number of frames checked.
+
+    The cold proofs get as many rows of -1 (ignored: cold, as ``incumbent=None``) as the
+    warm ones get candidates, so that both run one compiled program."""
     n = 0
+    blank = np.full(np.shape(warm_incumbents(sequences[0][0], jnp.arange(4), sequences[0][0])), -1)
     for seq in sequences:
         prev = None
         for b in seq:
-            cold = exhaustive(b, **kw)
+            cold = exhaustive(b, incumbent=blank, **kw)
             if prev is not None:
                 inc = warm_incumbents(prev[0], jnp.asarray(prev[1].indices), b)
                 warm = exhaustive(b, incumbent=inc, count=False, **kw)
@@ -186,7 +190,7 @@ def run_sequences(sequences, **kw):
                 counted = exhaustive(b, incumbent=inc, **kw)
                 same_answer(counted, cold, counts=True)
                 n += 1
-            nocount = exhaustive(b, count=False, **kw)
+            nocount = exhaustive(b, incumbent=blank, count=False, **kw)
             same_answer(nocount, cold)
             certified(nocount)
             prev = (b, cold)

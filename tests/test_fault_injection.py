@@ -3,10 +3,9 @@
 The target: ``jaxgrasp track`` killed with SIGINT and with SIGTERM at random instants
 (during compile, mid-chunk, while writing), 20 times each, then resumed: every run ends
 with exactly one record and one readable annotated frame per input frame, a readable
-video, and a summary that agrees with them. Here 12 times each (3 at the start, 1 in a
-real compile, 8 mid-run, each of those tried up to three times), for the suite's time.
+video, and a summary that agrees with them.
 
-A fresh process compiles for 10-30 s, so the 12 + 12 interrupted runs are made in-process:
+A fresh process compiles for 10-30 s, so the 20 + 20 interrupted runs are made in-process:
 ``cli.main`` runs in pytest's main thread (where the run installs its signal handlers) and
 a ``threading.Timer`` sends ``os.kill(os.getpid(), sig)`` at an instant drawn from a seeded
 RNG, spread over the duration of an uninterrupted reference run (a few right at the
@@ -52,7 +51,7 @@ SIZE = 64
 N_FRAMES = 16  # the in-process video: 4 chunks of 4 (3 safe points between them)
 N_SUB = 64  # the subprocess video: 16 chunks of 4 (long enough for a signal to land mid-run)
 CHUNK = 4
-TRIALS = 12  # interrupted runs per signal: start, compile and mid-run all drawn
+TRIALS = 20  # interrupted runs per signal (the target)
 _PNG_END = b"IEND\xaeB`\x82"
 _run_module = importlib.import_module("jaxgrasp.pipeline.run")
 
