@@ -39,12 +39,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from _common import machine, print_table, time_call, write_json
-from jaxgrasp.boundary import Boundary
-from jaxgrasp.closure import FORM_CLOSURE_TOL
-from jaxgrasp.exact import DEFAULT_TILE, exhaustive, exhaustive_batch, exhaustive_program, warm_incumbents
-from jaxgrasp.objective import COLLINEAR_RTOL, PAPER_EPS, paper_objective
-from jaxgrasp.shapes import synthetic_suite
+from _common import machine, print_table, time_call, use_checkout, write_json
+
+use_checkout()  # JAXGRASP_CHECKOUT=DIR: another checkout's package
+from jaxgrasp.boundary import Boundary  # noqa: E402
+from jaxgrasp.closure import FORM_CLOSURE_TOL  # noqa: E402
+from jaxgrasp.exact import DEFAULT_TILE, exhaustive, exhaustive_batch, exhaustive_program, warm_incumbents  # noqa: E402
+from jaxgrasp.objective import COLLINEAR_RTOL, PAPER_EPS, paper_objective  # noqa: E402
+from jaxgrasp.shapes import synthetic_suite  # noqa: E402
 
 
 def resample(vertices, n: int) -> np.ndarray:
