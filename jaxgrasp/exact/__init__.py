@@ -111,15 +111,17 @@ from .batch import (
                      warm_incumbents,
 )
 from .result import ExhaustiveResult
-from .search import (
+from .host import (
                      DEFAULT_TILE,
-                     INCUMBENT_ROWS,
-                     INCUMBENT_SLACK,
                      MAX_EXHAUSTIVE_BUCKET,
                      MAX_TABLE_BYTES,
                      MAX_TILE,
                      OBJECTIVES,
                      exhaustive,
+)
+from .search import (
+                     INCUMBENT_ROWS,
+                     INCUMBENT_SLACK,
                      exhaustive_program,
                      incumbent_floor,
                      prove,

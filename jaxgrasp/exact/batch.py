@@ -19,7 +19,8 @@ from ..closure import Tolerance, tolerance
 from ..ga.devices import FRAME_AXIS, frame_devices, frame_mesh, frame_specs, pad_frames
 from ..regrasp import MAPPINGS, map_contacts
 from .result import ExhaustiveResult, result_fields
-from .search import DEFAULT_TILE, check_incumbent, check_options, prove
+from .host import DEFAULT_TILE, check_incumbent, check_options
+from .search import prove
 
 #: Each finger of the mapped grasp is moved by up to this many points, one finger at a time,
 #: for the incumbents of a warm proof (``warm_incumbents``).

@@ -1,24 +1,21 @@
-"""``exhaustive``: the whole enumeration as one compiled program, and its host-side API."""
+"""``prove``: the whole enumeration of one boundary as one traceable branch and bound, and
+its compiled programs (the host-side call: ``host.exhaustive``)."""
 from __future__ import annotations
 
 import math
-import time
 from functools import partial
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from ..boundary import TURN_REACH_MM, Boundary
-from ..checks import check_boundary
+from ..boundary import Boundary
 from ..closure import (
     FORM_CLOSURE_TOL,
     Tolerance,
     epsilon_of_contacts,
     margin_of_contacts,
     point_reach,
-    tolerance,
 )
 from ..contacts import gather_contacts
 from ..ga.arrays import sort4
@@ -31,11 +28,11 @@ from .boxes import (
     merge_candidates,
     paper_bounds,
 )
-from .result import ExhaustiveResult, pack_outputs, result_fields, unpack_outputs
+from .order import HEAD_BOXES, VISITED, live_bounds, sortable_keys
+from .result import pack_outputs
 from .robust import face_eta, fallback_bound, near_bound, robust_codes, triple_ratio
 from .tiles import add_count, binomials, box_table
 from .triples import (
-    CACHE_CHUNK,
     TilePoints,
     TripleCache,
     build_cache,
@@ -45,91 +42,13 @@ from .triples import (
     triple_tensors,
 )
 
-OBJECTIVES = ("paper", "epsilon")
-#: Default tile (box edge) T: boxes of T^4 = 65,536 quadruple slots.
-DEFAULT_TILE = 16
-#: The largest tile: the bits of a tile are packed into a uint32 word.
-MAX_TILE = 32
-#: The largest bucket :func:`exhaustive` accepts (its triple cache is ~330 MB at T = 16).
-MAX_EXHAUSTIVE_BUCKET = 1024
-#: The most memory the tables may take (a smaller tile means more boxes).
-MAX_TABLE_BYTES = 768 * 2**20
-
-
-def check_incumbent(incumbent, lead: tuple = ()) -> np.ndarray | None:
-    """Incumbent quadruples as int32 (*lead, k, 4) with k padded (rows of -1, ignored) to a
-    multiple of ``INCUMBENT_ROWS``; (*lead, 4) is one row. None gives all -1 rows (a cold
-    search: the same compiled program as a warm one)."""
-    if incumbent is None:
-        return np.full(lead + (INCUMBENT_ROWS, 4), -1, np.int32)
-    arr = np.asarray(incumbent)
-    if arr.dtype.kind not in "iu" and not (arr.dtype.kind == "f" and arr.size == 0):
-        raise ValueError(f"incumbent must hold integer indices, got dtype {arr.dtype}")
-    if arr.shape == lead + (4,):
-        arr = arr[..., None, :]
-    if arr.ndim != len(lead) + 2 or arr.shape[:len(lead)] != lead or arr.shape[-1] != 4:
-        want = "(4,) or (k, 4)" if not lead else f"({', '.join(map(str, lead))}, k, 4)"
-        raise ValueError(f"incumbent must have shape {want}, got {arr.shape}")
-    arr = np.clip(arr.astype(np.int64), -1, 2**31 - 1).astype(np.int32)
-    k = arr.shape[-2]
-    rows = max(INCUMBENT_ROWS, -(-k // INCUMBENT_ROWS) * INCUMBENT_ROWS)
-    if rows > k:
-        pad = np.full(lead + (rows - k, 4), -1, np.int32)
-        arr = np.concatenate([arr, pad], axis=-2)
-    return arr
-
-
-def table_bytes(bucket: int, tile: int) -> int:
-    """The memory of the triple cache and the box tables of a bucket."""
-    n_tiles = -(-bucket // tile)
-    triples = -(-math.comb(n_tiles + 2, 3) // CACHE_CHUNK) * CACHE_CHUNK
-    return triples * (tile**3 + 12 * tile**2 + 4) + 40 * math.comb(n_tiles + 3, 4)
-
-
 #: The incumbent's bound is lowered by this fraction of its magnitude before it prunes: the
 #: incumbent is evaluated by ``objective.terms_of_contacts`` and the boxes by the triple
 #: path, which agree to a few float32 ulps (far below 1e-5).
 INCUMBENT_SLACK = 1e-5
-#: A search without counts orders its boxes this many at a time (``lax.top_k``): most stop
-#: within the first few hundred, and the full sort takes 11.7 ms at 52,360 boxes.
-HEAD_BOXES = 256
 #: Incumbent lists are padded (with rows of -1, ignored) to a multiple of this many rows,
 #: so that a cold call and warm calls with a few candidates share one compiled program.
 INCUMBENT_ROWS = 8
-
-
-#: The ``sortable_keys`` value of a visited (or absent) box: below every live box's.
-VISITED = -float("inf")
-
-
-def sortable_keys(bound):
-    """The bounds as ``lax.top_k`` keys above ``VISITED``: -inf as the lowest finite
-    float32 (no live box ties with a visited one), -0.0 as 0.0. (A float32 key: top_k of
-    int32 keys is a full sort on the CPU, 11 ms at 52,360 boxes against 0.17.)"""
-    lowest = jnp.float32(jnp.finfo(jnp.float32).min)
-    return jnp.where(bound == 0, jnp.float32(0), jnp.where(bound == -jnp.inf, lowest, bound))
-
-
-#: Box bounds are computed this many boxes at a time, up to the live ones.
-BOUND_CHUNK = 4096
-
-
-def live_bounds(fn, boxes, ranks, n_live):
-    """``fn(boxes, ranks)`` of the first ``n_live`` boxes (the live ones: colex order puts
-    the boxes of fewer tiles first), ``BOUND_CHUNK`` at a time; -inf beyond (a bucket's
-    boxes are ~5x its outline's at 160 of 256 points)."""
-    n_max = boxes.shape[0]
-    size = min(BOUND_CHUNK, n_max)
-    n_chunks = -(-n_max // size)
-    pad = n_chunks * size - n_max
-    boxes_p, ranks_p = (jnp.concatenate([a, jnp.zeros((pad, 4), a.dtype)]) for a in (boxes, ranks))
-
-    def chunk(c, out):
-        part = lambda a: jax.lax.dynamic_slice_in_dim(a, c * size, size)
-        return jax.lax.dynamic_update_slice_in_dim(out, fn(part(boxes_p), part(ranks_p)).astype(out.dtype), c * size, 0)
-
-    out = jax.lax.fori_loop(0, (n_live + size - 1) // size, chunk, jnp.full((n_chunks * size,), -jnp.inf, jnp.float32))
-    return out[:n_max]
 
 
 class SearchState(NamedTuple):
@@ -467,7 +386,8 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     # the floor not confirmed (q < phi): the search again from scratch without it
     state = jax.lax.cond(state.best_keys[-1] >= state.floor, lambda s: s,
                          lambda s: search(jnp.float32(-jnp.inf), jnp.int32(1)), state)
-    n_opened, floor, lo, hi, n_exact, n_dense = state[:6]
+    n_opened, floor, lo, hi = state.opened, state.floor, state.lo, state.hi
+    n_exact, n_dense = state.n_exact, state.n_dense
     best_keys, best_idx, restarts, near = state.best_keys, state.best_idx, state.restarts, state.near
     # the certificate: the best bound of the boxes not opened
     next_box = jnp.argmax(state.unvisited)
@@ -607,122 +527,3 @@ def exhaustive_packed_program(boundary: Boundary, min_separation_mm, tile: int, 
     return pack_outputs(prove(boundary, min_separation_mm, tile, objective, top_k, False, robust, tolerance,
                               incumbent, count))
 
-
-def check_options(name: str, objective: str, bucket: int, tile, top_k, min_separation_mm, normal_tolerance_deg,
-                  slide_tolerance_mm) -> tuple[float, bool]:
-    """Validate the options ``exhaustive`` and ``exhaustive_batch`` share: (the separation
-    as a float, whether a robust tolerance is asked)."""
-    if objective not in OBJECTIVES:
-        raise ValueError(f"unknown objective {objective!r}; choose one of {OBJECTIVES}")
-    if bucket > MAX_EXHAUSTIVE_BUCKET:
-        raise ValueError(
-            f"{name} accepts buckets up to {MAX_EXHAUSTIVE_BUCKET} points, got {bucket}; "
-            "resample the boundary to fewer points"
-        )
-    if not isinstance(tile, (int, np.integer)) or isinstance(tile, bool) or not 1 <= tile <= MAX_TILE:
-        raise ValueError(f"tile must be an integer in [1, {MAX_TILE}], got {tile!r}")
-    if not isinstance(top_k, (int, np.integer)) or isinstance(top_k, bool) or top_k < 1:
-        raise ValueError(f"top_k must be a positive integer, got {top_k!r}")
-    ms = float(min_separation_mm)
-    if not math.isfinite(ms) or ms < 0:
-        raise ValueError(f"min_separation_mm must be a finite number >= 0, got {min_separation_mm!r}")
-    need = table_bytes(bucket, int(tile))
-    if need > MAX_TABLE_BYTES:
-        raise ValueError(
-            f"tile {tile} on a {bucket}-point bucket needs {need / 2**20:.0f} MB of "
-            f"tables (limit {MAX_TABLE_BYTES / 2**20:.0f} MB): use a larger tile"
-        )
-    if not 0 <= float(normal_tolerance_deg) < 90 or not 0 <= float(slide_tolerance_mm) <= TURN_REACH_MM:
-        raise ValueError(f"normal_tolerance_deg must be in [0, 90) and slide_tolerance_mm in [0, {TURN_REACH_MM}], "
-                         f"got {normal_tolerance_deg!r}, {slide_tolerance_mm!r}")
-    return ms, normal_tolerance_deg > 0 or slide_tolerance_mm > 0
-
-
-def exhaustive(
-    boundary: Boundary,
-    objective: str = "paper",
-    *,
-    min_separation_mm: float = 0.0,
-    normal_tolerance_deg: float = 0.0,
-    slide_tolerance_mm: float = 0.0,
-    tile: int = DEFAULT_TILE,
-    top_k: int = 1,
-    incumbent=None,
-    count: bool = True,
-) -> ExhaustiveResult:
-    """The global optimum over all C(N, 4) quadruples i < j < k < l of one boundary.
-
-    The ranking is the GA's (objective.fitness): feasible grasps (u1..u5 all 0,
-    ``min_separation_mm`` included) by the paper's value (eq. 2) or, with
-    ``objective="epsilon"``, by the Ferrari-Canny epsilon quality; every feasible grasp
-    ranks above every infeasible one, and those rank by their number of violations. Ties
-    go to the lexicographically smallest quadruple. One compiled program per (bucket,
-    tile, objective, top_k, count, robust, incumbent rows rounded up to 8); N, the
-    separation, the tolerance and the incumbent are traced, so another boundary of the same
-    bucket, cold or warm, reuses it. Memory stays below ~50 MB for a 512-point bucket.
-
-    Warm start: the ``incumbent`` rows are evaluated exactly first; the top_k-th best key
-    q among the feasible ones (less a 1e-5 relative slack) prunes every box whose bound is
-    below it (``prove``). A box whose bound equals it is still scanned, so a tie of smaller
-    indices is found: the answer is the cold one, bit for bit, whatever the incumbent
-    (infeasible, repeated, far from the optimum: it then only prunes less). The pruning
-    that skips whole boxes needs ``count=False``: with ``count=True`` every box is still
-    counted, and the incumbent only spares the scans of hopeless boxes.
-
-    Args:
-      boundary: one (unbatched) ``Boundary`` (bucket <= 1024 points).
-      objective: ``"paper"`` (maximize the paper's f) or ``"epsilon"`` (maximize epsilon
-        among feasible grasps).
-      min_separation_mm: the smallest distance between two contacts (as in GAConfig).
-      normal_tolerance_deg, slide_tolerance_mm: robust closure, as in GAConfig: a feasible
-        grasp stays in form closure under these perception errors (0, 0: the exact test;
-        otherwise every box with a closed quadruple is scanned quadruple by quadruple, with
-        ``count=False`` only those whose bound passes).
-      tile: the tile T: the quadruples are enumerated in boxes of T^4 slots (tiles
-        I <= J <= K <= L); 1 <= T <= 32, default 16 (65,536 slots a box, the fastest
-        measured on a CPU: docs/performance.md, "Exhaustive"). Any T gives the same
-        answer (T need not divide N).
-      top_k: also return the ``top_k`` best quadruples (``top_indices``, ``top_fitness``).
-      incumbent: candidate quadruples, (4,) or (k, 4) integers in any order (e.g. the
-        previous frame's grasp mapped onto this boundary and its neighbours:
-        ``warm_incumbents``); rows with an index outside [0, count) or a repeated index
-        are ignored. None: a cold search.
-      count: count the feasible quadruples and those within 1% of the optimum
-        (``n_feasible``, ``n_within_1pct``). False: only the optimum is wanted; the counts
-        are -1 and the search stops at the first box whose bound cannot reach the top list
-        (the paper objective then also skips the triple cache: each opened box computes its
-        four triples).
-
-    Returns:
-      An :class:`ExhaustiveResult` of host values.
-
-    Raises:
-      TypeError: if ``boundary`` is not a ``Boundary``.
-      ValueError: for an unknown objective, a batched boundary, a bucket above 1024, a
-        tile or top_k out of range, or an incumbent of the wrong shape or type.
-
-    >>> import jaxgrasp as jg
-    >>> pts = [[x, 0] for x in range(0, 40, 4)] + [[40, y] for y in range(0, 24, 4)] + \\
-    ...       [[40 - x, 24] for x in range(0, 40, 4)] + [[0, 24 - y] for y in range(0, 24, 4)]
-    >>> r = exhaustive(jg.Boundary.from_points(pts, window=1))  # a 40 x 24 mm rectangle
-    >>> r.n_quadruples, r.n_feasible, r.violations, r.value
-    (35960, 1849, 0, 4800.0)
-    >>> r.indices.tolist(), r.n_within_1pct  # two mirror-image optima: the smaller is kept
-    ([1, 15, 17, 31], 2)
-    >>> w = exhaustive(jg.Boundary.from_points(pts, window=1), incumbent=[31, 17, 15, 1], count=False)
-    >>> w.indices.tolist(), w.value, w.n_feasible  # the tie's smaller quadruple again
-    ([1, 15, 17, 31], 4800.0, -1)
-    """
-    check_boundary("exhaustive", boundary, (2,), hint="index a batch with .select(i)")
-    ms, robust = check_options("exhaustive", objective, boundary.bucket, tile, top_k, min_separation_mm,
-                               normal_tolerance_deg, slide_tolerance_mm)
-    inc = check_incumbent(incumbent)
-    t0 = time.perf_counter()
-    tol = tolerance(normal_tolerance_deg, slide_tolerance_mm)  # (the GA's conversion, bit for bit)
-    packed = exhaustive_packed_program(boundary, np.float32(ms), int(tile), objective, int(top_k), robust, tol, inc,
-                                       bool(count))
-    out = unpack_outputs(*(np.asarray(v) for v in packed), int(top_k))
-    seconds = time.perf_counter() - t0
-    fields = result_fields(out, math.comb(int(boundary.count), 4), seconds, bool(count))
-    batch = ExhaustiveResult(**{k: v if k == "seconds" else np.asarray(v)[None] for k, v in fields.items()})
-    return batch.frame(0)

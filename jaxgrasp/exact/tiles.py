@@ -43,8 +43,8 @@ def rank3(a, b, c, tables3):
 
 @functools.cache
 def box_table(n_tiles: int) -> tuple[np.ndarray, np.ndarray]:
-    """(boxes, ranks) of ``n_tiles`` tiles, host constants (a proof need not decode them on
-    every call: 2.8 ms at 32 tiles): every box I <= J <= K <= L in colex order, (n_boxes, 4)
+    """(boxes, ranks) of ``n_tiles`` tiles, host constants decoded once a process (not
+    traced into every program): every box I <= J <= K <= L in colex order, (n_boxes, 4)
     int32, and the colex ranks of its tile triples (I, J, K), (I, J, L), (I, K, L), (J, K, L).
 
     >>> boxes, ranks = box_table(2)
