@@ -13,7 +13,7 @@ from ..closure import FORM_CLOSURE_TOL, epsilon_quality
 from ..contacts import gather_contacts
 from ..objective import fitness, terms_of_contacts
 from .tiles import lex_less
-from .triples import FLAT, NEG, POS, TripleCache, float_max
+from .triples import FLAT, NEG, POS, TripleCache, float_max, materialized
 
 
 def count_box(cache: TripleCache, ranks):
@@ -172,9 +172,14 @@ def paper_bounds(moments, graspable, boxes, tile: int, eps: float):
     signs = [moments < 0, moments > 0, moments == 0]
     per_tile = jnp.stack([jnp.max(jnp.where(graspable & s, am, -jnp.inf).reshape(-1, tile), axis=1)
                           for s in signs])  # (3, n_tiles)
-    rows = per_tile.T[boxes]  # (n_boxes, 4, 3): one gather (per pattern, static slices)
+    # (n_boxes, 4, 3): one gather, materialized (fused, XLA gathers again for every pattern: 2.7x slower)
+    rows = materialized(lambda: per_tile.T[boxes], boxes[0, 0] >= 0)
     best = jnp.zeros(boxes.shape[:1], jnp.float32)
-    for pat, d in zip(*sign_patterns()):
-        total = ((rows[:, 0, pat[0]] + rows[:, 1, pat[1]]) + rows[:, 2, pat[2]]) + rows[:, 3, pat[3]]
-        best = jnp.maximum(best, total / (jnp.float32(d) + jnp.float32(eps)))
+    pats, diffs = sign_patterns()
+    for d in sorted(set(diffs.tolist())):  # one division per difference: rounding is monotone
+        top = None
+        for pat in pats[diffs == d]:
+            total = ((rows[:, 0, pat[0]] + rows[:, 1, pat[1]]) + rows[:, 2, pat[2]]) + rows[:, 3, pat[3]]
+            top = total if top is None else jnp.maximum(top, total)
+        best = jnp.maximum(best, top / (jnp.float32(d) + jnp.float32(eps)))
     return best

@@ -28,10 +28,17 @@ from .boxes import (
     merge_candidates,
     paper_bounds,
 )
-from .order import HEAD_BOXES, VISITED, live_bounds, sortable_keys
+from .order import (
+    HEAD_BOXES,
+    VISITED,
+    best_unvisited,
+    live_bounds,
+    padded_box_table,
+    sortable_keys,
+)
 from .result import pack_outputs
 from .robust import face_eta, fallback_bound, near_bound, robust_codes, triple_ratio
-from .tiles import add_count, binomials, box_table
+from .tiles import add_count, binomials
 from .triples import (
     TilePoints,
     TripleCache,
@@ -159,7 +166,6 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
 
     n_tiles = (count_n + tile - 1) // tile
     tables3 = [jnp.asarray(binomials(n_tiles_max + 2, r)) for r in (3, 2, 1)]
-    n_boxes_max = math.comb(n_tiles_max + 3, 4)
     n_triples_max = math.comb(n_tiles_max + 2, 3)
     n_boxes = jnp.asarray(binomials(n_tiles_max + 3, 4))[n_tiles + 3]
     n_triples = tables3[0][n_tiles + 2]
@@ -171,20 +177,21 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     cache = None if lazy else build_cache(n_triples, n_triples_max, tables3, tile, tensors, objective)
 
     # every box, its tile triples and its bound, best bound first
-    boxes, ranks = (jnp.asarray(a) for a in box_table(n_tiles_max))
+    boxes, ranks = (jnp.asarray(a) for a in padded_box_table(n_tiles_max))
+    n_slots = boxes.shape[0]  # the boxes of the bucket and padding rows, never live
     if objective == "paper":  # f <= the largest |m| sums of the sign patterns over (N_cw - N_ccw + 0.01)
         bound = live_bounds(lambda bx, rk: paper_bounds(columns[4], graspable, bx, tile, PAPER_EPS), boxes, ranks,
                             n_boxes)
     else:  # epsilon <= the smallest of the four triples' largest face epsilon
         bound = live_bounds(lambda bx, rk: jnp.min(cache.top[rk], axis=1), boxes, ranks, n_boxes)
     bound = bound + 1e-5 * jnp.abs(bound)
-    live_box = jnp.arange(n_boxes_max) < n_boxes
+    live_box = jnp.arange(n_slots) < n_boxes
     bound = jnp.where(live_box, bound, -jnp.inf)
     # with counts every box is visited: one chunk, the stable sort. Without, few are: the
     # order is made HEAD_BOXES at a time by top_k over the boxes not yet visited (ties:
     # the lower rank first, as the stable sort)
-    chunk = n_boxes_max if count else min(HEAD_BOXES, n_boxes_max)
-    full_order = jnp.argsort(-bound, stable=True).astype(jnp.int32) if chunk == n_boxes_max else None
+    chunk = n_slots if count else min(HEAD_BOXES, n_slots)
+    full_order = jnp.argsort(-bound, stable=True).astype(jnp.int32) if chunk == n_slots else None
     unvisited0 = jnp.where(live_box, sortable_keys(bound), VISITED)
 
     def key_parts(box, tile):
@@ -361,7 +368,7 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     def visit_chunk(carry):
         """The next ``chunk`` boxes in order, opened until one is not wanted."""
         state, _ = carry
-        ranks_next = full_order if full_order is not None else jax.lax.top_k(state.unvisited, chunk)[1].astype(jnp.int32)
+        ranks_next = full_order if full_order is not None else best_unvisited(state.unvisited, chunk, n_boxes)
 
         def more(c):
             i, st = c
@@ -369,7 +376,7 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
 
         i, state = jax.lax.while_loop(more, lambda c: (c[0] + 1, visit(c[1], ranks_next[c[0]])), (jnp.int32(0), state))
         # the opened ones marked once a chunk (a scatter in the box loop copies the array every box)
-        opened = jnp.where(jnp.arange(chunk) < i, ranks_next, n_boxes_max)
+        opened = jnp.where(jnp.arange(chunk) < i, ranks_next, n_slots)
         state = state._replace(unvisited=state.unvisited.at[opened].set(VISITED, mode="drop"))
         return state, i == chunk  # a chunk used up: the next may hold wanted boxes
 
@@ -381,7 +388,7 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     best_init = (jnp.full((top_k,), -jnp.inf, f32), jnp.full((top_k, 4), big, jnp.int32))
     # robust: each visited box's bound on epsilon / eta (robust.near_bound), for a frame
     # where nothing is feasible
-    near0 = jnp.full((n_boxes_max if robust else 1,), -jnp.inf, f32)
+    near0 = jnp.full((n_slots if robust else 1,), -jnp.inf, f32)
     state = search(floor0, jnp.int32(0))
     # the floor not confirmed (q < phi): the search again from scratch without it
     state = jax.lax.cond(state.best_keys[-1] >= state.floor, lambda s: s,
@@ -390,8 +397,7 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     n_exact, n_dense = state.n_exact, state.n_dense
     best_keys, best_idx, restarts, near = state.best_keys, state.best_idx, state.restarts, state.near
     # the certificate: the best bound of the boxes not opened
-    next_box = jnp.argmax(state.unvisited)
-    closing = jnp.where(n_opened < n_boxes, bound[next_box], -jnp.inf)
+    closing = float_max(jnp.where(state.unvisited != VISITED, bound, -jnp.inf))  # -inf once all are opened
     any_feasible = ((lo > 0) | (hi > 0)) if count else jnp.isfinite(best_keys[0])
 
     # ---------------- pass 2: feasible quadruples within 1% of the optimum, over the
@@ -401,7 +407,7 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     if count:
         def cond2(carry):
             b = carry[0]
-            return any_feasible & (b < n_boxes) & (bound[full_order[jnp.minimum(b, n_boxes_max - 1)]] >= threshold)
+            return any_feasible & (b < n_boxes) & (bound[full_order[jnp.minimum(b, n_slots - 1)]] >= threshold)
 
         if objective == "epsilon" and not robust:  # epsilon >= t iff all four faces reach t: count bits
             count_cache = build_cache(n_triples, n_triples_max, tables3, tile,
@@ -451,7 +457,7 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
             return jax.lax.fori_loop(0, n_boxes, lambda b, c: ranked(boxes[b], c), best_init)
         fit = jnp.where(live_box, fallback_bound(near), -jnp.inf)
         order3 = jnp.argsort(-fit, stable=True).astype(jnp.int32)
-        at = lambda b: order3[jnp.minimum(b, n_boxes_max - 1)]
+        at = lambda b: order3[jnp.minimum(b, n_slots - 1)]
 
         def cond3(carry):
             b, bk, _ = carry
