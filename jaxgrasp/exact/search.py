@@ -42,6 +42,7 @@ from .tiles import add_count, binomials
 from .triples import (
     TilePoints,
     TripleCache,
+    TripleTensors,
     build_cache,
     float_max,
     materialized,
@@ -109,6 +110,18 @@ def incumbent_floor(boundary: Boundary, incumbent, min_sep, objective: str, top_
         return jnp.float32(-jnp.inf), keys[0]
     q = keys[top_k - 1]
     return q - INCUMBENT_SLACK * jnp.abs(q), keys[0]
+
+
+def box_triples(box):
+    """(4, 3): a box's tile triples (I, J, K), (I, J, L), (I, K, L), (J, K, L)."""
+    i, j, k, l = box
+    return jnp.stack([jnp.stack(t) for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))])
+
+
+def four_tensors(tensors, box) -> TripleTensors:
+    """``tensors`` (a ``triple_tensors`` with its boundary bound) of a box's four triples
+    in one vectorized pass, (4, T, T, T) each: a quarter of the small kernels of four calls."""
+    return jax.vmap(lambda t: tensors(tuple(t)))(box_triples(box))
 
 
 def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_k: int = 1,
@@ -205,9 +218,7 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
             diff = ((si[None, :, None, None] + sj[None, None, :, None]) + sk[None, None, None, :]) \
                 + s_l[:, None, None, None]
             return total / (diff.astype(f32) + PAPER_EPS)
-        i, j, k, l = box
-        faces = lambda: [tensors(t).part for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))]
-        e3, e2, e1, e0 = materialized(faces, i >= 0)  # T^3 each, not per quadruple
+        e3, e2, e1, e0 = materialized(lambda: four_tensors(tensors, box).part, box[0] >= 0)  # T^3 each, not per quadruple
         e3 = jnp.transpose(e3, (1, 2, 0))[None]  # (1, i, j, k): |c_3| / face (i, j, k)
         e2 = e2[:, :, :, None]  # (l, i, j, 1)
         e1 = e1[:, :, None, :]  # (l, i, 1, k)
@@ -220,14 +231,12 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     def box_faces(box, needed):
         """Robust: the four face-distance tensors of a box's triples (``triple_tensors``
         with the epsilon part: their codes are the same), computed only where ``needed``."""
-        i, j, k, l = box
-        return materialized(lambda: [face_tensors(t) for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))],
-                            needed)
+        return materialized(lambda: four_tensors(face_tensors, box), needed)
 
     def extremes(box, faces):
         """(smallest face distance, largest eta of the contacts) of every quadruple of a
         box, (l, i, j, k): robust closure is the first beyond the second."""
-        e3, e2, e1, e0 = (f.part for f in faces)
+        e3, e2, e1, e0 = faces.part
         smallest = jnp.minimum(jnp.minimum(e0[:, None, :, :], e1[:, :, None, :]),
                                jnp.minimum(e2[:, :, :, None], jnp.transpose(e3, (1, 2, 0))[None]))
         sl = lambda t: jax.lax.dynamic_slice_in_dim(eta, t * tile, tile)
@@ -251,19 +260,18 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
 
     def faces_eta(box):
         """The largest eta of each face's own three points, for a box's four triples."""
-        i, j, k, l = box
-        return [face_eta(eta, t, tile) for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))]
+        return jax.vmap(lambda t: face_eta(eta, t, tile))(box_triples(box))
 
     def robust_count(box, faces):
         """The count of a box's quadruples whose every face passes its own points' eta: 0
         only if none is robust."""
-        codes = jnp.stack([robust_codes(f.code, f.part, e) for f, e in zip(faces, faces_eta(box))])
+        codes = robust_codes(faces.code, faces.part, faces_eta(box))
         return count_box(TripleCache(codes, jax.vmap(pack_codes)(codes), jnp.zeros((4,), f32)),
                          jnp.arange(4, dtype=jnp.int32))[0]
 
     def triples_ratio(box, faces):
         """The triples' bound on epsilon / eta of every closed quadruple of a box."""
-        return near_bound([triple_ratio(f.code, f.part, e) for f, e in zip(faces, faces_eta(box))])
+        return near_bound(list(jax.vmap(triple_ratio)(faces.code, faces.part, faces_eta(box))))
 
     def box_cache(box, rk, faces=None):
         """(cache, ranks) holding a box's four tile triples: the shared cache, or (lazy)
@@ -271,16 +279,12 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
         the codes of the robust ``faces``, the same codes)."""
         if not lazy:
             return cache, rk
-        i, j, k, l = box
 
         def four():
-            if faces is not None:
-                codes = jnp.stack([f.code for f in faces])
-            else:
-                codes = jnp.stack([tensors(t).code for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))])
+            codes = faces.code if faces is not None else four_tensors(tensors, box).code
             return TripleCache(codes, jax.vmap(pack_codes)(codes), jnp.zeros((4,), f32))
 
-        return materialized(four, i >= 0), jnp.arange(4, dtype=jnp.int32)
+        return materialized(four, box[0] >= 0), jnp.arange(4, dtype=jnp.int32)
 
     def dense(c, rk, box, faces=None):
         feasible, key = dense_box(c, rk, box, key_parts)
@@ -323,15 +327,16 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
         if robust:
             if not lazy:
                 faces = box_faces(box, (n > 0) | unsure)
-            n_robust = robust_count(box, faces)
-            # the box's bound for a frame where nothing is feasible: the triples' where a
-            # closed quadruple may be collinear, else its dense scan's while nothing is
-            # feasible yet (once something is, or the incumbent is, the bound is never read)
-            pending = ~jnp.isfinite(best_keys[0]) & ~jnp.isfinite(floor) & (n > 0)
+            # no closed quadruple, no robust one (a third of a robust box's time when computed anyway)
+            n_robust = jax.lax.cond(n > 0, lambda _: robust_count(box, faces), lambda _: jnp.int32(0), None)
+            # the box's bound for a frame where nothing is feasible, while nothing is (once
+            # something is, or the incumbent is, it is never read): the triples' where a
+            # closed quadruple may be collinear, else its dense scan's
+            pending = ~jnp.isfinite(best_keys[0]) & ~jnp.isfinite(floor) & (unsure | (n > 0))
             near_box = jax.lax.cond(
-                unsure, lambda _: triples_ratio(box, faces),
-                lambda _: jax.lax.cond(pending, lambda _: closed_ratio(c, rk, box, faces),
-                                       lambda _: jnp.float32(-jnp.inf), None), None)
+                pending, lambda _: jax.lax.cond(unsure, lambda _: triples_ratio(box, faces),
+                                                lambda _: closed_ratio(c, rk, box, faces), None),
+                lambda _: jnp.float32(-jnp.inf), None)
             near = near.at[rank].set(near_box)
         if exact_only:
             unsure = jnp.bool_(True)
