@@ -192,6 +192,7 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     # every box, its tile triples and its bound, best bound first
     boxes, ranks = (jnp.asarray(a) for a in padded_box_table(n_tiles_max))
     n_slots = boxes.shape[0]  # the boxes of the bucket and padding rows, never live
+    n_boxes_max = math.comb(n_tiles_max + 3, 4)  # the sorts leave the padding out
     if objective == "paper":  # f <= the largest |m| sums of the sign patterns over (N_cw - N_ccw + 0.01)
         bound = live_bounds(lambda bx, rk: paper_bounds(columns[4], graspable, bx, tile, PAPER_EPS), boxes, ranks,
                             n_boxes)
@@ -203,8 +204,8 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     # with counts every box is visited: one chunk, the stable sort. Without, few are: the
     # order is made HEAD_BOXES at a time by top_k over the boxes not yet visited (ties:
     # the lower rank first, as the stable sort)
-    chunk = n_slots if count else min(HEAD_BOXES, n_slots)
-    full_order = jnp.argsort(-bound, stable=True).astype(jnp.int32) if chunk == n_slots else None
+    chunk = n_boxes_max if count else min(HEAD_BOXES, n_boxes_max)
+    full_order = jnp.argsort(-bound[:n_boxes_max], stable=True).astype(jnp.int32) if chunk == n_boxes_max else None
     unvisited0 = jnp.where(live_box, sortable_keys(bound), VISITED)
 
     def key_parts(box, tile):
@@ -412,7 +413,7 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
     if count:
         def cond2(carry):
             b = carry[0]
-            return any_feasible & (b < n_boxes) & (bound[full_order[jnp.minimum(b, n_slots - 1)]] >= threshold)
+            return any_feasible & (b < n_boxes) & (bound[full_order[jnp.minimum(b, n_boxes_max - 1)]] >= threshold)
 
         if objective == "epsilon" and not robust:  # epsilon >= t iff all four faces reach t: count bits
             count_cache = build_cache(n_triples, n_triples_max, tables3, tile,
@@ -461,8 +462,8 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
         if not robust:
             return jax.lax.fori_loop(0, n_boxes, lambda b, c: ranked(boxes[b], c), best_init)
         fit = jnp.where(live_box, fallback_bound(near), -jnp.inf)
-        order3 = jnp.argsort(-fit, stable=True).astype(jnp.int32)
-        at = lambda b: order3[jnp.minimum(b, n_slots - 1)]
+        order3 = jnp.argsort(-fit[:n_boxes_max], stable=True).astype(jnp.int32)
+        at = lambda b: order3[jnp.minimum(b, n_boxes_max - 1)]
 
         def cond3(carry):
             b, bk, _ = carry
