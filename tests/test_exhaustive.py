@@ -283,3 +283,21 @@ def test_paper_bound_holds_on_every_feasible_quadruple(shapes):
     am = np.abs(np.asarray(b.moments)[take]).reshape(n_tiles, tile).max(axis=1)
     blind = am[boxes].sum(axis=1) / np.float32(0.01)
     assert np.all(bounds <= blind * (1 + 1e-6)) and np.any(bounds < 0.5 * blind)
+
+
+def test_best_unvisited_is_top_k_of_the_live_boxes():
+    """The chunked lookup of the next boxes gives lax.top_k's ranks, ties and all, while
+    enough live boxes are unvisited, and all the unvisited ones first otherwise."""
+    from jaxgrasp.exact.order import BOUND_CHUNK, VISITED, best_unvisited
+
+    rng = np.random.default_rng(0)
+    n_slots = 3 * BOUND_CHUNK
+    fn = jax.jit(best_unvisited, static_argnums=1)
+    for n_live, n_visited in ((n_slots, 0), (2 * BOUND_CHUNK + 5, 300), (BOUND_CHUNK - 7, 0), (500, 400)):
+        keys = rng.integers(0, 50, n_slots).astype(np.float32)  # many ties
+        keys[n_live:] = VISITED
+        keys[rng.choice(n_live, n_visited, replace=False)] = VISITED
+        got = np.asarray(fn(jnp.asarray(keys), 256, jnp.int32(n_live)))
+        want = np.asarray(jax.lax.top_k(jnp.asarray(keys), 256)[1])
+        m = min(256, int(np.sum(keys != VISITED)))
+        assert got[:m].tolist() == want[:m].tolist(), (n_live, n_visited)
