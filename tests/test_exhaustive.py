@@ -291,9 +291,11 @@ def test_best_unvisited_is_top_k_of_the_live_boxes():
     from jaxgrasp.exact.order import BOUND_CHUNK, VISITED, best_unvisited
 
     rng = np.random.default_rng(0)
-    n_slots = 3 * BOUND_CHUNK
     fn = jax.jit(best_unvisited, static_argnums=1)
-    for n_live, n_visited in ((n_slots, 0), (2 * BOUND_CHUNK + 5, 300), (BOUND_CHUNK - 7, 0), (500, 400)):
+    cases = [(3 * BOUND_CHUNK, n_live, n_visited) for n_live, n_visited in (
+        (3 * BOUND_CHUNK, 0), (2 * BOUND_CHUNK + 5, 300), (BOUND_CHUNK - 7, 0), (500, 400))]
+    cases += [(BOUND_CHUNK // 2, BOUND_CHUNK // 2 - 3, 100)]  # one chunk: lax.top_k itself
+    for n_slots, n_live, n_visited in cases:
         keys = rng.integers(0, 50, n_slots).astype(np.float32)  # many ties
         keys[n_live:] = VISITED
         keys[rng.choice(n_live, n_visited, replace=False)] = VISITED

@@ -1,5 +1,5 @@
-"""The order a branch and bound visits its boxes in: the bounds of the live boxes, and keys
-on which ``lax.top_k`` gives the best boxes not yet visited."""
+"""The order a branch and bound visits its boxes in: the bounds of the live boxes, and the
+best boxes not yet visited (``best_unvisited``, by ``lax.top_k`` over sortable keys)."""
 from __future__ import annotations
 
 import functools
@@ -10,7 +10,7 @@ import numpy as np
 
 from .tiles import box_table
 
-#: A search without counts orders its boxes this many at a time (``lax.top_k``): most stop
+#: A search without counts orders its boxes this many at a time (``best_unvisited``): most stop
 #: within the first few hundred, and the full sort takes 11.7 ms at 52,360 boxes.
 HEAD_BOXES = 256
 
@@ -30,22 +30,22 @@ def sortable_keys(bound):
     return jnp.where(bound == 0, jnp.float32(0), jnp.where(bound == -jnp.inf, lowest, bound))
 
 
+def _chunk_size(n_slots: int) -> int:
+    return min(BOUND_CHUNK, n_slots)
+
+
 @functools.cache
 def padded_box_table(n_tiles: int) -> tuple[np.ndarray, np.ndarray]:
     """``tiles.box_table`` with rows of zeros after the last box, to a multiple of
-    ``BOUND_CHUNK`` rows (at least one chunk): the chunks are slices, not copies."""
+    min(``BOUND_CHUNK``, n_boxes) rows: the chunks are slices, not copies."""
     boxes, ranks = box_table(n_tiles)
     n = boxes.shape[0]
-    size = min(BOUND_CHUNK, n)
+    size = _chunk_size(n)
     pad = -(-n // size) * size - n
     out = tuple(np.concatenate([a, np.zeros((pad, 4), a.dtype)]) for a in (boxes, ranks))
     for a in out:
         a.flags.writeable = False
     return out
-
-
-def _chunk_size(n_slots: int) -> int:
-    return min(BOUND_CHUNK, n_slots)
 
 
 def live_bounds(fn, boxes, ranks, n_live):
@@ -66,11 +66,13 @@ def best_unvisited(keys, k: int, n_live):
     """The ranks of the ``k`` largest ``keys`` as ``lax.top_k(keys, k)`` gives them (ties:
     the lower rank first), looked for in the chunks holding the first ``n_live`` only
     (the rest are ``VISITED``): each chunk's best k, then the best k of those (0.2 -> 0.07
-    ms at 52,360 boxes of which 10,626 live). Every key of a chunk not looked at counts as
-    ``VISITED`` (rank 0): ranks past the live ones' are only returned after all of them."""
+    ms at 52,360 boxes of which 10,626 live). After the keys that are not ``VISITED`` come
+    arbitrary ``VISITED`` ranks (0, repeated, for the chunks not looked at): callers stop
+    before them. ``keys`` spans whole chunks (``padded_box_table``'s rows)."""
     n_slots = keys.shape[0]
     size = _chunk_size(n_slots)
     n_chunks = n_slots // size
+    assert n_chunks * size == n_slots, "keys must span whole chunks (padded_box_table's rows)"
     if n_chunks == 1:
         return jax.lax.top_k(keys, k)[1].astype(jnp.int32)
 

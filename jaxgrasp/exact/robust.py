@@ -58,7 +58,7 @@ def triple_ratio(code, distance, eta3):
 def near_bound(ratios):
     """A bound on epsilon / eta of every closed quadruple of a box from its four triples'
     ``triple_ratio``: -inf when the box holds no closed quadruple."""
-    return jnp.min(jnp.stack(ratios))
+    return jnp.min(jnp.asarray(ratios))
 
 
 def fallback_bound(ratio_bound):

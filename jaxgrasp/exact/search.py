@@ -42,9 +42,10 @@ from .tiles import add_count, binomials
 from .triples import (
     TilePoints,
     TripleCache,
-    TripleTensors,
+    box_triples,
     build_cache,
     float_max,
+    four_tensors,
     materialized,
     pack_codes,
     triple_tensors,
@@ -70,8 +71,8 @@ class SearchState(NamedTuple):
     best_keys: jax.Array  # (top_k,) the list, best first
     best_idx: jax.Array  # (top_k, 4)
     restarts: jax.Array
-    near: jax.Array  # robust: each visited box's bound on epsilon / eta
-    unvisited: jax.Array  # (n_boxes,) the bounds' sortable_keys, VISITED once opened
+    near: jax.Array  # robust: (n_slots,) each visited box's bound on epsilon / eta; else (1,)
+    unvisited: jax.Array  # (n_slots,) the bounds' sortable_keys, VISITED once opened
 
 
 def incumbent_floor(boundary: Boundary, incumbent, min_sep, objective: str, top_k: int,
@@ -110,18 +111,6 @@ def incumbent_floor(boundary: Boundary, incumbent, min_sep, objective: str, top_
         return jnp.float32(-jnp.inf), keys[0]
     q = keys[top_k - 1]
     return q - INCUMBENT_SLACK * jnp.abs(q), keys[0]
-
-
-def box_triples(box):
-    """(4, 3): a box's tile triples (I, J, K), (I, J, L), (I, K, L), (J, K, L)."""
-    i, j, k, l = box
-    return jnp.stack([jnp.stack(t) for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))])
-
-
-def four_tensors(tensors, box) -> TripleTensors:
-    """``tensors`` (a ``triple_tensors`` with its boundary bound) of a box's four triples
-    in one vectorized pass, (4, T, T, T) each: a quarter of the small kernels of four calls."""
-    return jax.vmap(lambda t: tensors(tuple(t)))(box_triples(box))
 
 
 def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_k: int = 1,
@@ -272,7 +261,7 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
 
     def triples_ratio(box, faces):
         """The triples' bound on epsilon / eta of every closed quadruple of a box."""
-        return near_bound(list(jax.vmap(triple_ratio)(faces.code, faces.part, faces_eta(box))))
+        return near_bound(jax.vmap(triple_ratio)(faces.code, faces.part, faces_eta(box)))
 
     def box_cache(box, rk, faces=None):
         """(cache, ranks) holding a box's four tile triples: the shared cache, or (lazy)

@@ -46,7 +46,8 @@ def tile_fields(pts: TilePoints, tiles, axes, tile: int):
 
 
 class TripleTensors(NamedTuple):
-    """One tile triple (A, B, C), tensors in the (c, a, b) layout (T, T, T)."""
+    """One tile triple (A, B, C), tensors in the (c, a, b) layout (T, T, T); or a box's
+    four triples (``four_tensors``), (4, T, T, T)."""
 
     code: jax.Array  # uint8: POS (F > tol), NEG (F < -tol), FLAT; 0 where masked
     part: jax.Array  # paper: (|m_a| + |m_b|) + |m_c|; epsilon: the face's epsilon
@@ -90,6 +91,18 @@ def triple_tensors(pts: TilePoints, tiles, tile, rho, count, min_sep2, flat_tol,
             code = jnp.where(part >= threshold, code, code & jnp.uint8(FLAT))
     shape = (tile, tile, tile)
     return TripleTensors(jnp.broadcast_to(code, shape), jnp.broadcast_to(part, shape))
+
+
+def box_triples(box):
+    """(4, 3): a box's tile triples (I, J, K), (I, J, L), (I, K, L), (J, K, L)."""
+    i, j, k, l = box
+    return jnp.stack([jnp.stack(t) for t in ((i, j, k), (i, j, l), (i, k, l), (j, k, l))])
+
+
+def four_tensors(tensors, box) -> TripleTensors:
+    """``tensors`` (``triple_tensors`` partially applied to a boundary's tiles) of a box's four
+    triples in one vectorized pass: a quarter of the small kernels of four calls."""
+    return jax.vmap(lambda t: tensors(tuple(t)))(box_triples(box))
 
 
 def pack_codes(code):
