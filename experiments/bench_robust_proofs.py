@@ -179,12 +179,20 @@ def main() -> None:
     ap.add_argument("--tiles", action="store_true", help="only the tile comparison of certified tracking")
     ap.add_argument("--tracking", action="store_true", help="proofs a second of certified tracking per bucket and tile")
     args = ap.parse_args()
-    if args.tracking:
-        result = {"rows": tracking(), "checkout": _common.use_checkout(), "machine": _common.machine()}
-        path = args.out or _common.RESULTS / "bench_robust_tracking.json"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(result, indent=1))
+
+    def save(result: dict, name: str) -> None:
+        """To ``--out`` if given, else results/``name``."""
+        if args.out is None:
+            path = _common.write_json(name, result)
+        else:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(json.dumps(result, indent=1))
+            path = args.out
         print(f"wrote {path}")
+
+    if args.tracking:
+        save({"rows": tracking(), "checkout": _common.use_checkout(), "machine": _common.machine()},
+             "bench_robust_tracking.json")
         return
     if args.compare:
         compare(*args.compare)
@@ -192,12 +200,7 @@ def main() -> None:
     if args.tiles:
         print(f"wrote {_common.write_json('bench_robust_tiles.json', {'median_proof_ms': tiles()})}")
         return
-    result = run(args.repeats)
-    if args.out is None:
-        print(f"wrote {_common.write_json('bench_robust_proofs.json', result)}")
-    else:
-        args.out.write_text(json.dumps(result, indent=1))
-        print(f"wrote {args.out}")
+    save(run(args.repeats), "bench_robust_proofs.json")
 
 
 if __name__ == "__main__":

@@ -41,13 +41,12 @@ from .robust import face_eta, fallback_bound, near_bound, robust_codes, triple_r
 from .tiles import add_count, binomials
 from .triples import (
     TilePoints,
-    TripleCache,
     box_triples,
     build_cache,
     float_max,
+    four_codes,
     four_tensors,
     materialized,
-    pack_codes,
     triple_tensors,
 )
 
@@ -256,8 +255,7 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
         """The count of a box's quadruples whose every face passes its own points' eta: 0
         only if none is robust."""
         codes = robust_codes(faces.code, faces.part, faces_eta(box))
-        return count_box(TripleCache(codes, jax.vmap(pack_codes)(codes), jnp.zeros((4,), f32)),
-                         jnp.arange(4, dtype=jnp.int32))[0]
+        return count_box(four_codes(codes), jnp.arange(4, dtype=jnp.int32))[0]
 
     def triples_ratio(box, faces):
         """The triples' bound on epsilon / eta of every closed quadruple of a box."""
@@ -269,12 +267,8 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
         the codes of the robust ``faces``, the same codes)."""
         if not lazy:
             return cache, rk
-
-        def four():
-            codes = faces.code if faces is not None else four_tensors(tensors, box).code
-            return TripleCache(codes, jax.vmap(pack_codes)(codes), jnp.zeros((4,), f32))
-
-        return materialized(four, box[0] >= 0), jnp.arange(4, dtype=jnp.int32)
+        codes = lambda: faces.code if faces is not None else four_tensors(tensors, box).code
+        return materialized(lambda: four_codes(codes()), box[0] >= 0), jnp.arange(4, dtype=jnp.int32)
 
     def dense(c, rk, box, faces=None):
         feasible, key = dense_box(c, rk, box, key_parts)

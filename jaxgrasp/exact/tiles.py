@@ -6,7 +6,6 @@ prefix of those of a larger one): a rank is decoded through tables of binomials.
 """
 from __future__ import annotations
 
-import functools
 import math
 
 import jax.numpy as jnp
@@ -41,11 +40,10 @@ def rank3(a, b, c, tables3):
     return t1[a] + t2[b + 1] + t3[c + 2]
 
 
-@functools.cache
 def box_table(n_tiles: int) -> tuple[np.ndarray, np.ndarray]:
-    """(boxes, ranks) of ``n_tiles`` tiles, host constants decoded once a process (not
-    traced into every program): every box I <= J <= K <= L in colex order, (n_boxes, 4)
-    int32, and the colex ranks of its tile triples (I, J, K), (I, J, L), (I, K, L), (J, K, L).
+    """(boxes, ranks) of ``n_tiles`` tiles, host constants (not traced into every program;
+    ``order.padded_box_table`` keeps them once a process): every box I <= J <= K <= L in
+    colex order, (n_boxes, 4) int32, and the colex ranks of its tile triples (I, J, K), (I, J, L), (I, K, L), (J, K, L).
 
     >>> boxes, ranks = box_table(2)
     >>> boxes.tolist()

@@ -105,6 +105,12 @@ def four_tensors(tensors, box) -> TripleTensors:
     return jax.vmap(lambda t: tensors(tuple(t)))(box_triples(box))
 
 
+def four_codes(codes) -> TripleCache:
+    """A cache of a box's own four triple codes (4, T, T, T), ranks 0..3, for
+    ``boxes.count_box`` and ``boxes.dense_box`` (``top`` unused: 0)."""
+    return TripleCache(codes, jax.vmap(pack_codes)(codes), jnp.zeros((4,), jnp.float32))
+
+
 def pack_codes(code):
     """(3, T, T) uint32: the pos, neg and flat bits of a (c, a, b) code tensor packed
     along c (bit q of word [a, b] stands for c = C * T + q)."""
