@@ -69,9 +69,9 @@ def fps_per_config(tmp: Path, frames: int, configs) -> list[dict]:
             "first_run_s": first,
             "ga_ms_per_frame": 1e3 * s["ga_seconds"] / frames,
             # frames without a feasible grasp (a robust margin no grasp of the frame meets) apart
-            "feasible": (rec["objective_feasible"] or {}).get("count", 0) / max(rec["ok"], 1),
+            "feasible": (rec["objective_feasible"] or {}).get("count", 0) / max(rec["ok"] + rec.get("infeasible", 0), 1),
             "objective_mean": rec["objective_feasible"]["mean"] if rec["objective_feasible"] else None,
-            "form_closure": rec["form_closure"] / max(rec["ok"], 1),
+            "form_closure": rec["form_closure"] / max(rec["ok"] + rec.get("infeasible", 0), 1),
             "generations_mean": rec["generations"]["mean"] if rec["generations"] else None,
             "meets_30fps": frames / wall >= TARGET_FPS, "load": os.getloadavg()[0],
         })

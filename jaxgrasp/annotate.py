@@ -277,7 +277,9 @@ def annotate_frame(gray, record: Mapping[str, Any] | None = None, *, contour_px=
     if contour_px is not None and len(contour_px) > 1:
         cv2.polylines(img, [_canvas_px(contour_px, scale).reshape(-1, 1, 2)], True, BOUNDARY_BGR,
                       thick, cv2.LINE_AA, _SHIFT)
-    ok = record is not None and record.get("status") == "ok" and record.get("contacts_px") is not None
+    # an infeasible grasp is drawn too (its caption says so): the record keeps it for inspection
+    ok = (record is not None and record.get("status") in ("ok", "infeasible")
+          and record.get("contacts_px") is not None)
     if ok:
         px = np.asarray(record["contacts_px"], np.float64)
         s = np.broadcast_to(np.asarray(mm_per_px, np.float64), (2,))

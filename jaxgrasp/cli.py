@@ -18,8 +18,10 @@ over shapes and seeds (``sweep.run_sweep``, docs/sweeps.md) and writes ``rows.js
 (appended per chunk), ``rows.csv``, ``chunks.jsonl``, ``optima.jsonl`` and ``summary.json``;
 a bad sweep file exits 2 naming the key and the reason, before anything runs.
 
-Exit status: 0 when every frame got a grasp, 3 when some frames failed (no object, too
-small, unreadable, another size: see ``reason``), 2 for usage and input errors (a message
+Exit status: 0 when every frame got a feasible grasp, 3 when some frames failed (no
+object, too small, unreadable, another size: see ``reason``) or got only an infeasible
+grasp (status "infeasible": no grasp in robust form closure found, the object cut by the
+frame border, too few graspable points), 2 for usage and input errors (a message
 ``jaxgrasp: error: ...`` on stderr, no traceback; an output folder that holds an earlier
 run without ``--resume`` or ``--overwrite``; ``--resume`` with other inputs), 4 when an
 output cannot be written (a full disk: the message names the file; finished records are
@@ -42,9 +44,9 @@ from pathlib import Path
 from .boundary import BUCKET_MULTIPLE, DEFAULT_WINDOW, MAX_BUCKET
 from .compile_cache import ENV_VAR as COMPILE_CACHE_ENV
 from .compile_cache import cache_dir_from_env, enable_compile_cache
-from .configs import LoadedConfig, load_config
+from .configs import LoadedConfig, ga_keys, load_config
 from .demo import run_demo
-from .ga.config import OBJECTIVES, GAConfig
+from .ga.config import DEFAULT_SLIDE_TOLERANCE_PX, OBJECTIVES, GAConfig
 from .pipeline import (
     Interrupted,
     PipelineWarning,
@@ -93,7 +95,9 @@ def _config(spec: str) -> LoadedConfig:
 
 
 def _exit_status(summary: dict) -> int:
-    return EXIT_OK if summary["failed"] == 0 else EXIT_FAILED
+    """EXIT_OK when every frame got a feasible grasp, else EXIT_FAILED (failed or
+    infeasible frames)."""
+    return EXIT_OK if summary["failed"] == 0 and summary["infeasible"] == 0 else EXIT_FAILED
 
 
 # ============================================================================ commands
@@ -111,7 +115,7 @@ def _track(args) -> int:
     if args.min_points < 4:
         raise CLIError(f"--min-points must be >= 4, got {args.min_points}")
     recordings = resolve_inputs(args.inputs)
-    ga = _grasp_options(loaded.ga, args)
+    ga = _grasp_options(loaded, args)
     opts = TrackOptions(
         config=ga, tracking=loaded.track, config_source=loaded.source, warm=not args.cold,
         mm_per_px=args.mm_per_px, window=args.window, min_points=args.min_points, resample_mm=args.resample_mm,
@@ -137,12 +141,21 @@ def _ray_options(args) -> dict:
     return {"address": None if args.ray == _LOCAL_RAY else args.ray, "cpus_per_task": args.ray_cpus, "env": env}
 
 
-def _grasp_options(config: GAConfig, args) -> GAConfig:
-    """The config with the command line's objective and robust tolerances applied."""
+def _grasp_options(loaded: LoadedConfig, args) -> GAConfig:
+    """The config with the command line's objective and robust tolerances applied. The slide
+    tolerance follows the camera: ``--slide-tolerance`` is in pixels, and so is the default
+    (``DEFAULT_SLIDE_TOLERANCE_PX``), both converted with ``--mm-per-px``; a config file that
+    names ``slide_tolerance_mm`` keeps it in mm, and so does ``--slide-tolerance-mm``."""
     changes = {name: getattr(args, name) for name in ("objective", "normal_tolerance_deg", "slide_tolerance_mm")
                if getattr(args, name) is not None}
     try:
-        return config.replace(**changes)
+        config = loaded.ga.replace(**changes)
+        slide_px = args.slide_tolerance_px
+        if slide_px is not None and args.slide_tolerance_mm is not None:
+            raise ValueError("give --slide-tolerance (pixels) or --slide-tolerance-mm, not both")
+        if slide_px is None and args.slide_tolerance_mm is None and "slide_tolerance_mm" not in ga_keys(args.config):
+            slide_px = DEFAULT_SLIDE_TOLERANCE_PX if config.slide_tolerance_mm > 0 else None
+        return config if slide_px is None else config.slide_at_scale(args.mm_per_px, slide_px)
     except ValueError as err:
         raise CLIError(str(err)) from None
 
@@ -296,9 +309,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--normal-tolerance", dest="normal_tolerance_deg", type=_nonnegative_float, default=None,
                    metavar="DEG", help="robust closure: the grasp stays in form closure when every contact normal "
                                        "turns by up to DEG degrees (default the config's; 0: the exact test only)")
-    t.add_argument("--slide-tolerance", dest="slide_tolerance_mm", type=_nonnegative_float, default=None,
-                   metavar="MM", help="robust closure: ... and every contact slides by up to MM along the boundary "
-                                      "(default the config's)")
+    t.add_argument("--slide-tolerance", dest="slide_tolerance_px", type=_nonnegative_float, default=None,
+                   metavar="PX", help="robust closure: ... and every contact slides by up to PX pixels along the "
+                                      f"boundary (converted with --mm-per-px; default {DEFAULT_SLIDE_TOLERANCE_PX} "
+                                      "px, or the mm a config file names)")
+    t.add_argument("--slide-tolerance-mm", dest="slide_tolerance_mm", type=_nonnegative_float, default=None,
+                   metavar="MM", help="the same in mm, whatever the scale")
     t.add_argument("--solver", choices=SOLVERS, default="ga",
                    help="ga (default); exact: every frame's proven optimum (warm-started proofs); auto: exact where "
                         f"a frame's bucket holds at most {AUTO_MAX_POINTS} points, the GA beyond")
@@ -375,7 +391,7 @@ def main(argv: Sequence[str] | None = None) -> int:
       argv: the arguments (default ``sys.argv[1:]``).
 
     Returns:
-      The exit status: 0 all frames ok, 3 some frames failed, 2 usage or input error,
+      The exit status: 0 all frames ok, 3 some frames failed or infeasible, 2 usage or input error,
       4 an output could not be written, 130 SIGINT, 143 SIGTERM.
     """
     # FFmpeg's own messages about a corrupt video ("moov atom not found") would precede

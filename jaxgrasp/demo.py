@@ -43,9 +43,9 @@ class _Table:
 
     def row(self, record: dict, fb) -> None:
         """Print one record (``pipeline.run_tracking``'s ``on_record``)."""
-        if record["status"] == "ok":
+        if record["status"] != "failed":  # ok or infeasible: the grasp, its closure says which
             contacts = " ".join(f"({x:.0f},{y:.0f})" for x, y in record["contacts_px"])
-            closure = "form" if record["form_closure"] else "none"
+            closure = ("form" if record["form_closure"] else "none") if record["status"] == "ok" else "infeas."
             print(f"{record['frame']:>5}  {contacts:<34} {record['objective']:>10.1f} {record['epsilon']:>8.4f} "
                   f"{closure:>8} {record['generations']:>5} {1e3 * record['seconds']:>7.2f}", flush=True)
         else:
@@ -110,7 +110,8 @@ def run_demo(out_dir, config: LoadedConfig, *, frames: int = 90, chunk: int | No
     results = Path(summary["recordings"][0]["out"])
     figure = _figure(table.kept, out / "figure.png") if table.kept else None
     print()
-    print(f"{summary['frames']} frames: {summary['ok']} ok, {summary['failed']} failed, "
+    print(f"{summary['frames']} frames: {summary['ok']} ok, {summary['infeasible']} infeasible, "
+          f"{summary['failed']} failed, "
           f"{summary['form_closure']} in form closure; {summary['fps']:.1f} frames/s after "
           f"{summary['compile_seconds']:.1f} s of compilation; total {time.perf_counter() - t0:.1f} s")
     video_out = (summary["recordings"][0].get("video") or {}).get("video")

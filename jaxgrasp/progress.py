@@ -25,7 +25,7 @@ class ProgressBar:
         self.tty = bool(tty) if tty is not None else sys.stderr.isatty()
         self.t0 = time.perf_counter()
         self.excluded = 0.0
-        self.done = self.ok = self.failed = 0
+        self.done = self.ok = self.failed = self.infeasible = 0
         self._last = 0.0
 
     def exclude(self, seconds: float) -> None:
@@ -33,11 +33,13 @@ class ProgressBar:
         frames after it run at the rate measured without it."""
         self.excluded += max(0.0, float(seconds))
 
-    def update(self, ok: int = 0, failed: int = 0, final: bool = False) -> None:
-        """Count finished frames and redraw when it is time (always when ``final``)."""
+    def update(self, ok: int = 0, failed: int = 0, infeasible: int = 0, final: bool = False) -> None:
+        """Count finished frames and redraw when it is time (always when ``final``): ``ok``
+        frames with a grasp, of which ``infeasible`` are not feasible, and ``failed``."""
         self.done += ok + failed
-        self.ok += ok
+        self.ok += ok - infeasible
         self.failed += failed
+        self.infeasible += infeasible
         if self.quiet:
             return
         now = time.perf_counter()
@@ -46,6 +48,7 @@ class ProgressBar:
         self._last = now
         rate = self.done / max(now - self.t0 - self.excluded, 1e-9)
         tail = f" {self.done}" + (f"/{self.total}" if self.total else "") + f" frames  {rate:5.1f} fps  ok {self.ok}"
+        tail += f"  infeasible {self.infeasible}" if self.infeasible else ""
         tail += f"  failed {self.failed}" if self.failed else ""
         if self.total:
             frac = min(1.0, self.done / self.total)

@@ -4,8 +4,13 @@ One record (a ``dict``, one line of ``grasps.jsonl``) per frame, with the keys o
 docs/design.md (:data:`RECORD_KEYS`)::
 
     frame                  int, the frame's number in its recording (0-based)
-    status                 "ok" or "failed"
-    reason                 "" when ok, else why the frame failed
+    status                 one of :data:`STATUSES`: "ok" (a feasible grasp), "infeasible"
+                           (a grasp was searched for, but the one returned does not meet
+                           every constraint of the config: ``feasible`` false; its contacts
+                           and terms stay in the record) or "failed" (no grasp searched
+                           for: no object, a boundary too small, an unreadable frame ...)
+    reason                 "" when ok, else why (``kind: detail``): for "infeasible"
+                           :func:`infeasible_reason`, for "failed" the vision's reason
     contacts_px            [[x, y] x 4] pixel (column, row) of the four contacts, or null
     contacts_mm            [[x, y] x 4] mm, x right, y up (vision.pixels_to_mm), or null
     normals                [[ax, ay] x 4] inward unit normals (mm frame), or null
@@ -30,6 +35,10 @@ frame left without a feasible grasp and solved again cold: ``TrackConfig.cold_re
 ``touches_border``,
 ``image_shape`` ([H, W]), ``seconds_vision``, ``seconds_ga``, ``source`` (the file of
 the frame, for image folders) and ``notes``.
+
+Counts: ``ok + infeasible + failed == frames`` in every summary
+(:class:`SummaryAccumulator`); the grasp statistics (objective, epsilon, form closure,
+generations, ...) are over the frames with a grasp, ok and infeasible.
 
 Writers stream: :class:`JsonlWriter` appends and flushes every record as its frame
 finishes (an interrupted run keeps what it did; :func:`finished_frames` lists it for
@@ -59,6 +68,7 @@ from .ga.config import STOP_REASONS
 from .vision.units import mm_to_pixels
 
 __all__ = [
+    "STATUSES",
     "RECORD_KEYS",
     "EXTRA_KEYS",
     "CSV_COLUMNS",
@@ -78,7 +88,12 @@ __all__ = [
     "summarize",
     "write_summary",
     "failure_kind",
+    "infeasible_reason",
 ]
+
+#: The statuses of a record: a feasible grasp, a grasp that is not feasible under the
+#: config (kept for inspection), no grasp at all.
+STATUSES = ("ok", "infeasible", "failed")
 
 #: The keys every record has (docs/design.md), in file order.
 RECORD_KEYS = (
@@ -165,8 +180,10 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
                  points: int | None = None, touches_border: bool = False,
                  travel_mm: float | None = None, warm: bool | None = None, retried: bool = False,
                  source: str | None = None, notes: Iterable[str] = (), solver: str = "ga",
-                 certificate=None) -> dict:
-    """The record of a frame whose grasp was found (``status`` "ok").
+                 certificate=None, graspable: int | None = None, closure: str = "robust form closure") -> dict:
+    """The record of a frame whose grasp was searched for: ``status`` "ok" when the grasp
+    is feasible (no violated constraint), else "infeasible" with the reason
+    (:func:`infeasible_reason`); an infeasible grasp's contacts and terms are kept.
 
     Args:
       frame: the frame number in its recording.
@@ -189,6 +206,10 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
       solver: ``"ga"``, or ``"exact"`` for a proven optimum.
       certificate: the exact solver's ``certified.Certificate`` (its ``n_feasible``, -1
         when not counted, ``n_quadruples`` and ``incumbent``, the warm start's objective).
+      graspable: how many of the boundary's points may be contacts
+        (``Boundary.graspable``), for the reason of an infeasible grasp; None: unknown.
+      closure: what the config's feasibility calls closure, for that reason
+        (``"robust form closure"``, ``"form closure"`` for the exact test alone).
 
     Returns:
       A dict with :data:`RECORD_KEYS` then :data:`EXTRA_KEYS`.
@@ -201,18 +222,23 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
     >>> r = grasp_record(3, g, image_shape=(100, 100))
     >>> r["status"], r["contacts_px"][0], r["stop_reason"]
     ('ok', [1.0, 1.0], 'stall')
+    >>> g.objective, g.violations = -1e20, 1
+    >>> r = grasp_record(4, g, image_shape=(100, 100), points=40)
+    >>> r["status"], r["reason"], r["contacts_px"][0]
+    ('infeasible', 'no grasp in robust form closure: none found on this boundary', [1.0, 1.0])
     """
     pts = np.asarray(grasp.points, np.float64)
     px = mm_to_pixels(pts, int(image_shape[0]), mm_per_px)
-    return {
+    feasible = bool(getattr(grasp, "feasible", int(grasp.violations) == 0))
+    record = {
         "frame": int(frame),
-        "status": "ok",
+        "status": "ok" if feasible else "infeasible",
         "reason": "",
         "contacts_px": _pairs(px, 3),
         "contacts_mm": _pairs(pts, 4),
         "normals": _pairs(grasp.normals, 5),
         "objective": _f(grasp.objective),
-        "feasible": bool(getattr(grasp, "feasible", int(grasp.violations) == 0)),
+        "feasible": feasible,
         "epsilon": _f(grasp.epsilon, 7),
         "form_closure": bool(grasp.form_closure),
         "accessibility_closure": bool(grasp.accessibility_closure),
@@ -239,6 +265,54 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
         "n_quadruples": None if certificate is None else int(certificate.n_quadruples),
         "incumbent": None if certificate is None or not np.isfinite(certificate.incumbent) else _f(certificate.incumbent),
     }
+    if not feasible:
+        record["reason"] = infeasible_reason(record, graspable=graspable, closure=closure)
+    return record
+
+
+def infeasible_reason(record: Mapping[str, Any], *, graspable: int | None = None,
+                      closure: str = "robust form closure") -> str:
+    """Why a frame's grasp is infeasible, in the user's terms (``kind: detail``, the kind
+    before the colon: summary.json's ``infeasible_kinds``), from what its record knows.
+
+    In order: fewer than four graspable points (no four distinct contacts exist); the
+    object reaches the frame's edge (``touches_border``: the points there are not the
+    object's and may not be contacts); else no grasp in ``closure`` on the boundary. The
+    GA's search says "none found", the exact solver's proof (``solver`` "exact") "none
+    exists ... (proven)". Where some points may not be contacts (the frame's edge, a part
+    the camera does not resolve), the reason says on how many of them it looked.
+
+    Args:
+      record: the frame's record (its ``touches_border``, ``points`` and ``solver``).
+      graspable: how many of the boundary's points may be contacts (None: unknown).
+      closure: what feasibility calls closure (``"robust form closure"``, ``"form
+        closure"``, ...).
+
+    Returns:
+      The reason, e.g.:
+
+    >>> infeasible_reason({"points": 120, "solver": "exact"})
+    'no grasp in robust form closure: none exists on this boundary (proven)'
+    >>> infeasible_reason({"points": 120}, graspable=96)
+    'no grasp in robust form closure: none found on its 96 graspable points of 120'
+    >>> infeasible_reason({"points": 120, "touches_border": True}, graspable=70)
+    'object cut by the frame border: no grasp in robust form closure found on the part in view (70 graspable points of 120)'
+    >>> infeasible_reason({"points": 40, "touches_border": True}, graspable=3)
+    'too few graspable points: 3 of 40 (a grasp needs 4)'
+    """
+    proven = record.get("solver") == "exact"
+    points = record.get("points")
+    of = "" if points is None else f" of {int(points)}"
+    if graspable is not None and graspable < 4:
+        return f"too few graspable points: {int(graspable)}{of} (a grasp needs 4)"
+    some = graspable is not None and (points is None or graspable < int(points))  # not every point graspable
+    verb = "exists" if proven else "found"
+    tail = " (proven)" if proven else ""
+    if record.get("touches_border"):
+        counts = f" ({int(graspable)} graspable points{of})" if some else ""
+        return f"object cut by the frame border: no grasp in {closure} {verb} on the part in view{counts}{tail}"
+    where = f"its {int(graspable)} graspable points{of}" if some else "this boundary"
+    return f"no grasp in {closure}: none {verb} on {where}{tail}"
 
 
 def failed_record(frame: int, reason: str, *, image_shape=None, seconds: float = 0.0,
@@ -414,8 +488,8 @@ def records_by_frame(path) -> list[dict]:
 
 
 def finished_frames(path) -> set[int]:
-    """The frame numbers that already have a record (ok or failed): what ``--resume``
-    skips. An absent file gives the empty set.
+    """The frame numbers that already have a record (ok, infeasible or failed): what
+    ``--resume`` skips. An absent file gives the empty set.
 
     Args:
       path: the ``grasps.jsonl`` file.
@@ -497,6 +571,11 @@ def failure_kind(reason: str) -> str:
 class SummaryAccumulator:
     """Running totals over records, in bounded memory (a few floats per frame).
 
+    Every record counts once, by its status: ``ok + infeasible + failed == frames`` (a
+    record of an unknown status counts as failed). The grasp statistics (``form_closure``,
+    ``objective``, ``epsilon``, ``generations``, ``stop_reasons``, ...) are over the
+    frames with a grasp: ok and infeasible.
+
     >>> acc = SummaryAccumulator()
     >>> acc.add(failed_record(0, "no object: empty"))
     >>> s = acc.summary(); s["frames"], s["failed"], s["failure_kinds"]
@@ -506,12 +585,14 @@ class SummaryAccumulator:
     MAX_LISTED_FAILURES = 50
 
     def __init__(self):
-        self.frames = self.ok = self.failed = 0
+        self.frames = self.ok = self.failed = self.infeasible = 0
         self.touches_border = self.form_closure = self.accessibility = self.disagree = 0
         self.warm = 0
         self.stop = {}
         self.kinds = {}
         self.failures = []
+        self.infeasible_kinds = {}
+        self.infeasible_frames = []
         self.border_frames = []
         self._obj, self._eps, self._gen, self._sec = array("d"), array("d"), array("d"), array("d")
         self._margin = array("d")
@@ -526,7 +607,8 @@ class SummaryAccumulator:
             self.touches_border += 1
             if len(self.border_frames) < self.MAX_LISTED_FAILURES:
                 self.border_frames.append(int(rec["frame"]))
-        if rec.get("status") != "ok":
+        status = rec.get("status")
+        if status not in ("ok", "infeasible"):
             self.failed += 1
             reason = str(rec.get("reason") or "failed")
             kind = failure_kind(reason)
@@ -534,7 +616,15 @@ class SummaryAccumulator:
             if len(self.failures) < self.MAX_LISTED_FAILURES:
                 self.failures.append({"frame": int(rec["frame"]), "reason": reason})
             return
-        self.ok += 1
+        if status == "ok":
+            self.ok += 1
+        else:
+            self.infeasible += 1
+            reason = str(rec.get("reason") or "infeasible")
+            kind = failure_kind(reason)
+            self.infeasible_kinds[kind] = self.infeasible_kinds.get(kind, 0) + 1
+            if len(self.infeasible_frames) < self.MAX_LISTED_FAILURES:
+                self.infeasible_frames.append({"frame": int(rec["frame"]), "reason": reason})
         fc, ac = bool(rec.get("form_closure")), bool(rec.get("accessibility_closure"))
         self.form_closure += fc
         self.accessibility += ac
@@ -561,6 +651,7 @@ class SummaryAccumulator:
             **meta,
             "frames": self.frames,
             "ok": self.ok,
+            "infeasible": self.infeasible,
             "failed": self.failed,
             "touches_border": self.touches_border,
             "form_closure": self.form_closure,
@@ -580,13 +671,18 @@ class SummaryAccumulator:
             "failure_kinds": dict(sorted(self.kinds.items())),
             "failures": list(self.failures),
             "failures_listed": "all" if len(self.failures) == self.failed else f"first {len(self.failures)}",
+            "infeasible_kinds": dict(sorted(self.infeasible_kinds.items())),
+            "infeasible_frames": list(self.infeasible_frames),
+            "infeasible_listed": ("all" if len(self.infeasible_frames) == self.infeasible
+                                  else f"first {len(self.infeasible_frames)}"),
             "border_frames": list(self.border_frames),
         }
 
 
 def summarize(records: Iterable[Mapping[str, Any]], **meta) -> dict:
-    """The summary of records (counts, objective/epsilon/generations/seconds statistics,
-    failure kinds): :class:`SummaryAccumulator` over an iterable.
+    """The summary of records (counts: ok, infeasible, failed; objective, epsilon,
+    generations and seconds statistics; the kinds of failed and of infeasible frames):
+    :class:`SummaryAccumulator` over an iterable.
 
     Args:
       records: an iterable of records.

@@ -70,17 +70,24 @@ def test_video_track_writes_every_output(run, tmp_path):
 @pytest.mark.slow
 def test_robust_grasps_refined_and_the_boundary_model(run, tmp_path):
     """The default config's robust margin, --refine, --objective and --boundary: every
-    record carries its margin and whether it was refined; the summary the model used."""
+    record carries its margin and whether it was refined; the summary the model used. A
+    refined grasp that is still not robust is "infeasible" (this tiny GA on 64x64 frames
+    finds few robust grasps: on some of these frames none exists), and the run exits 3."""
     video = A.write_video(tmp_path / "rec.mp4", frames(4))
     rc, out, _, err = run(video, extra=("--normal-tolerance", "3", "--slide-tolerance", "0.5", "--refine"))
-    assert rc == 0, err
     recs = records(out)
     summary = json.loads((out / "summary.json").read_text())
+    infeasible = [r for r in recs if not r["feasible"]]
+    assert rc == (cli.EXIT_FAILED if infeasible else cli.EXIT_OK), err
+    assert (summary["ok"], summary["infeasible"], summary["failed"]) == (4 - len(infeasible), len(infeasible), 0)
     assert summary["boundary_model"] == "subpixel" and summary["refine"]["steps"] > 0
     assert summary["config"]["ga"]["normal_tolerance_deg"] == 3.0
     for r in recs:
         assert isinstance(r["refined"], bool)
         assert (r["robust_margin"] > 0) == (r["violations"] == 0)
+        assert r["status"] == ("ok" if r["feasible"] else "infeasible")
+        assert (r["reason"] == "") == r["feasible"] and r["contacts_px"] is not None
+    assert all(r["reason"].startswith("no grasp in robust form closure: none found") for r in infeasible)
     header = (recording_dir(out) / "grasps.csv").read_text().splitlines()[0].split(",")
     assert "robust_margin" in header and "refined" in header
     rc, out, _, err = run(video, out="pix", extra=("--boundary", "pixels", "--objective", "epsilon",
@@ -262,11 +269,19 @@ def test_object_touching_the_border_is_flagged(run, tmp_path):
     imgs[1][:, -1] = imgs[1][:, -2]
     imgs[1][20:40, 55:] = 45
     folder = image_folder(tmp_path / "seq", imgs)
-    rc, out, _, _ = run(folder)
+    rc, out, _, err = run(folder)
     recs = records(out)
-    assert rc == 0 and all(r["status"] == "ok" for r in recs)
+    # the cut-off frame has no grasp in form closure on the part in view (the exact
+    # solver proves it): "infeasible", with its grasp and the reason; the run exits 3
+    assert rc == cli.EXIT_FAILED and [r["status"] for r in recs] == ["ok", "infeasible", "ok", "ok"]
+    reason = recs[1]["reason"]  # (the frame's edge is not graspable: how many points are is said)
+    assert reason.startswith("object cut by the frame border: no grasp in form closure found on the part in view (")
+    assert reason.endswith(f" graspable points of {recs[1]['points']})"), reason
+    assert recs[1]["contacts_px"] is not None and recs[1]["feasible"] is False
     assert [r["touches_border"] for r in recs] == [False, True, False, False]
-    assert json.loads((out / "summary.json").read_text())["touches_border"] == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["touches_border"] == 1 and (summary["ok"], summary["infeasible"], summary["failed"]) == (3, 1, 0)
+    assert "infeasible frames: 1 object cut by the frame border" in err
 
 
 @pytest.mark.slow

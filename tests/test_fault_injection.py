@@ -136,11 +136,10 @@ def check_outputs(out: Path, n_frames: int | None = None, *, video_entry: bool =
         assert got == want, f"frame {rec['frame']}: CSV objective {got} vs record {want}"
         assert row["status"] == rec["status"]
     summary = json.loads((out / "summary.json").read_text())
-    ok = sum(r["status"] == "ok" for r in recs)
-    failed = sum(r["status"] == "failed" for r in recs)
-    assert ok + failed == len(recs)
-    assert (summary["frames"], summary["ok"], summary["failed"]) == (len(recs), ok, failed), \
-        f"summary {summary['frames'], summary['ok'], summary['failed']} vs records {len(recs), ok, failed}"
+    ok, infeasible, failed = (sum(r["status"] == k for r in recs) for k in ("ok", "infeasible", "failed"))
+    assert ok + infeasible + failed == len(recs)
+    counts = (summary["frames"], summary["ok"], summary["infeasible"], summary["failed"])
+    assert counts == (len(recs), ok, infeasible, failed), f"summary {counts} vs records {len(recs), ok, infeasible, failed}"
     if frames and video_entry:
         rec = summary["recordings"][0]
         assert rec["files"]["video"] == the_video(folder).name and rec["video"]["frames"] == len(frames), \

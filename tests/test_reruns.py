@@ -37,8 +37,8 @@ def assert_outputs_agree(out, n_frames: int) -> None:
     assert [int(r["frame"]) for r in rows] == list(range(n_frames))
     assert [r["objective"] for r in rows] == ["" if r["objective"] is None else str(r["objective"]) for r in recs]
     s = json.loads((out / "summary.json").read_text())
-    ok = sum(r["status"] == "ok" for r in recs)
-    assert (s["frames"], s["ok"], s["failed"]) == (n_frames, ok, n_frames - ok)
+    ok, infeasible = (sum(r["status"] == k for r in recs) for k in ("ok", "infeasible"))
+    assert (s["frames"], s["ok"], s["infeasible"], s["failed"]) == (n_frames, ok, infeasible, n_frames - ok - infeasible)
     assert not [p.name for p in out.rglob("*") if ".part" in p.name]
     assert json.loads((recording_dir(out) / "summary.json").read_text())["frames"] == n_frames
 

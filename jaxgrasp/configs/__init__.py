@@ -40,6 +40,32 @@ def path(name: str) -> Path:
     return Path(str(file))
 
 
+def _config_file(spec: str) -> tuple[Path, str]:
+    """The TOML file a spec names (a path, else a shipped name) and how to describe it."""
+    file = Path(spec).expanduser()
+    source = str(file)
+    if not file.exists() and spec in names():
+        file, source = path(spec), f"{spec} (jaxgrasp/configs/{spec}.toml)"
+    elif not file.is_file():
+        raise ValueError(f"config file not found: {spec} (give a TOML file or one of {', '.join(names())})")
+    return file, source
+
+
+def ga_keys(spec: str | None = None) -> frozenset:
+    """The ``[ga]`` keys a config spec's file names (none for ``default``): e.g. whether it
+    gives ``slide_tolerance_mm`` itself.
+
+    >>> sorted(ga_keys("paper") & {"slide_tolerance_mm", "normal_tolerance_deg"})
+    ['normal_tolerance_deg', 'slide_tolerance_mm']
+    >>> "slide_tolerance_mm" in ga_keys("realtime"), ga_keys("default")
+    (False, frozenset())
+    """
+    if spec is None or spec == "default":
+        return frozenset()
+    data = read_toml(_config_file(spec)[0])
+    return frozenset(data.get("ga", data if "track" not in data else {}))
+
+
 def load_config(spec: str | None = None) -> LoadedConfig:
     """A GA config and its tracking policy from a name or a TOML file.
 
@@ -59,12 +85,7 @@ def load_config(spec: str | None = None) -> LoadedConfig:
 
     if spec is None or spec == "default":
         return LoadedConfig(GAConfig(), TrackConfig(), "default (GAConfig())")
-    file = Path(spec).expanduser()
-    source = str(file)
-    if not file.exists() and spec in names():
-        file, source = path(spec), f"{spec} (jaxgrasp/configs/{spec}.toml)"
-    elif not file.is_file():
-        raise ValueError(f"config file not found: {spec} (give a TOML file or one of {', '.join(names())})")
+    file, source = _config_file(spec)
     data = read_toml(file)
     if "ga" in data or "track" in data:
         other = sorted(set(data) - {"ga", "track"})

@@ -33,6 +33,10 @@ OBJECTIVES = ("paper", "epsilon")
 #: error of the sub-pixel boundary model: docs/performance.md, "Grasps on the real object").
 DEFAULT_NORMAL_TOLERANCE_DEG = 3.0
 DEFAULT_SLIDE_TOLERANCE_MM = 0.5
+#: The camera pipeline's slide tolerance, pixels: the position error is the camera's, a
+#: fraction of a pixel whatever the mm scale (``slide_at_scale``). At 1 mm a pixel it is
+#: DEFAULT_SLIDE_TOLERANCE_MM.
+DEFAULT_SLIDE_TOLERANCE_PX = 0.5
 #: The largest slide tolerance: how far along the boundary a point's ``turn_rate`` looks
 #: (``boundary.TURN_REACH_MM``, which a test checks this equals; this module imports no JAX).
 MAX_SLIDE_TOLERANCE_MM = 1.0
@@ -209,6 +213,27 @@ class GAConfig:
         """The static part: what a change of recompiles."""
         return GAStructure(self.generation_size, self.encoding, self.selection, self.elitism, self.polish,
                            self.gene_sampling, self.objective, self.robust)
+
+    def slide_at_scale(self, mm_per_px, slide_px: float = DEFAULT_SLIDE_TOLERANCE_PX) -> "GAConfig":
+        """The config with its slide tolerance given in pixels of a camera frame: ``slide_px``
+        x the frame's mm per pixel (the larger of two scales), so that a frame at 0.1 mm a
+        pixel is planned with the camera's error (0.05 mm), not 0.5 mm (five pixels).
+
+        >>> GAConfig().slide_at_scale(0.1).slide_tolerance_mm
+        0.05
+        >>> GAConfig().slide_at_scale((1.0, 2.0), slide_px=0.25).slide_tolerance_mm
+        0.5
+
+        Raises:
+          ValueError: the slide in mm exceeds MAX_SLIDE_TOLERANCE_MM.
+        """
+        scale = max(float(v) for v in np.atleast_1d(np.asarray(mm_per_px, np.float64)))
+        slide_mm = round(float(slide_px) * scale, 12)
+        if slide_mm > MAX_SLIDE_TOLERANCE_MM:
+            raise ValueError(f"a slide tolerance of {slide_px} px at {scale} mm per pixel is {slide_mm} mm, more "
+                             f"than the largest {MAX_SLIDE_TOLERANCE_MM} mm a boundary's turn rate covers; "
+                             f"give a smaller slide tolerance in pixels")
+        return self.replace(slide_tolerance_mm=slide_mm)
 
     @property
     def robust(self) -> bool:

@@ -89,7 +89,8 @@ def run_tracking_on_ray(recordings: Sequence[Recording], out_dir, opts: TrackOpt
                 if not opts.quiet:
                     rec = summary["recordings"][0]
                     print(f"jaxgrasp: {done}/{len(folders)} recordings: {rec['name']} {rec['frames']} frames, "
-                          f"{rec['ok']} ok", file=sys.stderr, flush=True)
+                          f"{rec['ok']} ok, {rec['infeasible']} infeasible, {rec['failed']} failed", file=sys.stderr,
+                          flush=True)
     except Interrupted as err:
         stopped = err
     finally:

@@ -57,7 +57,9 @@ class RecordingRun:
         self.jsonl_path = out / "grasps.jsonl"
         self.finished: set[int] = set()
         self.missing_png: dict[int, dict] = {}  # finished frames whose PNG must be redrawn
-        self.last_ok_record: dict | None = None  # the grasp a resumed run starts warm from
+        # the grasp a resumed run starts warm from: the last record with one, ok or
+        # infeasible (the carry of an uninterrupted run holds either)
+        self.last_ok_record: dict | None = None
         self.last_ok_gray: np.ndarray | None = None
         identity = recording_identity(recording)
         if opts.resume:
@@ -86,7 +88,8 @@ class RecordingRun:
     # ----------------------------------------------------------------------- resume
     def load_finished(self) -> None:
         """Note the frames of an earlier run, those whose annotated frame must be drawn
-        again (missing, or cut short by a kill), and its last grasp."""
+        again (missing, or cut short by a kill), and its last grasp (of an ok or an
+        infeasible record: a run that goes on carries either to the next frame)."""
         redraw_all = self.opts.annotate and not self.opts.pngs  # the video needs every frame drawn
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ResultsWarning)
@@ -98,7 +101,7 @@ class RecordingRun:
                 if redraw_all or (self.opts.annotate and not whole_png(self.out / "annotated" / frame_name(n))):
                     self.missing_png[n] = record
                 last = self.last_ok_record
-                if (record.get("status") == "ok" and record.get("indices") is not None
+                if (record.get("status") in ("ok", "infeasible") and record.get("indices") is not None
                         and (last is None or n > int(last["frame"]))):
                     self.last_ok_record = record
 
@@ -157,7 +160,7 @@ class RecordingRun:
 
     # ------------------------------------------------------------------------- write
     def write_chunk(self, items: list[ChunkFrame], result: ChunkResult | None, si: int,
-                    on_record: Callable[[dict, Any], None] | None) -> tuple[int, int]:
+                    on_record: Callable[[dict, Any], None] | None) -> tuple[int, int, int]:
         """Write the records of a chunk's frames, in order.
 
         Args:
@@ -167,9 +170,9 @@ class RecordingRun:
           on_record: called as ``on_record(record, frame_boundary_or_None)`` after each.
 
         Returns:
-          (frames ok, frames failed).
+          (frames with a grasp, ok or infeasible; frames failed; of the first, the infeasible).
         """
-        n_ok = n_failed = 0
+        n_ok = n_failed = n_infeasible = 0
         for item in items:
             if item.kind == "skip":
                 self._redraw_finished(item)
@@ -177,10 +180,12 @@ class RecordingRun:
                 self._emit(self._failed_record(item), item.boundary, item.frame.gray, on_record)
                 n_failed += 1
             else:
-                self._emit(self._grasp_record(item, result, si, n_ok), item.boundary, item.frame.gray, on_record)
+                record = self._grasp_record(item, result, si, n_ok)
+                self._emit(record, item.boundary, item.frame.gray, on_record)
                 n_ok += 1
+                n_infeasible += record["status"] == "infeasible"
         self.processed += n_ok + n_failed
-        return n_ok, n_failed
+        return n_ok, n_failed, n_infeasible
 
     def _failed_record(self, item: ChunkFrame) -> dict:
         fb, gray = item.boundary, item.frame.gray
@@ -205,7 +210,9 @@ class RecordingRun:
             points=int(fb.boundary.count), touches_border=fb.touches_border,
             travel_mm=float(tracked.total_travel[si, t]) if had_previous else None,
             warm=warm, retried=bool(tracked.retried[si, t]), source=item.frame.source, notes=fb.notes,
-            solver=result.solver, certificate=None if result.certificates is None else result.certificates[si][t])
+            solver=result.solver, certificate=None if result.certificates is None else result.certificates[si][t],
+            graspable=int(np.sum(np.asarray(fb.boundary.graspable)[:int(fb.boundary.count)])),
+            closure=closure_terms(self.opts.config))
 
     def _emit(self, record: dict, fb: FrameBoundary | None, gray: np.ndarray | None,
               on_record: Callable[[dict, Any], None] | None) -> None:
@@ -280,6 +287,21 @@ def _existing_video(out: Path) -> dict | None:
         if (out / name).exists():
             return {"video": str(out / name), "codec": None, "note": "", "frames": video_frame_count(out / name)}
     return None
+
+
+def closure_terms(config) -> str:
+    """What the config's feasibility calls closure, in the words of an infeasible record's
+    reason: ``"robust form closure"`` (a tolerance), ``"form closure"`` (the exact test),
+    and the least distance between contacts when there is one.
+
+    >>> from jaxgrasp.ga.config import GAConfig
+    >>> closure_terms(GAConfig()), closure_terms(GAConfig.paper().replace(min_separation_mm=4))
+    ('robust form closure', 'form closure with contacts at least 4 mm apart')
+    """
+    terms = "robust form closure" if config.robust else "form closure"
+    if config.min_separation_mm > 0:
+        terms += f" with contacts at least {config.min_separation_mm:g} mm apart"
+    return terms
 
 
 def segment_gray(gray: np.ndarray, opts: TrackOptions, params: SegmentParams, *, index: int) -> FrameBoundary:

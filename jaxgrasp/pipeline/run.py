@@ -196,7 +196,8 @@ def finish(runs: Sequence[RecordingRun], out_dir: Path | None, opts: TrackOption
 
 
 def summary_over(per: list[dict], opts: TrackOptions, tracking: TrackConfig, stats: dict) -> dict:
-    """DIR/summary.json: the recordings' counts summed, the run's timings and its options.
+    """DIR/summary.json: the recordings' counts summed (``ok + infeasible + failed ==
+    frames``), the run's timings and its options.
 
     Args:
       per: each recording's summary.
@@ -216,6 +217,7 @@ def summary_over(per: list[dict], opts: TrackOptions, tracking: TrackConfig, sta
         "recordings_count": len(per),
         "frames": sum(p["frames"] for p in per),
         "ok": sum(p["ok"] for p in per),
+        "infeasible": sum(p["infeasible"] for p in per),
         "failed": sum(p["failed"] for p in per),
         "touches_border": sum(p["touches_border"] for p in per),
         "form_closure": sum(p["form_closure"] for p in per),
@@ -241,18 +243,20 @@ def summary_over(per: list[dict], opts: TrackOptions, tracking: TrackConfig, sta
 
 
 def print_report(summary: dict, out_dir) -> None:
-    """The final lines of ``jaxgrasp track``: counts and frame rate on stdout, the kinds of
-    failed frames on stderr."""
+    """The final lines of ``jaxgrasp track``: counts (ok, infeasible, failed) and frame
+    rate on stdout, the kinds of infeasible and of failed frames on stderr."""
     n_rec = summary["recordings_count"]
     border = f", {summary['touches_border']} touching the border" if summary["touches_border"] else ""
     fps = f"; {summary['fps']:.1f} frames/s" if summary.get("fps") else ""
     where = (f"{summary['recordings'][0]['out']}{os.sep}" if n_rec == 1 else f"{Path(out_dir) / '<name>'}{os.sep} each")
     print(f"tracked {summary['frames']} frames of {n_rec} recording{'s' * (n_rec > 1)}: "
-          f"{summary['ok']} ok, {summary['failed']} failed{border}{fps}; results in {where}, "
-          f"the summary over all in {Path(out_dir) / 'summary.json'}")
-    if summary["failed"]:
-        kinds: dict[str, int] = {}
-        for p in summary["recordings"]:
-            for k, v in p["failure_kinds"].items():
-                kinds[k] = kinds.get(k, 0) + v
-        print("failed frames: " + ", ".join(f"{v} {k}" for k, v in sorted(kinds.items())), file=sys.stderr)
+          f"{summary['ok']} ok, {summary['infeasible']} infeasible, {summary['failed']} failed{border}{fps}; "
+          f"results in {where}, the summary over all in {Path(out_dir) / 'summary.json'}")
+    for count, key, what in (("infeasible", "infeasible_kinds", "infeasible frames"),
+                             ("failed", "failure_kinds", "failed frames")):
+        if summary[count]:
+            kinds: dict[str, int] = {}
+            for p in summary["recordings"]:
+                for k, v in p[key].items():
+                    kinds[k] = kinds.get(k, 0) + v
+            print(f"{what}: " + ", ".join(f"{v} {k}" for k, v in sorted(kinds.items())), file=sys.stderr)

@@ -21,6 +21,7 @@ One concept per module:
     segmentation  segment, SegmentParams, SegmentInfo
     contours      extract_boundary, orientation, resample
     subpixel      the outline at sub-pixel precision: threshold crossings, a smooth curve
+    resolution    what the camera resolves: the points whose normal the image fixes
     boundaries    FrameBoundary, boundaries_from_frames, batch_boundaries (imports JAX)
 
 Names are imported on first use, so ``jaxgrasp.vision.units`` costs neither OpenCV nor
@@ -46,6 +47,7 @@ _EXPORTS = {
                     "segmentation"),
     **dict.fromkeys(["Contour", "extract_boundary", "ccw_on_screen", "touches_border", "resample"], "contours"),
     **dict.fromkeys(["BOUNDARY_MODELS", "subpixel_edge", "curve_boundary"], "subpixel"),
+    **dict.fromkeys(["Resolution", "DEFAULT_RESOLUTION", "normal_spread", "resolved_points"], "resolution"),
     **dict.fromkeys(["FrameBoundary", "boundary_from_contour", "frame_boundary", "iter_boundaries",
                      "boundaries_from_frames", "BoundaryBatch", "batch_boundaries"], "boundaries"),
 }

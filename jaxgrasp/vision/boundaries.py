@@ -17,6 +17,7 @@ from ..boundary import DEFAULT_WINDOW, MAX_BUCKET, Boundary, pad_boundaries
 from . import contours
 from .contours import ccw_on_screen, resample
 from .errors import VisionWarning
+from .resolution import DEFAULT_RESOLUTION, Resolution
 from .segmentation import SegmentParams, segment_with_contour
 from .subpixel import BOUNDARY_MODELS, curve_boundary, subpixel_edge
 from .sources import iter_frames
@@ -73,7 +74,7 @@ def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=
                           resample_mm: float | None = None, bucket: int | None = None,
                           max_bucket: int = MAX_BUCKET, touches_border: bool | None = None,
                           notes: tuple = (), gray: np.ndarray | None = None, edge_level: float | None = None,
-                          dark: bool = True) -> FrameBoundary:
+                          dark: bool = True, resolution: Resolution | None = DEFAULT_RESOLUTION) -> FrameBoundary:
     """Turn one ordered pixel contour into a :class:`FrameBoundary` (never raises for bad shapes).
 
     With the grey frame (``gray`` and the ``edge_level`` of its object's edge), the boundary
@@ -99,6 +100,9 @@ def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=
       gray: the frame the contour was traced on (the ``subpixel`` model), or None.
       edge_level: the grey level of the object's edge (``SegmentInfo.edge_level``).
       dark: the object is darker than its background.
+      resolution: the ``subpixel`` model's test of what the camera resolves
+        (``resolution.Resolution``): its points at tips, corners and thin parts are not
+        graspable. None: every point off the frame's edge is. The ``pixels`` model has none.
 
     Returns:
       A :class:`FrameBoundary`, ``"failed"`` with a reason when the contour has fewer than
@@ -127,7 +131,7 @@ def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=
         return failed(f"boundary too small: {len(px)} contour pixels < min_points {min_points}")
     if gray is not None:
         return _subpixel_boundary(px, flag, index, mm_per_px, window, resample_mm, bucket, max_bucket, notes, gray,
-                                  edge_level, dark)
+                                  edge_level, dark, resolution)
     pts = pixels_to_mm(px, h, mm_per_px)
     graspable = ~contours.on_border(px, (h, w))  # the frame's edge is not the object's boundary
     if resample_mm is not None:
@@ -148,7 +152,7 @@ def _check_model(model: str) -> None:
 
 
 def _subpixel_boundary(px, flag, index, mm_per_px, window, resample_mm, bucket, max_bucket, notes, gray,
-                       edge_level, dark) -> FrameBoundary:
+                       edge_level, dark, resolution) -> FrameBoundary:
     """The ``subpixel`` model of a contour (``boundary_from_contour``)."""
     shape = tuple(gray.shape[:2])
     # a contour that reaches the frame's edge was cut there: its curve's points in the edge
@@ -161,7 +165,7 @@ def _subpixel_boundary(px, flag, index, mm_per_px, window, resample_mm, bucket, 
         samples = max(16, int(round(length / resample_mm)))
     try:
         b = curve_boundary(edge, shape[0], mm_per_px, samples=samples, window=window, bucket=bucket,
-                           max_bucket=max_bucket, image_width=shape[1] if cut else None)
+                           max_bucket=max_bucket, image_width=shape[1] if cut else None, resolution=resolution)
     except ValueError as err:
         return FrameBoundary(index, "failed", f"invalid boundary: {err}", None, px, flag, shape, mm_per_px,
                              tuple(notes))
@@ -170,7 +174,8 @@ def _subpixel_boundary(px, flag, index, mm_per_px, window, resample_mm, bucket, 
 
 def frame_boundary(frame, *, index: int = 0, mm_per_px=1.0, window: int = DEFAULT_WINDOW, min_points: int = 16,
                    resample_mm: float | None = None, bucket: int | None = None, max_bucket: int = MAX_BUCKET,
-                   params: SegmentParams | None = None, model: str = "subpixel") -> FrameBoundary:
+                   params: SegmentParams | None = None, model: str = "subpixel",
+                   resolution: Resolution | None = DEFAULT_RESOLUTION) -> FrameBoundary:
     """Segment one frame and build its boundary (the per-frame step of :func:`iter_boundaries`).
 
     Args:
@@ -182,6 +187,7 @@ def frame_boundary(frame, *, index: int = 0, mm_per_px=1.0, window: int = DEFAUL
       model: ``"subpixel"`` (the threshold crossing of the grey frame and a smooth curve:
         the default) or ``"pixels"`` (pixel centres and window-k normals, the paper's);
         see ``subpixel.BOUNDARY_MODELS``.
+      resolution: what the camera resolves (``boundary_from_contour``); None: no such test.
 
     Returns:
       A :class:`FrameBoundary`; several significant objects are noted in its ``notes``.
@@ -197,7 +203,7 @@ def frame_boundary(frame, *, index: int = 0, mm_per_px=1.0, window: int = DEFAUL
     grey = dict(gray=gray, edge_level=info.edge_level, dark=info.object == "dark") if model == "subpixel" else {}
     return boundary_from_contour(traced, mask.shape, index=index, mm_per_px=mm_per_px, window=window,
                                  min_points=min_points, resample_mm=resample_mm, bucket=bucket,
-                                 max_bucket=max_bucket, notes=notes, **grey)
+                                 max_bucket=max_bucket, notes=notes, resolution=resolution, **grey)
 
 
 def iter_boundaries(frames, *, mm_per_px=1.0, window: int = DEFAULT_WINDOW, min_points: int = 16,

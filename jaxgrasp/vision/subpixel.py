@@ -21,10 +21,13 @@ import numpy as np
 from ..boundary import MAX_BUCKET, Boundary, self_crossing
 from .contours import on_border
 from .curve import DEFAULT_SPACING, fit_closed_curve, sample_curve
+from .resolution import DEFAULT_RESOLUTION, Resolution, resolved_points
 from .units import scale_xy
 
 __all__ = ["subpixel_edge", "sharpen_corners", "curve_boundary", "BOUNDARY_MODELS"]
 
+#: A sample that the corner restoration moved further than this (pixels) is not resolved.
+MOVED_PX = 0.1
 #: How ``vision`` turns a traced contour into a Boundary: ``subpixel`` (the threshold
 #: crossing of the grey image, a smooth curve and its normals: the default) or ``pixels``
 #: (the contour's pixel centres with window-k normals: the paper's pipeline).
@@ -120,7 +123,8 @@ def _line(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return centre, vt[0]
 
 
-def sharpen_corners(points: np.ndarray, normals: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+def sharpen_corners(points: np.ndarray, normals: np.ndarray, spacing: float,
+                    flags: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
     """Restore the corners a blurred image rounds: at every corner of a closed curve sampled
     every ``spacing`` (its normal turns by more than CORNER_TURN_DEG within
     CORNER_WINDOW_PX), the samples within CORNER_GAP_PX are moved onto the lines fitted on
@@ -131,9 +135,11 @@ def sharpen_corners(points: np.ndarray, normals: np.ndarray, spacing: float) -> 
       points: (n, 2) samples of the closed curve, CCW (pixel units of ``spacing``).
       normals: (n, 2) inward unit normals.
       spacing: the samples' spacing.
+      flags: optional (n,) per-sample values that travel with the samples (a corner's second
+        vertex takes its twin's).
 
     Returns:
-      (points, normals), one more of each a corner.
+      (points, normals), one more of each a corner; (points, normals, flags) with ``flags``.
     """
     n = len(points)
     angle = np.unwrap(np.arctan2(normals[:, 1], normals[:, 0]))
@@ -185,12 +191,15 @@ def sharpen_corners(points: np.ndarray, normals: np.ndarray, spacing: float) -> 
     for j, point, normal in sorted(split, reverse=True):
         points = np.insert(points, j + 1, point, axis=0)
         normals = np.insert(normals, j + 1, normal, axis=0)
-    return points, normals
+        if flags is not None:
+            flags = np.insert(flags, j + 1, flags[j], axis=0)
+    return (points, normals) if flags is None else (points, normals, flags)
 
 
 def curve_boundary(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spacing_px: float = DEFAULT_SPACING,
                    samples: int | None = None, window: int = 3, bucket: int | None = None,
-                   max_bucket: int = MAX_BUCKET, image_width: int | None = None) -> Boundary:
+                   max_bucket: int = MAX_BUCKET, image_width: int | None = None,
+                   resolution: Resolution | None = DEFAULT_RESOLUTION) -> Boundary:
     """A Boundary sampled from a smooth closed curve fitted to sub-pixel edge points, its
     corners restored (:func:`sharpen_corners`; the curve as fitted where restoring them would
     make it cross itself).
@@ -206,6 +215,9 @@ def curve_boundary(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spa
       image_width: W of the frame, for an object cut off by the frame's edge: the samples
         in its outermost pixels (``contours.on_border``) are not graspable
         (``Boundary.graspable``). None: every sample is.
+      resolution: what the camera resolves (``resolution.Resolution``): the samples whose
+        normal the image does not fix (tips, corners, thin parts:
+        ``resolution.resolved_points``) are not graspable either. None: no such test.
 
     Returns:
       The Boundary in mm (y up), with the curve's inward normals.
@@ -219,14 +231,20 @@ def curve_boundary(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spa
     n = int(samples or len(edge))
     points, normals, _ = sample_curve(curve, n)
     length = float(np.sum(np.linalg.norm(np.roll(points, -1, axis=0) - points, axis=1)))
-    sharp = sharpen_corners(points, normals, length / n)
-    if self_crossing(sharp[0]) is None:  # a corner restored across a neighbour's would make it cross
-        points, normals = sharp
+    # what the camera resolves is judged on the curve as measured: a restored corner's lines
+    # are a hypothesis (an acute tip's lines meet beyond the real tip), not a measurement
+    resolved = np.ones(n, bool) if resolution is None else resolved_points(points, normals, resolution)
+    sharp, sharp_normals, source = sharpen_corners(points, normals, length / n, flags=np.arange(n))
+    if self_crossing(sharp) is None:  # a corner restored across a neighbour's would make it cross
+        resolved = resolved[source]
+        if resolution is not None:  # and a sample the restoration moved is where the lines say, not the image
+            resolved &= np.linalg.norm(sharp - points[source], axis=1) <= MOVED_PX
+        points, normals = sharp, sharp_normals
     s = scale_xy(mm_per_px)
     mm = np.c_[points[:, 0] * s[0], (points[:, 1] + image_height - 1) * s[1]]
     scaled = normals / s  # a normal maps with the inverse scale (the same for square pixels)
-    graspable = None
+    graspable = resolved  # in pixels: what the camera resolves does not depend on the mm scale
     if image_width is not None:  # (column, row) of the samples: row = -y of the flipped curve
-        graspable = ~on_border(np.c_[points[:, 0], -points[:, 1]], (image_height, image_width))
+        graspable = graspable & ~on_border(np.c_[points[:, 0], -points[:, 1]], (image_height, image_width))
     return Boundary.from_points(mm, normals=scaled, graspable=graspable, window=window, bucket=bucket,
                                 max_bucket=max_bucket)
