@@ -599,6 +599,14 @@ class SummaryAccumulator:
         self.refined = self.retried = 0
         self._travel = array("d")
 
+    def _tally(self, rec: dict, default: str, kinds: dict, listed: list) -> None:
+        """Count a frame's reason by kind and list the first MAX_LISTED_FAILURES frames."""
+        reason = str(rec.get("reason") or default)
+        kind = failure_kind(reason)
+        kinds[kind] = kinds.get(kind, 0) + 1
+        if len(listed) < self.MAX_LISTED_FAILURES:
+            listed.append({"frame": int(rec["frame"]), "reason": reason})
+
     def add(self, rec: Mapping[str, Any]) -> None:
         """Count one record."""
         self.frames += 1
@@ -610,21 +618,13 @@ class SummaryAccumulator:
         status = rec.get("status")
         if status not in ("ok", "infeasible"):
             self.failed += 1
-            reason = str(rec.get("reason") or "failed")
-            kind = failure_kind(reason)
-            self.kinds[kind] = self.kinds.get(kind, 0) + 1
-            if len(self.failures) < self.MAX_LISTED_FAILURES:
-                self.failures.append({"frame": int(rec["frame"]), "reason": reason})
+            self._tally(rec, "failed", self.kinds, self.failures)
             return
         if status == "ok":
             self.ok += 1
         else:
             self.infeasible += 1
-            reason = str(rec.get("reason") or "infeasible")
-            kind = failure_kind(reason)
-            self.infeasible_kinds[kind] = self.infeasible_kinds.get(kind, 0) + 1
-            if len(self.infeasible_frames) < self.MAX_LISTED_FAILURES:
-                self.infeasible_frames.append({"frame": int(rec["frame"]), "reason": reason})
+            self._tally(rec, "infeasible", self.infeasible_kinds, self.infeasible_frames)
         fc, ac = bool(rec.get("form_closure")), bool(rec.get("accessibility_closure"))
         self.form_closure += fc
         self.accessibility += ac

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import cv2
 
+from jaxgrasp import datasets as D
 from jaxgrasp import results as R
 
 #: A small GA for runs that only need a grasp a frame (no robust margin: a GA this short
@@ -68,3 +69,13 @@ def video_frames(path) -> int | None:
         return n
     finally:
         cap.release()
+
+
+def needs(*parts) -> Path:
+    """The path of ../shared/data/<parts>; the test skips, saying what is missing, without it."""
+    import pytest
+
+    p = D.default_data_dir().joinpath(*parts)
+    if not p.exists():
+        pytest.skip(f"shared data not available: {p} is missing (set {D.DATA_ENV})")
+    return p

@@ -11,15 +11,9 @@ import pytest
 from jaxgrasp import datasets as D
 from jaxgrasp import vision as V
 
+from helpers import needs  # noqa: E402 (tests/helpers.py)
+
 DATA = D.default_data_dir()
-
-
-def needs(*parts):
-    """Skip unless the data path exists; return it."""
-    p = DATA.joinpath(*parts)
-    if not p.exists():
-        pytest.skip(f"shared data not available: {p} is missing (set {D.DATA_ENV})")
-    return p
 
 
 def _closed_8_connected(px):

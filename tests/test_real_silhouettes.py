@@ -27,15 +27,7 @@ RS = importlib.util.module_from_spec(_spec)
 sys.modules.setdefault("real_silhouettes", RS)
 _spec.loader.exec_module(RS)
 
-DATA = D.default_data_dir()
-
-
-def needs(*parts):
-    """Skip unless the data path exists; return it."""
-    p = DATA.joinpath(*parts)
-    if not p.exists():
-        pytest.skip(f"shared data not available: {p} is missing (set {D.DATA_ENV})")
-    return p
+from helpers import needs  # noqa: E402 (tests/helpers.py)
 
 
 def _rounded_rectangle(w=60.0, h=30.0, r=3.0, centre=(50.0, 50.0), step=0.1) -> RS.Truth:
