@@ -46,7 +46,7 @@ from .compile_cache import ENV_VAR as COMPILE_CACHE_ENV
 from .compile_cache import cache_dir_from_env, enable_compile_cache
 from .configs import LoadedConfig, ga_keys, load_config
 from .demo import run_demo
-from .ga.config import DEFAULT_SLIDE_TOLERANCE_PX, OBJECTIVES, GAConfig
+from .ga.config import DEFAULT_SLIDE_TOLERANCE_PX, MAX_SLIDE_TOLERANCE_MM, OBJECTIVES, GAConfig
 from .pipeline import (
     Interrupted,
     PipelineWarning,
@@ -154,10 +154,24 @@ def _grasp_options(loaded: LoadedConfig, args) -> GAConfig:
         if slide_px is not None and args.slide_tolerance_mm is not None:
             raise ValueError("give --slide-tolerance (pixels) or --slide-tolerance-mm, not both")
         if slide_px is None and args.slide_tolerance_mm is None and "slide_tolerance_mm" not in ga_keys(args.config):
-            slide_px = DEFAULT_SLIDE_TOLERANCE_PX if config.slide_tolerance_mm > 0 else None
+            if config.slide_tolerance_mm > 0:
+                return _default_slide(config, args.mm_per_px)
         return config if slide_px is None else config.slide_at_scale(args.mm_per_px, slide_px)
     except ValueError as err:
         raise CLIError(str(err)) from None
+
+
+def _default_slide(config: GAConfig, mm_per_px) -> GAConfig:
+    """The default slide tolerance, DEFAULT_SLIDE_TOLERANCE_PX at the frame's scale; on a
+    camera so coarse that it exceeds what a boundary's turn rate covers, that largest slide,
+    with a warning (the user did not ask for the pixels)."""
+    try:
+        return config.slide_at_scale(mm_per_px, DEFAULT_SLIDE_TOLERANCE_PX)
+    except ValueError:
+        warnings.warn(f"at {mm_per_px} mm per pixel the default slide tolerance of {DEFAULT_SLIDE_TOLERANCE_PX} px "
+                      f"is more than the largest {MAX_SLIDE_TOLERANCE_MM} mm; planning with "
+                      f"{MAX_SLIDE_TOLERANCE_MM} mm (--slide-tolerance-mm sets it)", PipelineWarning, stacklevel=2)
+        return config.replace(slide_tolerance_mm=MAX_SLIDE_TOLERANCE_MM)
 
 
 def _demo(args) -> int:

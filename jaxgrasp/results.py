@@ -467,7 +467,17 @@ def iter_jsonl(path) -> Iterator[dict]:
                               stacklevel=2)
                 continue
             if isinstance(rec, dict) and "frame" in rec:
-                yield rec
+                yield _current_status(rec)
+
+
+def _current_status(rec: dict) -> dict:
+    """A record as this version writes it: runs before the "infeasible" status wrote a grasp
+    that was not feasible as "ok"; it is "infeasible", with its reason, so that a resumed
+    run counts it apart and exits 3."""
+    if rec.get("status") == "ok" and rec.get("feasible") is False:
+        rec = {**rec, "status": "infeasible"}
+        rec["reason"] = rec.get("reason") or infeasible_reason(rec)
+    return rec
 
 
 def read_jsonl(path) -> list[dict]:

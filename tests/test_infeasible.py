@@ -283,3 +283,19 @@ def test_the_exact_solver_proves_a_disc_infeasible(run, tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert (s["frames"], s["ok"], s["infeasible"], s["failed"]) == (3, 1, 2, 0)
     assert "1 ok, 2 infeasible, 0 failed" in stdout
+
+
+def test_an_older_runs_not_feasible_ok_record_reads_as_infeasible(tmp_path):
+    """Runs before the status wrote a grasp that was not feasible as "ok": read back (resume,
+    summaries), it is infeasible, with a reason."""
+    from jaxgrasp import results as R
+
+    path = tmp_path / "grasps.jsonl"
+    old = [{"frame": 0, "status": "ok", "reason": "", "feasible": True, "form_closure": True},
+           {"frame": 1, "status": "ok", "reason": "", "feasible": False, "form_closure": False}]
+    path.write_text("".join(json.dumps(r) + "\n" for r in old))
+    recs = R.records_by_frame(path)
+    assert [r["status"] for r in recs] == ["ok", "infeasible"]
+    assert recs[1]["reason"].startswith("no grasp in")
+    s = R.summarize(recs)
+    assert (s["ok"], s["infeasible"], s["failed"]) == (1, 1, 0)

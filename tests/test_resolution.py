@@ -129,3 +129,30 @@ def test_both_slide_units_at_once_is_an_error():
     args = build_parser().parse_args(["track", "x.mp4", "--slide-tolerance", "1", "--slide-tolerance-mm", "1"])
     with pytest.raises(CLIError, match="not both"):
         _grasp_options(load_config(args.config), args)
+
+
+@pytest.mark.parametrize("resample_mm", [None, 2.0, 3.0])
+def test_the_test_does_not_depend_on_the_sampling(resample_mm):
+    # a narrow ellipse (semi-axes 40 and 6 px): its two tips are rounded, at any resampling
+    t = np.linspace(0, 2 * np.pi, 2048, endpoint=False)
+    fb = vision.frame_boundary(frame(np.c_[49.5 + 40 * np.cos(t), 49.5 + 6 * np.sin(t)]), resample_mm=resample_mm)
+    px, ok = graspable_px(fb)
+    tips = np.abs(px[:, 0] - 49.5) > 38.5
+    assert tips.sum() >= 2 and not ok[tips].any()
+    assert ok[np.abs(px[:, 0] - 49.5) < 20].all()  # its long sides are resolved
+
+
+def test_a_coarse_camera_plans_with_the_largest_slide_and_says_so():
+    import warnings
+
+    args = build_parser().parse_args(["track", "x.mp4", "--mm-per-px", "3"])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        config = _grasp_options(load_config(args.config), args)
+    assert config.slide_tolerance_mm == jg.GAConfig().replace(slide_tolerance_mm=1.0).slide_tolerance_mm
+    assert any("largest" in str(w.message) for w in caught)
+    given = build_parser().parse_args(["track", "x.mp4", "--mm-per-px", "3", "--slide-tolerance", "0.5"])
+    from jaxgrasp.cli import CLIError
+
+    with pytest.raises(CLIError, match="smaller slide tolerance"):  # asked for: an error, not a cap
+        _grasp_options(load_config(given.config), given)

@@ -51,14 +51,16 @@ class Resolution(NamedTuple):
 DEFAULT_RESOLUTION = Resolution(radius_px=1.5, max_spread_deg=10.0)
 
 
-def normal_spread(points_px, normals, radius_px: float) -> np.ndarray:
+def normal_spread(points_px, normals, radius_px: float, reference=None) -> np.ndarray:
     """Per point, the largest angle (radians) between its normal and the normal of any point
-    within ``radius_px`` of it (Euclidean: across a thin part too).
+    of ``reference`` within ``radius_px`` of it (Euclidean: across a thin part too).
 
     Args:
       points_px: (N, 2) the model's points, pixels (any orientation of the axes).
       normals: (N, 2) their unit normals (any consistent orientation).
-      radius_px: the neighbourhood's radius.
+      radius_px: the neighbourhood's radius (> 0).
+      reference: (points, normals) of the curve to compare with, sampled densely enough that
+        the radius holds neighbours (about a point a pixel); default the points themselves.
 
     Returns:
       (N,) float64 radians in [0, pi].
@@ -68,20 +70,24 @@ def normal_spread(points_px, normals, radius_px: float) -> np.ndarray:
     >>> np.round(np.degrees(normal_spread(sq, n, 1.0)), 1).tolist()
     [0.0, 0.0, 0.0, 90.0, 90.0, 0.0]
     """
+    if not float(radius_px) > 0:
+        raise ValueError(f"radius_px must be > 0, got {radius_px!r}")
     p = np.asarray(points_px, np.float64)
-    a = np.asarray(normals, np.float64)
-    a = a / np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-300)
+    a = _unit(normals)
+    q, b = (p, a) if reference is None else (np.asarray(reference[0], np.float64), _unit(reference[1]))
     n = len(p)
-    if n == 0:
-        return np.zeros(0)
+    if n == 0 or len(q) == 0:
+        return np.zeros(n)
     # the pairs within the radius lie in neighbouring cells of a grid of cells radius_px wide:
     # a few pairs a point, not all N^2 (a 100x100 frame's boundary: ~0.2 ms, not ~3)
-    cell = np.floor(p / float(radius_px)).astype(np.int64)
-    cell -= cell.min(axis=0) - 1
-    rows = int(cell[:, 1].max()) + 2
-    key = cell[:, 0] * rows + cell[:, 1]
-    order = np.argsort(key, kind="stable")
-    sorted_key = key[order]
+    lo = np.minimum(p.min(axis=0), q.min(axis=0))
+    cell_p = np.floor((p - lo) / float(radius_px)).astype(np.int64) + 1
+    cell_q = np.floor((q - lo) / float(radius_px)).astype(np.int64) + 1
+    rows = int(max(cell_p[:, 1].max(), cell_q[:, 1].max())) + 2
+    key = cell_p[:, 0] * rows + cell_p[:, 1]
+    ref_key = cell_q[:, 0] * rows + cell_q[:, 1]
+    order = np.argsort(ref_key, kind="stable")
+    sorted_key = ref_key[order]
     firsts, lasts = [], []
     for dx in (-1, 0, 1):
         for dy in (-1, 0, 1):
@@ -92,16 +98,17 @@ def normal_spread(points_px, normals, radius_px: float) -> np.ndarray:
     owner = np.repeat(np.tile(np.arange(n), 9), count)  # point i of each candidate pair
     start = np.repeat(np.cumsum(count) - count, count)
     other = order[np.repeat(first, count) + np.arange(owner.size) - start]
-    d2 = np.sum(np.square(p[owner] - p[other]), axis=1)
-    cos = np.where(d2 <= float(radius_px) ** 2, np.sum(a[owner] * a[other], axis=1), 1.0)
-    lowest = np.ones(n)  # the smallest cosine to a neighbour's normal (its own: 1)
+    d2 = np.sum(np.square(p[owner] - q[other]), axis=1)
+    cos = np.where(d2 <= float(radius_px) ** 2, np.sum(a[owner] * b[other], axis=1), 1.0)
+    lowest = np.ones(n)  # the smallest cosine to a neighbour's normal (none: 1)
     np.minimum.at(lowest, owner, cos)
     return np.arccos(np.clip(lowest, -1.0, 1.0))
 
 
-def resolved_points(points_px, normals, resolution: Resolution = DEFAULT_RESOLUTION) -> np.ndarray:
+def resolved_points(points_px, normals, resolution: Resolution = DEFAULT_RESOLUTION, reference=None) -> np.ndarray:
     """Whether each point's normal is resolved (its ``normal_spread`` within the resolution's
-    radius at most its ``max_spread_deg``): (N,) bool.
+    radius, against ``reference`` (default: the points), at most its ``max_spread_deg``):
+    (N,) bool.
 
     >>> t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
     >>> disc = np.c_[30 * np.cos(t), 30 * np.sin(t)]   # radius 30 px: resolved everywhere
@@ -112,5 +119,10 @@ def resolved_points(points_px, normals, resolution: Resolution = DEFAULT_RESOLUT
     >>> int(resolved_points(thin, nrm).sum())           # a part one pixel wide: nowhere
     0
     """
-    spread = normal_spread(points_px, normals, resolution.radius_px)
+    spread = normal_spread(points_px, normals, resolution.radius_px, reference)
     return spread <= np.radians(resolution.max_spread_deg)
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, np.float64)
+    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)

@@ -228,12 +228,17 @@ def curve_boundary(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spa
     edge = np.asarray(edge_px, np.float64)
     flipped = np.c_[edge[:, 0], -edge[:, 1]]  # y up: the pixel chain's screen CCW becomes CCW
     curve = fit_closed_curve(flipped, spacing=spacing_px)
-    n = int(samples or len(edge))
+    measured = len(edge)  # about a sample a pixel: the density the resolution test is judged at
+    n = int(samples or measured)
     points, normals, _ = sample_curve(curve, n)
     length = float(np.sum(np.linalg.norm(np.roll(points, -1, axis=0) - points, axis=1)))
     # what the camera resolves is judged on the curve as measured: a restored corner's lines
-    # are a hypothesis (an acute tip's lines meet beyond the real tip), not a measurement
-    resolved = np.ones(n, bool) if resolution is None else resolved_points(points, normals, resolution)
+    # are a hypothesis (an acute tip's lines meet beyond the real tip), not a measurement; and
+    # at a pixel's density, whatever the samples' (a coarse resampling has no neighbour within r)
+    resolved = np.ones(n, bool)
+    if resolution is not None:
+        reference = (points, normals) if n == measured else sample_curve(curve, measured)[:2]
+        resolved = resolved_points(points, normals, resolution, reference=reference)
     sharp, sharp_normals, source = sharpen_corners(points, normals, length / n, flags=np.arange(n))
     if self_crossing(sharp) is None:  # a corner restored across a neighbour's would make it cross
         resolved = resolved[source]
