@@ -27,8 +27,11 @@ the project's default until 2026-12) and ``after`` (the sub-pixel boundary model
 default GA, whose feasibility includes the robust margin); ``after+refine`` adds the optax
 refinement (``jaxgrasp.refine``) to ``after``'s grasp.
 
-    python experiments/real_object.py [--quick] [--seed 0]
+    python experiments/real_object.py [--quick] [--seed 0] [--pipelines after] [--no-optima]
     -> a table, results/real_object.json
+
+``--no-optima`` leaves out the truths' optima (validity only, in a minute or two; the ratio
+columns then read 0 and ``delivered`` is empty).
 """
 from __future__ import annotations
 
@@ -324,10 +327,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a few shapes of each kind")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--pipelines", default=",".join(PIPELINES), help=f"comma-separated, of {','.join(PIPELINES)}")
+    ap.add_argument("--no-optima", action="store_true", help="validity only: no exhaustive references")
     args = ap.parse_args(argv)
     n = (4, 2, 3) if args.quick else (24, 12, 24)
     truths = shapes(args.seed, *n)
-    rows = run(truths, args.seed, verbose=True)
+    chosen = {name: PIPELINES[name] for name in args.pipelines.split(",")}
+    rows = run(truths, args.seed, pipelines=chosen, verbose=True, optima=not args.no_optima)
     table = summarize(rows)
     _common.print_table(table)
     path = _common.write_json("real_object.json", dict(seed=args.seed, quick=args.quick, summary=table, rows=rows))
