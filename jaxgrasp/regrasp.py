@@ -36,7 +36,7 @@ from .checks import check_boundary, check_config, check_type
 from .ga.config import POLISHES, GAConfig, GAParams, GAStructure, dataclass_from_table
 from .ga.fitness import matched_travel
 from .ga.loop import run_frame
-from .ga.rng import check_keys, fold_seed, frame_seeds, uniform_stream
+from .ga.rng import check_keys, fold_seed, frame_seeds, seed_words, uniform_stream
 from .ga.batch import COMPILER_OPTIONS, SolveResult, finalize_frames
 from .refine import RefineConfig, refine_results
 
@@ -293,12 +293,15 @@ def _frames_step(carry: TrackCarry, frames: Boundary, t, lengths, seeds, params:
                                    "cold_retry"),
          compiler_options=COMPILER_OPTIONS)
 def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, radius, cold, warm, cold_first,
-               mapping, n_mutants, use_travel, refine=None, cold_retry=False):
+               mapping, n_mutants, use_travel, refine=None, cold_retry=False, streams=None):
     """All sequences: ``lax.scan`` over the frames (time-major), frame 0 cold when
     ``cold_first``, then the rest with the warm GA (or every frame cold when ``warm`` is
     None: Case I); ``cold_retry``: warm frames left infeasible are solved again cold."""
     n_seq, n_frames = frames.points.shape[:2]
-    seeds = frame_seeds(keys, n_seq)
+    if streams is None or keys.ndim:
+        seeds = frame_seeds(keys, n_seq)
+    else:  # one key: each sequence's stream is the index it was given, not its place
+        seeds = jax.vmap(lambda i: fold_seed(seed_words(keys), i))(streams)
     common = dict(mapping=mapping, n_mutants=n_mutants, radius=radius, use_travel=use_travel, refine=refine)
     by_time = jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 1, 0), frames)  # (T, S, ...)
     local = jnp.arange(n_frames, dtype=jnp.int32)
@@ -350,6 +353,7 @@ def track(
     lengths=None,
     carry: TrackCarry | None = None,
     frame_offset: int = 0,
+    streams=None,
 ) -> TrackResult:
     """Track the optimal grasp through frame sequences.
 
@@ -370,6 +374,9 @@ def track(
         boundaries must share this chunk's bucket).
       frame_offset: the index of this chunk's first frame (keys are folded with the frame
         index, so a sequence tracked in chunks gives the same answer as in one piece).
+      streams: (S,) ints, with one ``key``: the index each sequence's key is folded with
+        (default 0..S-1, its place in the batch). Equal indices draw equal numbers wherever
+        the sequences sit: the pipeline gives every recording 0, what it gets tracked alone.
 
     Returns:
       ``TrackResult`` with leading axes (S, T) (a single sequence keeps S = 1).
@@ -401,7 +408,12 @@ def track(
         carry = initial_carry(frames)
     cold_first = bool(warm) and not bool(np.all(np.asarray(carry.have_prev)))
     masked = not frames.all_graspable()  # every point graspable: the generations skip gathering the mask
+    if streams is not None:
+        streams = np.asarray(streams)
+        if streams.shape != (n_seq,) or not np.issubdtype(streams.dtype, np.integer) or (streams < 0).any():
+            raise ValueError(f"streams must be {n_seq} integers >= 0 (one a sequence), got {streams!r}")
+        streams = jnp.asarray(streams, jnp.int32)
     return _track_jit(frames, lengths, keys, carry, jnp.int32(frame_offset), config.params(), warm_config.params(),
                       jnp.float32(tracking.mutant_radius), config.structure()._replace(masked=masked),
                       warm_config.structure()._replace(masked=masked) if warm else None, cold_first, tracking.mapping,
-                      n_mutants, use_travel, refine, tracking.cold_retry)
+                      n_mutants, use_travel, refine, tracking.cold_retry, streams)

@@ -2,11 +2,13 @@
 the bucket, the carry and the timings kept from chunk to chunk."""
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
+import threading
 import time
 import warnings
-from typing import Sequence
+from typing import Iterator, Sequence
 
 import jax
 import numpy as np
@@ -40,10 +42,14 @@ class ChunkTracker:
         self.shape = (n_recordings, chunk_frames)
         self.opts, self.tracking, self.params = opts, tracking, params
         self.key = jax.random.key(opts.seed)
+        # every recording draws from stream 0 of the key, as when tracked alone: its answer
+        # does not depend on the recordings batched with it (nor on a Ray task's share)
+        self.streams = np.zeros(n_recordings, np.int32)
         self.bucket = opts.bucket
         self.carry: TrackCarry | None = None  # host (numpy) arrays, cheap to edit between chunks
         self.offset = 0
         self.compiled: set = set()
+        self.noticed = False  # the compile notice was printed
         self.compile_seconds = self.ga_seconds = 0.0
         self.chunks = self.padded_slots = 0
 
@@ -80,7 +86,8 @@ class ChunkTracker:
         self._compile((n_seq, n_frames, self.bucket, cold_first, frames.all_graspable()), frames, lengths, carry)
         t0 = time.perf_counter()
         out = track(frames, self.opts.config, self.key, warm=self.opts.warm, tracking=self.tracking,
-                    refine=self.opts.refine, lengths=lengths, carry=carry, frame_offset=self.offset)
+                    refine=self.opts.refine, lengths=lengths, carry=carry, frame_offset=self.offset,
+                    streams=self.streams)
         jax.block_until_ready(out)
         wall = time.perf_counter() - t0
         self.ga_seconds += wall
@@ -188,16 +195,19 @@ class ChunkTracker:
         """Compile a new shape on a one-generation run, so that its time is not the GA's."""
         if shape_key in self.compiled:
             return
-        if not self.opts.quiet:
-            n_seq, n_frames = self.shape
-            print(f"compiling the GA for chunks of {n_frames} frame{'s' * (n_frames > 1)}"
+        n_seq, n_frames = self.shape
+        notice = (f"compiling the GA for chunks of {n_frames} frame{'s' * (n_frames > 1)}"
                   f"{f' x {n_seq} recordings' if n_seq > 1 else ''} of a {self.bucket}-point bucket "
-                  f"(once per bucket and start; {COMPILE_HINT})", file=sys.stderr, flush=True)
+                  f"({COMPILE_HINT})")
         t0 = time.perf_counter()
         one_generation = self.tracking.replace(warm_max_generations=1, warm_stall_generations=1)
-        jax.block_until_ready(track(frames, self.opts.config.replace(max_generations=1, stall_generations=1),
-                                    self.key, warm=self.opts.warm, tracking=one_generation, refine=self.opts.refine,
-                                    lengths=lengths, carry=carry, frame_offset=self.offset))
+        # said once a run, and only when a compile takes long enough to be noticed (not a cached one)
+        with late_notice(None if self.opts.quiet or self.noticed else notice) as said:
+            jax.block_until_ready(track(frames, self.opts.config.replace(max_generations=1, stall_generations=1),
+                                        self.key, warm=self.opts.warm, tracking=one_generation,
+                                        refine=self.opts.refine, lengths=lengths, carry=carry,
+                                        frame_offset=self.offset, streams=self.streams))
+        self.noticed = self.noticed or said.is_set()
         self.compile_seconds += time.perf_counter() - t0
         self.compiled.add(shape_key)
 
@@ -205,6 +215,43 @@ class ChunkTracker:
         """The run's timings and shapes (summary.json)."""
         return dict(compile_seconds=self.compile_seconds, ga_seconds=self.ga_seconds, chunks=self.chunks,
                     chunk_frames=self.shape[1], bucket=self.bucket, padded_slots=self.padded_slots)
+
+
+#: A compile still running after this many seconds is announced (a cached one takes less).
+NOTICE_AFTER_SECONDS = 1.0
+
+
+@contextlib.contextmanager
+def late_notice(message: str | None, after: float = NOTICE_AFTER_SECONDS, file=None) -> Iterator[threading.Event]:
+    """Print ``message`` on stderr (or ``file``) if the block still runs ``after`` seconds
+    in (a timer thread: the block may be a compile that holds the main thread).
+
+    Args:
+      message: the line; None prints nothing.
+      after: seconds before it is printed.
+      file: where (default ``sys.stderr`` at the time).
+
+    Yields:
+      An event, set once the line was printed.
+    """
+    said = threading.Event()
+    if message is None:
+        yield said
+        return
+
+    def say():
+        print(message, file=file or sys.stderr, flush=True)
+        said.set()
+
+    timer = threading.Timer(after, say)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield said
+    finally:
+        timer.cancel()
+        if timer.is_alive():  # printing right now: let the line finish before the block's next one
+            timer.join(1.0)
 
 
 def _to_host(carry: TrackCarry) -> TrackCarry:

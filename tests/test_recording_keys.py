@@ -1,0 +1,67 @@
+"""A recording's answer is its own (issue 25, item 6): tracked alone or with other
+recordings, in any order, its records are the same. ``track``'s ``streams`` give each
+sequence the stream it draws from, so a batch does not shift a sequence's numbers."""
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+from helpers import TINY_TOML, image_folder, records
+
+import jaxgrasp as jg
+from jaxgrasp.configs import load_config
+from jaxgrasp.pipeline import TrackOptions, run_tracking
+from jaxgrasp.render import render_demo_frames
+from jaxgrasp.vision import resolve_inputs
+
+_SHORT = jg.GAConfig(max_generations=60, stall_generations=20, polish="none")
+
+
+def _answers(res, s: int) -> tuple:
+    g = res.grasp
+    return (np.asarray(g.indices)[s].tolist(), np.asarray(g.objective)[s].tolist(),
+            np.asarray(g.generations)[s].tolist())
+
+
+def test_a_sequence_given_stream_0_tracks_as_it_does_alone():
+    seqs = jg.synthetic_suite(0).sequence_boundaries().select(slice(0, 3))
+    key = jax.random.key(5)
+    alone = jg.track(seqs.select(slice(2, 3)), _SHORT, key)
+    together = jg.track(seqs, _SHORT, key, streams=[0, 0, 0])
+    by_place = jg.track(seqs, _SHORT, key)
+    assert _answers(together, 2) == _answers(alone, 0)
+    # by place (the default), the third sequence draws stream 2: not what it draws alone
+    assert _answers(by_place, 2) != _answers(alone, 0)
+    assert _answers(by_place, 0) == _answers(together, 0)  # stream 0 either way
+
+
+@pytest.mark.parametrize("streams", [[0, 0], [0, -1, 0], [0.0, 0.0, 0.0]])
+def test_streams_of_the_wrong_shape_or_kind_are_refused(streams):
+    seqs = jg.synthetic_suite(0).sequence_boundaries().select(slice(0, 3))
+    with pytest.raises(ValueError, match="streams must be 3 integers"):
+        jg.track(seqs, _SHORT, jax.random.key(0), streams=streams)
+
+
+def _without_timings(recs: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if not k.startswith("seconds")} for r in recs]
+
+
+@pytest.mark.slow
+def test_a_recording_alone_and_with_others_writes_the_same_records(tmp_path):
+    a = image_folder(tmp_path / "a", render_demo_frames(5, size=64, seed=1))
+    b = image_folder(tmp_path / "b", render_demo_frames(4, size=72, seed=2))
+    (tmp_path / "tiny.toml").write_text(TINY_TOML)
+    cfg = load_config(str(tmp_path / "tiny.toml"))
+
+    def run(inputs, out):
+        opts = TrackOptions(config=cfg.ga, tracking=cfg.track, config_source=cfg.source, chunk=4, quiet=True,
+                            progress=False, annotate=False)
+        run_tracking(resolve_inputs([str(p) for p in inputs]), tmp_path / out, opts)
+
+    run([a], "alone_a")
+    run([b], "alone_b")
+    run([b, a], "together")  # a second in the batch, b the first
+    alone_a, alone_b = records(tmp_path / "alone_a"), records(tmp_path / "alone_b")
+    assert len(alone_a) == 5 and len(alone_b) == 4
+    assert _without_timings(records(tmp_path / "together" / "a")) == _without_timings(alone_a)
+    assert _without_timings(records(tmp_path / "together" / "b")) == _without_timings(alone_b)
