@@ -61,6 +61,44 @@ CONTACT_PAIRS = tuple((i, j) for i in range(4) for j in range(i + 1, 4))
 CONTACT_TRIPLES = ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3))
 
 
+def moment_counts(con: Contacts):
+    """(N_cw, N_ccw): how many contact moments are clockwise (m_i < 0) and counter-clockwise
+    (m_i > 0), in the moments' dtype."""
+    m = con.moment
+    dtype = m[0].dtype
+    return sum((mi < 0).astype(dtype) for mi in m), sum((mi > 0).astype(dtype) for mi in m)
+
+
+def paper_value(con: Contacts, rho, tol: float = FORM_CLOSURE_TOL, cof=None) -> jax.Array:
+    """Eq. 2's feasible value (|M_cw| + |M_ccw|) / (N_cw - N_ccw + 0.01) of gathered
+    contacts, mm (``rho``, ``tol`` and ``cof`` unused: the signature of ``OBJECTIVE_VALUES``)."""
+    n_cw, n_ccw = moment_counts(con)
+    total = sum(jnp.abs(mi) for mi in con.moment)  # |M_cw| + |M_ccw| (zero moments add nothing)
+    return total / (n_cw - n_ccw + PAPER_EPS)
+
+
+def epsilon_value(con: Contacts, rho, tol: float = FORM_CLOSURE_TOL, cof=None) -> jax.Array:
+    """The Ferrari-Canny quality of gathered contacts as an objective's value (unit-free;
+    ``closure.epsilon_of_contacts``, which also gives a result's ``epsilon``)."""
+    return epsilon_of_contacts(con, rho, tol, cof)
+
+
+#: The feasible value of each objective (``GAConfig.objective``): f(contacts, rho, tol,
+#: cofactors). Every result's ``value`` and ``objective`` are the configured one's.
+OBJECTIVE_VALUES = {"paper": paper_value, "epsilon": epsilon_value}
+
+
+def objective_value(objective: str):
+    """The value function of an objective name (``OBJECTIVE_VALUES``), chosen once.
+
+    Raises:
+      ValueError: an unknown objective (the message lists the known ones).
+    """
+    if objective not in OBJECTIVES:
+        raise ValueError(f"unknown objective {objective!r}; choose one of {OBJECTIVES}")
+    return OBJECTIVE_VALUES[objective]
+
+
 def terms_of_contacts(con: Contacts, rho, min_separation_mm=0.0, tol: float = FORM_CLOSURE_TOL, *,
                       robust: Tolerance | None = None, objective: str = "paper") -> ObjectiveTerms:
     """An objective as exact terms, on gathered contacts: the kernel every objective of the
@@ -89,18 +127,11 @@ def terms_of_contacts(con: Contacts, rho, min_separation_mm=0.0, tol: float = FO
     >>> float(t.value), int(t.violations), bool(t.form_closure)
     (0.0, 2, False)
     """
-    if objective not in OBJECTIVES:
-        raise ValueError(f"unknown objective {objective!r}; choose one of {OBJECTIVES}")
-    m = con.moment
-    dtype = m[0].dtype
-    n_cw = sum((mi < 0).astype(dtype) for mi in m)
-    n_ccw = sum((mi > 0).astype(dtype) for mi in m)
+    value_of = objective_value(objective)  # chosen once, at trace time
+    dtype = con.moment[0].dtype
+    n_cw, n_ccw = moment_counts(con)
     cof = cofactors_of_contacts(con, rho)
-    if objective == "paper":
-        total = sum(jnp.abs(mi) for mi in m)  # |M_cw| + |M_ccw| (zero moments add nothing)
-        value = total / (n_cw - n_ccw + PAPER_EPS)
-    else:
-        value = epsilon_of_contacts(con, rho, tol, cof)
+    value = value_of(con, rho, tol, cof)
 
     min_sep2 = jnp.square(jnp.asarray(min_separation_mm, dtype))
     distinct = None

@@ -237,7 +237,8 @@ def refine_results(boundaries: Boundary, results, params: GAParams, structure: G
         out = refine(b, idx, p, structure, config)
         con = contacts_at(b, out.position)
         robust = tolerance_of(p) if structure.robust else None
-        terms = terms_of_contacts(con, b.rho, p.min_separation_mm, FORM_CLOSURE_TOL, robust=robust)
+        terms = terms_of_contacts(con, b.rho, p.min_separation_mm, FORM_CLOSURE_TOL, robust=robust,
+                                  objective=structure.objective)
         near = out.indices
         arcs = b.freedom_start[near], b.freedom_width[near]
         return out, terms, epsilon_of_contacts(con, b.rho), accessibility_of_arcs(*arcs)

@@ -15,7 +15,8 @@ docs/design.md (:data:`RECORD_KEYS`)::
     contacts_px            [[x, y] x 4] pixel (column, row) of the four contacts, or null
     contacts_mm            [[x, y] x 4] mm, x right, y up (vision.pixels_to_mm), or null
     normals                [[ax, ay] x 4] inward unit normals (mm frame), or null
-    objective              the paper's f (eq. 2): the value when feasible, else
+    objective              the configured objective (eq. 2's f in mm, or epsilon with
+                           ``--objective epsilon``): the value when feasible, else
                            value + violations * -1e20; null when failed
     feasible               bool, the grasp meets every constraint of the config (form
                            closure, the robust margin, the separation): violations == 0

@@ -16,8 +16,9 @@ class ExhaustiveResult(NamedTuple):
 
     Fields:
       indices: (4,) int32, the optimal quadruple, sorted (i < j < k < l).
-      objective: the paper's f of it (value + violations * -1e20).
-      value: the feasible part of f, (|M_cw| + |M_ccw|) / (N_cw - N_ccw + 0.01).
+      objective: the maximized objective of it, penalized (value + violations * -1e20).
+      value: the maximized objective itself: eq. 2's (|M_cw| + |M_ccw|) / (N_cw - N_ccw + 0.01)
+        (mm), or epsilon with ``objective="epsilon"`` (unit-free).
       violations: u1 + u2 + u3 + u4 + u5 (0 = feasible).
       feasible: violations == 0: the optimum meets every constraint (separation, robust
         closure with a tolerance, ...); False when no quadruple does.

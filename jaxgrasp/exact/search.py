@@ -463,7 +463,7 @@ def prove(boundary: Boundary, min_separation_mm, tile: int, objective: str, top_
 
     top = jnp.maximum(best_idx[0], 0)
     con = gather_contacts(boundary, top, turn=True)
-    terms = terms_of_contacts(con, rho, min_sep, FORM_CLOSURE_TOL, robust=robust_tol)
+    terms = terms_of_contacts(con, rho, min_sep, FORM_CLOSURE_TOL, robust=robust_tol, objective=objective)
     epsilon = epsilon_of_contacts(con, rho)
     margin = margin_of_contacts(con, rho, robust_tol, epsilon)
     return dict(

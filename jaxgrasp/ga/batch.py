@@ -36,8 +36,8 @@ class SolveResult(NamedTuple):
     indices: jax.Array  # (4,) int32, sorted
     points: jax.Array  # (4, 2) mm
     normals: jax.Array  # (4, 2) inward unit normals
-    objective: jax.Array  # the paper's f (value + violations * -1e20)
-    value: jax.Array  # the feasible part of f, exact
+    objective: jax.Array  # the config's objective penalized: value + violations * -1e20
+    value: jax.Array  # the config's objective, exact: eq. 2's value (mm) or epsilon (unit-free)
     violations: jax.Array  # int32, u1 + u2 + u3 + u4 + u5 (0 = feasible), u4 robust with a tolerance
     feasible: jax.Array  # bool, violations == 0: the grasp meets every constraint of the config
     epsilon: jax.Array  # Ferrari-Canny quality
@@ -78,7 +78,9 @@ def finalize_frames(boundaries, states, params, structure: GAStructure, historie
     rows = [take_rows(RowTable(table, np.arange(n, dtype=np.int32) * bucket), c) for c in cols]  # (F, 9)
     con = contacts_of_rows(rows, cols, structure.robust)
     robust = tolerance_of(params) if structure.robust else None
-    terms = terms_of_contacts(con, boundaries.rho, params.min_separation_mm, FORM_CLOSURE_TOL, robust=robust)
+    # the config's objective, as the GA ranked by it: objective and value hold its value
+    terms = terms_of_contacts(con, boundaries.rho, params.min_separation_mm, FORM_CLOSURE_TOL, robust=robust,
+                              objective=structure.objective)
     terms = terms._replace(violations=terms.violations + bad.astype(jnp.int32))
     epsilon = epsilon_of_contacts(con, boundaries.rho, FORM_CLOSURE_TOL)
     margin = margin_of_contacts(con, boundaries.rho, robust, epsilon)

@@ -147,8 +147,9 @@ def answer_row(config: int, shape: str, seed: int, cfg: GAConfig, solver: str, s
                out, j: int) -> dict:
     """The columns a row shares whatever planned it: its key, its configuration's fields,
     its shape, and the answer ``j`` of ``out`` (a batch ``SolveResult`` or
-    ``ExhaustiveResult``: the score is epsilon for the epsilon objective, else the value)."""
-    score = out.epsilon[j] if cfg.objective == "epsilon" else out.value[j]
+    ``ExhaustiveResult``): the score is its ``value``, the configured objective's (eq. 2's value,
+    or epsilon for the epsilon objective), as the optimum's is (``OptimumCache``)."""
+    score = out.value[j]
     row = {"config": config, "shape": shape, "seed": seed}
     row.update((name, getattr(cfg, name)) for name in GA_FIELDS)
     row.update(

@@ -98,7 +98,7 @@ class OptimumCache:
                 objective, sep, normal, slide = key
                 r = exhaustive(shapes.boundary(sid), objective, min_separation_mm=sep, normal_tolerance_deg=normal,
                                slide_tolerance_mm=slide)
-                score = r.epsilon if objective == "epsilon" else r.value
+                score = r.value  # the configured objective's, as a row's score (execute.answer_row)
                 rec = {"shape": sid, "key": list(key), "optimum": float(score) if r.feasible else None,
                        "feasible": bool(r.feasible), "indices": [int(i) for i in r.indices],
                        "n_within_1pct": int(r.n_within_1pct), "seconds": round(r.seconds, 4)}
