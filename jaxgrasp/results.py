@@ -161,6 +161,10 @@ def writing(path) -> Iterator[None]:
 
 
 # ========================================================================== records
+#: The decimals a record keeps of epsilon (and of the objective and value when they are epsilon).
+EPSILON_DECIMALS = 7
+
+
 def _f(x, nd: int | None = None):
     """A JSON-safe float (None for NaN/inf), optionally rounded."""
     v = float(x)
@@ -182,7 +186,8 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
                  points: int | None = None, touches_border: bool = False,
                  travel_mm: float | None = None, warm: bool | None = None, retried: bool = False,
                  source: str | None = None, notes: Iterable[str] = (), solver: str = "ga",
-                 certificate=None, graspable: int | None = None, closure: str = "robust form closure") -> dict:
+                 certificate=None, graspable: int | None = None, closure: str = "robust form closure",
+                 objective: str = "paper") -> dict:
     """The record of a frame whose grasp was searched for: ``status`` "ok" when the grasp
     is feasible (no violated constraint), else "infeasible" with the reason
     (:func:`infeasible_reason`); an infeasible grasp's contacts and terms are kept.
@@ -212,6 +217,9 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
         (``Boundary.graspable``), for the reason of an infeasible grasp; None: unknown.
       closure: what the config's feasibility calls closure, for that reason
         (``"robust form closure"``, ``"form closure"`` for the exact test alone).
+      objective: the config's objective (``GAConfig.objective``): with ``"epsilon"`` the
+        grasp's ``objective`` and ``value`` are epsilon, written to epsilon's decimals
+        (:data:`EPSILON_DECIMALS`), so that a record's ``objective`` equals its ``epsilon``.
 
     Returns:
       A dict with :data:`RECORD_KEYS` then :data:`EXTRA_KEYS`.
@@ -231,6 +239,7 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
     """
     pts = np.asarray(grasp.points, np.float64)
     px = mm_to_pixels(pts, int(image_shape[0]), mm_per_px)
+    value_decimals = EPSILON_DECIMALS if objective == "epsilon" else None  # the paper's value: every digit
     feasible = bool(getattr(grasp, "feasible", int(grasp.violations) == 0))
     record = {
         "frame": int(frame),
@@ -239,16 +248,16 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
         "contacts_px": _pairs(px, 3),
         "contacts_mm": _pairs(pts, 4),
         "normals": _pairs(grasp.normals, 5),
-        "objective": _f(grasp.objective),
+        "objective": _f(grasp.objective, value_decimals),
         "feasible": feasible,
-        "epsilon": _f(grasp.epsilon, 7),
+        "epsilon": _f(grasp.epsilon, EPSILON_DECIMALS),
         "form_closure": bool(grasp.form_closure),
         "accessibility_closure": bool(grasp.accessibility_closure),
         "generations": int(grasp.generations),
         "seconds": _f(seconds, 6),
         "indices": [int(i) for i in np.asarray(grasp.indices)],
         "points": None if points is None else int(points),
-        "value": _f(grasp.value),
+        "value": _f(grasp.value, value_decimals),
         "violations": int(grasp.violations),
         "robust_margin": _f(getattr(grasp, "robust_margin", grasp.epsilon), 7),
         "refined": bool(getattr(grasp, "refined", False)),

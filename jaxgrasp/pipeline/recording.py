@@ -212,7 +212,7 @@ class RecordingRun:
             warm=warm, retried=bool(tracked.retried[si, t]), source=item.frame.source, notes=fb.notes,
             solver=result.solver, certificate=None if result.certificates is None else result.certificates[si][t],
             graspable=int(np.sum(np.asarray(fb.boundary.graspable)[:int(fb.boundary.count)])),
-            closure=closure_terms(self.opts.config))
+            closure=closure_terms(self.opts.config), objective=self.opts.config.objective)
 
     def _emit(self, record: dict, fb: FrameBoundary | None, gray: np.ndarray | None,
               on_record: Callable[[dict, Any], None] | None) -> None:
