@@ -22,13 +22,8 @@ import jax
 import numpy as np
 
 from .checks import is_frame_boundary, wrong_type
-
-BUCKET_MULTIPLE = 64
-#: The largest bucket allowed by default (points per boundary).
-MAX_BUCKET = 4096
-#: Default normal smoothing window k (measured on pixel boundaries: docs/performance.md,
-#: "Normals").
-DEFAULT_WINDOW = 3
+# (defined where the command line can read them without JAX)
+from .choices import BUCKET_MULTIPLE, DEFAULT_WINDOW, MAX_BUCKET
 #: The fields with one entry per point (padded to the bucket); the others are per boundary.
 PER_POINT_FIELDS = frozenset({"points", "normals", "moments", "arclength", "freedom_start", "freedom_width",
                               "turn_rate", "graspable"})

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .boundary import Boundary
+from .choices import AUTO_MAX_POINTS, SOLVERS  # (defined where the command line reads them without JAX)
 from .closure import accessibility_closure
 from .exact import DEFAULT_TILE, exhaustive, warm_incumbents
 from .ga import GAConfig, SolveResult
@@ -28,12 +29,6 @@ from .ga.fitness import matched_travel
 from .regrasp import MAPPINGS, TrackCarry, TrackResult, initial_carry
 
 __all__ = ["AUTO_MAX_POINTS", "SOLVERS", "Certificate", "exact_frame", "exact_tile", "solver_for", "track_exact"]
-
-#: The solvers a grasp can be planned with.
-SOLVERS = ("ga", "exact", "auto")
-#: ``auto`` proves frames whose bucket holds at most this many points (a proof's time grows
-#: about as N^4 / tile^4 boxes: docs/performance.md, "Exhaustive"), and runs the GA beyond.
-AUTO_MAX_POINTS = 320
 
 
 class Certificate(NamedTuple):

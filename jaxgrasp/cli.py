@@ -41,27 +41,19 @@ import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from .boundary import BUCKET_MULTIPLE, DEFAULT_WINDOW, MAX_BUCKET
+from typing import TYPE_CHECKING
+
+# (the parser needs only these: ``--help``, ``--version`` and usage errors start neither NumPy,
+# JAX nor OpenCV; a command imports what it runs)
+from .choices import (AUTO_MAX_POINTS, BOUNDARY_MODELS, BUCKET_MULTIPLE, DEFAULT_SLIDE_TOLERANCE_PX, DEFAULT_WINDOW,
+                      MAX_BUCKET, MAX_SLIDE_TOLERANCE_MM, OBJECTIVES, SOLVERS)
 from .compile_cache import ENV_VAR as COMPILE_CACHE_ENV
 from .compile_cache import cache_dir_from_env, enable_compile_cache
-from .configs import LoadedConfig, ga_keys, load_config
-from .demo import run_demo
-from .ga.config import DEFAULT_SLIDE_TOLERANCE_PX, MAX_SLIDE_TOLERANCE_MM, OBJECTIVES, GAConfig
-from .pipeline import (
-    Interrupted,
-    PipelineWarning,
-    ResumeError,
-    TrackOptions,
-    print_report,
-    run_tracking,
-)
-from .pipeline.interrupts import exit_status_of_signal
-from .refine import RefineConfig
-from .results import OutputError, ResultsWarning
-from .certified import AUTO_MAX_POINTS, SOLVERS
-from .ray_engine import RayUnavailable
-from .sweep.spec import SweepSpecError, load_spec
-from .vision import BOUNDARY_MODELS, VisionError, VisionWarning, resolve_inputs
+from .pipeline.interrupts import Interrupted, active_guard, exit_guard, exit_status_of_signal
+
+if TYPE_CHECKING:
+    from .configs import LoadedConfig
+    from .ga.config import GAConfig
 
 __all__ = [
     "EXIT_ERROR",
@@ -79,8 +71,31 @@ __all__ = [
 
 PROG = "jaxgrasp"
 EXIT_OK, EXIT_ERROR, EXIT_FAILED, EXIT_OUTPUT, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 2, 3, 4, 130, 143
-#: The warnings shown as ``jaxgrasp: warning: ...`` lines (others keep Python's format).
-_OWN_WARNINGS = (VisionWarning, ResultsWarning, PipelineWarning)
+
+
+def _own_warnings() -> tuple[type, ...]:
+    """The warnings shown as ``jaxgrasp: warning: ...`` lines (others keep Python's format)."""
+    from .pipeline.options import PipelineWarning
+    from .results import ResultsWarning
+    from .vision import VisionWarning
+
+    return VisionWarning, ResultsWarning, PipelineWarning
+
+
+def _expected_errors() -> tuple[type, ...]:
+    """The errors reported as ``jaxgrasp: error: ...`` with exit 2 (imported when one is raised)."""
+    from .pipeline.identity import ResumeError
+    from .ray_engine import RayUnavailable
+    from .sweep.spec import SweepSpecError
+    from .vision import VisionError
+
+    return CLIError, VisionError, ResumeError, SweepSpecError, RayUnavailable, OSError
+
+
+def _output_error() -> type:
+    from .results import OutputError
+
+    return OutputError
 
 
 class CLIError(Exception):
@@ -88,6 +103,8 @@ class CLIError(Exception):
 
 
 def _config(spec: str) -> LoadedConfig:
+    from .configs import load_config
+
     try:
         return load_config(spec)
     except ValueError as err:  # the message names the file
@@ -101,19 +118,27 @@ def _exit_status(summary: dict) -> int:
 
 
 # ============================================================================ commands
+def _check_track(args) -> None:
+    """The checks of ``track``'s options that argparse cannot make (before anything is imported)."""
+    if args.threshold is not None and not 0 <= args.threshold <= 255:
+        raise CLIError(f"--threshold must lie in [0, 255], got {args.threshold}")
+    if args.bucket is not None and (args.bucket % BUCKET_MULTIPLE or args.bucket > MAX_BUCKET):
+        raise CLIError(f"--bucket must be a multiple of {BUCKET_MULTIPLE} up to {MAX_BUCKET}, got {args.bucket}")
+    if args.min_points < 4:
+        raise CLIError(f"--min-points must be >= 4, got {args.min_points}")
+
+
 def _track(args) -> int:
+    from .pipeline import TrackOptions, print_report, run_tracking
+    from .refine import RefineConfig
+    from .vision import resolve_inputs
+
     loaded = _config(args.config)
     segment = {"object": args.object}
     if args.min_contrast is not None:
         segment["min_contrast"] = args.min_contrast
     if args.threshold is not None:
-        if not 0 <= args.threshold <= 255:
-            raise CLIError(f"--threshold must lie in [0, 255], got {args.threshold}")
         segment.update(method="fixed", threshold=args.threshold)
-    if args.bucket is not None and (args.bucket % BUCKET_MULTIPLE or args.bucket > MAX_BUCKET):
-        raise CLIError(f"--bucket must be a multiple of {BUCKET_MULTIPLE} up to {MAX_BUCKET}, got {args.bucket}")
-    if args.min_points < 4:
-        raise CLIError(f"--min-points must be >= 4, got {args.min_points}")
     recordings = resolve_inputs(args.inputs)
     ga = _grasp_options(loaded, args)
     opts = TrackOptions(
@@ -146,6 +171,8 @@ def _grasp_options(loaded: LoadedConfig, args) -> GAConfig:
     tolerance follows the camera: ``--slide-tolerance`` is in pixels, and so is the default
     (``DEFAULT_SLIDE_TOLERANCE_PX``), both converted with ``--mm-per-px``; a config file that
     names ``slide_tolerance_mm`` keeps it in mm, and so does ``--slide-tolerance-mm``."""
+    from .configs import ga_keys
+
     changes = {name: getattr(args, name) for name in ("objective", "normal_tolerance_deg", "slide_tolerance_mm")
                if getattr(args, name) is not None}
     try:
@@ -165,6 +192,8 @@ def _default_slide(config: GAConfig, mm_per_px) -> GAConfig:
     """The default slide tolerance, DEFAULT_SLIDE_TOLERANCE_PX at the frame's scale; on a
     camera so coarse that it exceeds what a boundary's turn rate covers, that largest slide,
     with a warning (the user did not ask for the pixels)."""
+    from .pipeline import PipelineWarning
+
     try:
         return config.slide_at_scale(mm_per_px, DEFAULT_SLIDE_TOLERANCE_PX)
     except ValueError:
@@ -175,6 +204,8 @@ def _default_slide(config: GAConfig, mm_per_px) -> GAConfig:
 
 
 def _demo(args) -> int:
+    from .demo import run_demo
+
     summary = run_demo(args.out, _config(args.config), frames=args.frames, chunk=args.chunk, seed=args.seed)
     return _exit_status(summary)
 
@@ -182,6 +213,7 @@ def _demo(args) -> int:
 def _sweep(args) -> int:
     from .ga import use_cpu_cores
     from .sweep.run import print_report, run_sweep
+    from .sweep.spec import load_spec
 
     spec = load_spec(args.sweep)  # a bad file stops here: nothing is run or written
     with contextlib.suppress(RuntimeError):  # one work pool per core, unless JAX has started already
@@ -196,8 +228,7 @@ def _sweep(args) -> int:
                             progress=True if args.progress else None, quiet=args.quiet, chunk=args.chunk)
     except KeyboardInterrupt as err:
         signum = err.signum if isinstance(err, Interrupted) else signal.SIGINT
-        print(f"\n{PROG}: stopped by {signal.Signals(signum).name}; the finished rows are in "
-              f"{Path(args.out) / 'rows.jsonl'} (continue with --resume)", file=sys.stderr)
+        _say_stopped(args, signum)
         return exit_status_of_signal(signum)
     if not args.quiet:
         print_report(summary, args.out)
@@ -340,7 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("-q", "--quiet", action="store_true", help="no progress and no final line")
     _cache_option(t)
     _ray_option(t, "the recordings (one task each; inputs and DIR on a filesystem every machine sees)")
-    t.set_defaults(func=_track)
+    t.set_defaults(func=_track, check=_check_track)
 
     d = sub.add_parser("demo", help="render a synthetic deforming object, track it, write results and a figure",
                        description="What `make demo` runs: renders a slowly deforming dark object as 100x100 "
@@ -353,7 +384,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="frames per compiled call (default: all frames in one call, one compilation)")
     d.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
     _cache_option(d)
-    d.set_defaults(func=_demo)
+    d.set_defaults(func=_demo, check=None)
 
     w = sub.add_parser("sweep", help="sweep GA parameters over shapes and seeds into a table of rows",
                        description="Run every configuration of a sweep file (a grid or a random sample of GA "
@@ -374,7 +405,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("-q", "--quiet", action="store_true", help="no progress and no final lines")
     _cache_option(w)
     _ray_option(w, "the chunks")
-    w.set_defaults(func=_sweep)
+    w.set_defaults(func=_sweep, check=None)
     p.subcommands = {"track": t, "demo": d, "sweep": w}
     return p
 
@@ -383,13 +414,14 @@ def build_parser() -> argparse.ArgumentParser:
 @contextlib.contextmanager
 def _warnings_as_lines() -> Iterator[None]:
     """Show the library's warnings as ``jaxgrasp: warning: ...`` on stderr, every time."""
+    own = _own_warnings()
     with warnings.catch_warnings():
-        for category in _OWN_WARNINGS:
+        for category in own:
             warnings.simplefilter("always", category)
         python_format = warnings.showwarning
 
         def show(message, category, filename, lineno, file=None, line=None):
-            if issubclass(category, _OWN_WARNINGS):
+            if issubclass(category, own):
                 print(f"{PROG}: warning: {message}", file=sys.stderr, flush=True)
             else:
                 python_format(message, category, filename, lineno, file, line)
@@ -422,28 +454,60 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "command", None):
         parser.print_help(sys.stderr)
         return EXIT_ERROR
-    args.compile_cache = None if args.no_compile_cache else enable_compile_cache(cache_dir_from_env())
+    guard = active_guard()
+    if guard is not None:  # what the command says when its guard ends the process
+        guard.farewell = lambda signum: _stopped_line(args, signum)
     try:
+        if args.check is not None:  # option errors, before JAX is imported
+            args.check(args)
+        args.compile_cache = None if args.no_compile_cache else enable_compile_cache(cache_dir_from_env())
         with _warnings_as_lines():
             return args.func(args)
-    except OutputError as err:
-        print(f"{PROG}: error: {err}; the finished records are kept (continue with --resume)", file=sys.stderr)
-        return EXIT_OUTPUT
-    except (CLIError, VisionError, ResumeError, SweepSpecError, RayUnavailable, OSError) as err:
-        print(f"{PROG}: error: {err}", file=sys.stderr)
-        return EXIT_ERROR
     except KeyboardInterrupt as err:
         signum = err.signum if isinstance(err, Interrupted) else signal.SIGINT
-        print(f"\n{PROG}: stopped by {signal.Signals(signum).name}; finished frames are in {args.out} "
-              "(continue with --resume)", file=sys.stderr)
+        _say_stopped(args, signum)
         return exit_status_of_signal(signum)
+    except CLIError as err:  # (first: an option's error needs no other module)
+        print(f"{PROG}: error: {err}", file=sys.stderr)
+        return EXIT_ERROR
+    except _output_error() as err:  # (the error classes are imported only when one is raised)
+        print(f"{PROG}: error: {err}; the finished records are kept (continue with --resume)", file=sys.stderr)
+        return EXIT_OUTPUT
+    except _expected_errors() as err:
+        print(f"{PROG}: error: {err}", file=sys.stderr)
+        return EXIT_ERROR
+
+
+def _say_stopped(args, signum: int) -> None:
+    """The last line after a signal: where the finished outputs are. Printed once: under the
+    exit guard, by whichever of the run and the guard's watcher ends the process."""
+    guard = active_guard()
+    if guard is None or guard.claim_ending():
+        _stopped_line(args, signum)
+
+
+def _stopped_line(args, signum: int) -> None:
+    where = (f"the finished rows are in {Path(args.out) / 'rows.jsonl'}" if args.command == "sweep"
+             else f"finished frames are in {args.out}")
+    print(f"\n{PROG}: stopped by {signal.Signals(signum).name}; {where} (continue with --resume)", file=sys.stderr,
+          flush=True)
+
+
+def _say_stopped_early(signum: int) -> None:
+    """The last line after a signal that came before the arguments were read."""
+    print(f"\n{PROG}: stopped by {signal.Signals(signum).name}", file=sys.stderr, flush=True)
 
 
 def console_main() -> None:
     """The ``jaxgrasp`` console script: :func:`main`, then exit with its status. After an
     interrupt the process ends without Python's exit handlers (JAX's cache clean-up can
-    crash when a signal cut into its compilation; every output is already written)."""
-    status = main()
+    crash when a signal cut into its compilation; every output is already written).
+
+    SIGINT and SIGTERM end it within about a second whatever it is doing, a compile
+    included (``pipeline.interrupts.exit_guard``): the records finished so far are kept,
+    the summary says so, and ``--resume`` continues."""
+    with exit_guard(_say_stopped_early):
+        status = main()
     if status in (EXIT_INTERRUPTED, EXIT_TERMINATED):
         sys.stdout.flush()
         sys.stderr.flush()

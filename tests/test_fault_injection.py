@@ -446,9 +446,9 @@ def compile_line_seen(console: Console) -> bool:
 
 @pytest.mark.slow
 def test_sigint_during_first_compile_exits_130_with_summary(inputs, tmp_path):
-    """No persistent cache: the signal lands in a real first compile. The run stops at the
-    next safe point, after the compiled chunk (its 4 records), and exits 130: not a crash
-    at exit (139) in JAX's clean-up."""
+    """No persistent cache: the signal lands in a real first compile. The compile is
+    abandoned (issue 25: within 2 s, not after the chunk), the run's interrupt path writes
+    the summary, and it exits 130: not a crash at exit (139) in JAX's clean-up."""
     _, video, cfg = inputs
     out = tmp_path / "out"
     run = Console(track_argv(video, cfg, out), tmp_path, None, "sigint_compile")
@@ -461,8 +461,8 @@ def test_sigint_during_first_compile_exits_130_with_summary(inputs, tmp_path):
     assert "stopped by SIGINT" in err and "Traceback" not in err, err
     summary = check_outputs(out)
     assert summary["interrupted"] is True and summary["signal"] == "SIGINT"
-    assert summary["frames"] == CHUNK, summary["frames"]  # the chunk being compiled, no more
-    assert summary["compile_seconds"] > 0
+    # the chunk being compiled is abandoned (unless its compile ends within the guard's grace)
+    assert summary["frames"] in (0, CHUNK), summary["frames"]
 
 
 @pytest.mark.slow
@@ -490,7 +490,7 @@ def test_two_sigints_stop_at_once_with_130(inputs, tmp_path):
     run = Console(track_argv(video, cfg, out), tmp_path, None, "two_sigints")
     run.wait_for(lambda: compile_line_seen(run))
     run.proc.send_signal(signal.SIGINT)
-    run.wait_for(lambda: "SIGINT: stopping after the current step" in run.stderr())
+    run.wait_for(lambda: "SIGINT: stopping" in run.stderr())
     t0 = time.perf_counter()
     run.proc.send_signal(signal.SIGINT)
     rc = run.wait()

@@ -19,6 +19,9 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+# (the objectives and slide tolerances the command line offers: defined where it reads them without NumPy)
+from ..choices import DEFAULT_SLIDE_TOLERANCE_PX, MAX_SLIDE_TOLERANCE_MM, OBJECTIVES
+
 if TYPE_CHECKING:  # annotations only: importing this module must not start JAX
     import jax
 
@@ -27,19 +30,11 @@ SELECTIONS = ("paper", "feasible", "zero")
 ELITISMS = ("paper", "gordy")
 POLISHES = ("none", "single", "pairs", "triples")
 GENE_SAMPLINGS = ("uniform", "moment")
-OBJECTIVES = ("paper", "epsilon")
 #: The default robust closure tolerances: a contact's normal may be off by this many
 #: degrees and its position by this many mm along the boundary (chosen from the measured
 #: error of the sub-pixel boundary model: docs/performance.md, "Grasps on the real object").
 DEFAULT_NORMAL_TOLERANCE_DEG = 3.0
 DEFAULT_SLIDE_TOLERANCE_MM = 0.5
-#: The camera pipeline's slide tolerance, pixels: the position error is the camera's, a
-#: fraction of a pixel whatever the mm scale (``slide_at_scale``). At 1 mm a pixel it is
-#: DEFAULT_SLIDE_TOLERANCE_MM.
-DEFAULT_SLIDE_TOLERANCE_PX = 0.5
-#: The largest slide tolerance: how far along the boundary a point's ``turn_rate`` looks
-#: (``boundary.TURN_REACH_MM``, which a test checks this equals; this module imports no JAX).
-MAX_SLIDE_TOLERANCE_MM = 1.0
 
 #: ``stop_reason`` codes of a solve result, and their names (in records).
 STOP_RUNNING, STOP_STALL, STOP_MAX_GENERATIONS = 0, 1, 2

@@ -33,13 +33,23 @@ runs a whole chunk, and its time is split over the chunk's frames by their gener
 so the frames' seconds add up to the call's. With ``chunk=1`` and one recording every
 frame is its own call and its GA time is measured directly.
 """
-from .chunk import ChunkFrame, ChunkResult
-from .identity import ResumeError
-from .interrupts import Interrupted
-from .options import PipelineWarning, TrackOptions
-from .recording import RecordingRun, segment_gray
-from .run import finish, print_report, run_tracking
-from .tracker import ChunkTracker
+from __future__ import annotations
+
+from ..lazy import lazy_attributes
+
+#: The public names and the submodule each lives in, imported on first use (the
+#: command's ``pipeline.interrupts`` starts neither JAX nor OpenCV).
+_EXPORTS = {
+    **dict.fromkeys(["ChunkFrame", "ChunkResult"], "chunk"),
+    "ResumeError": "identity",
+    "Interrupted": "interrupts",
+    **dict.fromkeys(["PipelineWarning", "TrackOptions"], "options"),
+    **dict.fromkeys(["RecordingRun", "segment_gray"], "recording"),
+    **dict.fromkeys(["finish", "print_report", "run_tracking"], "run"),
+    "ChunkTracker": "tracker",
+}
 
 __all__ = ["PipelineWarning", "ResumeError", "Interrupted", "TrackOptions", "ChunkFrame", "RecordingRun", "segment_gray",
            "ChunkResult", "ChunkTracker", "run_tracking", "finish", "print_report"]
+
+__getattr__, __dir__ = lazy_attributes(__name__, globals(), _EXPORTS)

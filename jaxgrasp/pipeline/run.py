@@ -122,14 +122,30 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
     t_start = time.perf_counter()
     stopped: KeyboardInterrupt | None = None
     failed = False
+    said_auto = opts.solver != "auto"
+
+    def close(stopped: KeyboardInterrupt | None) -> dict | None:  # the finish step, also the interrupt path
+        stats = dict(wall_seconds=time.perf_counter() - t_start, **tracker.stats(), interrupted=stopped is not None,
+                     signal=None if stopped is None else (str(stopped) if isinstance(stopped, Interrupted)
+                                                          else "SIGINT"))
+        summary = _finish_after(failed, runs, out_dir if overall else None, opts, tracking, stats)
+        progress.update(final=True)
+        return summary
+
+    # (reading and the compiled call write nothing: under the command's exit guard a signal
+    # may end the process during them, after the same interrupt path)
     with stop_on_signals() as stop:
+        stop.abandon_with(lambda signum: close(Interrupted(signum)))
         try:
             while not all(run.done for run in runs):
                 stop.check()
-                chunks = [run.read_chunk(chunk_frames, params) for run in runs]
+                with stop.abandonable():
+                    chunks = [run.read_chunk(chunk_frames, params) for run in runs]
                 stop.check()
                 compiled_before = tracker.compile_seconds
-                result = tracker.track(runs, chunks)
+                with stop.abandonable():
+                    result = tracker.track(runs, chunks)
+                said_auto = said_auto or _say_auto(tracker.bucket, chunks, opts)
                 progress.exclude(tracker.compile_seconds - compiled_before)
                 for si, (run, chunk) in enumerate(zip(runs, chunks)):
                     progress.update(*run.write_chunk(chunk, result, si, on_record))
@@ -139,11 +155,7 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
             failed = True
             raise
         finally:
-            stats = dict(wall_seconds=time.perf_counter() - t_start, **tracker.stats(), interrupted=stopped is not None,
-                         signal=None if stopped is None else (str(stopped) if isinstance(stopped, Interrupted)
-                                                              else "SIGINT"))
-            summary = _finish_after(failed, runs, out_dir if overall else None, opts, tracking, stats)
-            progress.update(final=True)
+            summary = close(stopped)
     if stopped is not None:
         raise stopped
     return summary

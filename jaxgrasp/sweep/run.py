@@ -70,15 +70,24 @@ def run_sweep(spec: SweepSpec, out, *, resume: bool = False, overwrite: bool = F
     rows = [_with_gap(done[k], cache) for k in sorted(done, key=lambda k: (k[0], k[2], k[1]))]
     run = {"optimum_seconds": 0.0, "stopped": True}
     try:
+        # (the command's exit guard may end the process in the abandonable steps, after this same finish)
         with stop_on_signals() as stop:
+            stop.abandon_with(lambda _: _finish(folder, spec, plan, rows, run, time.perf_counter() - t_start))
             if cache is not None:
                 needs = {(s, feasibility_key(plan.configs[c])) for t in plan.tasks for c, s, _ in t.rows}
-                cache.compute(shapes, needs, spec.gap_max_points, check=stop.check, quiet=quiet)
+                with stop.abandonable():  # (optima.jsonl gets a flushed line at a time, as a kill would leave it)
+                    cache.compute(shapes, needs, spec.gap_max_points, check=stop.check, quiet=quiet)
                 run["optimum_seconds"] = cache.seconds
                 rows = [_with_gap(r, cache) for r in rows]  # rows of an earlier run, their gaps up to date
             bar = ProgressBar(plan.remaining_rows, tty=progress, quiet=quiet)
             with JsonlWriter(folder.rows, append=True) as table, JsonlWriter(folder.chunks, append=True) as log:
-                for task, result in backend.map(plan.tasks, shapes):
+                results = iter(backend.map(plan.tasks, shapes))
+                while True:
+                    with stop.abandonable():  # a chunk's compile and run write nothing
+                        item = next(results, None)
+                    if item is None:
+                        break
+                    task, result = item
                     new = [_with_gap(r, cache) for r in result.rows]
                     for r in new:
                         table.write(r)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..boundary import MAX_BUCKET, Boundary, self_crossing
+from ..choices import BOUNDARY_MODELS  # (defined where the command line reads it without NumPy)
 from .contours import on_border
 from .curve import DEFAULT_SPACING, fit_closed_curve, sample_curve
 from .resolution import DEFAULT_RESOLUTION, Resolution, resolved_points
@@ -28,11 +29,6 @@ __all__ = ["subpixel_edge", "sharpen_corners", "curve_boundary", "BOUNDARY_MODEL
 
 #: A sample that the corner restoration moved further than this (pixels) is not resolved.
 MOVED_PX = 0.1
-#: How ``vision`` turns a traced contour into a Boundary: ``subpixel`` (the threshold
-#: crossing of the grey image, a smooth curve and its normals: the default) or ``pixels``
-#: (the contour's pixel centres with window-k normals: the paper's pipeline).
-BOUNDARY_MODELS = ("subpixel", "pixels")
-
 
 def _bilinear(gray: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Grey levels at (x = column, y = row), bilinearly interpolated (clamped at the edges)."""
