@@ -12,6 +12,7 @@ frame budget, the GA beyond.
 """
 from __future__ import annotations
 
+import math
 import time
 from typing import NamedTuple
 
@@ -19,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .boundary import Boundary
+from .boundary import BUCKET_MULTIPLE, Boundary
 from .choices import AUTO_MAX_POINTS, SOLVERS  # (defined where the command line reads them without JAX)
 from .closure import accessibility_closure
 from .exact import DEFAULT_TILE, exhaustive, warm_incumbents
@@ -28,7 +29,8 @@ from .ga.config import STOP_PROVEN
 from .ga.fitness import matched_travel
 from .regrasp import MAPPINGS, TrackCarry, TrackResult, initial_carry
 
-__all__ = ["AUTO_MAX_POINTS", "SOLVERS", "Certificate", "exact_frame", "exact_tile", "solver_for", "track_exact"]
+__all__ = ["AUTO_MAX_POINTS", "SOLVERS", "Certificate", "auto_note", "exact_frame", "exact_tile", "solver_for",
+           "track_exact"]
 
 
 class Certificate(NamedTuple):
@@ -70,6 +72,32 @@ def solver_for(solver: str, bucket: int, max_points: int = AUTO_MAX_POINTS) -> s
     if solver == "auto":
         return "exact" if bucket <= max_points else "ga"
     return solver
+
+
+def auto_note(bucket: int, longest: int, spacing_mm: float) -> str:
+    """What ``--solver auto`` says, once, when a bucket is too large to prove: that the GA
+    plans those frames, and what would have them proved.
+
+    Args:
+      bucket: the bucket the frames are padded to.
+      longest: the most points a boundary has.
+      spacing_mm: about the distance between its points (the resampling, else a pixel).
+
+    >>> print(auto_note(384, 300, 1.0).split("To prove them, ")[1])
+    pass --bucket 320 (the longest boundary has 300 points); --solver ga says the GA is meant
+    >>> print(auto_note(448, 350, 1.0).split("To prove them, ")[1].split(" (")[0])
+    pass --resample-mm 1.2 or more
+    """
+    largest = AUTO_MAX_POINTS // BUCKET_MULTIPLE * BUCKET_MULTIPLE  # the largest bucket auto proves
+    if longest <= largest:
+        how = f"--bucket {largest}"
+    else:  # a spacing that leaves about 95% of the largest (room for the resampler's rounding)
+        need = spacing_mm * longest / (0.95 * largest)
+        digit = 10.0 ** (math.floor(math.log10(need)) - 1)
+        how = f"--resample-mm {math.ceil(need / digit) * digit:g} or more"
+    return (f"--solver auto: the boundaries are padded to {bucket} points, more than the {AUTO_MAX_POINTS} the exact "
+            f"solver proves; these frames are planned by the GA. To prove them, pass {how} (the longest boundary has "
+            f"{longest} points); --solver ga says the GA is meant")
 
 
 #: Robust proofs of buckets up to this many points run on tiles of ``ROBUST_SMALL_TILE``:

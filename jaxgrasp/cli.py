@@ -111,6 +111,18 @@ def _config(spec: str) -> LoadedConfig:
         raise CLIError(str(err)) from None
 
 
+def _kept_note(args) -> str:
+    """What an output error leaves: the finished records (or a sweep's rows) in DIR, to
+    continue with --resume, or nothing (the error came before the first was written)."""
+    out = Path(args.out)
+    rows = [out / "rows.jsonl"] if args.command == "sweep" else [*out.glob("*/grasps.jsonl"), out / "grasps.jsonl"]
+    what = "rows" if args.command == "sweep" else "records"
+    with contextlib.suppress(OSError):
+        if any(p.is_file() and p.stat().st_size > 0 for p in rows):
+            return f"; the finished {what} are kept in {out} (continue with --resume)"
+    return f"; no {what[:-1]} was written"
+
+
 def _exit_status(summary: dict) -> int:
     """EXIT_OK when every frame got a feasible grasp, else EXIT_FAILED (failed or
     infeasible frames)."""
@@ -129,6 +141,7 @@ def _check_track(args) -> None:
 
 
 def _track(args) -> int:
+    from .configs import file_digest
     from .pipeline import TrackOptions, print_report, run_tracking
     from .refine import RefineConfig
     from .vision import resolve_inputs
@@ -142,7 +155,8 @@ def _track(args) -> int:
     recordings = resolve_inputs(args.inputs)
     ga = _grasp_options(loaded, args)
     opts = TrackOptions(
-        config=ga, tracking=loaded.track, config_source=loaded.source, warm=not args.cold,
+        config=ga, tracking=loaded.track, config_source=loaded.source, config_sha256=file_digest(args.config),
+        warm=not args.cold,
         mm_per_px=args.mm_per_px, window=args.window, min_points=args.min_points, resample_mm=args.resample_mm,
         segment=segment, chunk=args.chunk, seed=args.seed, bucket=args.bucket, annotate=not args.no_annotated,
         pngs=not args.no_pngs, scale=args.annotate_scale, resume=args.resume, overwrite=args.overwrite, fps=args.fps,
@@ -471,7 +485,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return EXIT_ERROR
     except _output_error() as err:  # (the error classes are imported only when one is raised)
-        print(f"{PROG}: error: {err}; the finished records are kept (continue with --resume)", file=sys.stderr)
+        print(f"{PROG}: error: {err}{_kept_note(args)}", file=sys.stderr)
         return EXIT_OUTPUT
     except _expected_errors() as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)

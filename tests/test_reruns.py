@@ -78,7 +78,7 @@ def test_resume_with_another_input_is_refused(run, tmp_path):
     assert rc == 2 and f"{b} is another recording" in err
     rc, _, _, err = run(moved, extra=["--resume"])
     assert rc == 0 and "same content" in err
-    assert sorted(p.name for p in out.iterdir()) == ["a", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["a", "settings.json", "summary.json"]
     assert json.loads((out / "summary.json").read_text())["recordings"][0]["name"] == "a"
 
 
@@ -96,7 +96,7 @@ def test_a_run_in_the_layout_before_0_2(run, tmp_path):
     assert rc == 2 and "layout before jaxgrasp 0.2" in err and str(out / "seq") in err, err
     rc, _, _, err = run(folder, extra=["--overwrite"])
     assert rc == 0, err
-    assert sorted(p.name for p in out.iterdir()) == ["seq", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["seq", "settings.json", "summary.json"]
     assert_outputs_agree(out, 3)
 
 

@@ -12,6 +12,7 @@ True
 """
 from __future__ import annotations
 
+import hashlib
 from importlib import resources
 from pathlib import Path
 from typing import NamedTuple
@@ -49,6 +50,18 @@ def _config_file(spec: str) -> tuple[Path, str]:
     elif not file.is_file():
         raise ValueError(f"config file not found: {spec} (give a TOML file or one of {', '.join(names())})")
     return file, source
+
+
+def file_digest(spec: str | None = None) -> str | None:
+    """A SHA-256 of the text of the file a config spec names (None for ``default``): part
+    of a run's identity, so that an edited config file is not resumed as the same one.
+
+    >>> file_digest("default") is None, len(file_digest("paper"))
+    (True, 64)
+    """
+    if spec is None or spec == "default":
+        return None
+    return hashlib.sha256(_config_file(spec)[0].read_bytes()).hexdigest()
 
 
 def ga_keys(spec: str | None = None) -> frozenset:

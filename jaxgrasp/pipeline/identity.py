@@ -4,36 +4,53 @@
 The identity is the recording's path, its size in bytes, its frame count and a SHA-256 of
 its first bytes (a video's first MiB: its header and first frames; an image recording's
 first three files): cheap at the start of a run and different for any other recording.
+
+A run's identity is also its settings (:func:`run_settings`, ``DIR/settings.json``): every
+option that changes a record (the config, its file's content, the scale, the boundary
+model, the objective and tolerances, the solver, warm or cold, segmentation, refine, seed,
+window, resampling, fewest points, a fixed bucket, the package version), one flat field
+each, so that ``--resume`` compares them field by field and names each that changed. What
+does not change a record (chunk, annotated frames, PNGs, progress, quiet, fps, scale, the
+compile cache, Ray) is not in it and does not block a resume.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
 import warnings
 from pathlib import Path
 
+from .. import __version__
 from ..atomic import write_text
 from ..results import writing
-from ..vision import Recording
-from .options import PipelineWarning
+from ..vision import Recording, SegmentParams
+from .options import PipelineWarning, TrackOptions
 
 __all__ = [
     "IDENTITY_FILE",
     "RUN_FILES",
+    "SETTINGS_FILE",
     "ResumeError",
     "check_fresh",
     "check_not_flat",
     "check_resumable",
+    "check_settings",
     "holds_flat_run",
     "recording_identity",
     "resume_folders",
+    "run_settings",
     "write_identity",
+    "write_settings",
 ]
 
 #: The file of a recording's output folder that records what it was made from.
 IDENTITY_FILE = "input.json"
-#: The files whose presence means a folder holds a run.
+#: The file of DIR that records the settings of the run (:func:`run_settings`).
+SETTINGS_FILE = "settings.json"
+#: The files whose presence means a folder holds a run (DIR's settings.json alone does
+#: not: a run that stopped before its first recording started left nothing to keep).
 RUN_FILES = ("grasps.jsonl", IDENTITY_FILE, "summary.json")
 _HASHED_BYTES = 1 << 20
 _HASHED_FILES = 3
@@ -229,3 +246,93 @@ def check_not_flat(out: Path, names: list[str]) -> None:
         raise ResumeError(f"{out} holds a run in the layout before jaxgrasp 0.2 (grasps.jsonl in {out} itself; "
                           f"each recording now writes into {where}/): move its files there to resume it, or "
                           "start afresh with --overwrite (deletes its results)")
+
+
+# ============================================================================ settings
+#: The option of ``jaxgrasp track`` that sets a settings field, for the messages.
+_OPTION_OF = {
+    "jaxgrasp": "the jaxgrasp version", "config": "--config", "config_sha256": "--config: the file's content",
+    "mm_per_px": "--mm-per-px", "boundary_model": "--boundary", "solver": "--solver", "warm": "--cold",
+    "seed": "--seed", "window": "--window", "resample_mm": "--resample-mm", "min_points": "--min-points",
+    "bucket": "--bucket", "refine": "--refine", "ga.objective": "--objective",
+    "ga.normal_tolerance_deg": "--normal-tolerance",
+    "ga.slide_tolerance_mm": "--slide-tolerance or --slide-tolerance-mm", "segment.object": "--object",
+    "segment.min_contrast": "--min-contrast", "segment.method": "--threshold", "segment.threshold": "--threshold",
+}
+
+
+def run_settings(opts: TrackOptions) -> dict:
+    """The settings of a run that change its records, as one flat ``{field: value}``
+    (JSON values): what ``--resume`` compares field by field.
+
+    Args:
+      opts: the run's options.
+
+    Returns:
+      ``jaxgrasp`` (the version), ``config`` (its source), ``config_sha256``, ``ga.<field>``
+      for every ``GAConfig`` field (the objective and robust tolerances among them),
+      ``track.<field>`` for the warm-frame policy, ``segment.<field>`` for every
+      ``SegmentParams`` field (defaults filled in), ``mm_per_px``, ``boundary_model``,
+      ``solver``, ``warm``, ``refine`` (its fields, or None), ``seed``, ``window``,
+      ``resample_mm``, ``min_points`` and ``bucket`` (a fixed bucket pads every frame
+      alike: the GA's draws follow it).
+    """
+    settings = {"jaxgrasp": __version__, "config": opts.config_source, "config_sha256": opts.config_sha256}
+    for prefix, fields in (("ga", dataclasses.asdict(opts.config)), ("track", dataclasses.asdict(opts.tracking)),
+                           ("segment", dataclasses.asdict(SegmentParams.from_kwargs(opts.segment)))):
+        settings.update({f"{prefix}.{k}": v for k, v in fields.items()})
+    settings.update(mm_per_px=opts.mm_per_px, boundary_model=opts.boundary_model, solver=opts.solver,
+                    warm=opts.warm, refine=None if opts.refine is None else dataclasses.asdict(opts.refine),
+                    seed=opts.seed, window=opts.window, resample_mm=opts.resample_mm, min_points=opts.min_points,
+                    bucket=opts.bucket)
+    return json.loads(json.dumps(settings))  # as read back: tuples as lists, numbers as JSON has them
+
+
+def write_settings(out: Path, settings: dict) -> None:
+    """Write ``out/settings.json`` (whole or not at all)."""
+    path = out / SETTINGS_FILE
+    with writing(path):
+        write_text(path, json.dumps(settings, indent=2) + "\n")
+
+
+def check_settings(out: Path, settings: dict) -> None:
+    """Refuse to resume the run in ``out`` with settings other than its own: its records
+    and the new ones would disagree, and the summary would claim the new settings for all.
+
+    Args:
+      out: DIR of a run being resumed.
+      settings: :func:`run_settings` of the run asked for now.
+
+    Raises:
+      ResumeError: a field differs (the message names each, with the option that sets it,
+        the value then and now), ``settings.json`` cannot be read, or DIR holds records of
+        a run that recorded no settings (written before jaxgrasp recorded them: its
+        settings cannot be checked, so it is not resumed).
+    """
+    if not _earlier_identities(out):
+        return  # nothing to resume: the run starts afresh
+    path = out / SETTINGS_FILE
+    if not path.exists():
+        raise ResumeError(f"--resume: {out} holds a run without {SETTINGS_FILE} (written by a jaxgrasp before "
+                          f"{__version__}, or not by jaxgrasp track): its settings cannot be checked against these, "
+                          "so its records are not resumed. Start afresh with --overwrite (deletes its results), or "
+                          "track into another --out")
+    try:
+        before = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(before, dict):
+            raise ValueError("not a JSON object")
+    except (OSError, ValueError) as err:
+        raise ResumeError(f"cannot read {path} ({err}): start afresh with --overwrite") from None
+    differ = [k for k in (*settings, *(k for k in before if k not in settings)) if before.get(k) != settings.get(k)]
+    if differ:
+        said = "; ".join(_setting_said(k, before, settings) for k in differ)
+        raise ResumeError(f"--resume: {out} was tracked with other settings: {said}. Resume with the settings of "
+                          "that run, or start afresh with --overwrite (deletes its results)")
+
+
+def _setting_said(key: str, before: dict, now: dict) -> str:
+    """``key (--option) OLD then, NEW now`` (a field one side lacks: "not recorded")."""
+    option = _OPTION_OF.get(key)
+    then = repr(before[key]) if key in before else "not recorded"
+    new = repr(now[key]) if key in now else "not recorded"
+    return f"{key}{f' ({option})' if option else ''} {then} then, {new} now"

@@ -22,6 +22,8 @@ class TrackOptions:
       tracking: the warm-frame policy (the ``[track]`` table of the config file): the
         project's one policy, ``regrasp.TrackConfig``, as ``track`` uses it.
       config_source: where the config came from (recorded in summary.json).
+      config_sha256: a SHA-256 of the config file's text (``configs.file_digest``; None:
+        the default config or a config made in code): part of the run's identity.
       warm: warm-start every frame from the previous grasp (Case II) or not (Case I).
       mm_per_px: the scale in mm per pixel.
       window: the normal smoothing window k.
@@ -53,6 +55,7 @@ class TrackOptions:
     config: GAConfig = dataclasses.field(default_factory=GAConfig)
     tracking: TrackConfig = dataclasses.field(default_factory=TrackConfig)
     config_source: str = "default"
+    config_sha256: str | None = None
     warm: bool = True
     mm_per_px: float = 1.0
     window: int = DEFAULT_WINDOW

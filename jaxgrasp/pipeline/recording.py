@@ -3,6 +3,7 @@ annotated frames written, and what an earlier run left (resume)."""
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 import warnings
 from pathlib import Path
@@ -305,7 +306,27 @@ def closure_terms(config) -> str:
 
 
 def segment_gray(gray: np.ndarray, opts: TrackOptions, params: SegmentParams, *, index: int) -> FrameBoundary:
-    """The FrameBoundary of one grey frame with the run's vision options."""
-    return frame_boundary(gray, index=index, mm_per_px=opts.mm_per_px, window=opts.window,
-                          min_points=opts.min_points, resample_mm=opts.resample_mm, max_bucket=MAX_BUCKET,
-                          params=params, model=opts.boundary_model)
+    """The FrameBoundary of one grey frame with the run's vision options; a boundary of more
+    than MAX_BUCKET points fails with advice the command line can follow (``--resample-mm``)."""
+    fb = frame_boundary(gray, index=index, mm_per_px=opts.mm_per_px, window=opts.window,
+                        min_points=opts.min_points, resample_mm=opts.resample_mm, max_bucket=_NO_LIMIT,
+                        params=params, model=opts.boundary_model)
+    if fb.ok and int(fb.boundary.count) > MAX_BUCKET:
+        return fb._replace(status="failed", reason=_too_many_points(fb.boundary, opts.resample_mm), boundary=None)
+    return fb
+
+
+#: (the library's own limit is a caller's to raise; the tracker's is MAX_BUCKET, checked above)
+_NO_LIMIT = 1 << 30
+
+
+def _too_many_points(boundary, resample_mm: float | None) -> str:
+    """Why a boundary is too long to track, and the ``--resample-mm`` that fits it."""
+    n = int(boundary.count)
+    pts = np.asarray(boundary.points)[:n]
+    need = float(np.sum(np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1))) / (0.95 * MAX_BUCKET)
+    digit = 10.0 ** (math.floor(math.log10(need)) - 1)  # two digits, rounded up: the spacing fits
+    spacing = math.ceil(need / digit) * digit
+    now = f" (now {resample_mm:g} mm)" if resample_mm else ""
+    return (f"too many boundary points: {n}, more than the {MAX_BUCKET} a frame may have; resample the boundary "
+            f"with --resample-mm {spacing:g}{now} or more (mm between points), or track smaller frames")

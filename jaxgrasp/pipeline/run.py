@@ -9,11 +9,13 @@ import warnings
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from ..certified import auto_note, solver_for
 from ..progress import ProgressBar
 from ..regrasp import TrackConfig
 from ..results import OutputError, write_summary
 from ..vision import Recording, SegmentParams, scale_xy
-from .identity import check_fresh, check_not_flat, holds_flat_run, resume_folders
+from .identity import (RUN_FILES, check_fresh, check_not_flat, check_settings, holds_flat_run, resume_folders,
+                       run_settings, write_settings)
 from .interrupts import Interrupted, stop_on_signals
 from .options import PipelineWarning, TrackOptions
 from .recording import RecordingRun, clear_outputs
@@ -33,10 +35,27 @@ def _prepare_output(out_dir: Path, folders: list[Path], opts: TrackOptions) -> N
     if opts.overwrite:
         if holds_flat_run(out_dir):
             clear_outputs(out_dir)
+        _clear_other_recordings(out_dir, folders)
     elif opts.resume:
         check_not_flat(out_dir, [f.name for f in folders])
     else:
         check_fresh([out_dir, *folders])
+
+
+def _clear_other_recordings(out_dir: Path, folders: list[Path]) -> None:
+    """``--overwrite``: the earlier run's folders of recordings not tracked now go too (the
+    new summary over all would not count them); a folder left with files that are not a
+    run's (the user's) is kept, with a warning."""
+    keep = {f.name for f in folders}
+    for folder in sorted(p for p in out_dir.iterdir() if p.is_dir() and p.name not in keep):
+        if not any((folder / name).exists() for name in RUN_FILES):
+            continue
+        clear_outputs(folder)
+        try:
+            folder.rmdir()
+        except OSError:
+            warnings.warn(f"--overwrite: removed the earlier run's results of {folder.name} from {folder}, which "
+                          "keeps files that are not jaxgrasp's", PipelineWarning, stacklevel=4)
 
 
 def _chunk_frames(recordings: Sequence[Recording], runs: Sequence[RecordingRun], chunk: int
@@ -51,7 +70,8 @@ def _chunk_frames(recordings: Sequence[Recording], runs: Sequence[RecordingRun],
 
 
 def prepare_run(recordings: Sequence[Recording], out_dir, opts: TrackOptions) -> tuple[list[Recording], list[Path]]:
-    """The checks before a run touches a file, and each recording's output folder.
+    """The checks before a run touches a file, and each recording's output folder; then
+    ``DIR/settings.json`` (``identity.run_settings``), what a later ``--resume`` checks.
 
     Args:
       recordings: from ``vision.resolve_inputs``.
@@ -72,8 +92,11 @@ def prepare_run(recordings: Sequence[Recording], out_dir, opts: TrackOptions) ->
     out_dir = Path(out_dir)
     folders = [out_dir / r.name for r in recordings]
     _prepare_output(out_dir, folders, opts)
+    settings = run_settings(opts)
     if opts.resume:  # a moved or renamed recording keeps its folder (and its name)
         folders = resume_folders(out_dir, list(recordings))
+        check_settings(out_dir, settings)
+    write_settings(out_dir, settings)
     return ([r if r.name == f.name else dataclasses.replace(r, name=f.name) for r, f in zip(recordings, folders)],
             folders)
 
@@ -105,7 +128,7 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
       OutputError: an output cannot be written (a full disk: the message names the
         file; every finished record is kept).
       ResumeError: DIR holds an earlier run (without ``resume`` or ``overwrite``), or
-        ``resume`` with other inputs.
+        ``resume`` with other inputs or other settings (``identity.check_settings``).
       OSError: an input cannot be read.
       VisionError: a video that no longer opens.
       ValueError: bad vision options.
@@ -159,6 +182,16 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
     if stopped is not None:
         raise stopped
     return summary
+
+
+def _say_auto(bucket: int | None, chunks, opts: TrackOptions) -> bool:
+    """``--solver auto`` with a bucket too large to prove: say so once, with what to do
+    (a warning; True once said)."""
+    counts = [int(item.boundary.boundary.count) for chunk in chunks for item in chunk if item.kind == "ok"]
+    if bucket is None or not counts or solver_for("auto", bucket) == "exact":
+        return False
+    warnings.warn(auto_note(bucket, max(counts), opts.resample_mm or opts.mm_per_px), PipelineWarning, stacklevel=3)
+    return True
 
 
 def _finish_after(failed: bool, runs, out_dir, opts, tracking, stats) -> dict | None:

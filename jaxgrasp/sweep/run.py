@@ -58,8 +58,9 @@ def run_sweep(spec: SweepSpec, out, *, resume: bool = False, overwrite: bool = F
     shapes = load_shapes(spec.shapes, spec.source)
     check_solvers(spec, shapes)  # an exact configuration on a bucket too large: refused before the folder is touched
     folder = SweepFolder(out)
+    # the package version and the base config file's text are the sweep's too (table.SweepFolder compares them)
     identity = {"source": spec.source, "digest": spec.digest(), "data": spec.data, "shapes": shapes.fingerprint(),
-                "jaxgrasp": __version__}
+                "jaxgrasp": __version__, "base_sha256": spec.base_sha256}
     folder.prepare(identity, resume=resume, overwrite=overwrite)
     done = folder.done() if resume else {}
     plan = make_plan(spec, shapes, set(done), chunk=chunk)

@@ -16,6 +16,7 @@ This module imports no JAX.
 from __future__ import annotations
 
 import dataclasses
+import glob
 import hashlib
 import itertools
 import json
@@ -25,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from ..configs import load_config
+from ..configs import file_digest, load_config
 from ..configs import names as config_names
 from ..configs.sweeps import names as shipped_names
 from ..configs.sweeps import path as shipped_path
@@ -153,6 +154,9 @@ class SweepSpec:
       data: the file's tables as read, with the base config's fields: the sweep's identity.
       solver: the solver of every configuration unless ``solver`` is an axis (``"ga"``,
         ``"exact"`` or ``"auto"``).
+      base_sha256: a SHA-256 of the base config file's text when the sweep was read
+        (``configs.file_digest``; None for ``default``): with the package version, part
+        of the sweep's identity.
     """
 
     source: str
@@ -171,6 +175,7 @@ class SweepSpec:
     gap_max_points: int
     data: dict
     solver: str = "ga"
+    base_sha256: str | None = None
 
     def configurations(self) -> list[GAConfig]:
         """The sweep's configurations in a fixed order: the grid's cartesian product (the
@@ -319,7 +324,8 @@ def parse_spec(data: dict, *, source: str = "sweep", folder: Path | None = None)
         seed=seed, seeds=seeds, base=base, base_config=base_config, axes=axes, shapes=shapes,
         chunk=get("chunk", "int>=1", DEFAULT_CHUNK), slots=get("slots", "int>=1", DEFAULT_SLOTS), gap=gap,
         gap_max_points=get("gap_max_points", "int>=4", DEFAULT_GAP_MAX_POINTS),
-        data={**_plain(data), "base_config": dataclasses.asdict(loaded)}, solver=solver)
+        data={**_plain(data), "base_config": dataclasses.asdict(loaded)}, solver=solver,
+        base_sha256=file_digest(base))
     spec.configurations()  # every configuration constructed before anything runs
     return spec
 
@@ -483,10 +489,28 @@ def _shape_option(t: dict, k: str, where: str, folder: Path, err):
     if k == "object" and v == "auto" and t.get("source") != "recordings":
         raise err(where, "'light' or 'dark' for masks and silhouettes ('auto' is for recordings)")
     if k in ("path", "data_dir"):  # (a glob too: its folder part is resolved the same way)
-        return str(v if Path(v).is_absolute() else folder / v)
+        resolved = str(v if Path(v).is_absolute() else folder / v)
+        if k == "path":
+            _check_exists(v, resolved, where, folder, err)
+        return resolved
     if k == "paths":
-        return [str(p if Path(p).is_absolute() else folder / p) for p in v]
+        resolved = [str(p if Path(p).is_absolute() else folder / p) for p in v]
+        for given, p in zip(v, resolved):
+            _check_exists(given, p, where, folder, err)
+        return resolved
     return v
+
+
+def _check_exists(given: str, path: str, where: str, folder: Path, err) -> None:
+    """A shape source's file, folder or glob must name something (refused here, naming the
+    sweep file and the key, rather than later by the reader)."""
+    pattern = any(c in path for c in "*?[")
+    if (glob.glob(path) if pattern else Path(path).exists()):
+        return
+    said = ("" if Path(given).is_absolute()
+            else f" (a relative path is taken from the sweep file's folder: {Path(path).absolute()})")
+    what = "no file matches the pattern" if pattern else "no such file or folder:"
+    raise err(where, f"{what} {given!r}{said}")
 
 
 def _checked(table: dict, key: str, check, default, where: str, err):

@@ -135,9 +135,13 @@ class SweepFolder:
         differ = _differences(before.get("data", {}), identity["data"])
         if before.get("shapes") != identity["shapes"]:
             differ.append(f"the shapes: {before.get('shapes')} then, {identity['shapes']} now")
+        for key, what in (("jaxgrasp", "the jaxgrasp version"), ("base_sha256", "the base config file's content")):
+            if before.get(key) != identity.get(key):  # (absent: a sweep before it was recorded)
+                then = repr(before[key]) if key in before else "not recorded"
+                differ.append(f"{what} ({key}): {then} then, {identity.get(key)!r} now")
         if differ:
             shown = "; ".join(differ[:8]) + (f"; and {len(differ) - 8} more" if len(differ) > 8 else "")
-            raise ResumeError(f"--resume: {self.out} holds another sweep ({before.get('source')}); the sweep file "
+            raise ResumeError(f"--resume: {self.out} holds another sweep ({before.get('source')}); the sweep "
                               f"changed since: {shown}. Resume with the same file, or start afresh with --overwrite")
 
     def done(self) -> dict:
