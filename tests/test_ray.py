@@ -1,9 +1,13 @@
-"""The Ray engine on a local Ray instance: it listens on 127.0.0.1 only, and ``track``
-through it writes the records a local run writes. Slow: a Ray instance takes seconds to
-start and every worker compiles."""
+"""The Ray engine: a wrong address exits 2 at once, naming it and the reason; tasks are
+sized from the nodes; on a local Ray instance it listens on 127.0.0.1 only, and ``track``
+and ``sweep`` through it write the records and rows a local run writes. The runs are slow
+(a Ray instance takes seconds to start and every worker compiles); the checks of the
+address and of the sizing are not. Multi-node faults: ``test_ray_cluster.py``."""
 from __future__ import annotations
 
 import json
+import socket
+import time
 from pathlib import Path
 
 import pytest
@@ -14,9 +18,107 @@ from jaxgrasp.pipeline import TrackOptions, run_tracking
 from jaxgrasp.render import render_demo_frames
 from jaxgrasp.vision import resolve_inputs
 
+from jaxgrasp.ray_engine import RayUnavailable, parse_address, task_cpus, task_slots
+
 ray = pytest.importorskip("ray", reason="the ray extra is not installed (pip install 'jaxgrasp[ray]')")
 
-pytestmark = pytest.mark.slow
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_wrong_address_exits_2_at_once_naming_it_and_touching_nothing(tmp_path, capsys):
+    from jaxgrasp import cli
+
+    port = _free_port()
+    t0 = time.perf_counter()
+    rc = cli.main(["sweep", "quick", "--out", str(tmp_path / "out"), "-q", "--ray", f"127.0.0.1:{port}"])
+    err = capsys.readouterr().err
+    assert rc == 2 and time.perf_counter() - t0 < 30
+    assert f"127.0.0.1:{port}" in err and "nothing listens there" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+    a = image_folder(tmp_path / "a", render_demo_frames(2, size=64, seed=1))
+    assert cli.main(["track", str(a), "--out", str(tmp_path / "t"), "--ray=nowhere"]) == 2
+    assert "not the address of a Ray head" in capsys.readouterr().err
+    assert not (tmp_path / "t").exists()
+
+
+def test_a_head_that_accepts_and_never_answers_is_given_up_on(tmp_path):
+    import subprocess
+    import sys
+
+    silent = socket.socket()  # the kernel accepts into the backlog; nothing ever answers
+    silent.bind(("127.0.0.1", 0))
+    silent.listen(4)
+    address = f"127.0.0.1:{silent.getsockname()[1]}"
+    # a process of its own: Ray's connecting thread is left behind, and the process must still end
+    code = ("import sys; from jaxgrasp import ray_engine as e\n"
+            "try:\n    e.ray_session(sys.argv[1], connect_seconds=3).__enter__()\n"
+            "except e.RayUnavailable as err:\n    print(err); sys.exit(2)\n")
+    t0 = time.perf_counter()
+    try:
+        p = subprocess.run([sys.executable, "-c", code, address], capture_output=True, text=True, timeout=60)
+    finally:
+        silent.close()
+    assert p.returncode == 2, p.stderr[-2000:]
+    assert f"{address}: no answer from Ray within 3 s" in p.stdout
+    assert time.perf_counter() - t0 < 30
+
+
+@pytest.mark.parametrize("bad", ["6379", "host:", ":6379", "host:port", "host:70000"])
+def test_an_address_that_is_not_host_port_is_refused(bad):
+    with pytest.raises(RayUnavailable, match="give HOST:PORT"):
+        parse_address(bad)
+
+
+class _Nodes:
+    """What ``task_cpus`` reads of ``ray``: the nodes."""
+
+    def __init__(self, *cpus, dead=()):
+        self._nodes = [{"Alive": True, "Resources": {"CPU": float(c)}} for c in cpus]
+        self._nodes += [{"Alive": False, "Resources": {"CPU": float(c)}} for c in dead]
+
+    def nodes(self):
+        return self._nodes
+
+
+def test_tasks_are_sized_from_the_nodes_that_exist(monkeypatch):
+    from jaxgrasp import ray_engine
+
+    monkeypatch.setattr(ray_engine, "cpus_per_task_default", lambda: 16)
+    assert task_cpus(_Nodes(1, 1, 1)) == 1  # the driver's 16 cores would wait for ever on 1-CPU nodes
+    assert task_cpus(_Nodes(4, 32, dead=[64])) == 16
+    assert task_cpus(_Nodes(2, 4), 4) == 4
+    assert task_slots(_Nodes(1, 1, 1), 1) == 3 and task_slots(_Nodes(4, 2), 2) == 3
+    with pytest.raises(RayUnavailable, match=r"--ray-cpus 3: no node .* have 1, 2\): give --ray-cpus 2 or less"):
+        task_cpus(_Nodes(1, 2), 3)
+    with pytest.raises(RayUnavailable, match="no node with a CPU"):
+        task_cpus(_Nodes(0, dead=[8]))
+
+
+def test_a_chunk_is_cut_into_pieces_for_the_cluster_and_put_together_again():
+    from jaxgrasp.sweep.backend import MIN_PIECE_ROWS, merge_pieces, split_for
+    from jaxgrasp.sweep.execute import ChunkResult
+    from jaxgrasp.sweep.plan import ChunkTask
+
+    rows = tuple((0, f"s:{i}", 0) for i in range(300))
+    tasks = [ChunkTask(0, 0, 64, 256, {}, rows[:256], 0, 1), ChunkTask(1, 0, 64, 256, {}, rows[256:], 0, 1),
+             ChunkTask(2, 1, 64, 4, {}, rows[:4], 0, 1, "exact")]
+    split = split_for(tasks, 4)
+    frames = {p.frames for _, pieces in split[:2] for p in pieces}
+    assert len(frames) == 1 and frames.pop() >= MIN_PIECE_ROWS  # one compiled shape for the group
+    assert [len(pieces) for _, pieces in split] == [4, 1, 1]  # the exact chunk stays whole
+    assert [r for p in split[0][1] for r in p.rows] == list(rows[:256])
+    assert split_for(tasks, 1)[0][1] == [tasks[0]]  # few slots: no cut
+    stats = lambda n: {"chunk": 0, "group": 0, "bucket": 64, "frames": 64, "rows": n, "compile_seconds": 1.0,  # noqa: E731
+                       "solve_seconds": 0.5, "generations": 10, "evaluations": 100, "solver": "ga", "nodes": ["a"]}
+    parts = [ChunkResult([{"row": (k, j)} for j in range(64)], stats(64)) for k in range(4)]
+    merged = merge_pieces(tasks[0], parts)
+    assert merged.rows == [r for p in parts for r in p.rows]
+    assert merged.stats["rows"] == 256 and merged.stats["compile_seconds"] == 4.0 and merged.stats["pieces"] == 4
+    assert merged.stats["nodes"] == ["a"] * 4
 
 
 def _listening() -> set[tuple[str, int]]:
@@ -37,6 +139,7 @@ def _listening() -> set[tuple[str, int]]:
 _LOOPBACK = {"0100007F", "0000000000000000FFFF00000100007F", "00000000000000000000000001000000"}
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux's /proc/net/tcp")
 def test_a_local_instance_listens_on_loopback_only():
     from jaxgrasp.ray_engine import ray_session
@@ -69,6 +172,7 @@ def _without_timings(recs: list[dict]) -> list[dict]:
     return [{k: v for k, v in r.items() if not k.startswith("seconds")} for r in recs]
 
 
+@pytest.mark.slow
 def test_track_on_ray_writes_what_a_local_run_writes(ray_instance, tmp_path):
     from jaxgrasp.pipeline.distributed import run_tracking_on_ray
 
@@ -98,6 +202,7 @@ SWEEP = TINY_SWEEP.replace("crossover_rate = [0.8, 1.0]\n", 'crossover_rate = [0
 assert SWEEP != TINY_SWEEP
 
 
+@pytest.mark.slow
 def test_sweep_on_ray_writes_the_rows_of_a_local_sweep(ray_instance, tmp_path):
     from jaxgrasp import cli
     from jaxgrasp.sweep.table import iter_lines
@@ -117,6 +222,7 @@ def test_sweep_on_ray_writes_the_rows_of_a_local_sweep(ray_instance, tmp_path):
     assert backends == {"ray"}
 
 
+@pytest.mark.slow
 def test_track_through_the_command_with_ray(ray_instance, tmp_path, capsys):
     from jaxgrasp import cli
 
@@ -128,3 +234,38 @@ def test_track_through_the_command_with_ray(ray_instance, tmp_path, capsys):
     assert rc == 0, capsys.readouterr().err
     assert [r["frame"] for r in records(out / "a")] == [0, 1, 2]
     assert json.loads((out / "summary.json").read_text())["engine"]["name"] == "ray"
+
+
+@pytest.mark.slow
+def test_track_on_ray_resolves_relative_paths_as_the_driver_does(ray_instance, tmp_path, monkeypatch, capsys):
+    from jaxgrasp import cli
+
+    image_folder(tmp_path / "in" / "a", render_demo_frames(2, size=64, seed=4))
+    (tmp_path / "tiny.toml").write_text(TINY_TOML)
+    monkeypatch.chdir(tmp_path)
+    rc = cli.main(["track", "in/a", "--config", "tiny.toml", "--out", "runs/x", "--bucket", "128", "--ray", "-q",
+                   "--no-annotated"])
+    assert rc in (0, 3), capsys.readouterr().err
+    assert [r["frame"] for r in records(tmp_path / "runs" / "x" / "a")] == [0, 1]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in", "runs", "tiny.toml"]  # nothing made outside DIR
+
+
+#: A task that takes 30 s (a lambda: Ray ships it by value, the workers need not import this module).
+_sleep = lambda item, common: __import__("time").sleep(30) or item  # noqa: E731
+
+
+@pytest.mark.slow
+def test_a_stop_request_while_waiting_on_tasks_acts_at_once(ray_instance):
+    from jaxgrasp.pipeline import Interrupted
+    from jaxgrasp.ray_engine import ray_map
+
+    asked = time.perf_counter() + 1.0
+
+    def poll():
+        if time.perf_counter() > asked:
+            raise Interrupted()
+
+    with pytest.raises(Interrupted):
+        for _ in ray_map(ray_instance, _sleep, range(4), cpus_per_task=1, poll=poll):
+            pass
+    assert time.perf_counter() - asked < 2.0  # every task still sleeping: cancelled, not waited for

@@ -5,9 +5,12 @@ The driver (this process) checks DIR as :func:`run.run_tracking` does (a rerun r
 ``--resume`` mapped onto the earlier folders) and writes ``DIR/summary.json``; each task
 runs :func:`run.run_tracking` of its one recording into ``DIR/<name>/`` (its records,
 annotated frames, CSV and summary, crash-safe as in a local run). Tasks read the inputs and
-write DIR themselves: on a cluster both must be on a filesystem every machine sees. The
-records are those of a local run of each recording alone (with several recordings a local
-run batches them in one program, which does not change an answer).
+write DIR themselves, in the driver's working folder (relative paths mean what they mean to
+the driver): on a cluster both must be on a filesystem every machine sees. The records are
+those of a local run of each recording alone, and of a local run of them all (a recording's
+random numbers do not depend on the recordings batched with it: ``tracker.ChunkTracker``).
+A node lost mid-run loses its task, which Ray runs again elsewhere (the records it wrote
+are resumed from); a lost head stops the run with the summary of what finished.
 """
 from __future__ import annotations
 
@@ -19,7 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..compile_cache import ENV_VAR, cache_dir_from_env, enable_compile_cache
-from ..ray_engine import ray_map, ray_session
+from ..ray_engine import RayUnavailable, ray_map, ray_session
 from ..results import records_by_frame, summarize, write_summary
 from ..vision import Recording
 from .interrupts import Interrupted, stop_on_signals
@@ -39,10 +42,20 @@ def track_one(item: tuple[Recording, Path], opts: TrackOptions) -> dict:
     Returns:
       The task's summary (``recordings`` holds the recording's own).
     """
+    import ray
+
     if os.environ.get(ENV_VAR):  # the driver's command keeps compiled programs there: compile once per machine
         enable_compile_cache(cache_dir_from_env())
-    recording, folder = item
-    return run_tracking([recording], folder.parent, opts, folders=[folder], overall=False)
+    recording, folder, cwd = item
+    try:
+        os.chdir(cwd)  # the driver's relative paths: its inputs, its DIR
+    except OSError:
+        raise RayUnavailable(f"the driver's working folder {cwd} is not on this node: on a cluster, the inputs and "
+                             "DIR must be on a filesystem every machine sees") from None
+    opts = dataclasses.replace(opts, resume=True, overwrite=False) if (folder / "grasps.jsonl").exists() else opts  # a retried task
+    summary = run_tracking([recording], folder.parent, opts, folders=[folder], overall=False)
+    summary["node"] = ray.get_runtime_context().get_node_id()[:12]
+    return summary
 
 
 def _on_disk(recording: Recording, folder: Path) -> dict:
@@ -62,7 +75,8 @@ def run_tracking_on_ray(recordings: Sequence[Recording], out_dir, opts: TrackOpt
       out_dir: DIR.
       opts: the run's options.
       address: None (a local Ray instance for this run) or a cluster's address.
-      cpus_per_task: CPUs a task asks for (``ray_engine.cpus_per_task_default``).
+      cpus_per_task: CPUs a task asks for (default ``ray_engine.task_cpus``: this machine's
+        cores, at most the largest node's).
       env: environment variables for the workers.
 
     Returns:
@@ -71,20 +85,28 @@ def run_tracking_on_ray(recordings: Sequence[Recording], out_dir, opts: TrackOpt
     Raises:
       Interrupted: SIGINT or SIGTERM: unfinished tasks are cancelled (each stops at its
         next safe point; ``--resume`` continues).
-      RayUnavailable: no Ray, or no cluster at ``address``.
+      RayUnavailable: no Ray, no cluster at ``address`` (DIR untouched), no node that can
+        run a task, or the head lost mid-run (``DIR/summary.json`` written first).
       ResumeError, OutputError, ValueError: as :func:`run.run_tracking`.
     """
     out_dir = Path(out_dir)
+    session = ray_session(address, env)
+    with session as ray:  # joined first: a cluster that cannot be joined leaves DIR untouched
+        return _run(ray, session.head, recordings, out_dir, opts, address, cpus_per_task)
+
+
+def _run(ray, head, recordings, out_dir: Path, opts: TrackOptions, address, cpus_per_task) -> dict:
     recordings, folders = prepare_run(recordings, out_dir, opts)
     task_opts = dataclasses.replace(opts, progress=False, quiet=True)
     by_folder: dict[Path, dict] = {}
     t0 = time.perf_counter()
-    stopped = None
+    stopped = lost = None
+    cwd = os.getcwd()
     try:
-        with stop_on_signals() as stop, ray_session(address, env) as ray:
-            finished = ray_map(ray, track_one, list(zip(recordings, folders)), common=task_opts,
-                               cpus_per_task=cpus_per_task, poll=stop.check)
-            for done, ((_, folder), summary) in enumerate(finished, 1):
+        with stop_on_signals() as stop:
+            finished = ray_map(ray, track_one, [(r, f, cwd) for r, f in zip(recordings, folders)], common=task_opts,
+                               cpus_per_task=cpus_per_task, poll=stop.check, head=head)
+            for done, ((_, folder, _), summary) in enumerate(finished, 1):
                 by_folder[folder] = summary
                 if not opts.quiet:
                     rec = summary["recordings"][0]
@@ -93,6 +115,8 @@ def run_tracking_on_ray(recordings: Sequence[Recording], out_dir, opts: TrackOpt
                           flush=True)
     except Interrupted as err:
         stopped = err
+    except RayUnavailable as err:
+        lost = err
     finally:
         per = [by_folder[f]["recordings"][0] if f in by_folder else _on_disk(r, f)
                for r, f in zip(recordings, folders)]
@@ -105,9 +129,20 @@ def run_tracking_on_ray(recordings: Sequence[Recording], out_dir, opts: TrackOpt
                  "bucket": sorted({s["bucket"] for s in finished if s["bucket"]}) or None,
                  "padded_slots": sum(s["padded_slots"] for s in finished),
                  "interrupted": stopped is not None, "signal": None if stopped is None else str(stopped),
-                 "engine": {"name": "ray", "address": address, "tasks": len(folders)}}
+                 "engine": {"name": "ray", "address": address, "tasks": len(folders),
+                            "tasks_per_node": _per_node(finished), "error": None if lost is None else str(lost)}}
         summary = summary_over(per, opts, opts.tracking, stats)
         write_summary(summary, out_dir / "summary.json")
     if stopped is not None:
         raise stopped
+    if lost is not None:  # the summary of what finished is written: the command says why it stopped
+        raise lost
     return summary
+
+
+def _per_node(summaries: list[dict]) -> dict[str, int]:
+    """Tasks finished per node (``track_one`` names its node)."""
+    count: dict[str, int] = {}
+    for s in summaries:
+        count[s.get("node", "?")] = count.get(s.get("node", "?"), 0) + 1
+    return count
