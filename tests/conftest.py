@@ -3,8 +3,16 @@ JAX operation), so that every ``solve_batch`` of several frames runs its frames 
 two devices, the path ``use_cpu_cores`` users get; the tests that need one device say so
 (``devices=1``).
 
-``compiles`` counts XLA compilations through JAX's public monitoring events: a test that a
-second call does not recompile asserts that the count stays at zero.
+One persistent compilation cache, new for each session, serves every process of the
+session: the pytest workers (``-n 2``), and the processes the tests start (commands, fresh
+interpreters, Ray workers). A program one of them compiled is loaded by the others instead
+of compiled again; a clean clone still compiles each program once, as CI does.
+
+``compiles`` counts compilations through JAX's public monitoring events, a program loaded
+from that cache included (JAX reports its backend compile event around the cache lookup
+too; tests/test_compile_counts.py checks it): a test that a second call does not
+recompile asserts that the count stays at zero. ``uncached`` turns the cache off where a
+test needs a real compile.
 """
 import atexit
 import contextlib
@@ -14,20 +22,28 @@ import tempfile
 
 import jax
 import pytest
+from jax.experimental.compilation_cache import compilation_cache as _jax_cache  # public API
 
 import jaxgrasp as jg
+import suite_profile  # tests/suite_profile.py: --suite-profile FOLDER
 
 jg.use_cpu_cores(2)
-# the command's persistent compilation cache stays off in tests (and in the commands they
-# start): a test must not write into the user's cache folder, nor depend on what is there
+# the command's own cache (JAXGRASP_COMPILE_CACHE) stays off in tests and in the commands
+# they start: a test must not write into the user's cache folder, nor depend on what is there
 os.environ["JAXGRASP_COMPILE_CACHE"] = "off"
-# this process compiles every program itself (no persistent cache, whatever the
-# environment says), so that the counts of `compiles` see every compilation
-jax.config.update("jax_compilation_cache_dir", None)
-# the processes the tests start (commands, fresh interpreters, Ray workers) share one
-# persistent compilation cache, new for each session (a clean clone compiles as CI does)
-os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="jaxgrasp-tests-jax-cache-")
-atexit.register(shutil.rmtree, os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
+#: The environment variable through which the session's first process (xdist's controller,
+#: or pytest itself with -n 0) hands the session's cache folder to its workers.
+SESSION_CACHE_ENV = "JAXGRASP_TESTS_JAX_CACHE"
+#: A program that compiles faster than this is not written (a file costs more than it saves).
+MIN_CACHED_COMPILE_SECONDS = 1.0
+if not os.environ.get(SESSION_CACHE_ENV):
+    os.environ[SESSION_CACHE_ENV] = tempfile.mkdtemp(prefix="jaxgrasp-tests-jax-cache-")
+    atexit.register(shutil.rmtree, os.environ[SESSION_CACHE_ENV], ignore_errors=True)
+os.environ["JAX_COMPILATION_CACHE_DIR"] = os.environ[SESSION_CACHE_ENV]
+jax.config.update("jax_compilation_cache_dir", os.environ[SESSION_CACHE_ENV])
+jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_CACHED_COMPILE_SECONDS)
+# a size limit turns on JAX's file locks, so that a worker never reads an entry the other is writing
+jax.config.update("jax_compilation_cache_max_size", 16 << 30)
 
 _BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
 
@@ -35,7 +51,7 @@ _BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
 @contextlib.contextmanager
 def count_compiles():
     """A list that grows by one entry, its duration in seconds, for every XLA compilation
-    inside the block (none when a program comes from a persistent compilation cache)."""
+    inside the block, a program loaded from the persistent compilation cache included."""
     events = []
 
     def listener(name, duration, **kwargs):
@@ -47,6 +63,19 @@ def count_compiles():
         yield events
     finally:
         jax.monitoring.unregister_event_duration_listener(listener)
+
+
+@contextlib.contextmanager
+def uncached():
+    """Inside the block this process neither reads nor writes the persistent compilation
+    cache: after ``jax.clear_caches()`` a program is compiled for real."""
+    jax.config.update("jax_enable_compilation_cache", False)
+    _jax_cache.reset_cache()
+    try:
+        yield
+    finally:
+        jax.config.update("jax_enable_compilation_cache", True)
+        _jax_cache.reset_cache()  # the next compile opens the session's cache again
 
 
 @pytest.fixture
@@ -81,3 +110,31 @@ def run(config, tmp_path, capsys):
         return rc, out_dir, cap.out, cap.err
 
     return go
+
+
+#: What a slow-marked test and any other cost on average (CPU seconds), to put long files first.
+SLOW_TEST_SECONDS, OTHER_TEST_SECONDS = 20.0, 0.5
+
+
+def pytest_addoption(parser):
+    suite_profile.add_option(parser)
+
+
+def pytest_configure(config):
+    suite_profile.configure(config)
+    # xdist hands out whole files (--dist loadfile) in collection order: keep ours (below),
+    # not xdist's default of the files with the most tests first
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """The longest files first (estimated from their slow-marked tests), so that the two
+    workers finish together instead of one waiting on a long file handed out last."""
+    cost = {}
+    for item in items:
+        path = item.nodeid.split("::")[0]
+        cost[path] = cost.get(path, 0.0) + (SLOW_TEST_SECONDS if item.get_closest_marker("slow")
+                                            else OTHER_TEST_SECONDS)
+    rank = {path: i for i, path in enumerate(sorted(cost, key=lambda p: (-cost[p], p)))}
+    items.sort(key=lambda item: rank[item.nodeid.split("::")[0]])  # stable: a file's own order kept

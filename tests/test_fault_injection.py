@@ -39,7 +39,7 @@ import cv2
 import jax
 import numpy as np
 import pytest
-from conftest import count_compiles  # tests/conftest.py
+from conftest import count_compiles, uncached  # tests/conftest.py
 from helpers import TINY_TOML, recording_dir, video_frames  # tests/helpers.py
 
 from jaxgrasp import annotate as A
@@ -227,12 +227,13 @@ class Harness:
 
 @pytest.fixture(scope="module")
 def in_process():
-    """In-process runs keep the command's persistent compilation cache off (a kill after
-    ``jax.clear_caches()`` must land in a real compile, and tests write nothing into the
-    user's cache folder)."""
+    """In-process runs keep the command's persistent compilation cache off, and the
+    session's (tests/conftest.py): a kill after ``jax.clear_caches()`` must land in a real
+    compile, and tests write nothing into the user's cache folder."""
     old = os.environ.get("JAXGRASP_COMPILE_CACHE")
     os.environ["JAXGRASP_COMPILE_CACHE"] = "off"
-    yield
+    with uncached():
+        yield
     if old is None:
         os.environ.pop("JAXGRASP_COMPILE_CACHE", None)
     else:

@@ -406,6 +406,7 @@ def test_auto_resolves_by_bucket(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow  # the mixed sweep's proofs (its fixture) take ~15 s
 def test_mixed_sweep_proves_the_exact_rows(mixed):
     out, rows = mixed
     assert len(rows) == 48
@@ -435,6 +436,7 @@ def test_mixed_sweep_proves_the_exact_rows(mixed):
     assert len((out / "rows.csv").read_text().splitlines()) == 49
 
 
+@pytest.mark.slow  # the mixed sweep's proofs (its fixture) take ~15 s
 def test_mixed_sweep_figures(mixed):
     pytest.importorskip("matplotlib")
     from jaxgrasp.sweep import figures
@@ -449,6 +451,7 @@ def test_mixed_sweep_figures(mixed):
     assert (out / "tradeoff.png").exists() and (out / "gaps.png").exists()
 
 
+@pytest.mark.slow  # the mixed sweep's proofs (its fixture) take ~15 s
 def test_resume_of_a_mixed_sweep(mixed, tmp_path):
     import shutil
 
