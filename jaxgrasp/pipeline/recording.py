@@ -18,7 +18,7 @@ from ..atomic import remove_partials
 from ..boundary import MAX_BUCKET
 from ..results import (OutputError, ResultsWarning, JsonlWriter, failed_record, grasp_record, iter_jsonl,
                        records_by_frame, summarize, write_csv, writing)
-from ..vision import Frame, FrameBoundary, Recording, SegmentParams, frame_boundary, iter_recording
+from ..vision import Frame, FrameBoundary, PolarityWatch, Recording, SegmentParams, frame_boundary, iter_recording
 from .chunk import ChunkFrame, ChunkResult
 from .identity import check_resumable, recording_identity, write_identity
 from .options import PipelineWarning, TrackOptions
@@ -81,6 +81,8 @@ class RecordingRun:
                 # (a fresh run's old PNGs went with clear_outputs above)
                 self.annotated = AnnotatedWriter(out, fps=opts.fps or recording.fps or 10.0, pngs=opts.pngs)
         self.frames = iter_recording(recording)
+        # --object auto: the first object's polarity is the recording's, explained once
+        self.polarity = PolarityWatch(recording.name, opts.segment.get("object", "auto"))
         self.done = False
         self.first_shape = None
         self.processed = 0
@@ -157,6 +159,9 @@ class RecordingRun:
             return None, (f"frame size differs: {gray.shape[1]}x{gray.shape[0]} (width x height), the recording's "
                           f"first frame is {w0}x{h0}"), time.perf_counter() - t0
         boundary = segment_gray(gray, self.opts, params, index=frame.number)
+        changed = self.polarity.check(boundary.segment_info, frame.number) if boundary.segment_info is not None else ""
+        if changed:  # the other polarity than the recording's: one of the two frames took the background
+            boundary = boundary._replace(status="failed", reason=changed, boundary=None)
         return boundary, ("" if boundary.ok else boundary.reason), time.perf_counter() - t0
 
     # ------------------------------------------------------------------------- write

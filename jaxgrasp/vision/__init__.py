@@ -19,7 +19,9 @@ One concept per module:
     sources       frame sources: iter_frames, iter_chunks, load_frames
     recordings    the command line's inputs: Recording, resolve_inputs, iter_recording, RecordingFrames
     segmentation  segment, SegmentParams, SegmentInfo
+    objectness    is the region an object: the checks, PolarityWatch (a recording's polarity)
     contours      extract_boundary, orientation, resample
+    repair        an outline that crosses itself cut at the crossings, the largest loop kept
     subpixel      the outline at sub-pixel precision: threshold crossings, a smooth curve
     resolution    what the camera resolves: the points whose normal the image fixes
     boundaries    FrameBoundary, boundaries_from_frames, batch_boundaries (imports JAX)
@@ -45,11 +47,15 @@ _EXPORTS = {
     **dict.fromkeys(["Recording", "Frame", "RecordingFrames", "resolve_inputs", "iter_recording"], "recordings"),
     **dict.fromkeys(["METHODS", "OBJECTS", "SegmentParams", "SegmentInfo", "segment", "segment_with_contour"],
                     "segmentation"),
+    **dict.fromkeys(["NOT_AN_OBJECT", "RegionStats", "region_stats", "not_an_object", "PolarityWatch",
+                     "explain_auto"], "objectness"),
+    **dict.fromkeys(["Repair", "largest_simple_loop"], "repair"),
     **dict.fromkeys(["Contour", "extract_boundary", "ccw_on_screen", "touches_border", "resample"], "contours"),
-    **dict.fromkeys(["BOUNDARY_MODELS", "subpixel_edge", "curve_boundary"], "subpixel"),
+    **dict.fromkeys(["BOUNDARY_MODELS", "subpixel_edge", "curve_samples", "curve_boundary"], "subpixel"),
     **dict.fromkeys(["Resolution", "DEFAULT_RESOLUTION", "normal_spread", "resolved_points"], "resolution"),
     **dict.fromkeys(["FrameBoundary", "boundary_from_contour", "frame_boundary", "iter_boundaries",
-                     "boundaries_from_frames", "BoundaryBatch", "batch_boundaries"], "boundaries"),
+                     "boundaries_from_frames", "BoundaryBatch", "batch_boundaries", "repaired_boundary"],
+                    "boundaries"),
 }
 
 __all__ = sorted(_EXPORTS)

@@ -13,18 +13,19 @@ from typing import Any, Iterator, NamedTuple
 
 import numpy as np
 
-from ..boundary import DEFAULT_WINDOW, MAX_BUCKET, Boundary, pad_boundaries
+from ..boundary import DEFAULT_WINDOW, MAX_BUCKET, Boundary, pad_boundaries, self_crossing
 from . import contours
 from .contours import ccw_on_screen, resample
 from .errors import VisionWarning
 from .resolution import DEFAULT_RESOLUTION, Resolution
 from .segmentation import SegmentParams, segment_with_contour
-from .subpixel import BOUNDARY_MODELS, curve_boundary, subpixel_edge
+from .repair import largest_simple_loop
+from .subpixel import BOUNDARY_MODELS, curve_samples, subpixel_edge
 from .sources import iter_frames
 from .units import mm_to_pixels, pixels_to_mm, scale_xy
 
-__all__ = ["FrameBoundary", "boundary_from_contour", "frame_boundary", "iter_boundaries",
-           "boundaries_from_frames", "BoundaryBatch", "batch_boundaries"]
+__all__ = ["FrameBoundary", "TANGLED", "boundary_from_contour", "frame_boundary", "iter_boundaries",
+           "boundaries_from_frames", "BoundaryBatch", "batch_boundaries", "repaired_boundary"]
 
 
 class FrameBoundary(NamedTuple):
@@ -44,7 +45,9 @@ class FrameBoundary(NamedTuple):
         frame's edge is not the object's, so no solver puts a contact there.
       image_shape: (H, W) of the frame.
       mm_per_px: the scale used.
-      notes: remarks that are not failures (e.g. several significant objects).
+      notes: remarks that are not failures (e.g. several significant objects, holes filled).
+      segment_info: what the segmentation decided (``SegmentInfo``: the polarity and why),
+        for frames that were segmented (None for a contour given as such).
     """
 
     index: int
@@ -56,6 +59,7 @@ class FrameBoundary(NamedTuple):
     image_shape: tuple
     mm_per_px: Any = 1.0
     notes: tuple = ()
+    segment_info: Any = None
 
     @property
     def ok(self) -> bool:
@@ -140,10 +144,50 @@ def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=
         except ValueError as err:
             return failed(f"cannot resample the boundary: {err}")
     try:
-        b = Boundary.from_points(pts, graspable=graspable, window=window, bucket=bucket, max_bucket=max_bucket)
+        b, note = repaired_boundary(pts, None, graspable, window=window, bucket=bucket, max_bucket=max_bucket)
     except ValueError as err:
         return failed(f"invalid boundary: {err}")
-    return FrameBoundary(index, "ok", "", b, px, flag, (h, w), mm_per_px, tuple(notes))
+    return FrameBoundary(index, "ok", "", b, px, flag, (h, w), mm_per_px, tuple(notes) + note)
+
+
+#: Why an outline the front end made is no simple polygon, in the user's terms (the library's
+#: message is about points a caller passed).
+TANGLED = ("invalid boundary: the object's outline crosses itself where thin parts touch, and cutting it at "
+           "the crossings left no outline to grasp (a ragged or tangled region: try another --threshold, or a "
+           "plainer background)")
+
+
+def repaired_boundary(points, normals, graspable, **kwargs) -> tuple[Boundary, tuple]:
+    """``Boundary.from_points`` of an outline the front end traced or fitted, repaired
+    (``repair.largest_simple_loop``) when it crosses or touches itself.
+
+    Args:
+      points: (N, 2) mm points in order; normals: (N, 2) or None; graspable: (N,) bool.
+      **kwargs: window, bucket, max_bucket of ``Boundary.from_points``.
+
+    Returns:
+      (the Boundary, a tuple of notes: one when the outline was cut).
+
+    Raises:
+      ValueError: the boundary is invalid for another reason (the library's message: too
+        many points for max_bucket ...), also once repaired; or it crosses itself and cannot
+        be repaired (the message of :data:`TANGLED`).
+    """
+    try:
+        return Boundary.from_points(points, normals=normals, graspable=graspable, **kwargs), ()
+    except ValueError:
+        pts = np.asarray(points, np.float64)
+        if len(pts) < 3 or np.any(np.all(pts == np.roll(pts, 1, axis=0), axis=1)) or self_crossing(pts) is None:
+            raise  # not a crossing (repeated points are the library's to name)
+    fix = largest_simple_loop(pts)
+    if fix is None:
+        raise ValueError(TANGLED.split(": ", 1)[1]) from None
+    keep = fix.keep  # (simple now: what the Boundary may still reject, e.g. its size, is the library's to say)
+    b = Boundary.from_points(pts[keep], normals=None if normals is None else np.asarray(normals)[keep],
+                             graspable=np.asarray(graspable, bool)[keep] & fix.graspable, **kwargs)
+    note = (f"the outline crossed itself where thin parts touch: cut there ({fix.cuts} cut{'s' * (fix.cuts > 1)}), "
+            f"kept the largest part ({len(keep)} of {len(pts)} points)")
+    return b, (note,)
 
 
 def _check_model(model: str) -> None:
@@ -164,12 +208,13 @@ def _subpixel_boundary(px, flag, index, mm_per_px, window, resample_mm, bucket, 
         length = float(np.sum(np.linalg.norm(np.diff(pixels_to_mm(edge, shape[0], mm_per_px), axis=0), axis=1)))
         samples = max(16, int(round(length / resample_mm)))
     try:
-        b = curve_boundary(edge, shape[0], mm_per_px, samples=samples, window=window, bucket=bucket,
-                           max_bucket=max_bucket, image_width=shape[1] if cut else None, resolution=resolution)
+        mm, normals, graspable = curve_samples(edge, shape[0], mm_per_px, samples=samples,
+                                               image_width=shape[1] if cut else None, resolution=resolution)
+        b, note = repaired_boundary(mm, normals, graspable, window=window, bucket=bucket, max_bucket=max_bucket)
     except ValueError as err:
         return FrameBoundary(index, "failed", f"invalid boundary: {err}", None, px, flag, shape, mm_per_px,
                              tuple(notes))
-    return FrameBoundary(index, "ok", "", b, px, flag, shape, mm_per_px, tuple(notes))
+    return FrameBoundary(index, "ok", "", b, px, flag, shape, mm_per_px, tuple(notes) + note)
 
 
 def frame_boundary(frame, *, index: int = 0, mm_per_px=1.0, window: int = DEFAULT_WINDOW, min_points: int = 16,
@@ -194,16 +239,16 @@ def frame_boundary(frame, *, index: int = 0, mm_per_px=1.0, window: int = DEFAUL
     """
     _check_model(model)
     mask, info, contour, gray = segment_with_contour(frame, params or SegmentParams(), where=f"frame {index}")
-    notes = ()
-    if info.found and len(info.areas) > 1:
-        notes = (f"{len(info.areas)} significant objects (areas {list(info.areas)} px); kept the largest",)
+    notes = info.notes
     if not info.found:
-        return FrameBoundary(index, "failed", info.reason, None, _NO_PIXELS, False, mask.shape, mm_per_px, notes)
+        return FrameBoundary(index, "failed", info.reason, None, _NO_PIXELS, False, mask.shape, mm_per_px, notes,
+                             info)
     traced = ccw_on_screen(contour[:, 0, :].astype(np.int32))
     grey = dict(gray=gray, edge_level=info.edge_level, dark=info.object == "dark") if model == "subpixel" else {}
-    return boundary_from_contour(traced, mask.shape, index=index, mm_per_px=mm_per_px, window=window,
-                                 min_points=min_points, resample_mm=resample_mm, bucket=bucket,
-                                 max_bucket=max_bucket, notes=notes, resolution=resolution, **grey)
+    fb = boundary_from_contour(traced, mask.shape, index=index, mm_per_px=mm_per_px, window=window,
+                               min_points=min_points, resample_mm=resample_mm, bucket=bucket,
+                               max_bucket=max_bucket, notes=notes, resolution=resolution, **grey)
+    return fb._replace(segment_info=info)
 
 
 def iter_boundaries(frames, *, mm_per_px=1.0, window: int = DEFAULT_WINDOW, min_points: int = 16,
@@ -272,7 +317,7 @@ def boundaries_from_frames(frames, *, mm_per_px=1.0, window: int = DEFAULT_WINDO
     results = list(iter_boundaries(frames, mm_per_px=mm_per_px, window=window,
                                    min_points=min_points, resample_mm=resample_mm,
                                    bucket=bucket, max_bucket=max_bucket, model=model, **segment_kwargs))
-    multi = [r.index for r in results if r.notes]
+    multi = [r.index for r in results if any("significant objects" in n for n in r.notes)]
     if multi:
         shown = ", ".join(map(str, multi[:10])) + (" ..." if len(multi) > 10 else "")
         warnings.warn(

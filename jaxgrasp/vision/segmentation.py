@@ -2,8 +2,10 @@
 
 Threshold (Otsu, fixed or adaptive), morphological clean-up, the largest 8-connected
 component with its holes filled, a check that it is not the background (which is what
-touches the frame's edge: the polarity, ``"auto"`` by default, is decided by it too), and
-a contrast check that rejects empty scenes.
+touches the frame's edge: the polarity, ``"auto"`` by default, is decided by it too), a
+contrast check that rejects empty scenes, and the checks that the region is an object
+(``objectness``: not most of the frame, not mostly the frame's edge, not a piece of a
+background of mixed brightness).
 """
 from __future__ import annotations
 
@@ -17,6 +19,8 @@ import numpy as np
 
 from .errors import VisionWarning
 from .frames import to_gray
+from .objectness import (MAX_BORDER_SHARE, MAX_EDGE_RUNS, MAX_FILL, MIN_EDGE_SHARE, RegionStats, edge_pixels,
+                         not_an_object, region_stats)
 
 __all__ = ["METHODS", "OBJECTS", "SegmentInfo", "SegmentParams", "segment", "segment_with_contour"]
 
@@ -39,6 +43,10 @@ class SegmentParams:
     offset: float = 5.0
     min_contrast: float = 20.0
     significant: float = 0.1
+    max_fill: float = MAX_FILL
+    max_border_share: float = MAX_BORDER_SHARE
+    min_edge_share: float = MIN_EDGE_SHARE
+    max_edge_runs: int = MAX_EDGE_RUNS
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -62,6 +70,11 @@ class SegmentParams:
             raise ValueError(f"min_contrast must be >= 0, got {self.min_contrast}")
         if not 0 < self.significant <= 1:
             raise ValueError(f"significant must lie in (0, 1], got {self.significant}")
+        for name in ("max_fill", "max_border_share", "min_edge_share"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)}")
+        if not isinstance(self.max_edge_runs, (int, np.integer)) or self.max_edge_runs < 0:
+            raise ValueError(f"max_edge_runs must be a non-negative integer, got {self.max_edge_runs!r}")
 
     @classmethod
     def from_kwargs(cls, kwargs: dict) -> SegmentParams:
@@ -92,6 +105,12 @@ class SegmentInfo(NamedTuple):
       edge_level: the grey level at the object's edge, where the sub-pixel outline is
         found (``subpixel.subpixel_edge``): the threshold, or for ``"adaptive"`` the mean
         of the object's and the background's mean grey; NaN when nothing was found.
+      edge_background: the share of the frame's edge pixels on the background's side of
+        the (Otsu or fixed) threshold: what ``"auto"`` decides the polarity by.
+      notes: remarks that are not failures: several significant objects (which was kept),
+        holes filled.
+      region: what the object checks measured of the region (``objectness.RegionStats``),
+        or None when they were not reached.
     """
 
     threshold: float
@@ -100,6 +119,9 @@ class SegmentInfo(NamedTuple):
     areas: tuple
     reason: str
     edge_level: float = float("nan")
+    edge_background: float = float("nan")
+    notes: tuple = ()
+    region: RegionStats | None = None
 
     @property
     def found(self) -> bool:
@@ -109,10 +131,6 @@ class SegmentInfo(NamedTuple):
 @functools.lru_cache(maxsize=32)
 def _disk(radius: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
-
-
-def _border_pixels(gray: np.ndarray) -> np.ndarray:
-    return np.concatenate([gray[0], gray[-1], gray[1:-1, 0], gray[1:-1, -1]])
 
 
 # the background is what touches the edge (auto's rule), so the polarity on over half of it is the background's
@@ -150,8 +168,8 @@ def _background_reason(region: np.ndarray, cleaned: np.ndarray, asked: str, pola
     h, w = region.shape
     if cv2.countNonZero(region) == h * w:
         return f"no object: the whole frame is foreground (wrong polarity or threshold? {_try_instead(asked, polarity)})"
-    share = float(np.mean(_border_pixels(cleaned) > 0))
-    if share > _MAX_EDGE_SHARE and _border_pixels(region).any():
+    share = float(np.mean(edge_pixels(cleaned) > 0))
+    if share > _MAX_EDGE_SHARE and edge_pixels(region).any():
         return (f"no object: the {polarity} region found is the background ({polarity} covers {share:.0%} of the "
                 f"frame's edge); {_try_instead(asked, polarity)}")
     return ""
@@ -182,8 +200,10 @@ def segment_with_contour(frame, params: SegmentParams, *, where: str = "frame"):
     else:
         t = float(cv2.threshold(gray, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)[0])
     polarity = p.object
+    light_edge = float(np.mean(edge_pixels(gray) > t))
     if p.object == "auto":  # the background touches the border: a light border, a dark object
-        polarity = "dark" if np.mean(_border_pixels(gray) > t) >= 0.5 else "light"
+        polarity = "dark" if light_edge >= 0.5 else "light"
+    edge_background = light_edge if polarity == "dark" else 1.0 - light_edge
     dark = polarity == "dark"
     if p.method == "adaptive":
         bs = p.block_size or max(3, (min(h, w) // 2) | 1)
@@ -195,9 +215,10 @@ def segment_with_contour(frame, params: SegmentParams, *, where: str = "frame"):
     else:  # dark object: gray <= t; light object: gray > t
         mask = cv2.threshold(gray, t, 255, cv2.THRESH_BINARY_INV if dark else cv2.THRESH_BINARY)[1]
 
-    def nothing(reason, areas=()):
+    def nothing(reason, areas=(), region=None):
         empty = np.zeros((h, w), np.uint8)
-        return empty, SegmentInfo(t, polarity, 0.0, tuple(areas), reason), None, gray
+        info = SegmentInfo(t, polarity, 0.0, tuple(areas), reason, edge_background=edge_background, region=region)
+        return empty, info, None, gray
 
     # ---- clean-up: open (drop specks), close (bridge gaps)
     if p.open_px:
@@ -240,14 +261,59 @@ def segment_with_contour(frame, params: SegmentParams, *, where: str = "frame"):
         return nothing(
             f"no object: contrast {contrast:.1f} grey levels < min_contrast {p.min_contrast:g} (a faint object, "
             "e.g. 16-bit microscopy scaled to 8 bits: lower it with --min-contrast, or min_contrast=)", sig)
+    # ---- is it an object? (not most of the frame, not mostly its edge, not a piece of the background)
+    stats = region_stats(filled, cleaned, best)
+    why = not_an_object(stats, polarity, max_fill=p.max_fill, max_border_share=p.max_border_share,
+                        min_edge_share=p.min_edge_share, max_edge_runs=p.max_edge_runs)
+    if why:
+        return nothing(why, sig, stats)
     edge = t if np.isfinite(t) else 0.5 * (inside + outside)
-    return mask, SegmentInfo(t, polarity, float(contrast), sig, "", float(edge)), best, gray
+    notes = _notes(sig, best, filled, cleaned, holes_filled=p.fill_holes)
+    return (mask, SegmentInfo(t, polarity, float(contrast), sig, "", float(edge), edge_background, notes, stats),
+            best, gray)
+
+
+#: Two objects whose areas differ by at most this fraction are "about equal": which one is
+#: kept is then no statement about the scene.
+_EQUAL_AREAS = 0.05
+#: A filled hole is noted from this fraction of the object's area (smaller ones are specks).
+_NOTED_HOLE = 0.01
+
+
+def _notes(areas: tuple, best: np.ndarray, filled: np.ndarray, cleaned: np.ndarray, *, holes_filled: bool) -> tuple:
+    """The remarks on a found object: several significant objects, holes filled.
+
+    Args:
+      areas: the significant components' areas, largest first.
+      best: the kept object's outer contour (OpenCV's (N, 1, 2)).
+      filled: the kept object, holes filled (uint8 0/255).
+      cleaned: every pixel of its polarity after the clean-up.
+      holes_filled: the object's holes were filled (``SegmentParams.fill_holes``).
+    """
+    notes = []
+    if len(areas) > 1:
+        col, row = (int(v) for v in best[0, 0])  # OpenCV starts a contour at its top-most, then left-most pixel
+        if areas[1] >= (1.0 - _EQUAL_AREAS) * areas[0]:
+            notes.append(f"{len(areas)} significant objects (areas {list(areas)} px); the two largest are about "
+                         f"equal, so the one kept (top at column {col}, row {row}) may not be the one meant: crop "
+                         "the frame to one object")
+        else:
+            notes.append(f"{len(areas)} significant objects (areas {list(areas)} px); kept the largest")
+    holes = cv2.bitwise_and(filled, cv2.bitwise_not(cleaned))
+    if holes_filled and cv2.countNonZero(holes):
+        n, _, st, _ = cv2.connectedComponentsWithStats(holes, connectivity=4)
+        sizes = sorted((int(a) for a in st[1:n, cv2.CC_STAT_AREA] if a >= _NOTED_HOLE * areas[0]), reverse=True)
+        if sizes:
+            what = f"a hole of {sizes[0]} px" if len(sizes) == 1 else f"{len(sizes)} holes ({sizes} px)"
+            notes.append(f"filled {what} in the object: only its outer outline is grasped")
+    return tuple(notes)
 
 
 def segment(frame, *, method: str = "otsu", threshold: float | None = None, object: str = "auto",
             open_px: int = 1, close_px: int = 1, fill_holes: bool = True, blur_px: int = 0,
             block_size: int | None = None, offset: float = 5.0, min_contrast: float = 20.0,
-            significant: float = 0.1, return_info: bool = False):
+            significant: float = 0.1, max_fill: float = MAX_FILL, max_border_share: float = MAX_BORDER_SHARE,
+            min_edge_share: float = MIN_EDGE_SHARE, max_edge_runs: int = MAX_EDGE_RUNS, return_info: bool = False):
     """Segment one grey frame into object (True) and background.
 
     Steps: optional Gaussian blur; threshold; morphological opening (removes specks
@@ -255,7 +321,8 @@ def segment(frame, *, method: str = "otsu", threshold: float | None = None, obje
     8-connected component (by the area inside its outer contour; a component lying in
     another's hole counts as part of it); hole filling; a check that it is not the
     background (the whole frame, or on the edge, most of which has its polarity); a
-    contrast check.
+    contrast check; the checks that it is an object (``objectness.not_an_object``: the
+    reason's kind is then ``"not an object"``).
 
     Args:
       frame: a grey or colour frame (see :func:`to_gray`).
@@ -280,6 +347,12 @@ def segment(frame, *, method: str = "otsu", threshold: float | None = None, obje
         thresholding sensor noise alone gives (docs/performance.md, "Vision front end").
       significant: a component with at least this fraction of the largest one's area is
         significant; when there are several, the largest is kept with a warning.
+      max_fill: the most of the frame the region may fill.
+      max_border_share: the most of the region's outline that may lie on the frame's edge.
+      min_edge_share, max_edge_runs: a region that touches the frame's edge must hold at
+        least ``min_edge_share`` of its polarity's pixels there when that polarity meets the
+        edge in more than ``max_edge_runs`` separate stretches (else it is a piece of a
+        background of mixed brightness). The defaults are measured (``objectness``).
       return_info: also return a :class:`SegmentInfo`.
 
     Returns:
@@ -300,11 +373,11 @@ def segment(frame, *, method: str = "otsu", threshold: float | None = None, obje
     """
     params = SegmentParams(method=method, threshold=threshold, object=object, open_px=open_px,
                            close_px=close_px, fill_holes=fill_holes, blur_px=blur_px, block_size=block_size,
-                           offset=offset, min_contrast=min_contrast, significant=significant)
+                           offset=offset, min_contrast=min_contrast, significant=significant, max_fill=max_fill,
+                           max_border_share=max_border_share, min_edge_share=min_edge_share,
+                           max_edge_runs=max_edge_runs)
     mask, info, _, _ = segment_with_contour(frame, params)
     if info.found and len(info.areas) > 1:
-        warnings.warn(
-            f"{len(info.areas)} significant objects (areas {list(info.areas)} px); kept the largest",
-            VisionWarning, stacklevel=2)
+        warnings.warn(info.notes[0], VisionWarning, stacklevel=2)
     out = mask.astype(bool)
     return (out, info) if return_info else out

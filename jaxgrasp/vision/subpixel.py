@@ -25,7 +25,7 @@ from .curve import DEFAULT_SPACING, fit_closed_curve, sample_curve
 from .resolution import DEFAULT_RESOLUTION, Resolution, resolved_points
 from .units import scale_xy
 
-__all__ = ["subpixel_edge", "sharpen_corners", "curve_boundary", "BOUNDARY_MODELS"]
+__all__ = ["subpixel_edge", "sharpen_corners", "curve_samples", "curve_boundary", "BOUNDARY_MODELS"]
 
 #: A sample that the corner restoration moved further than this (pixels) is not resolved.
 MOVED_PX = 0.1
@@ -192,6 +192,48 @@ def sharpen_corners(points: np.ndarray, normals: np.ndarray, spacing: float,
     return (points, normals) if flags is None else (points, normals, flags)
 
 
+def curve_samples(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spacing_px: float = DEFAULT_SPACING,
+                  samples: int | None = None, image_width: int | None = None,
+                  resolution: Resolution | None = DEFAULT_RESOLUTION) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The points, normals and graspable flags :func:`curve_boundary` makes its Boundary of
+    (the front end repairs an outline that crosses itself first: ``repair``). The
+    arguments are :func:`curve_boundary`'s.
+
+    Returns:
+      ((n, 2) points in mm (y up), (n, 2) inward normals, (n,) bool graspable).
+
+    Raises:
+      ValueError: too few points.
+    """
+    edge = np.asarray(edge_px, np.float64)
+    flipped = np.c_[edge[:, 0], -edge[:, 1]]  # y up: the pixel chain's screen CCW becomes CCW
+    curve = fit_closed_curve(flipped, spacing=spacing_px)
+    measured = len(edge)  # about a sample a pixel: the density the resolution test is judged at
+    n = int(samples or measured)
+    points, normals, _ = sample_curve(curve, n)
+    length = float(np.sum(np.linalg.norm(np.roll(points, -1, axis=0) - points, axis=1)))
+    # what the camera resolves is judged on the curve as measured: a restored corner's lines
+    # are a hypothesis (an acute tip's lines meet beyond the real tip), not a measurement; and
+    # at a pixel's density, whatever the samples' (a coarse resampling has no neighbour within r)
+    resolved = np.ones(n, bool)
+    if resolution is not None:
+        reference = (points, normals) if n == measured else sample_curve(curve, measured)[:2]
+        resolved = resolved_points(points, normals, resolution, reference=reference)
+    sharp, sharp_normals, source = sharpen_corners(points, normals, length / n, flags=np.arange(n))
+    if self_crossing(sharp) is None:  # a corner restored across a neighbour's would make it cross
+        resolved = resolved[source]
+        if resolution is not None:  # and a sample the restoration moved is where the lines say, not the image
+            resolved &= np.linalg.norm(sharp - points[source], axis=1) <= MOVED_PX
+        points, normals = sharp, sharp_normals
+    s = scale_xy(mm_per_px)
+    mm = np.c_[points[:, 0] * s[0], (points[:, 1] + image_height - 1) * s[1]]
+    scaled = normals / s  # a normal maps with the inverse scale (the same for square pixels)
+    graspable = resolved  # in pixels: what the camera resolves does not depend on the mm scale
+    if image_width is not None:  # (column, row) of the samples: row = -y of the flipped curve
+        graspable = graspable & ~on_border(np.c_[points[:, 0], -points[:, 1]], (image_height, image_width))
+    return mm, scaled, graspable
+
+
 def curve_boundary(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spacing_px: float = DEFAULT_SPACING,
                    samples: int | None = None, window: int = 3, bucket: int | None = None,
                    max_bucket: int = MAX_BUCKET, image_width: int | None = None,
@@ -221,31 +263,7 @@ def curve_boundary(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spa
     Raises:
       ValueError: too few points, or a boundary the Boundary rejects.
     """
-    edge = np.asarray(edge_px, np.float64)
-    flipped = np.c_[edge[:, 0], -edge[:, 1]]  # y up: the pixel chain's screen CCW becomes CCW
-    curve = fit_closed_curve(flipped, spacing=spacing_px)
-    measured = len(edge)  # about a sample a pixel: the density the resolution test is judged at
-    n = int(samples or measured)
-    points, normals, _ = sample_curve(curve, n)
-    length = float(np.sum(np.linalg.norm(np.roll(points, -1, axis=0) - points, axis=1)))
-    # what the camera resolves is judged on the curve as measured: a restored corner's lines
-    # are a hypothesis (an acute tip's lines meet beyond the real tip), not a measurement; and
-    # at a pixel's density, whatever the samples' (a coarse resampling has no neighbour within r)
-    resolved = np.ones(n, bool)
-    if resolution is not None:
-        reference = (points, normals) if n == measured else sample_curve(curve, measured)[:2]
-        resolved = resolved_points(points, normals, resolution, reference=reference)
-    sharp, sharp_normals, source = sharpen_corners(points, normals, length / n, flags=np.arange(n))
-    if self_crossing(sharp) is None:  # a corner restored across a neighbour's would make it cross
-        resolved = resolved[source]
-        if resolution is not None:  # and a sample the restoration moved is where the lines say, not the image
-            resolved &= np.linalg.norm(sharp - points[source], axis=1) <= MOVED_PX
-        points, normals = sharp, sharp_normals
-    s = scale_xy(mm_per_px)
-    mm = np.c_[points[:, 0] * s[0], (points[:, 1] + image_height - 1) * s[1]]
-    scaled = normals / s  # a normal maps with the inverse scale (the same for square pixels)
-    graspable = resolved  # in pixels: what the camera resolves does not depend on the mm scale
-    if image_width is not None:  # (column, row) of the samples: row = -y of the flipped curve
-        graspable = graspable & ~on_border(np.c_[points[:, 0], -points[:, 1]], (image_height, image_width))
-    return Boundary.from_points(mm, normals=scaled, graspable=graspable, window=window, bucket=bucket,
+    mm, normals, graspable = curve_samples(edge_px, image_height, mm_per_px, spacing_px=spacing_px, samples=samples,
+                                           image_width=image_width, resolution=resolution)
+    return Boundary.from_points(mm, normals=normals, graspable=graspable, window=window, bucket=bucket,
                                 max_bucket=max_bucket)
