@@ -5,7 +5,8 @@ block a resume; a run that recorded no settings is not resumed; ``--overwrite`` 
 afresh. The same for sweeps: the package version and the base config's content.
 
 One tracked run (the tiny GA of tests/helpers.py) is shared by the refusals: each refusal
-runs on a copy of it and stops before any tracking.
+runs on a copy of it and stops before any tracking. The tests that use it are slow (its
+compile); the refusals themselves take milliseconds.
 """
 from __future__ import annotations
 
@@ -75,6 +76,7 @@ CHANGED = [
 ]
 
 
+@pytest.mark.slow  # (the shared first run compiles the GA)
 @pytest.mark.parametrize("extra, field, then, now", CHANGED, ids=[c[1].split()[0] for c in CHANGED])
 def test_a_changed_setting_is_refused_on_resume(first, tmp_path, capsys, extra, field, then, now):
     folder, cfg, out = first
@@ -90,6 +92,7 @@ def test_a_changed_setting_is_refused_on_resume(first, tmp_path, capsys, extra, 
     assert _snapshot(out) == before  # nothing written, nothing deleted
 
 
+@pytest.mark.slow
 def test_the_config_file_content_and_the_package_version_are_checked(first, tmp_path, capsys, monkeypatch):
     folder, cfg, out = first
     out = _copy(out, tmp_path)
@@ -113,14 +116,17 @@ def test_the_config_file_content_and_the_package_version_are_checked(first, tmp_
     assert f"jaxgrasp (the jaxgrasp version) {jaxgrasp.__version__!r} then, '99.0.0' now" in err, err
 
 
+@pytest.mark.slow
 def test_settings_that_change_no_record_do_not_block_a_resume(first, tmp_path, capsys):
     folder, cfg, out = first
     out = _copy(out, tmp_path)
     jsonl = recording_dir(out) / "grasps.jsonl"
     kept = jsonl.read_text().splitlines(keepends=True)[:4]
     jsonl.write_text("".join(kept))  # frames 4 to 7 left: one chunk of 4, the program the first run compiled
+    moved = tmp_path / "moved.toml"
+    shutil.copy(cfg, moved)  # the same config file's content, elsewhere
     capsys.readouterr()
-    rc = cli.main(["track", str(folder), "--config", str(cfg), "--out", str(out), "--bucket", "128", "--resume",
+    rc = cli.main(["track", str(folder), "--config", str(moved), "--out", str(out), "--bucket", "128", "--resume",
                    "--chunk", "16", "--annotate-scale", "2", "--no-pngs", "--fps", "5", "--progress", "-q",
                    "--no-compile-cache"])
     assert rc == 0, capsys.readouterr().err
@@ -131,6 +137,7 @@ def test_settings_that_change_no_record_do_not_block_a_resume(first, tmp_path, c
     assert summary["frames"] == N_FRAMES and summary["frames_this_run"] == N_FRAMES - 4
 
 
+@pytest.mark.slow
 def test_settings_json_is_written_and_compared_field_by_field(first):
     _, cfg, out = first
     settings = json.loads((out / identity.SETTINGS_FILE).read_text())
@@ -140,6 +147,7 @@ def test_settings_json_is_written_and_compared_field_by_field(first):
     assert all(not isinstance(v, dict) or k == "refine" for k, v in settings.items())  # flat: one field a value
 
 
+@pytest.mark.slow
 def test_a_run_without_settings_is_refused_and_overwrite_starts_afresh(first, tmp_path, capsys):
     folder, cfg, out = first
     out = _copy(out, tmp_path)

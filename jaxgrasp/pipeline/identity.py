@@ -305,7 +305,8 @@ def check_settings(out: Path, settings: dict) -> None:
 
     Raises:
       ResumeError: a field differs (the message names each, with the option that sets it,
-        the value then and now), ``settings.json`` cannot be read, or DIR holds records of
+        the value then and now; the config's source alone may differ when its file's
+        content is the same), ``settings.json`` cannot be read, or DIR holds records of
         a run that recorded no settings (written before jaxgrasp recorded them: its
         settings cannot be checked, so it is not resumed).
     """
@@ -313,10 +314,9 @@ def check_settings(out: Path, settings: dict) -> None:
         return  # nothing to resume: the run starts afresh
     path = out / SETTINGS_FILE
     if not path.exists():
-        raise ResumeError(f"--resume: {out} holds a run without {SETTINGS_FILE} (written by a jaxgrasp before "
-                          f"{__version__}, or not by jaxgrasp track): its settings cannot be checked against these, "
-                          "so its records are not resumed. Start afresh with --overwrite (deletes its results), or "
-                          "track into another --out")
+        raise ResumeError(f"--resume: {out} holds a run without {SETTINGS_FILE} (written before jaxgrasp recorded "
+                          "a run's settings): they cannot be checked against these, so its records are not resumed. "
+                          "Start afresh with --overwrite (deletes its results), or track into another --out")
     try:
         before = json.loads(path.read_text(encoding="utf-8"))
         if not isinstance(before, dict):
@@ -324,6 +324,8 @@ def check_settings(out: Path, settings: dict) -> None:
     except (OSError, ValueError) as err:
         raise ResumeError(f"cannot read {path} ({err}): start afresh with --overwrite") from None
     differ = [k for k in (*settings, *(k for k in before if k not in settings)) if before.get(k) != settings.get(k)]
+    if before.get("config_sha256") is not None and before.get("config_sha256") == settings.get("config_sha256"):
+        differ = [k for k in differ if k != "config"]  # the same file's content elsewhere: the same records
     if differ:
         said = "; ".join(_setting_said(k, before, settings) for k in differ)
         raise ResumeError(f"--resume: {out} was tracked with other settings: {said}. Resume with the settings of "
