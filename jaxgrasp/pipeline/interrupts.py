@@ -178,7 +178,7 @@ class ExitGuard:
         if self.request.signum is None:
             self.request.signum = first
         name = signal.Signals(first).name
-        print(f"\n{name}: stopping (the finished records are kept; {name} again to stop at once)",
+        print(f"\n{name}: stopping (what is finished is kept; {name} again to stop at once)",
               file=sys.stderr, flush=True)
         deadline = time.monotonic() + self.grace
         while True:
