@@ -503,8 +503,8 @@ def _say_stopped(args, signum: int) -> None:
 def _stopped_line(args, signum: int) -> None:
     where = (f"the finished rows are in {Path(args.out) / 'rows.jsonl'}" if args.command == "sweep"
              else f"finished frames are in {args.out}")
-    print(f"\n{PROG}: stopped by {signal.Signals(signum).name}; {where} (continue with --resume)", file=sys.stderr,
-          flush=True)
+    again = "" if args.command == "demo" else " (continue with --resume)"  # (the demo has no --resume)
+    print(f"\n{PROG}: stopped by {signal.Signals(signum).name}; {where}{again}", file=sys.stderr, flush=True)
 
 
 def _say_stopped_early(signum: int) -> None:
