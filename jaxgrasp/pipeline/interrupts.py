@@ -214,10 +214,22 @@ class ExitGuard:
                     self._stop_now(sig)
         on_abandon = self.request._on_abandon
         if self._in_run and on_abandon is not None:
-            try:
-                on_abandon(signum)
-            except Exception as err:  # noqa: BLE001 (the records are on disk; --resume finishes the rest)
-                print(f"\nthe summary could not be written: {err}", file=sys.stderr, flush=True)
+            def finish():
+                try:
+                    on_abandon(signum)
+                except Exception as err:  # noqa: BLE001 (the records are on disk; --resume finishes the rest)
+                    print(f"\nthe summary could not be written: {err}", file=sys.stderr, flush=True)
+
+            # in its own thread, so that a second signal still stops at once if it hangs
+            finisher = threading.Thread(target=finish, name="jaxgrasp-interrupt-path", daemon=True)
+            finisher.start()
+            while finisher.is_alive():
+                sig = self._next_signal(_POLL)
+                if sig == 0:
+                    finisher.join()
+                    return
+                if sig:
+                    self._stop_now(sig)
         self._end(signum)
 
     def _stop_now(self, signum: int) -> None:
