@@ -14,7 +14,9 @@ The sequences that DO show a proper object:
 * ``demo``: the demo's video (``render_demo_frames``, written as the demo writes it and
   read back, compression included);
 * ``real_object``: the rendered shapes of ``experiments/real_object.py`` (20 polygons,
-  20 stars, 20 smooth shapes).
+  20 stars, 20 smooth shapes);
+* ``silhouettes``: MPEG-7's 1400 and Kimia-99's 99 silhouette images as published (white
+  on black, many cropped tightly: a disc inscribed in its frame fills 79% of it).
 
 On them every "not an object" is a false alarm. The swan JPEGs (854x480, real video) with
 ``object="auto"`` take the bright stone wall: every frame should be reported. A synthetic
@@ -102,6 +104,12 @@ def two_cut_off() -> list:
     return out
 
 
+def silhouette_sequences(data) -> dict:
+    return {f"{name} silhouettes": [vision.read_image(p) for p in
+                                    sorted(D.data_path(name, data_dir=data).glob(pattern), key=vision.natural_key)]
+            for name, pattern in (("mpeg7", "*.gif"), ("kimia99", "*.png"))}
+
+
 def swan_frames(data) -> list:
     return list(vision.load_frames(D.data_path("davis2016", "blackswan", "JPEGImages", data_dir=data)))
 
@@ -159,8 +167,10 @@ def main(argv=None) -> int:
         proper.update(ctc_sequences(args.data))
         proper.update(demo_sequence(Path(tmp)))
         proper.update(real_object_sequence())
+        proper.update(silhouette_sequences(args.data))
     # the camera-sized sequences (128x128 and under) through the whole front end too
-    rows = [run_sequence(name, frames, auto, boundaries=frames[0].size <= SMALL) for name, frames in proper.items()]
+    rows = [run_sequence(name, frames, auto, boundaries=frames[0].size <= SMALL and "silhouettes" not in name)
+            for name, frames in proper.items()]
     ctc_rows = [r for r in rows if r["sequence"].startswith("ctc ") and r["sequence"].endswith(" rendered")]
     shown = [r for r in rows if r not in ctc_rows]
     if ctc_rows:  # the 15 rendered tracks as one line in the table (each in the JSON)

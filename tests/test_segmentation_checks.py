@@ -60,18 +60,21 @@ def test_a_proper_object_passes_every_check():
     for mask in (disc(), disc(center=(10, 50), radius=30)):  # inside, and cut off by the left edge
         _, info = V.segment(camera(mask), return_info=True)
         assert info.found, info.reason
-        assert info.region.fill < 0.75 and info.region.border_share < 0.75 and info.region.edge_share == 1.0
+        assert info.region.fill < 0.9 and info.region.border_share < 0.75 and info.region.edge_share == 1.0
 
 
 def test_fill_check_fires_on_a_region_filling_the_frame():
     mask = np.zeros((100, 100), bool)
-    mask[5:95, 5:95] = True  # 81% of the frame, clear of its edge
+    mask[2:98, 2:98] = True  # 92% of the frame, clear of its edge
     _, info = V.segment(camera(mask), object="dark", return_info=True)
     assert not info.found and kind(info.reason) == NOT_AN_OBJECT
-    assert "fills 81% of the frame" in info.reason and "--object light" in info.reason
-    assert info.region.fill == pytest.approx(0.81, abs=0.01)
+    assert "fills 92% of the frame" in info.reason and "--object light" in info.reason
+    assert info.region.fill == pytest.approx(0.92, abs=0.01)
     # the same check let through with a higher threshold: it was the only one to fire
-    assert V.segment(camera(mask), object="dark", max_fill=0.9, return_info=True)[1].found
+    assert V.segment(camera(mask), object="dark", max_fill=0.95, return_info=True)[1].found
+    # a disc inscribed in its frame (MPEG-7's tightly cropped HCircle) fills 79%: an object
+    _, info = V.segment(camera(disc(radius=50), fg=220.0, bg=0.0), return_info=True)
+    assert info.found and 0.75 < info.region.fill < 0.8, info.reason
 
 
 def test_border_check_fires_on_a_region_whose_outline_is_mostly_the_frame_edge():

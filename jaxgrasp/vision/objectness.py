@@ -34,19 +34,22 @@ __all__ = ["AUTO_SURE", "MAX_BORDER_SHARE", "MAX_EDGE_RUNS", "MAX_FILL", "MIN_ED
 #: The kind (``summary.failure_kind``) of every reason these checks give.
 NOT_AN_OBJECT = "not an object"
 #: The most of a region's outline that may lie on the frame's edge (measured: at most 0.36
-#: on the proper sequences, a cell cut off by the frame; an object over a whole side and up
-#: two others has 0.65).
+#: on the proper sequences, a cell cut off by the frame, 0.47 on MPEG-7's silhouettes; an
+#: object over a whole side and up two others has 0.65).
 MAX_BORDER_SHARE = 0.75
-#: The most of the frame a region may fill (measured: at most 0.50 on the proper sequences).
-MAX_FILL = 0.75
+#: The most of the frame a region may fill (measured: at most 0.50 on the proper sequences,
+#: 0.82 on MPEG-7's tightly cropped silhouettes: a disc inscribed in its frame fills 0.785).
+MAX_FILL = 0.9
 #: The least share of its polarity's pixels on the frame's edge that a region touching the
 #: edge must hold itself, when that polarity is broken into more than MAX_EDGE_RUNS stretches
-#: there (measured: at least 0.98 on the proper sequences, at most 0.51 on the DAVIS swan
-#: JPEGs; 0.51 too for two objects cut off at opposite edges, which hold 2 stretches).
+#: there (measured: at least 0.98 on the proper sequences but for one MPEG-7 silhouette,
+#: 0.67 with 3 stretches; at most 0.51 on the DAVIS swan JPEGs, and 0.51 too for two
+#: objects cut off at opposite edges, which hold 2 stretches).
 MIN_EDGE_SHARE = 0.75
 #: The most separate stretches of a region's polarity along the frame's edge before a region
 #: holding under MIN_EDGE_SHARE of them is a piece of the background (measured: at most 8 on
-#: the proper sequences, a dancer's feet and hands, at least 21 on the DAVIS swan JPEGs).
+#: the proper sequences and silhouettes, a dancer's feet and hands, at least 21 on the DAVIS
+#: swan JPEGs).
 MAX_EDGE_RUNS = 14
 #: ``object="auto"`` calls its choice uncertain when less of the frame's edge than this is
 #: on the background's side of the threshold.
@@ -138,8 +141,8 @@ def not_an_object(stats: RegionStats, polarity: str, *, max_fill: float = MAX_FI
     Returns:
       A reason starting ``"not an object:"``, or "".
 
-    >>> not_an_object(RegionStats(0.1, 0.9, 1.0, True, 1), "dark")[:60]
-    'not an object: the dark region found fills 90% of the frame '
+    >>> not_an_object(RegionStats(0.1, 0.95, 1.0, True, 1), "dark")[:60]
+    'not an object: the dark region found fills 95% of the frame '
     >>> not_an_object(RegionStats(0.1, 0.2, 0.3, True, 2), "dark")  # two objects cut off by the frame
     ''
     """
