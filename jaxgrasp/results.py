@@ -218,8 +218,9 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
       closure: what the config's feasibility calls closure, for that reason
         (``"robust form closure"``, ``"form closure"`` for the exact test alone).
       objective: the config's objective (``GAConfig.objective``): with ``"epsilon"`` the
-        grasp's ``objective`` and ``value`` are epsilon, written to epsilon's decimals
-        (:data:`EPSILON_DECIMALS`), so that a record's ``objective`` equals its ``epsilon``.
+        grasp's ``value`` (and a feasible grasp's ``objective``) are its epsilon, written
+        from the one number to epsilon's decimals (:data:`EPSILON_DECIMALS`): the device
+        computes them apart and may differ in the last bit.
 
     Returns:
       A dict with :data:`RECORD_KEYS` then :data:`EXTRA_KEYS`.
@@ -239,8 +240,11 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
     """
     pts = np.asarray(grasp.points, np.float64)
     px = mm_to_pixels(pts, int(image_shape[0]), mm_per_px)
-    value_decimals = EPSILON_DECIMALS if objective == "epsilon" else None  # the paper's value: every digit
     feasible = bool(getattr(grasp, "feasible", int(grasp.violations) == 0))
+    value_decimals, value, total = None, grasp.value, grasp.objective  # the paper's value: every digit
+    if objective == "epsilon":  # one number: two device computations of it may differ in the last bit
+        value_decimals, value = EPSILON_DECIMALS, grasp.epsilon
+        total = value if feasible else grasp.objective
     record = {
         "frame": int(frame),
         "status": "ok" if feasible else "infeasible",
@@ -248,7 +252,7 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
         "contacts_px": _pairs(px, 3),
         "contacts_mm": _pairs(pts, 4),
         "normals": _pairs(grasp.normals, 5),
-        "objective": _f(grasp.objective, value_decimals),
+        "objective": _f(total, value_decimals),
         "feasible": feasible,
         "epsilon": _f(grasp.epsilon, EPSILON_DECIMALS),
         "form_closure": bool(grasp.form_closure),
@@ -257,7 +261,7 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
         "seconds": _f(seconds, 6),
         "indices": [int(i) for i in np.asarray(grasp.indices)],
         "points": None if points is None else int(points),
-        "value": _f(grasp.value, value_decimals),
+        "value": _f(value, value_decimals),
         "violations": int(grasp.violations),
         "robust_margin": _f(getattr(grasp, "robust_margin", grasp.epsilon), 7),
         "refined": bool(getattr(grasp, "refined", False)),

@@ -106,7 +106,9 @@ def result_fields(out: dict, n_quadruples, seconds: float, count: bool) -> dict:
     opened = np.asarray(out["n_opened_boxes"], np.int64)
     return dict(
         indices=np.asarray(out["indices"], np.int32),
-        objective=np.asarray(out["objective"], np.float32),
+        # a feasible optimum's objective is its value, to the bit (the program computes the two apart)
+        objective=np.where(violations == 0, np.asarray(out["value"], np.float32),
+                           np.asarray(out["objective"], np.float32)).astype(np.float32),
         value=np.asarray(out["value"], np.float32),
         violations=violations,
         feasible=violations == 0,
