@@ -100,6 +100,23 @@ def test_a_record_writes_epsilon_once():
     assert r["status"] == "infeasible" and r["objective"] < -1e19 and r["value"] == r["epsilon"]
 
 
+def test_a_proofs_feasible_objective_is_its_value():
+    """The proof computes objective and value apart (1 ulp off on a demo frame with epsilon);
+    the host result keeps one number for a feasible optimum, the penalty otherwise."""
+    from jaxgrasp.exact.result import result_fields
+
+    out = dict(indices=np.arange(4), objective=np.float32(0.2286929), value=np.float32(0.228693),
+               violations=np.int32(0), form_closure=True, epsilon=np.float32(0.228693),
+               robust_margin=np.float32(0.2), n_feasible=(1, 0), n_within=(1, 0), n_boxes=1, n_opened_boxes=1,
+               n_dense_boxes=0, n_exact_boxes=1, top_indices=np.arange(4)[None], top_fitness=np.float32([0.228693]),
+               closing_bound=np.float32(-np.inf), incumbent_best=np.float32(-np.inf), restarts=0)
+    assert out["objective"] != out["value"]
+    f = result_fields(out, 1, 0.0, True)
+    assert f["objective"] == f["value"] == np.float32(0.228693)
+    f = result_fields({**out, "violations": np.int32(1), "objective": np.float32(-1e20)}, 1, 0.0, True)
+    assert f["objective"] == np.float32(-1e20)
+
+
 @pytest.mark.slow
 def test_solve_solve_batch_and_refine(suite):
     batch = suite.boundaries()
