@@ -28,9 +28,11 @@ elsewhere by Ray (:data:`TASK_RETRIES` times); a lost head ends the run with
 from __future__ import annotations
 
 import ipaddress
+import logging
 import os
 import socket
 import threading
+import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
@@ -39,7 +41,7 @@ __all__ = ["CONNECT_SECONDS", "TASK_RETRIES", "RayUnavailable", "cpus_per_task_d
            "parse_address", "ray_map", "ray_session", "task_cpus"]
 
 #: How long joining a cluster may take before the run gives up (seconds).
-CONNECT_SECONDS = 15.0
+CONNECT_SECONDS = 10.0
 #: How often Ray runs a task again whose node was lost.
 TASK_RETRIES = 5
 #: How long a wait for a task lasts before the stop request and the head are looked at (seconds).
@@ -120,6 +122,13 @@ def _reason(err: BaseException) -> str:
         return (f"authentication: {first} (a cluster started with token authentication wants its token here: "
                 "RAY_AUTH_MODE=token and the token in ~/.ray/auth_token or RAY_AUTH_TOKEN)")
     return first
+
+
+class _NotMainThreadNote(logging.Filter):
+    """Drops Ray's note that it set no SIGTERM handler (on purpose: the run has its own)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "SIGTERM handler is not set" not in record.getMessage()
 
 
 def _import_ray():
@@ -203,8 +212,16 @@ class ray_session:
                 outcome["error"] = err
 
         thread = threading.Thread(target=init, name="ray-init", daemon=True)
-        thread.start()
-        thread.join(self.connect_seconds if self.address is not None else None)
+        quiet = _NotMainThreadNote()
+        logging.getLogger("ray._private.worker").addFilter(quiet)
+        try:
+            # (a thread also keeps Ray's own SIGTERM handler, sys.exit, off the run's)
+            deadline = time.monotonic() + (self.connect_seconds if self.address is not None else 1e9)
+            thread.start()
+            while thread.is_alive() and time.monotonic() < deadline:
+                thread.join(0.1)  # short joins: a signal's handler runs meanwhile
+        finally:
+            logging.getLogger("ray._private.worker").removeFilter(quiet)
         if thread.is_alive():
             raise RayUnavailable(f"cannot join {where}: no answer from Ray within {self.connect_seconds:g} s "
                                  "(is it the port of a Ray head's GCS? `ray status --address ADDRESS` checks)")

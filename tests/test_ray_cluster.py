@@ -48,8 +48,9 @@ def cluster():
 
 
 def _kill_a_worker_when(cluster, ready) -> threading.Thread:
-    """A thread that, once ``ready()`` holds, SIGKILLs a worker node (no grace) and adds a
-    fresh one: the run is then mid-way, with tasks on the lost node."""
+    """A thread that, once ``ready()`` holds, SIGKILLs a worker node (no grace): the run is
+    then mid-way, with tasks on the lost node. (No node replaces it: a node's start sets
+    signal handlers, which only the main thread may.)"""
 
     def watch():
         deadline = time.time() + 300
@@ -57,7 +58,6 @@ def _kill_a_worker_when(cluster, ready) -> threading.Thread:
             time.sleep(0.05)
         node = cluster.workers.pop(0)
         cluster.remove_node(node, allow_graceful=False)
-        cluster.workers.append(cluster.add_node(wait=False, **_NODE))
         watch.killed = True
 
     watch.killed = False
@@ -71,9 +71,15 @@ def _lines(path: Path) -> list[dict]:
     return [json.loads(x) for x in path.read_text().splitlines() if x.strip()] if path.exists() else []
 
 
+#: The tiny sweep with chunks of a few seconds: a kill after the first lands mid-run.
+LONGER_SWEEP = TINY_SWEEP.replace("max_generations = 60\nstall_generations = 20",
+                                  "max_generations = 1500\nstall_generations = 1500")
+assert LONGER_SWEEP != TINY_SWEEP
+
+
 def test_a_sweep_loses_a_worker_node_mid_run_and_writes_the_rows_of_a_local_run(cluster, tmp_path):
     path = tmp_path / "sweep.toml"
-    path.write_text(TINY_SWEEP)
+    path.write_text(LONGER_SWEEP)
     local, on_ray = tmp_path / "local", tmp_path / "ray"
     assert cli.main(["sweep", str(path), "--out", str(local), "-q", "--chunk", "4"]) == 0
     killer = _kill_a_worker_when(cluster, lambda: len(_lines(on_ray / "chunks.jsonl")) >= 1)

@@ -9,8 +9,9 @@ write DIR themselves, in the driver's working folder (relative paths mean what t
 the driver): on a cluster both must be on a filesystem every machine sees. The records are
 those of a local run of each recording alone, and of a local run of them all (a recording's
 random numbers do not depend on the recordings batched with it: ``tracker.ChunkTracker``).
-A node lost mid-run loses its task, which Ray runs again elsewhere (the records it wrote
-are resumed from); a lost head stops the run with the summary of what finished.
+A node lost mid-run loses its task, which Ray runs again elsewhere, from the recording's
+first frame (the lost attempt's records are cleared: the records are those of a run without
+the fault); a lost head stops the run with the summary of what finished.
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ from ..results import records_by_frame, summarize, write_summary
 from ..vision import Recording
 from .interrupts import Interrupted, stop_on_signals
 from .options import TrackOptions
+from .recording import clear_outputs
 from .run import prepare_run, run_tracking, summary_over
 
 __all__ = ["run_tracking_on_ray", "track_one"]
@@ -52,7 +54,10 @@ def track_one(item: tuple[Recording, Path], opts: TrackOptions) -> dict:
     except OSError:
         raise RayUnavailable(f"the driver's working folder {cwd} is not on this node: on a cluster, the inputs and "
                              "DIR must be on a filesystem every machine sees") from None
-    opts = dataclasses.replace(opts, resume=True, overwrite=False) if (folder / "grasps.jsonl").exists() else opts  # a retried task
+    if not opts.resume and (folder / "grasps.jsonl").exists():
+        # Ray runs again a task whose node was lost: start the recording afresh (a resumed
+        # recording's warm start is not bit-identical to an uninterrupted one's)
+        clear_outputs(folder)
     summary = run_tracking([recording], folder.parent, opts, folders=[folder], overall=False)
     summary["node"] = ray.get_runtime_context().get_node_id()[:12]
     return summary
