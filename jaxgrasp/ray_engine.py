@@ -197,8 +197,18 @@ class ray_session:
         return ray
 
     def _init_within(self, ray, kwargs: dict, where: str) -> None:
-        """``ray.init`` in a helper thread, given :attr:`connect_seconds` (Ray's own
-        retries last minutes)."""
+        """``ray.init`` of a cluster in a helper thread, given :attr:`connect_seconds` (Ray's
+        own retries last minutes); a local instance's in this thread (started from another
+        thread, its services die within a minute)."""
+        if self.address is None:
+            try:
+                with warnings.catch_warnings():
+                    # JAX warns at every fork; Ray forks only to exec its own processes
+                    warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning)
+                    self._init(ray, kwargs)
+            except (ConnectionError, RuntimeError, ValueError) as err:
+                raise RayUnavailable(f"cannot start {where}: {_reason(err)}") from None
+            return
         outcome: dict = {}
 
         def init():
@@ -216,7 +226,7 @@ class ray_session:
         logging.getLogger("ray._private.worker").addFilter(quiet)
         try:
             # (a thread also keeps Ray's own SIGTERM handler, sys.exit, off the run's)
-            deadline = time.monotonic() + (self.connect_seconds if self.address is not None else 1e9)
+            deadline = time.monotonic() + self.connect_seconds
             thread.start()
             while thread.is_alive() and time.monotonic() < deadline:
                 thread.join(0.1)  # short joins: a signal's handler runs meanwhile
