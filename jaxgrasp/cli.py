@@ -111,15 +111,21 @@ def _config(spec: str) -> LoadedConfig:
         raise CLIError(str(err)) from None
 
 
+def _kept(args) -> bool:
+    """Whether DIR holds a finished record (or a sweep's row)."""
+    out = Path(args.out)
+    rows = [out / "rows.jsonl"] if args.command == "sweep" else [*out.glob("*/grasps.jsonl"), out / "grasps.jsonl"]
+    with contextlib.suppress(OSError):
+        return any(p.is_file() and p.stat().st_size > 0 for p in rows)
+    return False
+
+
 def _kept_note(args) -> str:
     """What an output error leaves: the finished records (or a sweep's rows) in DIR, to
     continue with --resume, or nothing (the error came before the first was written)."""
-    out = Path(args.out)
-    rows = [out / "rows.jsonl"] if args.command == "sweep" else [*out.glob("*/grasps.jsonl"), out / "grasps.jsonl"]
     what = "rows" if args.command == "sweep" else "records"
-    with contextlib.suppress(OSError):
-        if any(p.is_file() and p.stat().st_size > 0 for p in rows):
-            return f"; the finished {what} are kept in {out} (continue with --resume)"
+    if _kept(args):
+        return f"; the finished {what} are kept in {args.out} (continue with --resume)"
     return f"; no {what[:-1]} was written"
 
 
@@ -501,9 +507,12 @@ def _say_stopped(args, signum: int) -> None:
 
 
 def _stopped_line(args, signum: int) -> None:
-    where = (f"the finished rows are in {Path(args.out) / 'rows.jsonl'}" if args.command == "sweep"
-             else f"finished frames are in {args.out}")
-    again = "" if args.command == "demo" else " (continue with --resume)"  # (the demo has no --resume)
+    if not _kept(args):
+        where, again = f"no {'row' if args.command == 'sweep' else 'record'} was written", ""
+    else:
+        where = (f"the finished rows are in {Path(args.out) / 'rows.jsonl'}" if args.command == "sweep"
+                 else f"finished frames are in {args.out}")
+        again = "" if args.command == "demo" else " (continue with --resume)"  # (the demo has no --resume)
     print(f"\n{PROG}: stopped by {signal.Signals(signum).name}; {where}{again}", file=sys.stderr, flush=True)
 
 

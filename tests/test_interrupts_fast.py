@@ -205,3 +205,22 @@ def test_sigint_in_the_first_compile_then_resume_then_sigterm(tmp_path):
     assert latency < BOUND_S, f"SIGTERM while tracking: {latency:.2f} s to exit"
     summary = json.loads((tmp_path / "out2" / "summary.json").read_text())
     assert summary["signal"] == "SIGTERM" and summary["frames"] == len(_frames(tmp_path / "out2" / video.stem))
+
+
+_SIGNAL_IN_AN_IMPORT = """
+import os, signal, sys, time
+from jaxgrasp.pipeline.interrupts import exit_guard
+with exit_guard(lambda s: print('farewell', s, file=sys.stderr, flush=True)):
+    os.kill(os.getpid(), signal.SIGINT)
+    import jax.numpy  # what the command imports lazily: the signal must not turn into an ImportError
+    time.sleep(10)
+print('unreachable')
+"""
+
+
+def test_a_signal_outside_a_run_ends_the_command_through_the_guard_even_in_an_import():
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", _SIGNAL_IN_AN_IMPORT], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 130, out.stderr
+    assert "farewell 2" in out.stderr and "Traceback" not in out.stderr, out.stderr
+    assert "unreachable" not in out.stdout and time.perf_counter() - t0 < 10

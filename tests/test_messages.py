@@ -98,3 +98,21 @@ def test_a_missing_masks_path_names_the_sweep_file_and_the_key(tmp_path, capsys)
     sweep.write_text('[[shapes]]\nsource = "masks"\npath = "masks_folder"\n')
     assert cli.main(["sweep", str(sweep), "--out", str(tmp_path / "out"), "-q"]) == 2
     assert f"{sweep}: [[shapes]] #1 path: no such file or folder: 'masks_folder'" in capsys.readouterr().err
+
+
+def test_overwrite_keeps_folders_that_are_not_a_recordings(tmp_path):
+    """Only a recording's folder (its input.json) goes with --overwrite: a sweep or another
+    run kept inside DIR keeps its summary."""
+    from jaxgrasp.pipeline import TrackOptions
+    from jaxgrasp.pipeline.run import prepare_run
+
+    out = tmp_path / "runs"
+    for name, files in (("sweep1", ("summary.json", "rows.jsonl")), ("old", ("summary.json", "settings.json")),
+                        ("rec", ("input.json", "grasps.jsonl", "summary.json"))):
+        (out / name).mkdir(parents=True)
+        for f in files:
+            (out / name / f).write_text("{}\n")
+    prepare_run([], out, TrackOptions(overwrite=True))
+    assert sorted(p.name for p in (out / "sweep1").iterdir()) == ["rows.jsonl", "summary.json"]
+    assert sorted(p.name for p in (out / "old").iterdir()) == ["settings.json", "summary.json"]
+    assert not (out / "rec").exists()

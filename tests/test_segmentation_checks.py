@@ -249,6 +249,19 @@ def test_a_contour_that_crosses_itself_gives_a_repaired_frame_boundary():
     assert self_crossing(np.asarray(fb.boundary.points)[:int(fb.boundary.count)]) is None
 
 
+def test_a_repaired_outline_is_held_to_min_points():
+    pts = curl()
+    kept = len(largest_simple_loop(pts).keep)
+    b, _ = repaired_boundary(pts, None, np.ones(len(pts), bool), window=3, min_points=kept)
+    assert int(b.count) == kept
+    with pytest.raises(ValueError, match="too small"):
+        repaired_boundary(pts, None, np.ones(len(pts), bool), window=3, min_points=kept + 1)
+    px = curl(loop=8.0)
+    px = np.c_[px[:, 0], 99.0 - px[:, 1]]
+    fb = V.boundary_from_contour(px, (100, 100), min_points=len(px))  # the contour passes, its repaired part not
+    assert not fb.ok and "too small" in fb.reason and "Pass the points" not in fb.reason
+
+
 # =================================================================== real data
 def test_the_swan_jpegs_with_auto_are_not_an_object():
     folder = needs("davis2016", "blackswan", "JPEGImages")

@@ -45,17 +45,16 @@ def test_import_jaxgrasp_and_the_interrupt_guard_are_light():
 
 
 def test_the_parser_offers_the_library_s_choices():
-    """The light module holds the one definition: the library's names are the same objects."""
-    from jaxgrasp import boundary, certified, choices
+    """The parser's choices are what the library accepts (the objectives it has kernels for,
+    the defaults its functions take)."""
+    import inspect
+
+    from jaxgrasp import boundary, certified, objective
     from jaxgrasp.ga import config
     from jaxgrasp.vision import subpixel
 
-    assert boundary.BUCKET_MULTIPLE is choices.BUCKET_MULTIPLE and boundary.MAX_BUCKET is choices.MAX_BUCKET
-    assert boundary.DEFAULT_WINDOW is choices.DEFAULT_WINDOW
-    assert config.OBJECTIVES is choices.OBJECTIVES and config.MAX_SLIDE_TOLERANCE_MM is choices.MAX_SLIDE_TOLERANCE_MM
-    assert config.DEFAULT_SLIDE_TOLERANCE_PX is choices.DEFAULT_SLIDE_TOLERANCE_PX
-    assert certified.SOLVERS is choices.SOLVERS and certified.AUTO_MAX_POINTS is choices.AUTO_MAX_POINTS
-    assert subpixel.BOUNDARY_MODELS is choices.BOUNDARY_MODELS
+    assert set(config.OBJECTIVES) == set(objective.OBJECTIVE_VALUES)
+    assert inspect.signature(boundary.Boundary.from_points).parameters["window"].default == boundary.DEFAULT_WINDOW
     from jaxgrasp.cli import build_parser
 
     track = build_parser().subcommands["track"]

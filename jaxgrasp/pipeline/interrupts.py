@@ -122,26 +122,27 @@ class ExitGuard:
         self._in_run = False
         self._ended_run = False  # a run block closed after the signal: its own path is ending the process
         self._ending = threading.Lock()  # whoever holds it prints the last line and ends the process
-        self._raised = False
         self._read_fd = self._write_fd = -1
         self._pending: list[int] = []  # signals read from the wakeup pipe, not yet acted on
 
     # ---------------------------------------------------------------- main thread
     def handle(self, signum, _frame) -> None:
-        """The Python-level handler (main thread, between bytecodes). In a run: the flag
-        (the watcher counts and reports signals); outside one: :class:`Interrupted` at
-        once, as Python's own SIGINT would (now SIGTERM too)."""
+        """The Python-level handler (main thread, between bytecodes): the flag only, in a
+        run or not; the watcher counts and reports signals and, outside a run, ends the
+        process after the grace period (raised here, :class:`Interrupted` could land inside
+        a lazy import and come out as an ImportError)."""
         if self.request.signum is None:
             self.request.signum = int(signum)
-        if not self._in_run and not self._raised:
-            self._raised = True
-            raise Interrupted(self.request.signum)
 
     @contextlib.contextmanager
     def run(self) -> Iterator[StopRequest]:
         """A run's block: it holds the outputs except in :meth:`StopRequest.abandonable` work."""
-        if self._in_run:  # (a nested block: the outer run's interrupt path stands)
-            yield self.request
+        if self._in_run:  # (a nested block: the outer run's interrupt path stands once it ends)
+            outer = self.request._on_abandon
+            try:
+                yield self.request
+            finally:
+                self.request._on_abandon = outer
             return
         lock = self.request._outputs
         lock.acquire()

@@ -14,7 +14,7 @@ from ..progress import ProgressBar
 from ..regrasp import TrackConfig
 from ..results import OutputError, write_summary
 from ..vision import Recording, SegmentParams, scale_xy
-from .identity import (RUN_FILES, check_fresh, check_not_flat, check_settings, holds_flat_run, resume_folders,
+from .identity import (IDENTITY_FILE, check_fresh, check_not_flat, check_settings, holds_flat_run, resume_folders,
                        run_settings, write_settings)
 from .interrupts import Interrupted, stop_on_signals
 from .options import PipelineWarning, TrackOptions
@@ -48,7 +48,7 @@ def _clear_other_recordings(out_dir: Path, folders: list[Path]) -> None:
     run's (the user's) is kept, with a warning."""
     keep = {f.name for f in folders}
     for folder in sorted(p for p in out_dir.iterdir() if p.is_dir() and p.name not in keep):
-        if not any((folder / name).exists() for name in RUN_FILES):
+        if not (folder / IDENTITY_FILE).exists():  # a recording's folder (a sweep's or a run's DIR has none)
             continue
         clear_outputs(folder)
         try:

@@ -135,7 +135,7 @@ def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=
         return failed(f"boundary too small: {len(px)} contour pixels < min_points {min_points}")
     if gray is not None:
         return _subpixel_boundary(px, flag, index, mm_per_px, window, resample_mm, bucket, max_bucket, notes, gray,
-                                  edge_level, dark, resolution)
+                                  edge_level, dark, resolution, min_points)
     pts = pixels_to_mm(px, h, mm_per_px)
     graspable = ~contours.on_border(px, (h, w))  # the frame's edge is not the object's boundary
     if resample_mm is not None:
@@ -144,7 +144,8 @@ def boundary_from_contour(contour_px, image_shape, *, index: int = 0, mm_per_px=
         except ValueError as err:
             return failed(f"cannot resample the boundary: {err}")
     try:
-        b, note = repaired_boundary(pts, None, graspable, window=window, bucket=bucket, max_bucket=max_bucket)
+        b, note = repaired_boundary(pts, None, graspable, min_points=min_points * len(pts) / len(px), window=window,
+                                    bucket=bucket, max_bucket=max_bucket)
     except ValueError as err:
         return failed(f"invalid boundary: {err}")
     return FrameBoundary(index, "ok", "", b, px, flag, (h, w), mm_per_px, tuple(notes) + note)
@@ -157,12 +158,14 @@ TANGLED = ("invalid boundary: the object's outline crosses itself where thin par
            "plainer background)")
 
 
-def repaired_boundary(points, normals, graspable, **kwargs) -> tuple[Boundary, tuple]:
+def repaired_boundary(points, normals, graspable, *, min_points: float = 0, **kwargs) -> tuple[Boundary, tuple]:
     """``Boundary.from_points`` of an outline the front end traced or fitted, repaired
     (``repair.largest_simple_loop``) when it crosses or touches itself.
 
     Args:
       points: (N, 2) mm points in order; normals: (N, 2) or None; graspable: (N,) bool.
+      min_points: the fewest of these points a repaired outline may keep (the caller's
+        ``min_points`` of contour pixels, as a share of the outline).
       **kwargs: window, bucket, max_bucket of ``Boundary.from_points``.
 
     Returns:
@@ -183,6 +186,9 @@ def repaired_boundary(points, normals, graspable, **kwargs) -> tuple[Boundary, t
     if fix is None:
         raise ValueError(TANGLED.split(": ", 1)[1]) from None
     keep = fix.keep  # (simple now: what the Boundary may still reject, e.g. its size, is the library's to say)
+    if len(keep) < min_points:  # (the contour passed min_points; what is left of it must too)
+        raise ValueError(f"the outline crosses itself where thin parts touch, and the largest part left once cut "
+                         f"there is too small ({len(keep)} of {len(pts)} points, fewer than min_points allows)")
     b = Boundary.from_points(pts[keep], normals=None if normals is None else np.asarray(normals)[keep],
                              graspable=np.asarray(graspable, bool)[keep] & fix.graspable, **kwargs)
     note = (f"the outline crossed itself where thin parts touch: cut there ({fix.cuts} cut{'s' * (fix.cuts > 1)}), "
@@ -196,7 +202,7 @@ def _check_model(model: str) -> None:
 
 
 def _subpixel_boundary(px, flag, index, mm_per_px, window, resample_mm, bucket, max_bucket, notes, gray,
-                       edge_level, dark, resolution) -> FrameBoundary:
+                       edge_level, dark, resolution, min_points) -> FrameBoundary:
     """The ``subpixel`` model of a contour (``boundary_from_contour``)."""
     shape = tuple(gray.shape[:2])
     # a contour that reaches the frame's edge was cut there: its curve's points in the edge
@@ -210,7 +216,8 @@ def _subpixel_boundary(px, flag, index, mm_per_px, window, resample_mm, bucket, 
     try:
         mm, normals, graspable = curve_samples(edge, shape[0], mm_per_px, samples=samples,
                                                image_width=shape[1] if cut else None, resolution=resolution)
-        b, note = repaired_boundary(mm, normals, graspable, window=window, bucket=bucket, max_bucket=max_bucket)
+        b, note = repaired_boundary(mm, normals, graspable, min_points=min_points * len(mm) / len(px), window=window,
+                                    bucket=bucket, max_bucket=max_bucket)
     except ValueError as err:
         return FrameBoundary(index, "failed", f"invalid boundary: {err}", None, px, flag, shape, mm_per_px,
                              tuple(notes))

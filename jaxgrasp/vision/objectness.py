@@ -29,7 +29,7 @@ import numpy as np
 from .errors import VisionWarning
 
 __all__ = ["AUTO_SURE", "MAX_BORDER_SHARE", "MAX_EDGE_RUNS", "MAX_FILL", "MIN_EDGE_SHARE", "NOT_AN_OBJECT", "PolarityWatch",
-           "RegionStats", "edge_pixels", "explain_auto", "not_an_object", "region_stats"]
+           "RegionStats", "edge_ring", "explain_auto", "not_an_object", "region_stats"]
 
 #: The kind (``summary.failure_kind``) of every reason these checks give.
 NOT_AN_OBJECT = "not an object"
@@ -66,16 +66,6 @@ def edge_ring(image: np.ndarray) -> np.ndarray:
     if image.shape[0] < 2 or image.shape[1] < 2:
         return image.reshape(-1)
     return np.concatenate([image[0, :], image[1:, -1], image[-1, -2::-1], image[-2:0:-1, 0]])
-
-
-def edge_pixels(image: np.ndarray) -> np.ndarray:
-    """The pixels of the frame's outermost ring, each once (top row, bottom row, then the
-    columns' inner pixels).
-
-    >>> edge_pixels(np.arange(9).reshape(3, 3)).tolist()
-    [0, 1, 2, 6, 7, 8, 3, 5]
-    """
-    return np.concatenate([image[0], image[-1], image[1:-1, 0], image[1:-1, -1]])
 
 
 class RegionStats(NamedTuple):
@@ -115,7 +105,7 @@ def region_stats(region: np.ndarray, polarity_pixels: np.ndarray, outline_px: np
     on_edge = (col == 0) | (row == 0) | (col == w - 1) | (row == h - 1)
     border_share = float(np.mean(on_edge)) if len(px) else 0.0
     fill = cv2.countNonZero(region) / float(h * w)
-    mine, theirs = edge_pixels(region) > 0, edge_pixels(polarity_pixels) > 0
+    mine, theirs = edge_ring(region) > 0, edge_ring(polarity_pixels) > 0
     touches = bool(mine.any())
     edge_share = float(np.sum(mine & theirs) / np.sum(theirs)) if touches and theirs.any() else 1.0
     ring = edge_ring(polarity_pixels) > 0

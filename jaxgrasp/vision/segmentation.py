@@ -19,7 +19,7 @@ import numpy as np
 
 from .errors import VisionWarning
 from .frames import to_gray
-from .objectness import (MAX_BORDER_SHARE, MAX_EDGE_RUNS, MAX_FILL, MIN_EDGE_SHARE, RegionStats, edge_pixels,
+from .objectness import (MAX_BORDER_SHARE, MAX_EDGE_RUNS, MAX_FILL, MIN_EDGE_SHARE, RegionStats, edge_ring,
                          not_an_object, region_stats)
 
 __all__ = ["METHODS", "OBJECTS", "SegmentInfo", "SegmentParams", "segment", "segment_with_contour"]
@@ -168,8 +168,8 @@ def _background_reason(region: np.ndarray, cleaned: np.ndarray, asked: str, pola
     h, w = region.shape
     if cv2.countNonZero(region) == h * w:
         return f"no object: the whole frame is foreground (wrong polarity or threshold? {_try_instead(asked, polarity)})"
-    share = float(np.mean(edge_pixels(cleaned) > 0))
-    if share > _MAX_EDGE_SHARE and edge_pixels(region).any():
+    share = float(np.mean(edge_ring(cleaned) > 0))
+    if share > _MAX_EDGE_SHARE and edge_ring(region).any():
         return (f"no object: the {polarity} region found is the background ({polarity} covers {share:.0%} of the "
                 f"frame's edge); {_try_instead(asked, polarity)}")
     return ""
@@ -200,7 +200,7 @@ def segment_with_contour(frame, params: SegmentParams, *, where: str = "frame"):
     else:
         t = float(cv2.threshold(gray, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)[0])
     polarity = p.object
-    light_edge = float(np.mean(edge_pixels(gray) > t))
+    light_edge = float(np.mean(edge_ring(gray) > t))
     if p.object == "auto":  # the background touches the border: a light border, a dark object
         polarity = "dark" if light_edge >= 0.5 else "light"
     edge_background = light_edge if polarity == "dark" else 1.0 - light_edge
