@@ -121,6 +121,54 @@ def test_a_chunk_is_cut_into_pieces_for_the_cluster_and_put_together_again():
     assert merged.stats["nodes"] == ["a"] * 4
 
 
+class _Points:
+    """What ``OptimumCache.compute`` reads of a ``ShapeSet`` itself: the points of a shape."""
+
+    def points(self, sid):
+        return 10
+
+
+def test_optima_are_written_as_a_backend_gives_them_back_and_a_stop_keeps_them(tmp_path):
+    from jaxgrasp.pipeline import Interrupted
+    from jaxgrasp.sweep.optimum import OptimumCache
+    from jaxgrasp.sweep.table import iter_lines
+
+    key = ("paper", 0.0, 0.0, 0.0)
+    rec = lambda s: {"shape": s, "key": list(key), "optimum": float(len(s)), "feasible": True}  # noqa: E731
+    asked, closed = [], []
+
+    def map_optima(todo, shapes):  # a backend's: a task of two (in any order), then one each
+        asked.extend(todo)
+        try:
+            yield [rec(s) for s, _ in reversed(todo[:2])]
+            for s, _ in todo[2:]:
+                yield [rec(s)]
+        finally:
+            closed.append(True)
+
+    checks = iter([None, None, Interrupted()])
+
+    def check():
+        err = next(checks)
+        if err is not None:
+            raise err
+
+    cache = OptimumCache(tmp_path / "optima.jsonl")
+    with pytest.raises(Interrupted):
+        cache.compute(_Points(), [(s, key) for s in ("a", "b", "ccc", "dddd")], 100, check=check, quiet=True,
+                      map_optima=map_optima)
+    assert asked == [(s, key) for s in ("a", "b", "ccc", "dddd")] and closed == [True]  # cancelled when stopped
+    again = OptimumCache(tmp_path / "optima.jsonl")  # a resumed sweep
+    assert {s: again.optimum(s, key) for s in ("a", "b", "ccc", "dddd")} == {"a": 1.0, "b": 1.0, "ccc": 3.0,
+                                                                              "dddd": None}
+    asked.clear()
+    checks = iter([None] * 3)
+    assert again.compute(_Points(), [(s, key) for s in ("a", "dddd")], 100, check=check, quiet=True,
+                         map_optima=map_optima) == 1
+    assert asked == [("dddd", key)] and again.optimum("dddd", key) == 4.0  # only the missing one
+    assert [r["shape"] for r in iter_lines(tmp_path / "optima.jsonl")] == ["b", "a", "ccc", "dddd"]
+
+
 def _listening() -> set[tuple[str, int]]:
     """(address, port) of every listening TCP socket of the machine (/proc/net/tcp{,6})."""
     found = set()
@@ -215,11 +263,57 @@ def test_sweep_on_ray_writes_the_rows_of_a_local_sweep(ray_instance, tmp_path):
                 for r in iter_lines(out / "rows.jsonl")}
 
     assert cli.main(["sweep", str(path), "--out", str(tmp_path / "local"), "-q", "--chunk", "8"]) == 0
-    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "ray"), "-q", "--chunk", "10", "--ray"]) == 0
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "ray"), "-q", "--ray"]) == 0
     local, on_ray = rows(tmp_path / "local"), rows(tmp_path / "ray")
     assert len(local) == 4 * 6 * 2 and on_ray == local
     backends = {json.loads(line)["backend"] for line in (tmp_path / "ray" / "chunks.jsonl").read_text().splitlines()}
     assert backends == {"ray"}
+
+
+#: The tiny sweep with the gap, one configuration and seed: 6 shapes' exhaustive optima (one
+#: feasibility setting: two Ray tasks on the 2-CPU instance), 6 rows.
+GAP_SWEEP = (TINY_SWEEP.replace("gap = false", "gap = true").replace("seeds = 2", "seeds = 1")
+             .replace("[grid]\ncrossover_rate = [0.8, 1.0]\n", ""))
+assert GAP_SWEEP.count("gap = true") == 1 and "[grid]" not in GAP_SWEEP
+
+
+@pytest.mark.slow
+def test_sweep_on_ray_computes_the_optima_as_tasks_identical_to_the_drivers(ray_instance, tmp_path, monkeypatch):
+    import jaxgrasp.exact
+    from jaxgrasp import cli
+    from jaxgrasp.sweep.table import iter_lines
+
+    path = tmp_path / "sweep.toml"
+    path.write_text(GAP_SWEEP)
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "local"), "-q"]) == 0
+
+    def on_the_driver(*args, **kwargs):
+        raise AssertionError("an exhaustive optimum was computed on the driver")
+
+    # the workers import their own jaxgrasp: only an optimum computed here would meet this
+    monkeypatch.setattr(jaxgrasp.exact, "exhaustive", on_the_driver)
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "ray"), "-q", "--ray"]) == 0
+
+    def optima(out):
+        return {(r["shape"], tuple(r["key"])): r for r in iter_lines(out / "optima.jsonl")}
+
+    local, on_ray = optima(tmp_path / "local"), optima(tmp_path / "ray")
+    assert len(local) == 6 and set(on_ray) == set(local)
+    same = lambda r: {k: v for k, v in r.items() if k not in ("seconds", "node")}  # noqa: E731
+    assert {k: same(r) for k, r in on_ray.items()} == {k: same(r) for k, r in local.items()}
+    assert all(r["optimum"] is not None for r in local.values())
+    assert [float(on_ray[k]["optimum"]).hex() for k in sorted(local)] == [  # bit for bit
+        float(local[k]["optimum"]).hex() for k in sorted(local)]
+    assert "node" not in next(iter(local.values()))
+    assert {r["node"] for r in on_ray.values()} == {ray_instance.get_runtime_context().get_node_id()[:12]}
+
+    def rows(out):
+        return {(r["config"], r["shape"], r["seed"]): {k: v for k, v in r.items() if k != "seconds"}
+                for r in iter_lines(out / "rows.jsonl")}
+
+    local_rows = rows(tmp_path / "local")
+    assert len(local_rows) == 6 and rows(tmp_path / "ray") == local_rows  # their optimum and gap included
+    assert all(r["optimum"] is not None and r["gap"] is not None for r in local_rows.values())
 
 
 @pytest.mark.slow

@@ -12,27 +12,38 @@ once (:func:`split_for`), and gives the runner each chunk whole once its pieces 
 A row's key depends only on the sweep's seed, its seed and its shape, and a chunk's
 answer not on the devices that run it nor on the rows beside it, so both backends write
 the same rows.
+
+The sweep's missing exhaustive optima (``gap = true``) go through the same backend, before
+the chunks: :meth:`Backend.map_optima` yields their records as they finish.
+:class:`LocalBackend` computes them one after another here; :class:`RayBackend` as Ray
+tasks of a few shapes each (:func:`group_optima`), every record naming the node it ran on.
+Both make the same ``exact.exhaustive`` call, so the optima are the same, bit for bit.
 """
 from __future__ import annotations
 
 import contextlib
 import math
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import Protocol
 
 from ..compile_cache import ENV_VAR, cache_dir_from_env, enable_compile_cache
 from ..ray_engine import ray_map, ray_session, task_cpus, task_slots
 from .execute import ChunkResult, execute_chunk
+from .optimum import optima_one_by_one, optimum_records
 from .plan import ChunkTask
 from .shapes import ShapeSet
 
-__all__ = ["Backend", "LocalBackend", "RayBackend", "execute_on_worker", "merge_pieces", "split_for"]
+__all__ = ["Backend", "LocalBackend", "RayBackend", "execute_on_worker", "group_optima", "merge_pieces",
+           "split_for"]
 
 #: A GA piece has at least this many rows (smaller calls cost more in fixed overhead than they gain).
 MIN_PIECE_ROWS = 64
 #: Pieces wanted per task the cluster runs at once (so that a node never idles for long).
 PIECES_PER_SLOT = 3
+#: A Ray task computes at least this many optima (one is ~30 ms once its bucket is compiled:
+#: fewer would cost more in task overhead than they gain).
+MIN_OPTIMA_PER_TASK = 4
 
 
 class Backend(Protocol):
@@ -42,6 +53,11 @@ class Backend(Protocol):
 
     def map(self, tasks: Iterable[ChunkTask], shapes: ShapeSet) -> Iterator[tuple[ChunkTask, ChunkResult]]:
         """Run the tasks; yield (task, result) as each finishes."""
+        ...
+
+    def map_optima(self, todo: list[tuple[str, tuple]], shapes: ShapeSet) -> Iterator[list[dict]]:
+        """Compute the exhaustive optima of (shape id, feasibility key) pairs; yield lists
+        of their records (``optimum.optimum_records``) as they finish, in any order."""
         ...
 
 
@@ -63,16 +79,27 @@ class LocalBackend:
         for task in tasks:
             yield task, execute_chunk(task, shapes)
 
+    def map_optima(self, todo: list[tuple[str, tuple]], shapes: ShapeSet) -> Iterator[list[dict]]:
+        """The optima one after another in this process (``optimum.optima_one_by_one``):
+        one record a step, computed when the next is asked for."""
+        return optima_one_by_one(todo, shapes)
 
-def execute_on_worker(task: ChunkTask, shapes: ShapeSet, cpus: int = 1) -> ChunkResult:
-    """:func:`execute.execute_chunk` in a Ray worker: JAX there with one CPU device per
-    core the task holds (as the command does locally) and the driver's compilation cache."""
+
+def _prepare_worker(cpus: int) -> None:
+    """JAX in a Ray worker: one CPU device per core the task holds (as the command does
+    locally) and the driver's compilation cache."""
     from ..ga import use_cpu_cores
 
     if os.environ.get(ENV_VAR):  # the driver's command keeps compiled programs there
         enable_compile_cache(cache_dir_from_env())
     with contextlib.suppress(RuntimeError):  # a reused worker: JAX has started already
         use_cpu_cores(cpus)
+
+
+def execute_on_worker(task: ChunkTask, shapes: ShapeSet, cpus: int = 1) -> ChunkResult:
+    """:func:`execute.execute_chunk` in a Ray worker: JAX there with one CPU device per
+    core the task holds (as the command does locally) and the driver's compilation cache."""
+    _prepare_worker(cpus)
     return execute_chunk(task, shapes)
 
 
@@ -83,6 +110,32 @@ def _execute_task(item, common) -> ChunkResult:
     result = execute_on_worker(item, shapes, cpus)
     result.stats["nodes"] = [ray.get_runtime_context().get_node_id()[:12]]  # where it ran (chunks.jsonl)
     return result
+
+
+def _optima_task(items, common) -> list[dict]:
+    import ray
+
+    shapes, cpus = common
+    _prepare_worker(cpus)
+    node = ray.get_runtime_context().get_node_id()[:12]  # where it ran (optima.jsonl)
+    return [dict(rec, node=node) for rec in optimum_records(items, shapes)]
+
+
+def group_optima(todo: list[tuple[str, tuple]], bucket: Callable[[str], int], slots: int) -> list[tuple]:
+    """The optima cut into the Ray tasks that compute them: sorted by ``bucket`` (a shape
+    id's, ``ShapeSet.bucket``: a task compiles few programs), about :data:`PIECES_PER_SLOT`
+    tasks per slot, each of at least :data:`MIN_OPTIMA_PER_TASK` optima (the last may have
+    fewer).
+
+    >>> todo = [(f"s:{i}", ("paper", 0.0, 0.0, 0.0)) for i in range(20)]
+    >>> [len(g) for g in group_optima(todo, lambda s: 64, 2)], [len(g) for g in group_optima(todo, lambda s: 64, 1)]
+    ([4, 4, 4, 4, 4], [7, 7, 6])
+    >>> [s for s, _ in group_optima(todo[:5], lambda s: -int(s[2:]), 1)[0]]
+    ['s:4', 's:3', 's:2', 's:1']
+    """
+    items = sorted(todo, key=lambda t: (bucket(t[0]), t))
+    size = max(MIN_OPTIMA_PER_TASK, math.ceil(len(items) / (PIECES_PER_SLOT * max(1, slots))))
+    return [tuple(items[i:i + size]) for i in range(0, len(items), size)]
 
 
 def split_for(tasks: list[ChunkTask], slots: int) -> list[tuple[ChunkTask, list[ChunkTask]]]:
@@ -136,7 +189,9 @@ class RayBackend:
 
     The cluster is joined (or the local instance started) when the backend is made, before
     the sweep touches its folder or computes an optimum: a cluster that cannot be joined
-    is a ``RayUnavailable`` at once. :meth:`map` leaves it (or :meth:`close`).
+    is a ``RayUnavailable`` at once. :meth:`map_optima` runs the optima on it (and leaves
+    it only when stopped or failed); :meth:`map` runs the chunks and then leaves it (or
+    :meth:`close`).
 
     Args:
       address: None (a local Ray instance for the sweep: 127.0.0.1 only) or a cluster's
@@ -150,7 +205,8 @@ class RayBackend:
       RayUnavailable: the cluster cannot be joined, or no node can run a chunk of
         ``cpus_per_task`` CPUs.
 
-    A chunk's ``stats`` (``chunks.jsonl``) name the nodes its pieces ran on (``nodes``).
+    A chunk's ``stats`` (``chunks.jsonl``) name the nodes its pieces ran on (``nodes``), an
+    optimum's record (``optima.jsonl``) the node it ran on (``node``).
     """
 
     name = "ray"
@@ -171,6 +227,36 @@ class RayBackend:
         if self.ray is not None:
             self.ray = None
             self.session.__exit__(None, None, None)
+
+    def map_optima(self, todo: list[tuple[str, tuple]], shapes: ShapeSet) -> Iterator[list[dict]]:
+        """Compute the optima as Ray tasks of a few each (:func:`group_optima`); yield each
+        task's records as it finishes.
+
+        Args:
+          todo: (shape id, feasibility key) pairs.
+          shapes: the sweep's shapes (put into Ray's object store once).
+
+        Returns:
+          An iterator of lists of records (``optimum.optimum_records``, with ``node``), in
+          the order the tasks finish; closing it early cancels the unfinished tasks and
+          leaves the cluster, as an error does. At its end the cluster stays joined for
+          :meth:`map`.
+
+        Raises:
+          RayUnavailable: the head was lost (the optima given back so far are the runner's).
+        """
+        if self.ray is None:
+            raise RuntimeError("this RayBackend is closed: make another")
+        try:
+            cpus = self.cpus_per_task
+            groups = group_optima(list(todo), shapes.bucket, task_slots(self.ray, cpus))
+            with contextlib.closing(ray_map(self.ray, _optima_task, groups, common=(shapes, cpus), cpus_per_task=cpus,
+                                            poll=self.poll, head=self.session.head)) as results:
+                for _, recs in results:
+                    yield recs
+        except BaseException:  # stopped or failed: the run ends here, and so does its Ray session
+            self.close()
+            raise
 
     def map(self, tasks: Iterable[ChunkTask], shapes: ShapeSet) -> Iterator[tuple[ChunkTask, ChunkResult]]:
         """Run the tasks on Ray; yield (task, result) as each finishes.

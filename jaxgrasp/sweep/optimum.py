@@ -5,20 +5,23 @@ What is optimal depends on the objective and on what is feasible: the separation
 robust tolerances. The rates and limits do not change it, so a sweep over them needs one
 ``exact.exhaustive`` per shape (about 30 ms for the synthetic shapes on a 2-core CPU, after
 one compile per bucket). A shape with more than ``gap_max_points`` points gets none.
+The missing optima go through the sweep's backend (``backend.Backend.map_optima``): one
+after another in this process (:func:`optima_one_by_one`), or as Ray tasks; each is
+appended to the file as it arrives, so a stopped sweep keeps the optima that finished.
 """
 from __future__ import annotations
 
 import sys
 import time
 import warnings
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 
 from ..ga.config import GAConfig
 from ..results import JsonlWriter
 from .shapes import ShapeSet, SweepWarning
 from .table import iter_lines
 
-__all__ = ["OptimumCache", "feasibility_key", "gap_of"]
+__all__ = ["OptimumCache", "feasibility_key", "gap_of", "optima_one_by_one", "optimum_records"]
 
 #: The GA fields that change what is feasible or what is maximised.
 FEASIBILITY_FIELDS = ("objective", "min_separation_mm", "normal_tolerance_deg", "slide_tolerance_mm")
@@ -65,21 +68,24 @@ class OptimumCache:
         return None if rec is None else rec["optimum"]
 
     def compute(self, shapes: ShapeSet, needs: Iterable[tuple[str, tuple]], max_points: int, *,
-                check: Callable[[], None] = lambda: None, quiet: bool = False) -> int:
-        """Compute the missing optima, appending each to the file as it finishes.
+                check: Callable[[], None] = lambda: None, quiet: bool = False,
+                map_optima: Callable[[list, ShapeSet], Iterator[list[dict]]] | None = None) -> int:
+        """Compute the missing optima, appending each to the file as it arrives.
 
         Args:
           shapes: the sweep's shapes.
           needs: (shape id, feasibility key) pairs the rows need.
           max_points: shapes with more points are skipped (a warning counts them).
-          check: called between shapes (the stop request: an interrupt stops here).
+          check: called before each result is waited for (the stop request: an interrupt
+            stops here).
           quiet: print nothing.
+          map_optima: ``(todo, shapes)`` to an iterator of lists of records, each as
+            :func:`optimum_records` makes them, in any order (a backend's ``map_optima``;
+            default :func:`optima_one_by_one`).
 
         Returns:
           The number computed.
         """
-        from ..exact import exhaustive
-
         todo = sorted({(s, tuple(k)) for s, k in needs if (s, tuple(k)) not in self.values})
         large = sorted({s for s, _ in todo if shapes.points(s) > max_points})
         todo = [(s, k) for s, k in todo if shapes.points(s) <= max_points]
@@ -92,17 +98,46 @@ class OptimumCache:
             print(f"exhaustive optima of {len(todo)} shape settings (cached in {self.path.name})",
                   file=sys.stderr, flush=True)
         t0 = time.perf_counter()
-        with JsonlWriter(self.path, append=True) as out:
-            for sid, key in todo:
-                check()
-                objective, sep, normal, slide = key
-                r = exhaustive(shapes.boundary(sid), objective, min_separation_mm=sep, normal_tolerance_deg=normal,
-                               slide_tolerance_mm=slide)
-                score = r.value  # the configured objective's, as a row's score (execute.answer_row)
-                rec = {"shape": sid, "key": list(key), "optimum": float(score) if r.feasible else None,
-                       "feasible": bool(r.feasible), "indices": [int(i) for i in r.indices],
-                       "n_within_1pct": int(r.n_within_1pct), "seconds": round(r.seconds, 4)}
-                out.write(rec)
-                self.values[(sid, key)] = rec
+        results = iter((map_optima or optima_one_by_one)(todo, shapes))
+        try:
+            with JsonlWriter(self.path, append=True) as out:
+                while True:
+                    check()
+                    recs = next(results, None)
+                    if recs is None:
+                        break
+                    for rec in recs:
+                        out.write(rec)
+                        self.values[(rec["shape"], tuple(rec["key"]))] = rec
+        finally:
+            close = getattr(results, "close", None)
+            if close is not None:  # stopped early: the backend cancels what is unfinished
+                close()
         self.seconds = time.perf_counter() - t0
         return len(todo)
+
+
+def optimum_records(items: Iterable[tuple[str, tuple]], shapes: ShapeSet) -> list[dict]:
+    """The exhaustive optimum of each (shape id, :func:`feasibility_key`), as the lines of
+    ``optima.jsonl``: ``shape``, ``key``, ``optimum`` (the configured objective's score, as
+    a row's; None when nothing is feasible), ``feasible``, ``indices``, ``n_within_1pct``,
+    ``seconds``. Runs wherever it is called (the driver, or a Ray worker)."""
+    from ..exact import exhaustive
+
+    out = []
+    for sid, key in items:
+        objective, sep, normal, slide = key
+        r = exhaustive(shapes.boundary(sid), objective, min_separation_mm=sep, normal_tolerance_deg=normal,
+                       slide_tolerance_mm=slide)
+        score = r.value  # the configured objective's, as a row's score (execute.answer_row)
+        out.append({"shape": sid, "key": list(key), "optimum": float(score) if r.feasible else None,
+                    "feasible": bool(r.feasible), "indices": [int(i) for i in r.indices],
+                    "n_within_1pct": int(r.n_within_1pct), "seconds": round(r.seconds, 4)})
+    return out
+
+
+def optima_one_by_one(todo: Iterable[tuple[str, tuple]], shapes: ShapeSet) -> Iterator[list[dict]]:
+    """The optima in this process, in order, one a step: each is computed when the next
+    item is asked for (so a stop request acts between shapes)."""
+    for item in todo:
+        yield optimum_records([item], shapes)

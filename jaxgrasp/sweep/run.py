@@ -77,7 +77,8 @@ def run_sweep(spec: SweepSpec, out, *, resume: bool = False, overwrite: bool = F
             if cache is not None:
                 needs = {(s, feasibility_key(plan.configs[c])) for t in plan.tasks for c, s, _ in t.rows}
                 with stop.abandonable():  # (optima.jsonl gets a flushed line at a time, as a kill would leave it)
-                    cache.compute(shapes, needs, spec.gap_max_points, check=stop.check, quiet=quiet)
+                    cache.compute(shapes, needs, spec.gap_max_points, check=stop.check, quiet=quiet,
+                                  map_optima=backend.map_optima)  # where the chunks run: Ray tasks too
                 run["optimum_seconds"] = cache.seconds
                 rows = [_with_gap(r, cache) for r in rows]  # rows of an earlier run, their gaps up to date
             bar = ProgressBar(plan.remaining_rows, tty=progress, quiet=quiet)
