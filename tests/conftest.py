@@ -3,16 +3,12 @@ JAX operation), so that every ``solve_batch`` of several frames runs its frames 
 two devices, the path ``use_cpu_cores`` users get; the tests that need one device say so
 (``devices=1``).
 
-One persistent compilation cache, new for each session, serves every process of the
-session: the pytest workers (``-n 2``), and the processes the tests start (commands, fresh
-interpreters, Ray workers). A program one of them compiled is loaded by the others instead
-of compiled again; a clean clone still compiles each program once, as CI does.
-
-``compiles`` counts compilations through JAX's public monitoring events, a program loaded
-from that cache included (JAX reports its backend compile event around the cache lookup
-too; tests/test_compile_counts.py checks it): a test that a second call does not
-recompile asserts that the count stays at zero. ``uncached`` turns the cache off where a
-test needs a real compile.
+The processes the tests start (commands, fresh interpreters, Ray workers) share one
+persistent compilation cache, new for each session (a clean clone compiles as CI does).
+The pytest workers themselves compile every program (no persistent cache), so that
+``compiles`` counts every compilation through JAX's public monitoring events: a test that
+a second call does not recompile asserts that the count stays at zero. ``uncached``
+keeps a block off any persistent cache (a no-op while the workers have none).
 """
 import atexit
 import contextlib
@@ -32,18 +28,15 @@ jg.use_cpu_cores(2)
 # they start: a test must not write into the user's cache folder, nor depend on what is there
 os.environ["JAXGRASP_COMPILE_CACHE"] = "off"
 #: The environment variable through which the session's first process (xdist's controller,
-#: or pytest itself with -n 0) hands the session's cache folder to its workers.
+#: or pytest itself with -n 0) hands the session's cache folder to its workers (for the processes they start).
 SESSION_CACHE_ENV = "JAXGRASP_TESTS_JAX_CACHE"
-#: A program that compiles faster than this is not written (a file costs more than it saves).
-MIN_CACHED_COMPILE_SECONDS = 1.0
 if not os.environ.get(SESSION_CACHE_ENV):
     os.environ[SESSION_CACHE_ENV] = tempfile.mkdtemp(prefix="jaxgrasp-tests-jax-cache-")
     atexit.register(shutil.rmtree, os.environ[SESSION_CACHE_ENV], ignore_errors=True)
 os.environ["JAX_COMPILATION_CACHE_DIR"] = os.environ[SESSION_CACHE_ENV]
-jax.config.update("jax_compilation_cache_dir", os.environ[SESSION_CACHE_ENV])
-jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_CACHED_COMPILE_SECONDS)
-# a size limit turns on JAX's file locks, so that a worker never reads an entry the other is writing
-jax.config.update("jax_compilation_cache_max_size", 16 << 30)
+# the workers compile for themselves: shared between them, the cache lost entries in a clean
+# clone's run (concurrent writes failed on its LRU files: FileNotFoundError) and saved little
+jax.config.update("jax_compilation_cache_dir", None)
 
 _BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
 
@@ -51,7 +44,7 @@ _BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
 @contextlib.contextmanager
 def count_compiles():
     """A list that grows by one entry, its duration in seconds, for every XLA compilation
-    inside the block, a program loaded from the persistent compilation cache included."""
+    inside the block."""
     events = []
 
     def listener(name, duration, **kwargs):
