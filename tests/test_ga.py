@@ -104,8 +104,10 @@ def test_mutation_rate_is_respected():
 def test_roulette_follows_weights_and_handles_zeros():
     w = jnp.array([0.0, 1.0, 3.0, 0.0])
     u = jax.random.uniform(jax.random.key(1), (4,))
-    picks = np.concatenate([np.asarray(operators.roulette(jax.random.uniform(jax.random.key(k), (4,)), w))
-                            for k in range(3000)])
+    # the 3000 draws of keys 0..2999 in one program (vmapped: the same uniforms and picks as
+    # 3000 calls one by one, without 3000 dispatches of each operation)
+    draws = jax.jit(jax.vmap(lambda k: operators.roulette(jax.random.uniform(jax.random.key(k), (4,)), w)))
+    picks = np.asarray(draws(jnp.arange(3000))).ravel()
     freq = np.bincount(picks, minlength=4) / len(picks)
     assert freq[0] == 0 and freq[3] == 0 and abs(freq[2] - 0.75) < 0.02
     uniform = np.asarray(operators.roulette(u, jnp.zeros(4)))
@@ -168,12 +170,11 @@ def test_solve_finds_a_form_closure_grasp_and_is_deterministic():
 @pytest.mark.slow
 def test_stopping_rules(suite_small):
     bs = suite_small.boundaries()
-    r = jg.solve_batch(bs, jg.GAConfig(stall_generations=30, max_generations=5000, polish="none"),
-                       jax.random.key(0))
+    # (FAST's structure: the program of the other batch tests; stopping does not depend on the margin)
+    r = jg.solve_batch(bs, FAST.replace(stall_generations=30, max_generations=5000), jax.random.key(0))
     assert np.all(np.asarray(r.stop_reason) == ga.STOP_STALL)
     assert np.all(np.asarray(r.generations) > 31)
-    r = jg.solve_batch(bs, jg.GAConfig(stall_generations=1000, max_generations=40, polish="none"),
-                       jax.random.key(0))
+    r = jg.solve_batch(bs, FAST.replace(stall_generations=1000, max_generations=40), jax.random.key(0))
     assert np.all(np.asarray(r.stop_reason) == ga.STOP_MAX_GENERATIONS)
     assert np.all(np.asarray(r.generations) == 40)
 
@@ -305,12 +306,14 @@ def test_frames_split_over_devices_give_the_same_answer_bit_for_bit():
         for name in one:
             np.testing.assert_array_equal(one[name], two[name], err_msg=name)
         assert np.asarray(one["generations"])[[1, 3]].tolist() == [50, 60]
-    # the split did happen, and a chosen device is the one that runs the batch
+    # the split did happen, and a chosen device is the one that runs the batch (the loop's
+    # inputs: its compiled programs where the devices are the same)
     d0, d1 = jax.local_devices()[:2]
-    assert jg.solve_batch(b, cfg, keys, devices=2).indices.devices() == {d0, d1}
-    assert jg.solve_batch(b, cfg, keys, devices=1).indices.devices() == {d0}
-    split = jg.solve_batch(b, cfg, keys, devices=[d1, d0])
-    alone = jg.solve_batch(b, cfg, keys, devices=d1, init=split.indices[:, None])  # (init on both)
+    assert jg.solve_batch(b, cfg, keys, devices=2, **kw).indices.devices() == {d0, d1}
+    assert jg.solve_batch(b, cfg, keys, devices=1, **kw).indices.devices() == {d0}
+    split = jg.solve_batch(b, cfg, keys, devices=[d1, d0], **kw)
+    kw["init"] = split.indices[:, None]  # (init on both devices)
+    alone = jg.solve_batch(b, cfg, keys, devices=d1, **kw)
     assert alone.indices.devices() == {d1}
     with pytest.raises(ValueError, match="duplicates"):
         jg.solve_batch(b, cfg, keys, devices=[d0, d0])
