@@ -28,6 +28,7 @@ from jaxgrasp.exact import (
     search,
     warm_incumbents,
 )
+from jaxgrasp.exact.host import check_incumbent
 from jaxgrasp.shapes import synthetic_suite
 
 #: The fields that make the answer (everything but the counts and the search's own record).
@@ -50,6 +51,19 @@ def certified(r: ExhaustiveResult):
         assert r.closing_bound < r.top_fitness[-1]
     else:
         assert r.closing_bound == -np.inf
+
+
+#: The incumbent rows of the synthetic suite's proofs: ``warm_incumbents`` gives 17 (the grasp
+#: and its 16 neighbours, WARM_REACH 2), padded by ``exhaustive`` to 24 rows of -1 (ignored). Cold
+#: proofs and shorter incumbent lists there get the same 24 rows, so that they run the same programs.
+ROWS = 24
+
+
+def rows_of(incumbent=None, rows: int = ROWS) -> np.ndarray:
+    """The incumbent padded with rows of -1 (ignored, as ``exhaustive`` pads it) to ``rows``
+    rows; None: a cold proof (all rows -1)."""
+    inc = np.full((0, 4), -1, np.int32) if incumbent is None else np.asarray(incumbent, np.int32).reshape(-1, 4)
+    return np.concatenate([inc, np.full((rows - len(inc), 4), -1, np.int32)])
 
 
 def rectangle(w=40, h=24, step=4):
@@ -105,7 +119,8 @@ def test_bad_incumbents_change_nothing():
         np.array([0, 0, 0, 0]),  # repeated index
         np.array([[5, 2, 9, 1], [5, 2, 9, 1], [1, 2, 9, 5]]),  # repeats, unsorted
         np.array([[-1, 2, 3, 4], [0, 1, 2, 99]]),  # outside [0, count): ignored
-        rng.integers(0, 32, (50, 4)),  # random, mostly infeasible
+        # random, mostly infeasible: 50 rows tried 8 at a time (the 8-row program of the others)
+        *np.array_split(rng.integers(0, 32, (50, 4)), 7),
         np.array([cold.top_indices[1], cold.top_indices[0], cold.top_indices[1]]),  # the top list itself
     ]
     for inc in bad:
@@ -177,6 +192,7 @@ def run_sequences(sequences, **kw):
     warm ones get candidates, so that both run one compiled program."""
     n = 0
     blank = np.full(np.shape(warm_incumbents(sequences[0][0], jnp.arange(4), sequences[0][0])), -1)
+    assert check_incumbent(blank).shape[0] == ROWS  # (warm_incumbents' rows run the programs of ROWS rows)
     for seq in sequences:
         prev = None
         for b in seq:
@@ -210,15 +226,16 @@ def test_warm_equals_cold_on_the_synthetic_suite(sequences, kw):
 
 @pytest.mark.slow
 def test_random_incumbents_on_the_synthetic_suite(sequences):
-    # top_k=1 as in the "separation" case, to reuse its programs (longer top lists: the tie and bad-incumbent tests)
+    # top_k=1 and ROWS rows as in the "separation" case, to reuse its programs (longer top
+    # lists: the tie and bad-incumbent tests; the rows of -1 are ignored, as exhaustive's own padding)
     rng = np.random.default_rng(1)
     for seq in sequences[:8]:
         b = seq[1]
-        cold = exhaustive(b, min_separation_mm=4.0)
+        cold = exhaustive(b, min_separation_mm=4.0, incumbent=rows_of(None))
         n = int(b.count)
         for inc in (rng.integers(0, n, (16, 4)), rng.integers(-3, n + 3, (3, 4)),
                     np.repeat(cold.top_indices[:1], 5, axis=0)):
-            r = exhaustive(b, min_separation_mm=4.0, incumbent=inc, count=False)
+            r = exhaustive(b, min_separation_mm=4.0, incumbent=rows_of(inc), count=False)
             same_answer(r, cold)
             certified(r)
 
@@ -226,9 +243,9 @@ def test_random_incumbents_on_the_synthetic_suite(sequences):
 @pytest.mark.slow
 def test_no_feasible_grasp_with_an_incumbent(sequences):
     b = sequences[0][0]
-    cold = exhaustive(b, min_separation_mm=1e3)
+    cold = exhaustive(b, min_separation_mm=1e3, incumbent=rows_of(None))  # (ROWS rows: the suite's programs)
     assert not cold.feasible
-    r = exhaustive(b, min_separation_mm=1e3, incumbent=[0, 10, 20, 30], count=False)
+    r = exhaustive(b, min_separation_mm=1e3, incumbent=rows_of([0, 10, 20, 30]), count=False)
     same_answer(r, cold)
 
 
@@ -237,12 +254,14 @@ def test_no_feasible_grasp_with_an_incumbent(sequences):
 def test_batch_equals_per_frame(sequences):
     frames = [b for seq in sequences[:4] for b in seq]  # 8 frames of one bucket
     batch = pad_boundaries(frames)
-    cold = [exhaustive(b, min_separation_mm=2.0) for b in frames]
+    cold = [exhaustive(b, min_separation_mm=2.0, incumbent=rows_of(None)) for b in frames]  # (the suite's programs)
     prev = pad_boundaries([frames[max(i - 1, 0)] for i in range(len(frames))])
     inc = np.array(warm_incumbents(prev, np.stack([cold[max(i - 1, 0)].indices for i in range(len(frames))]),
                                    batch))
     inc[::len(sequences[0])] = -1  # the first frame of each sequence: cold
-    for count, incumbents in ((False, None), (False, inc), (True, inc)):
+    assert check_incumbent(inc, (len(frames),)).shape[1] == ROWS  # (as exhaustive_batch pads it: the cold rows' program)
+    cold_rows = np.full((len(frames), ROWS, 4), -1, np.int32)  # every frame cold (as None), one program with inc's
+    for count, incumbents in ((False, cold_rows), (False, inc), (True, inc)):
         r = exhaustive_batch(batch, min_separation_mm=2.0, incumbents=incumbents, count=count)
         assert r.indices.shape == (len(frames), 4) and r.value.shape == (len(frames),)
         for i, c in enumerate(cold):
