@@ -14,9 +14,14 @@ and t = u - j,
 with the uniform cubic B-spline basis B0 = (1-t)^3/6, B1 = (3t^3 - 6t^2 + 4)/6,
 B2 = (-3t^3 + 3t^2 + 3t + 1)/6, B3 = t^3/6. The fit parameterises the points by their
 cumulative length, so u is close to arc length / ``spacing``.
+
+The fit's normal equations are cyclic-banded (a point touches four consecutive control
+points) and are assembled and solved as such: a banded Cholesky factorisation (SciPy's
+LAPACK ``dpbsv``), O(M), never a dense (K, M) design matrix.
 """
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -67,14 +72,69 @@ def evaluate(curve: ClosedCurve, u, derivative: bool = False) -> np.ndarray:
     return sum(weights[i][..., None] * q[..., i, :] for i in range(4))
 
 
-def _design(u: np.ndarray, m: int) -> np.ndarray:
-    """The (K, M) matrix of the basis weights of parameters u."""
+#: The (a, b), a <= b, pairs of a point's four basis weights, and their distance b - a.
+_PAIR_A, _PAIR_B = np.triu_indices(4)
+_PAIR_D = (_PAIR_B - _PAIR_A)[:, None]
+
+
+def _normal_equations(u: np.ndarray, points: np.ndarray, m: int, penalty: float) -> tuple[np.ndarray, np.ndarray]:
+    """The least-squares system of the fit, without forming the (K, M) design matrix.
+
+    Returns (band, rhs): band[d, c] = lhs[c, (c + d) mod M] for d = 0..3 (lhs is symmetric
+    and cyclic-banded: a point touches four consecutive control points), rhs (M, 2).
+    """
     j = np.floor(u).astype(np.int64)
-    w, _ = _basis(u - j)
-    a = np.zeros((len(u), m))
-    for i in range(4):
-        np.add.at(a, (np.arange(len(u)), (j + i - 1) % m), w[i])
-    return a
+    w = np.stack(_basis(u - j)[0])  # (4, K)
+    col = (j + np.arange(-1, 3)[:, None]) % m  # (4, K): the control points each weight multiplies
+    band = np.bincount((_PAIR_D * m + col[_PAIR_A]).ravel(), (w[_PAIR_A] * w[_PAIR_B]).ravel(),
+                       minlength=4 * m).reshape(4, m)
+    band[0] += 6.0 * penalty  # the second differences' D^T D: (1, -4, 6, -4, 1) around the loop
+    band[1] -= 4.0 * penalty
+    band[2] += penalty
+    flat = col.ravel()
+    rhs = np.stack([np.bincount(flat, (w * points[:, k]).ravel(), minlength=m) for k in range(2)], axis=1)
+    return band, rhs
+
+
+#: Half-bandwidth of the fit's system once its control points are interleaved (0, M-1, 1,
+#: M-2, ...): neighbours at most 3 apart around the loop are at most 6 apart in that order.
+_KD = 6
+
+
+@functools.lru_cache(maxsize=256)
+def _band_layout(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For M control points: the interleaved order 0, M-1, 1, M-2, ... that makes the cyclic
+    band an ordinary one, its inverse, and where band[d, c] goes in LAPACK's upper band
+    storage (flat indices into the (_KD + 1, M) array)."""
+    order = np.empty(m, np.int64)
+    order[0::2] = np.arange((m + 1) // 2)
+    order[1::2] = m - 1 - np.arange(m // 2)
+    position = np.empty(m, np.int64)
+    position[order] = np.arange(m)
+    i = np.broadcast_to(position, (4, m))
+    k = position[(np.arange(m) + np.arange(4)[:, None]) % m]
+    lo, hi = np.minimum(i, k), np.maximum(i, k)
+    return order, position, ((_KD + lo - hi) * m + hi).ravel()
+
+
+def _solve_cyclic_band(band: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve the symmetric positive definite cyclic-banded system (``_normal_equations``) by
+    a banded Cholesky factorisation (LAPACK's dpbsv, O(M)); a dense solve if it is not
+    positive definite."""
+    from scipy.linalg import lapack  # (imported on the first fit: scipy.linalg takes ~0.3 s to import)
+
+    m = band.shape[1]
+    order, position, slots = _band_layout(m)
+    ab = np.zeros((_KD + 1) * m)
+    ab[slots] = band.ravel()
+    _, x, info = lapack.dpbsv(ab.reshape(_KD + 1, m), rhs[order], lower=0)
+    if info == 0:
+        return x[position]
+    c = np.arange(m)
+    dense = np.zeros((m, m))
+    for d in range(4):
+        dense[c, (c + d) % m] = dense[(c + d) % m, c] = band[d]
+    return np.linalg.solve(dense, rhs)
 
 
 def fit_closed_curve(points, *, spacing: float = DEFAULT_SPACING, smoothing: float = DEFAULT_SMOOTHING
@@ -105,10 +165,45 @@ def fit_closed_curve(points, *, spacing: float = DEFAULT_SPACING, smoothing: flo
     total = float(seg.sum())
     m = int(np.clip(round(total / spacing), 8, len(p)))
     u = np.concatenate([[0.0], np.cumsum(seg)[:-1]]) * (m / total)
-    a = _design(u, m)
-    d2 = np.roll(np.eye(m), -1, axis=1) - 2 * np.eye(m) + np.roll(np.eye(m), 1, axis=1)
-    lhs = a.T @ a + smoothing * (len(p) / m) * d2.T @ d2
-    return ClosedCurve(np.linalg.solve(lhs, a.T @ p), total / m)
+    # the normal equations (A^T A + lambda D^T D) Q = A^T p, assembled and solved as the
+    # band they are: a dense (K, M) design matrix and its products cost milliseconds (and
+    # a threaded BLAS stalls on a busy machine), the band tens of microseconds
+    band, rhs = _normal_equations(u, p, m, smoothing * (len(p) / m))
+    return ClosedCurve(_solve_cyclic_band(band, rhs), total / m)
+
+
+@functools.lru_cache(maxsize=8)
+def _fine_weights(oversample: int) -> tuple[np.ndarray, ...]:
+    """The four basis weights at t = r / oversample, r = 0 .. oversample - 1, each (1, oversample, 1)."""
+    return tuple(w[None, :, None] for w in _basis(np.arange(oversample) / oversample)[0])
+
+
+@functools.lru_cache(maxsize=256)
+def _ring(m: int) -> np.ndarray:
+    """(4, M) indices (j + i - 1) mod M: the control points that term i of segment j multiplies."""
+    return (np.arange(m)[None, :] + np.arange(-1, 3)[:, None]) % m
+
+
+def _fine_points(control: np.ndarray, oversample: int) -> np.ndarray:
+    """C(k / oversample) for k = 0 .. M * oversample - 1, as ``evaluate`` gives them (the same
+    products summed in the same order), with the basis weights computed once: at a power of
+    two, k / oversample - floor(k / oversample) is exactly r / oversample, r = k mod oversample."""
+    m = len(control)
+    w = _fine_weights(oversample)
+    q = control[_ring(m)][:, :, None, :]  # (4, M, 1, 2)
+    pts = w[0] * q[0] + w[1] * q[1] + w[2] * q[2] + w[3] * q[3]
+    return pts.reshape(m * oversample, 2)
+
+
+def _points_and_tangents(control: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(C(u), dC/du) at u in [0, M), as two ``evaluate`` calls give them, gathered once."""
+    m = len(control)
+    j = np.floor(u).astype(np.int64)
+    q = control[np.mod(j[:, None] + np.arange(-1, 3), m)]  # (n, 4, 2)
+    w, dw = _basis(u - j)
+    points = sum(w[i][:, None] * q[:, i, :] for i in range(4))
+    tangents = sum(dw[i][:, None] * q[:, i, :] for i in range(4))
+    return points, tangents
 
 
 def sample_curve(curve: ClosedCurve, n: int, *, oversample: int = 16) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -125,10 +220,12 @@ def sample_curve(curve: ClosedCurve, n: int, *, oversample: int = 16) -> tuple[n
     """
     m = len(curve.control)
     fine = np.arange(m * oversample) / oversample
-    pts = evaluate(curve, fine)
-    seg = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
+    power_of_two = oversample > 0 and oversample & (oversample - 1) == 0
+    pts = _fine_points(curve.control, oversample) if power_of_two else evaluate(curve, fine)
+    step = np.roll(pts, -1, axis=0) - pts
+    seg = np.sqrt(step[:, 0] * step[:, 0] + step[:, 1] * step[:, 1])  # (np.linalg.norm's sum, without its checks)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     u = np.interp(np.arange(n) * (s[-1] / n), s, np.concatenate([fine, [float(m)]]))
-    d = evaluate(curve, u, derivative=True)
+    points, d = _points_and_tangents(curve.control, np.mod(u, m))
     normals = np.stack([-d[:, 1], d[:, 0]], -1)
-    return evaluate(curve, u), normals / np.linalg.norm(normals, axis=-1, keepdims=True), u
+    return points, normals / np.linalg.norm(normals, axis=-1, keepdims=True), u

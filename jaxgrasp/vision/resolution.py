@@ -79,7 +79,7 @@ def normal_spread(points_px, normals, radius_px: float, reference=None) -> np.nd
     if n == 0 or len(q) == 0:
         return np.zeros(n)
     # the pairs within the radius lie in neighbouring cells of a grid of cells radius_px wide:
-    # a few pairs a point, not all N^2 (a 100x100 frame's boundary: ~0.2 ms, not ~3)
+    # a few pairs a point, not all N^2, found by one sorted search for all nine cells
     lo = np.minimum(p.min(axis=0), q.min(axis=0))
     cell_p = np.floor((p - lo) / float(radius_px)).astype(np.int64) + 1
     cell_q = np.floor((q - lo) / float(radius_px)).astype(np.int64) + 1
@@ -88,20 +88,20 @@ def normal_spread(points_px, normals, radius_px: float, reference=None) -> np.nd
     ref_key = cell_q[:, 0] * rows + cell_q[:, 1]
     order = np.argsort(ref_key, kind="stable")
     sorted_key = ref_key[order]
-    firsts, lasts = [], []
-    for dx in (-1, 0, 1):
-        for dy in (-1, 0, 1):
-            near = key + dx * rows + dy
-            firsts.append(np.searchsorted(sorted_key, near, "left"))
-            lasts.append(np.searchsorted(sorted_key, near, "right"))
-    first, count = np.concatenate(firsts), np.concatenate(lasts) - np.concatenate(firsts)
-    owner = np.repeat(np.tile(np.arange(n), 9), count)  # point i of each candidate pair
+    near = (key[:, None] + (np.array([-1, 0, 1])[:, None] * rows + np.array([-1, 0, 1])).ravel()).ravel()  # (N * 9)
+    first = np.searchsorted(sorted_key, near, "left")
+    count = np.searchsorted(sorted_key, near, "right") - first
+    per = count.reshape(n, 9).sum(axis=1)
+    owner = np.repeat(np.arange(n), per)  # point i of each candidate pair, in order
     start = np.repeat(np.cumsum(count) - count, count)
     other = order[np.repeat(first, count) + np.arange(owner.size) - start]
-    d2 = np.sum(np.square(p[owner] - q[other]), axis=1)
-    cos = np.where(d2 <= float(radius_px) ** 2, np.sum(a[owner] * b[other], axis=1), 1.0)
+    diff = p[owner] - q[other]
+    d2 = diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1]
+    cos = np.where(d2 <= float(radius_px) ** 2, a[owner, 0] * b[other, 0] + a[owner, 1] * b[other, 1], 1.0)
     lowest = np.ones(n)  # the smallest cosine to a neighbour's normal (none: 1)
-    np.minimum.at(lowest, owner, cos)
+    has = np.flatnonzero(per)
+    if len(has):
+        lowest[has] = np.minimum(np.minimum.reduceat(cos, (np.cumsum(per) - per)[has]), 1.0)
     return np.arccos(np.clip(lowest, -1.0, 1.0))
 
 

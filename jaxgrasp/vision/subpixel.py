@@ -33,15 +33,17 @@ MOVED_PX = 0.1
 def _bilinear(gray: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Grey levels at (x = column, y = row), bilinearly interpolated (clamped at the edges)."""
     h, w = gray.shape
-    x = np.clip(x, 0.0, w - 1.0)
-    y = np.clip(y, 0.0, h - 1.0)
-    x0 = np.minimum(np.floor(x).astype(np.int64), w - 2 if w > 1 else 0)
-    y0 = np.minimum(np.floor(y).astype(np.int64), h - 2 if h > 1 else 0)
+    x = np.minimum(np.maximum(x, 0.0), w - 1.0)  # (np.clip's value, without its overhead)
+    y = np.minimum(np.maximum(y, 0.0), h - 1.0)
+    x0 = np.minimum(np.floor(x), w - 2 if w > 1 else 0)
+    y0 = np.minimum(np.floor(y), h - 2 if h > 1 else 0)
     fx, fy = x - x0, y - y0
-    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
-    g = gray.astype(np.float64)
-    top = g[y0, x0] * (1 - fx) + g[y0, x1] * fx
-    bottom = g[y1, x0] * (1 - fx) + g[y1, x1] * fx
+    gx = 1 - fx
+    flat = np.ravel(gray).astype(np.float64)
+    i00 = (y0 * w + x0).astype(np.int64)  # the four neighbours by flat index (x0 + 1 <= w - 1: no clamp)
+    dx, dy = (1 if w > 1 else 0), (w if h > 1 else 0)
+    top = flat[i00] * gx + flat[i00 + dx] * fx
+    bottom = flat[i00 + dy] * gx + flat[i00 + (dy + dx)] * fx
     return top * (1 - fy) + bottom * fy
 
 
@@ -89,16 +91,21 @@ def subpixel_edge(gray: np.ndarray, contour_px, threshold: float, *, dark: bool 
     xs = px[:, None, 0] + s[None, :] * n[:, None, 0]
     ys = px[:, None, 1] + s[None, :] * n[:, None, 1]
     g = _bilinear(np.asarray(gray), xs, ys)
-    rising = g - threshold if dark else threshold - g  # < 0 inside, > 0 outside
-    inside, outside = rising[:, :-1] <= 0, rising[:, 1:] > 0
-    cross = inside & outside
-    lo, hi = rising[:, :-1], rising[:, 1:]
-    frac = np.where(cross, -lo / np.where(hi - lo != 0, hi - lo, 1.0), 0.0)
-    where = s[None, :-1] + frac * step  # the crossing's s on every bracketing interval
-    dist = np.where(cross, np.abs(where - 0.5), np.inf)
-    best = np.argmin(dist, axis=1)
-    found = np.isfinite(dist[np.arange(len(px)), best])
-    offset = np.where(found, where[np.arange(len(px)), best], 0.5)
+    # the intervals that bracket the crossing, inside (level - threshold <= 0 where dark) to
+    # outside (> 0): the sign of a difference is the comparison's, so the few found are
+    # interpolated alone
+    if dark:
+        row, col = np.nonzero((g[:, :-1] <= threshold) & (g[:, 1:] > threshold))
+        lo, hi = g[row, col] - threshold, g[row, col + 1] - threshold
+    else:
+        row, col = np.nonzero((g[:, :-1] >= threshold) & (g[:, 1:] < threshold))
+        lo, hi = threshold - g[row, col], threshold - g[row, col + 1]
+    where = s[col] + (-lo / (hi - lo)) * step  # the crossing's s on every bracketing interval (hi > 0 >= lo)
+    # per pixel, the crossing nearest to s = 0.5 (the first of equals, as argmin takes it)
+    pick = np.lexsort((np.abs(where - 0.5), row))
+    first = pick[np.r_[True, row[pick][1:] != row[pick][:-1]]] if len(pick) else pick
+    offset = np.full(len(px), 0.5)
+    offset[row[first]] = where[first]
     return px + offset[:, None] * n
 
 
@@ -112,11 +119,18 @@ CORNER_TURN_DEG, CORNER_WINDOW_PX, CORNER_GAP_PX, CORNER_FIT_PX = 30.0, 2.5, 3.0
 VERTEX_SPLIT = 0.01
 
 
-def _line(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The least-squares line of points: (a point on it, its unit direction)."""
-    centre = points.mean(axis=0)
-    _, _, vt = np.linalg.svd(points - centre, full_matrices=False)
-    return centre, vt[0]
+def _lines(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least-squares lines of (k, f, 2) point sets: (k, 2) points on them (the centroids)
+    and (k, 2) unit directions (the principal axes of the scatter, of either sign)."""
+    centre = points.mean(axis=1)
+    d = points - centre[:, None, :]
+    sxx, syy, sxy = np.sum(d[..., 0] ** 2, axis=1), np.sum(d[..., 1] ** 2, axis=1), np.sum(d[..., 0] * d[..., 1], axis=1)
+    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)  # the larger eigenvalue's axis of [[sxx, sxy], [sxy, syy]]
+    return centre, np.stack([np.cos(theta), np.sin(theta)], axis=1)
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
 
 
 def sharpen_corners(points: np.ndarray, normals: np.ndarray, spacing: float,
@@ -143,52 +157,60 @@ def sharpen_corners(points: np.ndarray, normals: np.ndarray, spacing: float,
     total = angle[-1] - angle[0] + closing  # the normal's turn once around (2 pi for a simple curve)
     lifted = np.concatenate([angle - total, angle, angle + total])  # the angle around the loop, thrice
     half = max(1, int(round(0.5 * CORNER_WINDOW_PX / spacing)))
-    i = np.arange(n) + n
-    turn = np.abs(lifted[i + half] - lifted[i - half])
+    turn = np.abs(lifted[n + half:2 * n + half] - lifted[n - half:2 * n - half])
     gap, fit = max(1, int(round(CORNER_GAP_PX / spacing))), max(2, int(round(CORNER_FIT_PX / spacing)))
-    corners = [c for c in np.flatnonzero(turn > np.radians(CORNER_TURN_DEG))
-               if turn[c] >= turn[np.arange(c - half, c + half + 1) % n].max()]
-    points, normals = points.copy(), normals.copy()
+    candidates = np.flatnonzero(turn > np.radians(CORNER_TURN_DEG))
+    if len(candidates):  # a corner is the largest turn within +-half of it
+        around = turn[(candidates[:, None] + np.arange(-half, half + 1)) % n]
+        candidates = candidates[turn[candidates] >= around.max(axis=1)]
+    if not len(candidates):
+        return (points.copy(), normals.copy()) if flags is None else (points.copy(), normals.copy(), flags)
+    # every candidate's lines, vertex and checks, from the samples as given: a corner is skipped
+    # when its zone meets an earlier restored one's, so none reads a sample another moved
+    c = candidates[:, None]
+    before = points[(c + np.arange(-gap - fit, -gap)) % n]  # (k, fit, 2)
+    after = points[(c + np.arange(gap + 1, gap + fit + 1)) % n]
+    (p0, d0), (p1, d1) = _lines(before), _lines(after)
+    forward = after.mean(axis=1) - before.mean(axis=1)
+    d0 = np.where((np.sum(d0 * forward, axis=1) > 0)[:, None], d0, -d0)
+    d1 = np.where((np.sum(d1 * forward, axis=1) > 0)[:, None], d1, -d1)
+    det = d0[:, 1] * d1[:, 0] - d0[:, 0] * d1[:, 1]
+    safe = np.where(det != 0, det, 1.0)
+    t = ((p1 - p0)[:, 1] * d1[:, 0] - (p1 - p0)[:, 0] * d1[:, 1]) / safe
+    vertex = p0 + t[:, None] * d0
+    ok = (np.abs(det) >= np.sin(np.radians(CORNER_TURN_DEG / 2)))
+    ok &= np.linalg.norm(vertex - points[candidates], axis=1) <= 2 * CORNER_GAP_PX  # a corner the lines explain
+    # the samples moved onto the lines must keep their order through the vertex: one before
+    # it beyond the vertex (or after it, short of it) would fold the curve back
+    along0 = np.sum((points[(c + np.arange(-gap - fit, 0)) % n] - vertex[:, None]) * d0[:, None], axis=2)
+    along1 = np.sum((points[(c + np.arange(1, gap + fit + 1)) % n] - vertex[:, None]) * d1[:, None], axis=2)
+    ok &= ~np.any(along0 >= 0, axis=1) & ~np.any(along1 <= 0, axis=1)
     taken = np.zeros(n, bool)
-    split = []
-    for c in corners:
-        zone = np.arange(c - gap - fit, c + gap + fit + 1) % n
-        if taken[zone].any():  # corners too close for a line on each side
+    chosen = []
+    reach = np.arange(-gap - fit, gap + fit + 1)
+    for k in range(len(candidates)):  # in order: of corners too close for a line on each side, the first
+        zone = (candidates[k] + reach) % n
+        if taken[zone].any() or not ok[k]:
             continue
-        before = points[np.arange(c - gap - fit, c - gap) % n]
-        after = points[np.arange(c + gap + 1, c + gap + fit + 1) % n]
-        (p0, d0), (p1, d1) = _line(before), _line(after)
-        d0 = d0 if np.dot(d0, after.mean(axis=0) - before.mean(axis=0)) > 0 else -d0
-        d1 = d1 if np.dot(d1, after.mean(axis=0) - before.mean(axis=0)) > 0 else -d1
-        det = d0[0] * -d1[1] - d0[1] * -d1[0]
-        if abs(det) < np.sin(np.radians(CORNER_TURN_DEG / 2)):
-            continue
-        t = ((p1 - p0)[0] * -d1[1] - (p1 - p0)[1] * -d1[0]) / det
-        vertex = p0 + t * d0
-        if np.linalg.norm(vertex - points[c]) > 2 * CORNER_GAP_PX:  # not a corner the lines explain
-            continue
-        # the samples moved onto the lines must keep their order through the vertex: one
-        # before it beyond the vertex (or after it, short of it) would fold the curve back
-        along0 = (points[np.arange(c - gap - fit, c) % n] - vertex) @ d0
-        along1 = (points[np.arange(c + 1, c + gap + fit + 1) % n] - vertex) @ d1
-        if np.any(along0 >= 0) or np.any(along1 <= 0):
-            continue
-        n0, n1 = np.array([-d0[1], d0[0]]), np.array([-d1[1], d1[0]])  # left normals: inward (CCW)
-        for k in range(c - gap, c + gap + 1):
-            j = k % n
-            if k < c:
-                points[j], normals[j] = p0 + np.dot(points[j] - p0, d0) * d0, n0
-            elif k > c:
-                points[j], normals[j] = p1 + np.dot(points[j] - p1, d1) * d1, n1
-            else:  # the vertex, twice: the normal turns there and nowhere else
-                points[j], normals[j] = vertex - VERTEX_SPLIT * spacing * d0, n0
-                split.append((j, vertex + VERTEX_SPLIT * spacing * d1, n1))
+        chosen.append(k)
         taken[zone] = True
-    for j, point, normal in sorted(split, reverse=True):
-        points = np.insert(points, j + 1, point, axis=0)
-        normals = np.insert(normals, j + 1, normal, axis=0)
-        if flags is not None:
-            flags = np.insert(flags, j + 1, flags[j], axis=0)
+    if not chosen:
+        return (points.copy(), normals.copy()) if flags is None else (points.copy(), normals.copy(), flags)
+    k = np.asarray(chosen)
+    cc, p0, d0, p1, d1, vertex = candidates[k], p0[k], d0[k], p1[k], d1[k], vertex[k]
+    n0, n1 = np.stack([-d0[:, 1], d0[:, 0]], 1), np.stack([-d1[:, 1], d1[:, 0]], 1)  # left normals: inward (CCW)
+    points, normals = points.copy(), normals.copy()
+    side0 = (cc[:, None] + np.arange(-gap, 0)) % n  # moved onto the first line, then the second
+    side1 = (cc[:, None] + np.arange(1, gap + 1)) % n
+    points[side0] = p0[:, None] + np.sum((points[side0] - p0[:, None]) * d0[:, None], axis=2)[..., None] * d0[:, None]
+    points[side1] = p1[:, None] + np.sum((points[side1] - p1[:, None]) * d1[:, None], axis=2)[..., None] * d1[:, None]
+    normals[side0], normals[side1] = n0[:, None], n1[:, None]
+    # the vertex, twice: the normal turns there and nowhere else
+    points[cc], normals[cc] = vertex - VERTEX_SPLIT * spacing * d0, n0
+    points = np.insert(points, cc + 1, vertex + VERTEX_SPLIT * spacing * d1, axis=0)
+    normals = np.insert(normals, cc + 1, n1, axis=0)
+    if flags is not None:
+        flags = np.insert(flags, cc + 1, flags[cc], axis=0)
     return (points, normals) if flags is None else (points, normals, flags)
 
 
@@ -220,7 +242,8 @@ def curve_samples(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spac
         reference = (points, normals) if n == measured else sample_curve(curve, measured)[:2]
         resolved = resolved_points(points, normals, resolution, reference=reference)
     sharp, sharp_normals, source = sharpen_corners(points, normals, length / n, flags=np.arange(n))
-    if self_crossing(sharp) is None:  # a corner restored across a neighbour's would make it cross
+    if len(sharp) > n and self_crossing(sharp) is None:  # (no corner restored: sharp is points)
+        # a corner restored across a neighbour's would make it cross
         resolved = resolved[source]
         if resolution is not None:  # and a sample the restoration moved is where the lines say, not the image
             resolved &= np.linalg.norm(sharp - points[source], axis=1) <= MOVED_PX
