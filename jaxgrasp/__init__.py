@@ -32,6 +32,10 @@ _EXPORTS = {
                      "epsilon_of_contacts", "accessibility_of_arcs", "Tolerance", "robust_margin",
                      "Robustness", "robust_of_contacts", "wrench_perturbation", "point_reach", "contact_reach",
                      "margin_of_contacts"], "closure"),
+    **dict.fromkeys(["FRICTION_CLOSURE_TOL", "force_closure", "ferrari_canny_l1", "ferrari_canny_linf", "gws_volume",
+                     "friction_margin", "friction_margin_of_points", "friction_wrenches", "edge_wrenches",
+                     "force_closure_of_wrenches", "ferrari_canny_l1_of_wrenches", "ferrari_canny_linf_of_wrenches",
+                     "gws_volume_of_wrenches"], "friction"),
     **dict.fromkeys(["ObjectiveTerms", "paper_objective", "paper_terms", "terms_of_contacts", "fitness",
                      "penalized"], "objective"),
     **dict.fromkeys(["GAConfig", "GAParams", "GAStructure", "GAState", "SolveResult", "solve", "solve_batch",
@@ -44,7 +48,7 @@ _EXPORTS = {
 }
 #: Subpackages and modules reachable as attributes (``jg.vision``, ``jg.datasets``, ...).
 _MODULES = ("boundary", "contacts", "closure", "objective", "ga", "regrasp", "refine", "exact", "shapes", "vision",
-            "datasets",
+            "datasets", "friction",
             "configs", "results", "annotate", "render", "pipeline", "progress", "demo", "plot", "cli")
 
 __all__ = sorted(_EXPORTS) + ["__version__"]
