@@ -20,6 +20,10 @@ from jaxgrasp.closure import Tolerance, robust_margin, tolerance, wrench_perturb
 from jaxgrasp.objective import paper_terms
 
 EXACT = dict(normal_tolerance_deg=0.0, slide_tolerance_mm=0.0)
+#: The bucket of ``polygon()`` (160 points): the GA and proof tests pad their smaller
+#: boundaries to it (``repad``: the same points), so that a config's solves and an
+#: objective's proofs run one compiled program.
+BUCKET = 192
 
 
 def ellipse(n=160, a=30.0, b=18.0):
@@ -131,7 +135,8 @@ def test_a_disc_has_no_grasp_in_form_closure():
     is in form closure. A disc with true normals has none, robust or not, and the GA reports
     none (tests/test_real_object.py: the pixel model of a rendered disc gets one)."""
     t = np.linspace(0, 2 * np.pi, 120, endpoint=False)
-    disc = jg.Boundary.from_points(np.c_[25 * np.cos(t), 25 * np.sin(t)], normals=-np.c_[np.cos(t), np.sin(t)])
+    disc = jg.Boundary.from_points(np.c_[25 * np.cos(t), 25 * np.sin(t)],
+                                   normals=-np.c_[np.cos(t), np.sin(t)]).repad(BUCKET)
     r = jg.solve(disc, jg.GAConfig(stall_generations=100), jax.random.key(0))
     assert int(r.violations) > 0
     ex = jg.exhaustive(disc, normal_tolerance_deg=3.0, slide_tolerance_mm=0.5)
@@ -141,7 +146,7 @@ def test_a_disc_has_no_grasp_in_form_closure():
 @pytest.mark.slow
 def test_exhaustive_with_a_margin_is_brute_force():
     b = jg.Boundary.from_points(jg.shapes.sample_polygon(jg.synthetic_suite(5, n_sequences=2, frames=1)
-                                                         .vertices[1][0], 3.0))
+                                                         .vertices[1][0], 3.0)).repad(BUCKET)
     n = int(b.count)
     quads = np.array(list(itertools.combinations(range(n), 4)), np.int32)
     terms = jax.jit(lambda b, q: paper_terms(b, q, robust=tolerance(3.0, 0.5)))(b, jnp.asarray(quads))
@@ -158,7 +163,7 @@ def test_exhaustive_with_a_margin_is_brute_force():
 @pytest.mark.slow
 def test_the_ga_maximises_epsilon_when_asked():
     v = jg.synthetic_suite(1, n_sequences=3, frames=1).vertices[2][0]
-    b = jg.Boundary.from_points(jg.shapes.sample_polygon(v, 2.0))
+    b = jg.Boundary.from_points(jg.shapes.sample_polygon(v, 2.0)).repad(BUCKET)
     cfg = jg.GAConfig(objective="epsilon", **EXACT)
     r = jg.solve(b, cfg, jax.random.key(0))
     best, paper = jg.exhaustive(b, objective="epsilon"), jg.exhaustive(b)
