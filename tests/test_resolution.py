@@ -156,3 +156,19 @@ def test_a_coarse_camera_plans_with_the_largest_slide_and_says_so():
 
     with pytest.raises(CLIError, match="smaller slide tolerance"):  # asked for: an error, not a cap
         _grasp_options(load_config(given.config), given)
+
+
+def test_normal_spread_against_a_reference_is_the_dense_definition():
+    """Against another curve (a coarse model judged at a pixel's density): points with no
+    reference point within the radius have spread 0, the others the dense minimum."""
+    rng = np.random.default_rng(5)
+    t = np.sort(rng.uniform(0, 2 * np.pi, 200))
+    p = np.c_[30 * np.cos(t), 30 * np.sin(t)] + rng.normal(0, 0.4, (200, 2))
+    a = rng.normal(size=(200, 2))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    q, b = p[::7] + 0.3, a[::7]  # sparse: many points have no neighbour within 1.5
+    d2 = np.sum(np.square(p[:, None] - q[None]), axis=-1)
+    dense = np.arccos(np.clip(np.min(np.where(d2 <= 1.5 ** 2, a @ b.T, 1.0), axis=1), -1, 1))
+    spread = normal_spread(p, a, 1.5, reference=(q, b))
+    assert (d2.min(axis=1) > 1.5 ** 2).sum() > 50 and np.all(spread[d2.min(axis=1) > 1.5 ** 2] == 0)
+    np.testing.assert_allclose(spread, dense, atol=1e-7)

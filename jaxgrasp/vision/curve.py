@@ -45,13 +45,19 @@ class ClosedCurve(NamedTuple):
     spacing: float
 
 
+def _weights(t):
+    """The four cubic B-spline weights at local parameter t."""
+    s = 1.0 - t
+    t2, t3 = t * t, t * t * t
+    return (s * s * s) / 6.0, (3 * t3 - 6 * t2 + 4) / 6.0, (-3 * t3 + 3 * t2 + 3 * t + 1) / 6.0, t3 / 6.0
+
+
 def _basis(t):
     """The four cubic B-spline weights and their derivatives at local parameter t."""
     s = 1.0 - t
-    t2, t3 = t * t, t * t * t
-    w = ((s * s * s) / 6.0, (3 * t3 - 6 * t2 + 4) / 6.0, (-3 * t3 + 3 * t2 + 3 * t + 1) / 6.0, t3 / 6.0)
+    t2 = t * t
     dw = (-(s * s) / 2.0, (3 * t2 - 4 * t) / 2.0, (-3 * t2 + 2 * t + 1) / 2.0, t2 / 2.0)
-    return w, dw
+    return _weights(t), dw
 
 
 def evaluate(curve: ClosedCurve, u, derivative: bool = False) -> np.ndarray:
@@ -84,7 +90,7 @@ def _normal_equations(u: np.ndarray, points: np.ndarray, m: int, penalty: float)
     and cyclic-banded: a point touches four consecutive control points), rhs (M, 2).
     """
     j = np.floor(u).astype(np.int64)
-    w = np.stack(_basis(u - j)[0])  # (4, K)
+    w = np.stack(_weights(u - j))  # (4, K)
     col = (j + np.arange(-1, 3)[:, None]) % m  # (4, K): the control points each weight multiplies
     band = np.bincount((_PAIR_D * m + col[_PAIR_A]).ravel(), (w[_PAIR_A] * w[_PAIR_B]).ravel(),
                        minlength=4 * m).reshape(4, m)
@@ -174,8 +180,8 @@ def fit_closed_curve(points, *, spacing: float = DEFAULT_SPACING, smoothing: flo
 
 @functools.lru_cache(maxsize=8)
 def _fine_weights(oversample: int) -> tuple[np.ndarray, ...]:
-    """The four basis weights at t = r / oversample, r = 0 .. oversample - 1, each (1, oversample, 1)."""
-    return tuple(w[None, :, None] for w in _basis(np.arange(oversample) / oversample)[0])
+    """The four basis weights at t = r / oversample, r = 0 .. oversample - 1."""
+    return tuple(_weights(np.arange(oversample) / oversample))
 
 
 @functools.lru_cache(maxsize=256)
@@ -185,25 +191,39 @@ def _ring(m: int) -> np.ndarray:
 
 
 def _fine_points(control: np.ndarray, oversample: int) -> np.ndarray:
-    """C(k / oversample) for k = 0 .. M * oversample - 1, as ``evaluate`` gives them (the same
-    products summed in the same order), with the basis weights computed once: at a power of
-    two, k / oversample - floor(k / oversample) is exactly r / oversample, r = k mod oversample."""
+    """(2, M * oversample): the x and y of C(k / oversample), k = 0 .. M * oversample - 1, as
+    ``evaluate`` gives them (the same products summed in the same order), with the basis
+    weights computed once: at a power of two, k / oversample - floor(k / oversample) is
+    exactly r / oversample, r = k mod oversample."""
     m = len(control)
     w = _fine_weights(oversample)
-    q = control[_ring(m)][:, :, None, :]  # (4, M, 1, 2)
-    pts = w[0] * q[0] + w[1] * q[1] + w[2] * q[2] + w[3] * q[3]
-    return pts.reshape(m * oversample, 2)
+    q = control[_ring(m)].transpose(2, 1, 0)  # (2, M, 4): the control points of segment j, term i
+    pts = np.multiply.outer(q[..., 0], w[0])  # (2, M, oversample)
+    for i in (1, 2, 3):
+        pts = pts + np.multiply.outer(q[..., i], w[i])
+    return pts.reshape(2, m * oversample)
 
 
-def _points_and_tangents(control: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(C(u), dC/du) at u in [0, M), as two ``evaluate`` calls give them, gathered once."""
+def _points_and_tangents(control: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(x, y, dx/du, dy/du) of C at u in [0, M), as two ``evaluate`` calls give them, gathered once."""
     m = len(control)
     j = np.floor(u).astype(np.int64)
-    q = control[np.mod(j[:, None] + np.arange(-1, 3), m)]  # (n, 4, 2)
+    q = control[(j + np.arange(-1, 3)[:, None]) % m]  # (4, n, 2)
     w, dw = _basis(u - j)
-    points = sum(w[i][:, None] * q[:, i, :] for i in range(4))
-    tangents = sum(dw[i][:, None] * q[:, i, :] for i in range(4))
-    return points, tangents
+    qx, qy = q[..., 0], q[..., 1]
+    x = w[0] * qx[0] + w[1] * qx[1] + w[2] * qx[2] + w[3] * qx[3]
+    y = w[0] * qy[0] + w[1] * qy[1] + w[2] * qy[2] + w[3] * qy[3]
+    tx = dw[0] * qx[0] + dw[1] * qx[1] + dw[2] * qx[2] + dw[3] * qx[3]
+    ty = dw[0] * qy[0] + dw[1] * qy[1] + dw[2] * qy[2] + dw[3] * qy[3]
+    return x, y, tx, ty
+
+
+def _closed_diff(v: np.ndarray) -> np.ndarray:
+    """v[k + 1] - v[k] around the loop (np.roll(v, -1) - v)."""
+    d = np.empty_like(v)
+    np.subtract(v[1:], v[:-1], out=d[:-1])
+    d[-1] = v[0] - v[-1]
+    return d
 
 
 def sample_curve(curve: ClosedCurve, n: int, *, oversample: int = 16) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -220,12 +240,15 @@ def sample_curve(curve: ClosedCurve, n: int, *, oversample: int = 16) -> tuple[n
     """
     m = len(curve.control)
     fine = np.arange(m * oversample) / oversample
-    power_of_two = oversample > 0 and oversample & (oversample - 1) == 0
-    pts = _fine_points(curve.control, oversample) if power_of_two else evaluate(curve, fine)
-    step = np.roll(pts, -1, axis=0) - pts
-    seg = np.sqrt(step[:, 0] * step[:, 0] + step[:, 1] * step[:, 1])  # (np.linalg.norm's sum, without its checks)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    u = np.interp(np.arange(n) * (s[-1] / n), s, np.concatenate([fine, [float(m)]]))
-    points, d = _points_and_tangents(curve.control, np.mod(u, m))
-    normals = np.stack([-d[:, 1], d[:, 0]], -1)
-    return points, normals / np.linalg.norm(normals, axis=-1, keepdims=True), u
+    if oversample > 0 and oversample & (oversample - 1) == 0:
+        x, y = _fine_points(curve.control, oversample)
+    else:
+        x, y = evaluate(curve, fine).T
+    dx, dy = _closed_diff(x), _closed_diff(y)
+    s = np.empty(len(fine) + 1)
+    s[0] = 0.0
+    np.cumsum(np.sqrt(dx * dx + dy * dy), out=s[1:])  # (np.linalg.norm's sum, without its checks)
+    u = np.interp(np.arange(n) * (s[-1] / n), s, np.append(fine, float(m)))
+    x, y, tx, ty = _points_and_tangents(curve.control, np.mod(u, m))
+    length = np.sqrt(ty * ty + tx * tx)
+    return np.stack([x, y], axis=1), np.stack([-ty / length, tx / length], axis=1), u

@@ -80,12 +80,13 @@ def normal_spread(points_px, normals, radius_px: float, reference=None) -> np.nd
         return np.zeros(n)
     # the pairs within the radius lie in neighbouring cells of a grid of cells radius_px wide:
     # a few pairs a point, not all N^2, found by one sorted search for all nine cells
-    lo = np.minimum(p.min(axis=0), q.min(axis=0))
+    itself = q is p  # (the usual call: the cells and keys once)
+    lo = p.min(axis=0) if itself else np.minimum(p.min(axis=0), q.min(axis=0))
     cell_p = np.floor((p - lo) / float(radius_px)).astype(np.int64) + 1
-    cell_q = np.floor((q - lo) / float(radius_px)).astype(np.int64) + 1
-    rows = int(max(cell_p[:, 1].max(), cell_q[:, 1].max())) + 2
+    cell_q = cell_p if itself else np.floor((q - lo) / float(radius_px)).astype(np.int64) + 1
+    rows = int(cell_p[:, 1].max() if itself else max(cell_p[:, 1].max(), cell_q[:, 1].max())) + 2
     key = cell_p[:, 0] * rows + cell_p[:, 1]
-    ref_key = cell_q[:, 0] * rows + cell_q[:, 1]
+    ref_key = key if itself else cell_q[:, 0] * rows + cell_q[:, 1]
     order = np.argsort(ref_key, kind="stable")
     sorted_key = ref_key[order]
     near = (key[:, None] + (np.array([-1, 0, 1])[:, None] * rows + np.array([-1, 0, 1])).ravel()).ravel()  # (N * 9)

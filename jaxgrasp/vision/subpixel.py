@@ -49,9 +49,11 @@ def _bilinear(gray: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 def _outward_normals(px: np.ndarray, window: int) -> np.ndarray:
     """Unit outward normals (column, row) of a closed pixel chain from chords of +-window."""
-    chord = np.roll(px, -window, axis=0) - np.roll(px, window, axis=0)
-    n = np.stack([chord[:, 1], -chord[:, 0]], axis=1).astype(np.float64)
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    ext = np.concatenate([px[-window:], px, px[:window]]) if window > 0 else px
+    chord = ext[2 * window:] - ext[:len(ext) - 2 * window]  # px[i + window] - px[i - window], around the loop
+    n = np.empty((len(px), 2))
+    n[:, 0], n[:, 1] = chord[:, 1], -chord[:, 0]
+    n /= np.maximum(np.sqrt(n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1]), 1e-12)[:, None]
     x, y = px[:, 0].astype(np.float64), px[:, 1].astype(np.float64)
     screen_area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
     return -n if screen_area < 0 else n  # (counter-clockwise on screen: area < 0, interior on (ty, -tx))
@@ -185,15 +187,7 @@ def sharpen_corners(points: np.ndarray, normals: np.ndarray, spacing: float,
     along0 = np.sum((points[(c + np.arange(-gap - fit, 0)) % n] - vertex[:, None]) * d0[:, None], axis=2)
     along1 = np.sum((points[(c + np.arange(1, gap + fit + 1)) % n] - vertex[:, None]) * d1[:, None], axis=2)
     ok &= ~np.any(along0 >= 0, axis=1) & ~np.any(along1 <= 0, axis=1)
-    taken = np.zeros(n, bool)
-    chosen = []
-    reach = np.arange(-gap - fit, gap + fit + 1)
-    for k in range(len(candidates)):  # in order: of corners too close for a line on each side, the first
-        zone = (candidates[k] + reach) % n
-        if taken[zone].any() or not ok[k]:
-            continue
-        chosen.append(k)
-        taken[zone] = True
+    chosen = _separated(candidates.tolist(), ok.tolist(), gap + fit, n)
     if not chosen:
         return (points.copy(), normals.copy()) if flags is None else (points.copy(), normals.copy(), flags)
     k = np.asarray(chosen)
@@ -207,11 +201,42 @@ def sharpen_corners(points: np.ndarray, normals: np.ndarray, spacing: float,
     normals[side0], normals[side1] = n0[:, None], n1[:, None]
     # the vertex, twice: the normal turns there and nowhere else
     points[cc], normals[cc] = vertex - VERTEX_SPLIT * spacing * d0, n0
-    points = np.insert(points, cc + 1, vertex + VERTEX_SPLIT * spacing * d1, axis=0)
-    normals = np.insert(normals, cc + 1, n1, axis=0)
+    slot = cc + 1 + np.arange(len(cc))  # where each second vertex lands once they are in (cc ascends)
+    kept = np.ones(n + len(cc), bool)
+    kept[slot] = False
+    points = _interleave(points, kept, slot, vertex + VERTEX_SPLIT * spacing * d1)
+    normals = _interleave(normals, kept, slot, n1)
     if flags is not None:
-        flags = np.insert(flags, cc + 1, flags[cc], axis=0)
+        flags = _interleave(np.asarray(flags), kept, slot, np.asarray(flags)[cc])
     return (points, normals) if flags is None else (points, normals, flags)
+
+
+def _separated(candidates: list, ok: list, reach: int, n: int) -> list:
+    """The corners restored, in order: candidate k is when it passed its checks (``ok``) and
+    its zone (+-reach samples around the loop of n) meets no zone restored before it."""
+    chosen, centres = [], []
+    if 2 * reach + 1 > n:  # (zones that wrap onto themselves: mark the samples)
+        taken = np.zeros(n, bool)
+        for k, c in enumerate(candidates):
+            zone = np.arange(c - reach, c + reach + 1) % n
+            if ok[k] and not taken[zone].any():
+                chosen.append(k)
+                taken[zone] = True
+        return chosen
+    for k, c in enumerate(candidates):
+        # two arcs of 2 reach + 1 samples meet when their centres are at most 2 reach apart around the loop
+        if ok[k] and all(min(abs(c - e), n - abs(c - e)) > 2 * reach for e in centres):
+            chosen.append(k)
+            centres.append(c)
+    return chosen
+
+
+def _interleave(values: np.ndarray, kept: np.ndarray, slot: np.ndarray, inserted: np.ndarray) -> np.ndarray:
+    """``values`` with ``inserted`` at the positions ``slot`` of the result (``kept``: the others)."""
+    out = np.empty((len(kept),) + values.shape[1:], values.dtype)
+    out[kept] = values
+    out[slot] = inserted
+    return out
 
 
 def curve_samples(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spacing_px: float = DEFAULT_SPACING,
@@ -239,7 +264,7 @@ def curve_samples(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spac
     # at a pixel's density, whatever the samples' (a coarse resampling has no neighbour within r)
     resolved = np.ones(n, bool)
     if resolution is not None:
-        reference = (points, normals) if n == measured else sample_curve(curve, measured)[:2]
+        reference = None if n == measured else sample_curve(curve, measured)[:2]  # (None: the points themselves)
         resolved = resolved_points(points, normals, resolution, reference=reference)
     sharp, sharp_normals, source = sharpen_corners(points, normals, length / n, flags=np.arange(n))
     if len(sharp) > n and self_crossing(sharp) is None:  # (no corner restored: sharp is points)
