@@ -254,49 +254,58 @@ def _frame_update(carry: TrackCarry, b: Boundary, res: SolveResult, valid):
 
 def _frames_step(carry: TrackCarry, frames: Boundary, t, lengths, seeds, params: GAParams, structure: GAStructure,
                  is_warm, mapping: str, n_mutants: int, radius, use_travel: bool, refine: RefineConfig | None,
-                 retry: tuple | None = None):
+                 retry: tuple | None = None, cold_retry: bool = True, force_cold=None):
     """Frame t of every sequence (leading axis S): the GAs vmapped over the sequences, then
     their finalize and polish (``ga.finalize_frames``, as in ``solve_batch``). ``retry``:
-    (cold params, cold structure) to solve again, cold, the warm frames left infeasible."""
-    def solve(params, structure, is_warm):
+    (cold params, cold structure) to solve again, cold, the warm frames left infeasible
+    (``cold_retry``) and every frame when ``force_cold`` (a traced bool: a chunk's frame 0
+    without a carried grasp), whose warm attempt then stops after one generation and is
+    dropped: a chunk that starts cold and one that starts warm run one program."""
+    def solve_and_finalize(params, structure, is_warm):
         ga = partial(_frame_ga, t=t, params=params, structure=structure, is_warm=is_warm, mapping=mapping,
                      n_mutants=n_mutants, radius=radius, use_travel=use_travel)
         state, mapped, p, ref = jax.vmap(lambda c, b, s: ga(c, b, seed=s))(carry, frames, seeds)
         return finalize_frames(frames, state, p, structure, references=ref), mapped, p
 
-    res, mapped, p = solve(params, structure, is_warm)
+    attempt = params
+    if force_cold is not None:
+        attempt = params._replace(max_generations=jnp.where(force_cold, jnp.int32(1), params.max_generations))
+    res, mapped, p = solve_and_finalize(attempt, structure, is_warm)
+    p = p._replace(max_generations=params.max_generations)
     valid = t < lengths
     retried = jnp.zeros_like(valid)
     if retry is not None:
-        failed = valid & carry.have_prev & (res.violations > 0)
+        failed = valid & carry.have_prev & (res.violations > 0) if cold_retry else jnp.zeros_like(valid)
+        forced = jnp.zeros_like(valid) if force_cold is None else jnp.broadcast_to(force_cold, valid.shape)
 
         def again(res):
-            cold, _, _ = solve(*retry, False)
-            better = failed & (cold.objective > res.objective)
+            cold, _, _ = solve_and_finalize(*retry, False)
+            better = forced | (failed & (cold.objective > res.objective))
             spent = res.generations + cold.generations  # the frame's cost: both searches
 
             def pick(new, old):
                 return jnp.where(better.reshape(better.shape + (1,) * (jnp.ndim(old) - 1)), new, old)
 
             out = jax.tree_util.tree_map(pick, cold, res)
-            return out._replace(generations=jnp.where(failed, spent, res.generations)), failed
+            generations = jnp.where(forced, cold.generations, jnp.where(failed, spent, res.generations))
+            return out._replace(generations=generations), failed & ~forced
 
         # one branch runs: the cold GA costs only in frames that need it
-        res, retried = jax.lax.cond(jnp.any(failed), again, lambda res: (res, retried), res)
+        res, retried = jax.lax.cond(jnp.any(failed | forced), again, lambda res: (res, retried), res)
     if refine is not None:  # the warm params serve the retried frames too: a retry changes no tolerance
         res = refine_results(frames, res, p, structure, refine)
     carry, per_finger, total = jax.vmap(_frame_update)(carry, frames, res, valid)
     return carry, (res, per_finger, total, mapped, valid, retried)
 
 
-@partial(jax.jit, static_argnames=("cold", "warm", "cold_first", "mapping", "n_mutants", "use_travel", "refine",
-                                   "cold_retry"),
+@partial(jax.jit, static_argnames=("cold", "warm", "mapping", "n_mutants", "use_travel", "refine", "cold_retry"),
          compiler_options=COMPILER_OPTIONS)
-def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, radius, cold, warm, cold_first,
+def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, radius, cold_first, cold, warm,
                mapping, n_mutants, use_travel, refine=None, cold_retry=False, streams=None):
-    """All sequences: ``lax.scan`` over the frames (time-major), frame 0 cold when
-    ``cold_first``, then the rest with the warm GA (or every frame cold when ``warm`` is
-    None: Case I); ``cold_retry``: warm frames left infeasible are solved again cold."""
+    """All sequences: ``lax.scan`` over the frames (time-major), every frame with the warm
+    GA, frame 0 solved cold instead when ``cold_first`` (traced: one program for the chunks
+    that start cold and warm), or every frame cold when ``warm`` is None (Case I);
+    ``cold_retry``: warm frames left infeasible are solved again cold."""
     n_seq, n_frames = frames.points.shape[:2]
     if streams is None or keys.ndim:
         seeds = frame_seeds(keys, n_seq)
@@ -306,26 +315,19 @@ def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, r
     by_time = jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 1, 0), frames)  # (T, S, ...)
     local = jnp.arange(n_frames, dtype=jnp.int32)
 
-    def scan(structure, params, is_warm, carry, frames_, ts):
-        retry = (cold_params, cold) if is_warm and cold_retry else None
-
-        def body(c, xs):
-            b, t = xs
-            return _frames_step(c, b, t + offset, lengths + offset, seeds, params, structure, is_warm, **common,
-                                retry=retry)
-
-        return jax.lax.scan(body, carry, (frames_, ts))
-
     if warm is None:
-        carry, outs = scan(cold, cold_params, False, carry, by_time, local)
-    elif not cold_first:
-        carry, outs = scan(warm, warm_params, True, carry, by_time, local)
+        def cold_body(c, xs):
+            b, t = xs
+            return _frames_step(c, b, t + offset, lengths + offset, seeds, cold_params, cold, False, **common)
+
+        carry, outs = jax.lax.scan(cold_body, carry, (by_time, local))
     else:
-        b0 = jax.tree_util.tree_map(lambda x: x[0], by_time)
-        carry, first = _frames_step(carry, b0, offset, lengths + offset, seeds, cold_params, cold, False, **common)
-        rest = jax.tree_util.tree_map(lambda x: x[1:], by_time)
-        carry, outs = scan(warm, warm_params, True, carry, rest, local[1:])
-        outs = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b]), first, outs)
+        def warm_body(c, xs):
+            b, t = xs
+            return _frames_step(c, b, t + offset, lengths + offset, seeds, warm_params, warm, True, **common,
+                                retry=(cold_params, cold), cold_retry=cold_retry, force_cold=cold_first & (t == 0))
+
+        carry, outs = jax.lax.scan(warm_body, carry, (by_time, local))
     res, per_finger, total, mapped, valid, retried = jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 0, 1), outs)
     return TrackResult(res, per_finger, total, mapped, valid, carry, retried)
 
@@ -414,6 +416,6 @@ def track(
             raise ValueError(f"streams must be {n_seq} integers >= 0 (one a sequence), got {streams!r}")
         streams = jnp.asarray(streams, jnp.int32)
     return _track_jit(frames, lengths, keys, carry, jnp.int32(frame_offset), config.params(), warm_config.params(),
-                      jnp.float32(tracking.mutant_radius), config.structure()._replace(masked=masked),
-                      warm_config.structure()._replace(masked=masked) if warm else None, cold_first, tracking.mapping,
+                      jnp.float32(tracking.mutant_radius), jnp.bool_(cold_first), config.structure()._replace(masked=masked),
+                      warm_config.structure()._replace(masked=masked) if warm else None, tracking.mapping,
                       n_mutants, use_travel, refine, tracking.cold_retry, streams)

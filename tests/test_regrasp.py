@@ -95,6 +95,21 @@ def test_chunks_give_the_same_answer_as_one_piece(frames):
 
 
 @pytest.mark.slow
+def test_a_chunk_that_starts_cold_and_one_that_starts_warm_share_one_program(frames, compiles):
+    # frame 0 of the first chunk is cold (no carried grasp), every frame of the second warm:
+    # one compiled program serves both (cold_first is data), with the answer of one piece
+    whole = jg.track(frames, CFG, jax.random.key(5))
+    first, second = (jax.tree_util.tree_map(lambda x: x[:, s], frames) for s in (slice(0, 2), slice(2, 4)))
+    a = jg.track(first, CFG, jax.random.key(5))
+    with compiles() as compiled:
+        b = jax.block_until_ready(jg.track(second, CFG, jax.random.key(5), carry=a.carry, frame_offset=2))
+    assert len(compiled) == 0
+    assert np.asarray(whole.grasp.indices[:, 2:4]).tolist() == np.asarray(b.grasp.indices).tolist()
+    assert np.asarray(whole.grasp.generations[:, :2]).tolist() == np.asarray(a.grasp.generations).tolist()
+    assert not np.asarray(a.retried[:, 0]).any()  # a cold first frame is no retry
+
+
+@pytest.mark.slow
 def test_travel_weight_reduces_travel(frames):
     free = jg.track(frames, CFG, jax.random.key(0))
     tight = jg.track(frames, CFG.replace(travel_weight=200.0), jax.random.key(0))

@@ -83,7 +83,7 @@ class ChunkTracker:
         if solver_for(self.opts.solver, self.bucket) == "exact":
             return self._prove(frames, lengths, carry, idle, had_grasp, cold_first)
         # a chunk with points on the frame's edge runs the GA with the graspable mask: its own program
-        self._compile((n_seq, n_frames, self.bucket, cold_first, frames.all_graspable()), frames, lengths, carry)
+        self._compile((n_seq, n_frames, self.bucket, frames.all_graspable()), frames, lengths, carry)
         t0 = time.perf_counter()
         out = track(frames, self.opts.config, self.key, warm=self.opts.warm, tracking=self.tracking,
                     refine=self.opts.refine, lengths=lengths, carry=carry, frame_offset=self.offset,
