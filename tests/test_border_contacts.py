@@ -19,6 +19,10 @@ from jaxgrasp.refine import contacts_at, refine, refine_frames
 from jaxgrasp.regrasp import map_contacts
 
 H = W = 100
+#: The bucket of the cut hexagon's boundaries (182-189 points, both models): the smaller
+#: boundaries here are padded to it (``repad``: the same points and mask), so that every
+#: solve and proof of a config runs one compiled program.
+BUCKET = 192
 MODELS = ("pixels", "subpixel")
 CONFIGS = {"default": jg.GAConfig(), "paper": jg.GAConfig.paper()}
 
@@ -79,7 +83,7 @@ def test_resampling_carries_the_mask():
     assert not graspable[on_edge(b)].any()
     p = np.asarray(b.points)[: int(b.count)]
     assert np.all(p[~graspable, 0] < 2.0)  # only the cut (column 0) and its ends are marked
-    r = jg.solve(b, jg.GAConfig.paper(), jax.random.key(0))
+    r = jg.solve(b.repad(BUCKET), jg.GAConfig.paper(), jax.random.key(0))
     assert int(r.violations) == 0 and graspable[np.asarray(r.indices)].all()
 
 
@@ -144,7 +148,7 @@ def test_a_mask_with_three_graspable_points_leaves_no_feasible_grasp():
          [[20 - x, 12] for x in range(0, 20, 2)] + [[0, 12 - y] for y in range(0, 12, 2)]
     mask = np.zeros(len(sq), bool)
     mask[[0, 10, 16]] = True  # three corners
-    b = Boundary.from_points(sq, graspable=mask, window=1)
+    b = Boundary.from_points(sq, graspable=mask, window=1).repad(BUCKET)
     config = jg.GAConfig.paper().replace(stall_generations=50)
     r = jg.solve(b, config, jax.random.key(0))
     assert int(r.violations) > 0
