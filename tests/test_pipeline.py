@@ -133,3 +133,6 @@ def test_summary_records_the_policy_used(config, tmp_path):
     assert s["config"]["track"]["warm_stall_generations"] == 20 and s["config"]["track"]["warm_polish"] is None
     assert s["config"]["warm_ga"]["stall_generations"] == 20 and s["config"]["ga"]["stall_generations"] == 50
     assert s["config"]["warm_ga"]["polish"] == "none"
+    # compile time apart from the frames', and by program: the GA's of the run's one bucket
+    assert list(s["compile_seconds_by_program"]) == [f"ga bucket {s['bucket']}"]
+    assert sum(s["compile_seconds_by_program"].values()) == pytest.approx(s["compile_seconds"])

@@ -129,6 +129,7 @@ def _run(ray, head, recordings, out_dir: Path, opts: TrackOptions, address, cpus
         wall = time.perf_counter() - t0
         stats = {"wall_seconds": wall, "busy_seconds": wall,  # the tasks' compiles overlap: fps over the wall time
                  "compile_seconds": sum(s["compile_seconds"] for s in finished),
+                 "compile_seconds_by_program": _summed([s.get("compile_seconds_by_program", {}) for s in finished]),
                  "ga_seconds": sum(s["ga_seconds"] for s in finished),
                  "chunks": sum(s["chunks"] for s in finished), "chunk_frames": opts.chunk,
                  "bucket": sorted({s["bucket"] for s in finished if s["bucket"]}) or None,
@@ -143,6 +144,15 @@ def _run(ray, head, recordings, out_dir: Path, opts: TrackOptions, address, cpus
     if lost is not None:  # the summary of what finished is written: the command says why it stopped
         raise lost
     return summary
+
+
+def _summed(tables: list[dict]) -> dict[str, float]:
+    """The tables' values added key by key."""
+    total: dict[str, float] = {}
+    for table in tables:
+        for k, v in table.items():
+            total[k] = total.get(k, 0.0) + v
+    return total
 
 
 def _per_node(summaries: list[dict]) -> dict[str, int]:

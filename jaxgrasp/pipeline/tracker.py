@@ -51,6 +51,7 @@ class ChunkTracker:
         self.compiled: set = set()
         self.noticed = False  # the compile notice was printed
         self.compile_seconds = self.ga_seconds = 0.0
+        self.compile_by_program: dict[str, float] = {}  # "<solver> bucket <B>": seconds
         self.chunks = self.padded_slots = 0
 
     def track(self, runs: Sequence[RecordingRun], chunks: Sequence[list[ChunkFrame]]) -> ChunkResult | None:
@@ -113,7 +114,7 @@ class ChunkTracker:
         wall = time.perf_counter() - t0
         seconds = np.array([[0.0 if c is None else c.seconds for c in row] for row in certs])
         compiling = float(seconds[int(np.argmax(lengths > 0)), 0]) if first else 0.0  # the first recording with frames
-        self.compile_seconds += compiling
+        self._book(f"exact bucket {self.bucket}", compiling)
         self.ga_seconds += wall - compiling
         self.chunks += 1
         self.offset += self.shape[1]
@@ -208,12 +209,19 @@ class ChunkTracker:
                                         refine=self.opts.refine, lengths=lengths, carry=carry,
                                         frame_offset=self.offset, streams=self.streams))
         self.noticed = self.noticed or said.is_set()
-        self.compile_seconds += time.perf_counter() - t0
+        self._book(f"ga bucket {self.bucket}", time.perf_counter() - t0)
         self.compiled.add(shape_key)
+
+    def _book(self, program: str, seconds: float) -> None:
+        """Count ``seconds`` of compile, in all and for ``program``."""
+        self.compile_seconds += seconds
+        if seconds:
+            self.compile_by_program[program] = self.compile_by_program.get(program, 0.0) + seconds
 
     def stats(self) -> dict:
         """The run's timings and shapes (summary.json)."""
-        return dict(compile_seconds=self.compile_seconds, ga_seconds=self.ga_seconds, chunks=self.chunks,
+        return dict(compile_seconds=self.compile_seconds, compile_seconds_by_program=dict(self.compile_by_program),
+                    ga_seconds=self.ga_seconds, chunks=self.chunks,
                     chunk_frames=self.shape[1], bucket=self.bucket, padded_slots=self.padded_slots)
 
 
