@@ -12,6 +12,15 @@ row: it is not part of the vision target.
 
     .venv/bin/python experiments/bench_vision.py [--frames 1000] [--threads N]
     -> prints a table, writes results/bench_vision.json
+
+``--subpixel`` times only the sub-pixel model's front end (issue 26: at most 1 ms a 100x100
+frame end to end: segment + extract + the model + the graspable mask, ``Boundary.from_points``
+not included), step by step, in wall and CPU milliseconds (CPU time is what a loaded machine
+distorts least), on the demo's frames and on real silhouettes when ../shared/data is present;
+``JAXGRASP_CHECKOUT=<another checkout>`` times that checkout's package with this script:
+
+    .venv/bin/python experiments/bench_vision.py --subpixel [--rounds 3]
+    -> prints a table, writes results/bench_vision_subpixel.json (or --out)
 """
 from __future__ import annotations
 
@@ -29,6 +38,11 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _common  # noqa: E402
+
+checkout = _common.use_checkout()
 
 from jaxgrasp import vision as V  # noqa: E402
 from jaxgrasp import datasets as D  # noqa: E402
@@ -100,15 +114,118 @@ def rows_for(name: str, frames: np.ndarray, seg_kw: dict, full: bool) -> list[di
     return rows
 
 
+def subpixel_steps(frame) -> dict:
+    """The sub-pixel front end of one frame as ``frame_boundary`` runs it, step by step
+    (without ``Boundary.from_points``): {step: (function, its argument)} for the timer, in order."""
+    from jaxgrasp.vision import contours as C, curve as CV, resolution as R, subpixel as S, segmentation as SG
+
+    params = SG.SegmentParams()
+
+    def segment(f):
+        _, info, contour, gray = SG.segment_with_contour(f, params, where="frame 0")
+        return info, gray, C.ccw_on_screen(C.largest_loop(C.ccw_on_screen(contour[:, 0, :].astype(np.int32))))
+
+    info, gray, px = segment(frame)
+    dark = info.object == "dark"
+    edge = S.subpixel_edge(gray, px, info.edge_level, dark=dark, window=3)
+    width = gray.shape[1] if C.touches_border(px, gray.shape) else None
+    flipped = np.c_[edge[:, 0], -edge[:, 1]]
+    curve = CV.fit_closed_curve(flipped)
+    points, normals, _ = CV.sample_curve(curve, len(edge))
+
+    def whole(f):
+        info, gray, px = segment(f)
+        e = S.subpixel_edge(gray, px, info.edge_level, dark=info.object == "dark", window=3)
+        w = gray.shape[1] if C.touches_border(px, gray.shape) else None
+        return S.curve_samples(e, gray.shape[0], 1.0, image_width=w)
+
+    def pixel_model(f):  # the paper's pixel centres, for scale: what the sub-pixel model adds to it
+        info, gray, px = segment(f)
+        return V.pixels_to_mm(px, gray.shape[0]), ~C.on_border(px, gray.shape)
+
+    spacing = float(np.sum(np.linalg.norm(np.roll(points, -1, axis=0) - points, axis=1))) / len(points)
+    return {
+        "segment + extract (segment_with_contour, ccw, largest_loop)": (segment, frame),
+        "pixel model, end to end (for scale)": (pixel_model, frame),
+        "subpixel_edge": (lambda a: S.subpixel_edge(*a, dark=dark, window=3), (gray, px, info.edge_level)),
+        "fit_closed_curve": (CV.fit_closed_curve, flipped),
+        "sample_curve": (lambda c: CV.sample_curve(c, len(edge)), curve),
+        "resolved_points": (lambda a: R.resolved_points(*a, reference=a), (points, normals)),
+        "sharpen_corners": (lambda a: S.sharpen_corners(*a, spacing, flags=np.arange(len(a[0]))), (points, normals)),
+        "curve_samples (the model + the graspable mask)": (lambda a: S.curve_samples(*a, image_width=width),
+                                                           (edge, gray.shape[0])),
+        "end to end (the target)": (whole, frame),
+    }
+
+
+def subpixel_rows(name: str, frames, rounds: int) -> list[dict]:
+    """Per step, wall and CPU ms a frame over ``rounds`` passes (every step of a frame, then the next)."""
+    cases = [subpixel_steps(f) for f in frames]
+    for steps in cases[:5]:  # warm-up
+        for fn, arg in steps.values():
+            fn(arg)
+    wall = {k: [] for k in cases[0]}
+    cpu = {k: [] for k in cases[0]}
+    for _ in range(rounds):
+        for steps in cases:
+            for k, (fn, arg) in steps.items():
+                c0, t0 = time.process_time(), time.perf_counter()
+                fn(arg)
+                wall[k].append(time.perf_counter() - t0)
+                cpu[k].append(time.process_time() - c0)
+    return [dict(frames_set=name, shape=list(np.shape(frames[0])), step=k, **stats(np.asarray(wall[k]) * 1e3),
+                 cpu_median_ms=float(np.median(cpu[k]) * 1e3)) for k in wall]
+
+
+def subpixel_main(args) -> int:
+    from jaxgrasp import render
+
+    sets = [("demo video (render_demo_frames)", render.render_demo_frames(120))]
+    try:
+        import real_silhouettes as RS
+
+        for src in ("davis", "mpeg7"):
+            sets.append((f"{src} (real_silhouettes)", [c.frame for c in RS.cases(src, 100, n=42)]))
+    except D.DataNotFoundError as err:
+        print(f"(skipping the real silhouettes: {err})")
+    rows = []
+    for name, frames in sets:
+        rows += subpixel_rows(name, frames, args.rounds)
+    w = max(len(r["frames_set"]) for r in rows)
+    s = max(len(r["step"]) for r in rows)
+    print(f"{'frames':<{w}}  {'step':<{s}}  {'wall':>7}  {'p90':>7}  {'cpu':>7}  (median ms/frame)")
+    for r in rows:
+        print(f"{r['frames_set']:<{w}}  {r['step']:<{s}}  {r['median_ms']:7.3f}  {r['p90_ms']:7.3f}"
+              f"  {r['cpu_median_ms']:7.3f}")
+    load = os.getloadavg()[0]
+    print(f"\nload average {load:.2f} on {os.cpu_count()} cores; package {checkout or 'this checkout'}")
+    out = dict(benchmark="sub-pixel vision front end, ms per frame", target_ms=TARGET_MS, rows=rows,
+               load_average=load, checkout=checkout,
+               env=dict(python=sys.version.split()[0], numpy=np.__version__, opencv=cv2.__version__,
+                        cpu_count=os.cpu_count()), args=dict(rounds=args.rounds))
+    path = args.out if args.out != DEFAULT_OUT else ROOT / "results" / "bench_vision_subpixel.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2))
+    print(f"wrote {path}")
+    return 0
+
+
+DEFAULT_OUT = ROOT / "results" / "bench_vision.json"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=1000)
+    ap.add_argument("--subpixel", action="store_true", help="time the sub-pixel model's front end step by step")
+    ap.add_argument("--rounds", type=int, default=3, help="--subpixel: passes over the frames")
     ap.add_argument("--threads", type=int, default=None,
                     help="cv2.setNumThreads (default: OpenCV's own choice)")
-    ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench_vision.json")
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = ap.parse_args(argv)
     if args.threads is not None:
         cv2.setNumThreads(args.threads)
+    if args.subpixel:
+        return subpixel_main(args)
 
     rows = []
     frames = blob_frames(args.frames)
