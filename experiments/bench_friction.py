@@ -125,7 +125,7 @@ def agreement(per_cell: int) -> dict:
                 closed, e1, einf, vol, w = (np.asarray(x) for x in fn(b, jnp.asarray(q, jnp.int32), jnp.float32(mu)))
                 w64 = w.astype(np.float64)
                 if k == 4 and mu == 0.0:
-                    identity = identity or dict(grasps=0, closure_equal=0, compared=0, eps_max_rel=0.0)
+                    identity = identity or dict(grasps=0, closure_equal=0, eps_max_rel=0.0)
                     jq = jnp.asarray(q, jnp.int32)
                     f0, e0 = np.asarray(fc4(b, jq)), np.asarray(eps4(b, jq))
                     c0, e0s = (np.asarray(x) for x in jax.jit(lambda b, q: (F.force_closure(b, q, 0.0),

@@ -18,8 +18,15 @@ the triples that are facet triangles, s = +-1 the outward sign:
 
 A flat K (all generators on one plane) keeps each triangle on both sides, which cancel: 0.
 Triples with |n| <= ``quality.DEGENERATE_TOL`` have no area and are skipped. float32: the
-volume is a sum of |n| h / 6 terms, each rounded to ~1e-7 relative; a generator within
-COPLANAR_TOL of a facet's plane counts as on it (a volume error below COPLANAR_TOL x area).
+volume is a sum of |n| h / 6 terms, each rounded to ~1e-7 relative.
+
+Known limitation (measured: docs/performance.md, "Friction kernels"): a generator within
+COPLANAR_TOL of a triple's plane but not on it (two neighbouring contacts on one side give
+identical forces and moments a few 1e-2 apart) can count as on the plane for one triple and
+off it for a neighbouring one; the kept triangles then do not close the surface and the
+volume is off (3 of 10,500 random four-finger grasps: relative errors 0.10, 4e-3, 1e-3; the
+rest within 1.3e-5). A smaller tolerance is worse (float32 noise splits truly coplanar
+generators). Rank grasps by it; do not rely on it to 1e-5.
 """
 from __future__ import annotations
 
