@@ -107,6 +107,12 @@ def run(config, tmp_path, capsys):
 
 #: What a slow-marked test and any other cost on average (CPU seconds), to put long files first.
 SLOW_TEST_SECONDS, OTHER_TEST_SECONDS = 20.0, 0.5
+#: The work unit of the files whose tests use ``run`` (the tiny GA's ``jaxgrasp track``, one
+#: compiled program): ``--dist loadgroup`` hands them to one worker, which compiles it once for
+#: all of them instead of once a file. (test_fault_injection.py clears JAX's caches: not in it.)
+RUN_GROUP = "run-fixture"
+NOT_IN_RUN_GROUP = ("tests/test_fault_injection.py",)
+ALSO_IN_RUN_GROUP = ("tests/test_resume_settings.py",)  # (its own fixture runs the same command)
 
 
 def pytest_addoption(parser):
@@ -122,12 +128,20 @@ def pytest_configure(config):
 
 
 def pytest_collection_modifyitems(session, config, items):
-    """The longest files first (estimated from their slow-marked tests), so that the two
-    workers finish together instead of one waiting on a long file handed out last."""
+    """Each file one work unit (``xdist_group``: its compiled programs stay in one worker), the
+    files that use ``run`` one unit together (RUN_GROUP); the longest units first (estimated
+    from their slow-marked tests), so that the two workers finish together instead of one
+    waiting on a long unit handed out last."""
+    def path(item):
+        return item.nodeid.split("::")[0]
+
+    shared = {path(item) for item in items if "run" in getattr(item, "fixturenames", ())} | set(ALSO_IN_RUN_GROUP)
+    group = {path(item): RUN_GROUP if path(item) in shared and path(item) not in NOT_IN_RUN_GROUP else path(item)
+             for item in items}
     cost = {}
     for item in items:
-        path = item.nodeid.split("::")[0]
-        cost[path] = cost.get(path, 0.0) + (SLOW_TEST_SECONDS if item.get_closest_marker("slow")
-                                            else OTHER_TEST_SECONDS)
-    rank = {path: i for i, path in enumerate(sorted(cost, key=lambda p: (-cost[p], p)))}
-    items.sort(key=lambda item: rank[item.nodeid.split("::")[0]])  # stable: a file's own order kept
+        item.add_marker(pytest.mark.xdist_group(group[path(item)]))
+        cost[group[path(item)]] = cost.get(group[path(item)], 0.0) + (
+            SLOW_TEST_SECONDS if item.get_closest_marker("slow") else OTHER_TEST_SECONDS)
+    rank = {g: i for i, g in enumerate(sorted(cost, key=lambda g: (-cost[g], g)))}
+    items.sort(key=lambda item: (rank[group[path(item)]], path(item)))  # stable: a file's own order kept
