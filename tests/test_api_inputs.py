@@ -188,7 +188,8 @@ def test_track_and_exhaustive_say_whether_the_grasp_is_feasible(oval):
 @pytest.mark.slow
 def test_refined_results_keep_feasible(oval):
     batch = jg.pad_boundaries([ellipse(60)])
-    res = jg.solve_batch(batch, FAST, jax.random.key(0))
+    # (the key as jg.solve passes it: the program of the separation test's solve of the oval)
+    res = jg.solve_batch(batch, FAST, jax.random.key(0)[None])
     out = jg.refine_frames(batch, res, FAST, RefineConfig(steps=10))
     np.testing.assert_array_equal(np.asarray(out.feasible), np.asarray(out.violations) == 0)
     assert bool(out.feasible[0])
