@@ -30,17 +30,17 @@ __all__ = ["subpixel_edge", "sharpen_corners", "curve_samples", "curve_boundary"
 #: A sample that the corner restoration moved further than this (pixels) is not resolved.
 MOVED_PX = 0.1
 
-def _bilinear(gray: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Grey levels at (x = column, y = row), bilinearly interpolated (clamped at the edges)."""
+def _bilinear(gray: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Grey levels at xy = (x = column, y = row) stacked on the first axis, (2, ...),
+    bilinearly interpolated (clamped at the edges)."""
     h, w = gray.shape
-    x = np.minimum(np.maximum(x, 0.0), w - 1.0)  # (np.clip's value, without its overhead)
-    y = np.minimum(np.maximum(y, 0.0), h - 1.0)
-    x0 = np.minimum(np.floor(x), w - 2 if w > 1 else 0)
-    y0 = np.minimum(np.floor(y), h - 2 if h > 1 else 0)
-    fx, fy = x - x0, y - y0
+    top_left = np.array([w - 2 if w > 1 else 0, h - 2 if h > 1 else 0], np.float64).reshape((2,) + (1,) * (xy.ndim - 1))
+    xy = np.minimum(np.maximum(xy, 0.0), np.array([w - 1.0, h - 1.0]).reshape(top_left.shape))  # (np.clip's value)
+    xy0 = np.minimum(np.floor(xy), top_left)
+    fx, fy = xy - xy0
     gx = 1 - fx
     flat = np.ravel(gray).astype(np.float64)
-    i00 = (y0 * w + x0).astype(np.int64)  # the four neighbours by flat index (x0 + 1 <= w - 1: no clamp)
+    i00 = (xy0[1] * w + xy0[0]).astype(np.int64)  # the four neighbours by flat index (x0 + 1 <= w - 1: no clamp)
     dx, dy = (1 if w > 1 else 0), (w if h > 1 else 0)
     top = flat[i00] * gx + flat[i00 + dx] * fx
     bottom = flat[i00 + dy] * gx + flat[i00 + (dy + dx)] * fx
@@ -90,9 +90,7 @@ def subpixel_edge(gray: np.ndarray, contour_px, threshold: float, *, dark: bool 
     px = np.asarray(contour_px, np.int64)
     n = _outward_normals(px, window)
     s = np.arange(-reach, reach + 1e-9, step)
-    xs = px[:, None, 0] + s[None, :] * n[:, None, 0]
-    ys = px[:, None, 1] + s[None, :] * n[:, None, 1]
-    g = _bilinear(np.asarray(gray), xs, ys)
+    g = _bilinear(np.asarray(gray), px.T[:, :, None] + s * n.T[:, :, None])  # (2, N, samples): x and y
     # the intervals that bracket the crossing, inside (level - threshold <= 0 where dark) to
     # outside (> 0): the sign of a difference is the comparison's, so the few found are
     # interpolated alone
@@ -253,7 +251,7 @@ def curve_samples(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spac
       ValueError: too few points.
     """
     edge = np.asarray(edge_px, np.float64)
-    flipped = np.c_[edge[:, 0], -edge[:, 1]]  # y up: the pixel chain's screen CCW becomes CCW
+    flipped = np.stack([edge[:, 0], -edge[:, 1]], axis=1)  # y up: the pixel chain's screen CCW becomes CCW
     curve = fit_closed_curve(flipped, spacing=spacing_px)
     measured = len(edge)  # about a sample a pixel: the density the resolution test is judged at
     n = int(samples or measured)
@@ -274,11 +272,11 @@ def curve_samples(edge_px: np.ndarray, image_height: int, mm_per_px=1.0, *, spac
             resolved &= np.linalg.norm(sharp - points[source], axis=1) <= MOVED_PX
         points, normals = sharp, sharp_normals
     s = scale_xy(mm_per_px)
-    mm = np.c_[points[:, 0] * s[0], (points[:, 1] + image_height - 1) * s[1]]
+    mm = np.stack([points[:, 0] * s[0], (points[:, 1] + image_height - 1) * s[1]], axis=1)
     scaled = normals / s  # a normal maps with the inverse scale (the same for square pixels)
     graspable = resolved  # in pixels: what the camera resolves does not depend on the mm scale
     if image_width is not None:  # (column, row) of the samples: row = -y of the flipped curve
-        graspable = graspable & ~on_border(np.c_[points[:, 0], -points[:, 1]], (image_height, image_width))
+        graspable = graspable & ~on_border(np.stack([points[:, 0], -points[:, 1]], axis=1), (image_height, image_width))
     return mm, scaled, graspable
 
 
