@@ -273,6 +273,12 @@ def test_margin_is_a_lower_bound_under_perturbation(suite):
     m1 = np.asarray(margin_on(b, qj, mu, angle, slide, dmu))
     np.testing.assert_allclose(m0, np.asarray(jax.jit(F.ferrari_canny_l1)(b, qj, mu)), rtol=RTOL, atol=EPS_ATOL)
     assert np.all(m1 <= m0) and np.any(m1 > 0)
+    # four frictionless contacts: at least closure.robust_margin (|p - c| where it uses rho)
+    q4 = jnp.asarray(rng.integers(0, int(b.count), (2000, 4)), jnp.int32)
+    ours = np.asarray(jax.jit(lambda b, q: F.friction_margin(b, q, 0.0, angle, slide))(b, q4))
+    today = np.asarray(jax.jit(lambda b, q: jg.robust_margin(b, q, angle, slide))(b, q4))
+    closed = np.asarray(jax.jit(jg.form_closure)(b, q4))
+    assert np.all(ours[closed] >= today[closed] - EPS_ATOL) and np.sum(today[closed] > 0) >= 5
 
 
 # ---------------------------------------------------------------- jit, vmap, shapes
