@@ -158,6 +158,7 @@ def test_top_k_and_large_tiles():
 @pytest.mark.slow
 def test_collinear_closed_grasp_is_rejected():
     b, marks = two_prongs()
+    b = b.repad(128)  # (52 points; the same points in the 128 bucket of the shapes: their programs)
     closed = paper_terms(b, jnp.array(marks))
     assert bool(closed.form_closure) and int(closed.violations) == 1  # only u2
     ref = brute_force(b)
