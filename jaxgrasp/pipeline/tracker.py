@@ -11,6 +11,7 @@ import warnings
 from typing import Iterator, Sequence
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ..boundary import MAX_BUCKET, Boundary, bucket_for, pad_boundaries
@@ -105,17 +106,24 @@ class ChunkTracker:
                had_grasp: np.ndarray, cold_first: bool) -> ChunkResult:
         """The track step with the exact solver: every frame's proven optimum, each proof
         warm-started from the previous frame's (``certified.track_exact``); a frame's time
-        is its own proof's. A bucket's first proof compiles: its time counts as compile."""
-        first = ("exact", self.bucket) not in self.compiled
-        self.compiled.add(("exact", self.bucket))
+        is its own proof's. A bucket's programs are compiled first, on a cold and a warm proof
+        of the chunk's first frame, timed as compile (not as a frame's)."""
+        if ("exact", self.bucket) not in self.compiled:
+            s = int(np.argmax(lengths > 0))  # the first recording with frames
+            twice = jax.tree_util.tree_map(lambda x: jnp.repeat(x[s:s + 1, :1], 2, axis=1), frames)
+            notice = f"compiling the proofs of a {self.bucket}-point bucket ({COMPILE_HINT})"
+            t0 = time.perf_counter()
+            with late_notice(None if self.opts.quiet or self.noticed else notice) as said:
+                track_exact(twice, self.opts.config, warm=self.opts.warm, mapping=self.tracking.mapping)
+            self.noticed = self.noticed or said.is_set()
+            self._book(f"exact bucket {self.bucket}", time.perf_counter() - t0)
+            self.compiled.add(("exact", self.bucket))
         t0 = time.perf_counter()
         tracked, certs = track_exact(frames, self.opts.config, warm=self.opts.warm, lengths=lengths, carry=carry,
                                      mapping=self.tracking.mapping)
         wall = time.perf_counter() - t0
         seconds = np.array([[0.0 if c is None else c.seconds for c in row] for row in certs])
-        compiling = float(seconds[int(np.argmax(lengths > 0)), 0]) if first else 0.0  # the first recording with frames
-        self._book(f"exact bucket {self.bucket}", compiling)
-        self.ga_seconds += wall - compiling
+        self.ga_seconds += wall
         self.chunks += 1
         self.offset += self.shape[1]
         self.padded_slots += self.shape[0] * self.shape[1] - int(lengths.sum())
