@@ -311,7 +311,7 @@ def test_bad_inputs_say_what_is_wrong(suite):
         F.ferrari_canny_l1(b, jnp.zeros((5, 3), jnp.int32), -0.1)
     with pytest.raises(ValueError, match="friction coefficient mu must be >= 0"):
         F.gws_volume(b, jnp.zeros((5, 3), jnp.int32), float("nan"))
-    with pytest.raises(ValueError, match="dmu"):
+    with pytest.raises(ValueError, match="friction-coefficient error dmu must be >= 0"):
         F.friction_margin(b, jnp.zeros((5, 3), jnp.int32), 0.5, dmu=-1.0)
     with pytest.raises(ValueError, match="one unbatched Boundary"):
         F.ferrari_canny_linf(pad_boundaries([suite.shapes()[0]] * 2), jnp.zeros((5, 3), jnp.int32), 0.5)

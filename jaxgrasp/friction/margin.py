@@ -61,7 +61,7 @@ def friction_reach(fields: ContactFields, mu_lo, angle_rad, slide_mm, rho) -> ja
 
 def _margin(where: str, fields: ContactFields, mu, angle_deg, slide_mm, dmu, rho, tol) -> jax.Array:
     check_mu(where, mu)
-    check_mu(where + " (dmu)", dmu)
+    check_mu(where, dmu, "the friction-coefficient error dmu")
     frictionless = is_frictionless(mu)  # mu = 0: mu_lo = 0 whatever dmu
     mu_lo = 0.0 if frictionless else jnp.maximum(jnp.asarray(mu, jnp.float32) - dmu, 0.0)
     edges = edges_of_contacts(fields.ax, fields.ay, fields.m, fields.d, mu_lo, frictionless)

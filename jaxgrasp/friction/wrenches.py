@@ -69,14 +69,14 @@ def is_frictionless(mu) -> bool:
         return False
 
 
-def check_mu(where: str, mu) -> None:
+def check_mu(where: str, mu, name: str = "the friction coefficient mu") -> None:
     """Raise a ``ValueError`` for a concrete negative or non-finite friction coefficient (a
     traced one is not checked: under ``jit`` the caller vouches for it)."""
     if isinstance(mu, jax.core.Tracer):
         return
     value = np.asarray(mu)
     if value.size and (not np.all(np.isfinite(value)) or np.any(value < 0)):
-        raise ValueError(f"{where}: the friction coefficient mu must be >= 0 and finite, got {mu!r}")
+        raise ValueError(f"{where}: {name} must be >= 0 and finite, got {mu!r}")
 
 
 def check_contact_indices(where: str, indices, name: str = "indices") -> int:
