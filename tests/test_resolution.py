@@ -172,3 +172,17 @@ def test_normal_spread_against_a_reference_is_the_dense_definition():
     spread = normal_spread(p, a, 1.5, reference=(q, b))
     assert (d2.min(axis=1) > 1.5 ** 2).sum() > 50 and np.all(spread[d2.min(axis=1) > 1.5 ** 2] == 0)
     np.testing.assert_allclose(spread, dense, atol=1e-7)
+
+
+def test_normal_spread_on_a_sparse_grid_is_the_dense_definition():
+    """Points spread far wider than the radius (a grid of cells too large for a table: the
+    sorted search) give the dense definition too."""
+    rng = np.random.default_rng(11)
+    p = np.r_[rng.uniform(0, 30, (150, 2)), rng.uniform(0, 30, (150, 2)) + 10000.0]  # two clusters far apart
+    a = rng.normal(size=(300, 2))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    radius = 3.0  # (10030 / 3 + 3)^2 cells: more than the table takes
+    d2 = np.sum(np.square(p[:, None] - p[None]), axis=-1)
+    dense = np.arccos(np.clip(np.min(np.where(d2 <= radius ** 2, a @ a.T, 1.0), axis=1), -1, 1))
+    assert ((d2 <= radius ** 2).sum(axis=1) > 1).sum() > 100  # (neighbours to compare with)
+    np.testing.assert_allclose(normal_spread(p, a, radius), dense, atol=1e-7)

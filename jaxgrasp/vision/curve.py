@@ -165,12 +165,15 @@ def fit_closed_curve(points, *, spacing: float = DEFAULT_SPACING, smoothing: flo
         raise ValueError(f"fit_closed_curve needs (K >= 16, 2) finite points, got shape {p.shape}")
     if not spacing > 0 or not smoothing >= 0:
         raise ValueError(f"spacing must be > 0 and smoothing >= 0, got {spacing}, {smoothing}")
-    if np.array_equal(p[0], p[-1]):
+    if p[0, 0] == p[-1, 0] and p[0, 1] == p[-1, 1]:
         p = p[:-1]
-    seg = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)
+    step = np.roll(p, -1, axis=0) - p
+    seg = np.sqrt(step[:, 0] * step[:, 0] + step[:, 1] * step[:, 1])  # (np.linalg.norm's sum, without its checks)
     total = float(seg.sum())
-    m = int(np.clip(round(total / spacing), 8, len(p)))
-    u = np.concatenate([[0.0], np.cumsum(seg)[:-1]]) * (m / total)
+    m = int(min(max(round(total / spacing), 8), len(p)))
+    u = np.zeros(len(p))
+    np.cumsum(seg[:-1], out=u[1:])
+    u *= m / total
     # the normal equations (A^T A + lambda D^T D) Q = A^T p, assembled and solved as the
     # band they are: a dense (K, M) design matrix and its products cost milliseconds (and
     # a threaded BLAS stalls on a busy machine), the band tens of microseconds

@@ -88,10 +88,16 @@ def normal_spread(points_px, normals, radius_px: float, reference=None) -> np.nd
     key = cell_p[:, 0] * rows + cell_p[:, 1]
     ref_key = key if itself else cell_q[:, 0] * rows + cell_q[:, 1]
     order = np.argsort(ref_key, kind="stable")
-    sorted_key = ref_key[order]
     near = (key[:, None] + (np.array([-1, 0, 1])[:, None] * rows + np.array([-1, 0, 1])).ravel()).ravel()  # (N * 9)
-    first = np.searchsorted(sorted_key, near, "left")
-    count = np.searchsorted(sorted_key, near, "right") - first
+    cells = int(max(key.max(), ref_key.max())) + rows + 2  # every key of near is below this
+    if cells <= 64 * (n + len(q)) + 65536:  # a table of the cells: where each one's points start, how many
+        in_cell = np.bincount(ref_key, minlength=cells)
+        count = in_cell[near]
+        first = (np.cumsum(in_cell) - in_cell)[near]
+    else:  # (a sparse grid: search the sorted keys)
+        sorted_key = ref_key[order]
+        first = np.searchsorted(sorted_key, near, "left")
+        count = np.searchsorted(sorted_key, near, "right") - first
     per = count.reshape(n, 9).sum(axis=1)
     owner = np.repeat(np.arange(n), per)  # point i of each candidate pair, in order
     start = np.repeat(np.cumsum(count) - count, count)
