@@ -356,6 +356,7 @@ def track(
     carry: TrackCarry | None = None,
     frame_offset: int = 0,
     streams=None,
+    graspable_mask: bool | None = None,
 ) -> TrackResult:
     """Track the optimal grasp through frame sequences.
 
@@ -379,6 +380,9 @@ def track(
       streams: (S,) ints, with one ``key``: the index each sequence's key is folded with
         (default 0..S-1, its place in the batch). Equal indices draw equal numbers wherever
         the sequences sit: the pipeline gives every recording 0, what it gets tracked alone.
+      graspable_mask: whether the GA gathers ``Boundary.graspable`` (u5) every generation:
+        None (default) or False only where some point of the frames is not graspable, True always
+        (one compiled program whatever the frames hold; the answer is the same).
 
     Returns:
       ``TrackResult`` with leading axes (S, T) (a single sequence keeps S = 1).
@@ -409,7 +413,8 @@ def track(
     if carry is None:
         carry = initial_carry(frames)
     cold_first = bool(warm) and not bool(np.all(np.asarray(carry.have_prev)))
-    masked = not frames.all_graspable()  # every point graspable: the generations skip gathering the mask
+    # every point graspable: the generations skip gathering the mask (unless asked to)
+    masked = bool(graspable_mask) or not frames.all_graspable()
     if streams is not None:
         streams = np.asarray(streams)
         if streams.shape != (n_seq,) or not np.issubdtype(streams.dtype, np.integer) or (streams < 0).any():

@@ -110,6 +110,17 @@ def test_a_chunk_that_starts_cold_and_one_that_starts_warm_share_one_program(fra
 
 
 @pytest.mark.slow
+def test_gathering_the_graspable_mask_changes_no_answer(frames):
+    # every point graspable: the GA may skip the mask (its own program) or gather it (the
+    # pipeline's one program a bucket); both give the same grasps, bit for bit
+    assert frames.all_graspable()
+    skip = jg.track(frames, CFG, jax.random.key(6))
+    gather = jg.track(frames, CFG, jax.random.key(6), graspable_mask=True)
+    for a, b in zip(jax.tree_util.tree_leaves(skip.grasp), jax.tree_util.tree_leaves(gather.grasp)):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+
+
+@pytest.mark.slow
 def test_travel_weight_reduces_travel(frames):
     free = jg.track(frames, CFG, jax.random.key(0))
     tight = jg.track(frames, CFG.replace(travel_weight=200.0), jax.random.key(0))

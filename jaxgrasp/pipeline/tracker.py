@@ -84,12 +84,12 @@ class ChunkTracker:
         cold_first = self.opts.warm and not bool(np.all(carry.have_prev))
         if solver_for(self.opts.solver, self.bucket) == "exact":
             return self._prove(frames, lengths, carry, idle, had_grasp, cold_first)
-        # a chunk with points on the frame's edge runs the GA with the graspable mask: its own program
-        self._compile((n_seq, n_frames, self.bucket, frames.all_graspable()), frames, lengths, carry)
+        # one program a bucket: the GA always gathers the graspable mask (the answer is the same)
+        self._compile((n_seq, n_frames, self.bucket), frames, lengths, carry)
         t0 = time.perf_counter()
         out = track(frames, self.opts.config, self.key, warm=self.opts.warm, tracking=self.tracking,
                     refine=self.opts.refine, lengths=lengths, carry=carry, frame_offset=self.offset,
-                    streams=self.streams)
+                    streams=self.streams, graspable_mask=True)
         jax.block_until_ready(out)
         wall = time.perf_counter() - t0
         self.ga_seconds += wall
@@ -215,7 +215,7 @@ class ChunkTracker:
             jax.block_until_ready(track(frames, self.opts.config.replace(max_generations=1, stall_generations=1),
                                         self.key, warm=self.opts.warm, tracking=one_generation,
                                         refine=self.opts.refine, lengths=lengths, carry=carry,
-                                        frame_offset=self.offset, streams=self.streams))
+                                        frame_offset=self.offset, streams=self.streams, graspable_mask=True))
         self.noticed = self.noticed or said.is_set()
         self._book(f"ga bucket {self.bucket}", time.perf_counter() - t0)
         self.compiled.add(shape_key)
