@@ -23,7 +23,7 @@ import numpy as np
 from .boundary import BUCKET_MULTIPLE, Boundary
 from .choices import AUTO_MAX_POINTS, SOLVERS  # (defined where the command line reads them without JAX)
 from .closure import accessibility_closure
-from .exact import DEFAULT_TILE, exhaustive, warm_incumbents
+from .exact import DEFAULT_TILE, WARM_REACH, exhaustive, warm_incumbents
 from .ga import GAConfig, SolveResult
 from .ga.config import STOP_PROVEN
 from .ga.fitness import matched_travel
@@ -120,6 +120,8 @@ def exact_tile(bucket: int, config: GAConfig) -> int:
 
 
 _warm_incumbents = jax.jit(warm_incumbents, static_argnames=("reach", "mapping"))
+#: The rows of ``warm_incumbents`` (the grasp mapped and each finger moved alone by up to WARM_REACH).
+COLD_ROWS = 1 + 8 * WARM_REACH
 _accessibility = jax.jit(accessibility_closure)
 _travel = jax.jit(lambda points, reference: matched_travel(points, reference)[0])
 
@@ -143,8 +145,10 @@ def exact_frame(boundary: Boundary, config: GAConfig, incumbent=None, *, count: 
     """
     kwargs = {"min_separation_mm": config.min_separation_mm, "normal_tolerance_deg": config.normal_tolerance_deg,
               "slide_tolerance_mm": config.slide_tolerance_mm}
-    if incumbent is not None:
-        kwargs["incumbent"] = np.asarray(incumbent, np.int32).reshape(-1, 4)
+    # a cold proof gets as many rows of -1 (ignored) as a warm one gets candidates: one
+    # compiled program a bucket for both, the answer the same
+    kwargs["incumbent"] = (np.full((COLD_ROWS, 4), -1, np.int32) if incumbent is None
+                           else np.asarray(incumbent, np.int32).reshape(-1, 4))
     t0 = time.perf_counter()
     tile = exact_tile(boundary.bucket, config) if tile is None else tile
     r = exhaustive(boundary, config.objective, count=count, tile=tile, **kwargs)

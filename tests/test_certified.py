@@ -40,6 +40,17 @@ def test_track_exact_is_every_frames_cold_proof():
         assert np.all(out.valid)
 
 
+def test_a_cold_and_a_warm_proof_share_one_program(compiles):
+    # a cold proof gets the warm proofs' rows (of -1): one compiled program a bucket
+    frames = jg.synthetic_suite(0, n_sequences=1, frames=2, spacing_mm=3.0).sequence_boundaries()
+    config = jg.GAConfig.paper()
+    track_exact(frames.select(slice(0, 1)), config, warm=False)  # cold proofs only
+    with compiles() as compiled:
+        out, certs = track_exact(frames, config)  # frame 1 warm from frame 0
+    assert not np.isnan(certs[0][1].incumbent)
+    assert [c for c in compiled if c > 0.5] == []  # (small host-side helpers may compile)
+
+
 @pytest.mark.slow
 def test_track_solver_exact_never_loses_to_the_ga(tmp_path):
     video = A.write_video(tmp_path / "rec.mp4", render_demo_frames(4, size=64, seed=5))
