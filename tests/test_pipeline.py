@@ -136,3 +136,22 @@ def test_summary_records_the_policy_used(config, tmp_path):
     # compile time apart from the frames', and by program: the GA's of the run's one bucket
     assert list(s["compile_seconds_by_program"]) == [f"ga bucket {s['bucket']}"]
     assert sum(s["compile_seconds_by_program"].values()) == pytest.approx(s["compile_seconds"])
+
+
+def test_a_summary_written_during_a_compile_counts_its_seconds(config):
+    # a signal may end the run while a compile is under way: its seconds so far are the
+    # summary's, and an interrupted compile is booked too
+    import time
+
+    tracker = P.ChunkTracker(1, 4, options(config), TrackConfig(), SegmentParams())
+    with tracker.compile_timer("ga bucket 128"):
+        time.sleep(0.2)
+        during = tracker.stats()
+    assert during["compile_seconds"] >= 0.2
+    assert during["compile_seconds_by_program"]["ga bucket 128"] == during["compile_seconds"]
+    with pytest.raises(KeyboardInterrupt), tracker.compile_timer("exact bucket 128"):
+        raise KeyboardInterrupt
+    after = tracker.stats()
+    assert set(after["compile_seconds_by_program"]) == {"ga bucket 128", "exact bucket 128"}
+    assert after["compile_seconds"] == pytest.approx(sum(after["compile_seconds_by_program"].values()))
+    assert after["compile_seconds"] >= during["compile_seconds"]

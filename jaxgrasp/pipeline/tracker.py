@@ -53,6 +53,7 @@ class ChunkTracker:
         self.noticed = False  # the compile notice was printed
         self.compile_seconds = self.ga_seconds = 0.0
         self.compile_by_program: dict[str, float] = {}  # "<solver> bucket <B>": seconds
+        self.compiling: tuple[str, float] | None = None  # (program, start) of a compile under way
         self.chunks = self.padded_slots = 0
 
     def track(self, runs: Sequence[RecordingRun], chunks: Sequence[list[ChunkFrame]]) -> ChunkResult | None:
@@ -112,11 +113,10 @@ class ChunkTracker:
             s = int(np.argmax(lengths > 0))  # the first recording with frames
             twice = jax.tree_util.tree_map(lambda x: jnp.repeat(x[s:s + 1, :1], 2, axis=1), frames)
             notice = f"compiling the proofs of a {self.bucket}-point bucket ({COMPILE_HINT})"
-            t0 = time.perf_counter()
-            with late_notice(None if self.opts.quiet or self.noticed else notice) as said:
+            with self.compile_timer(f"exact bucket {self.bucket}"), \
+                    late_notice(None if self.opts.quiet or self.noticed else notice) as said:
                 track_exact(twice, self.opts.config, warm=self.opts.warm, mapping=self.tracking.mapping)
             self.noticed = self.noticed or said.is_set()
-            self._book(f"exact bucket {self.bucket}", time.perf_counter() - t0)
             self.compiled.add(("exact", self.bucket))
         t0 = time.perf_counter()
         tracked, certs = track_exact(frames, self.opts.config, warm=self.opts.warm, lengths=lengths, carry=carry,
@@ -208,17 +208,28 @@ class ChunkTracker:
         notice = (f"compiling the GA for chunks of {n_frames} frame{'s' * (n_frames > 1)}"
                   f"{f' x {n_seq} recordings' if n_seq > 1 else ''} of a {self.bucket}-point bucket "
                   f"({COMPILE_HINT})")
-        t0 = time.perf_counter()
         one_generation = self.tracking.replace(warm_max_generations=1, warm_stall_generations=1)
         # said once a run, and only when a compile takes long enough to be noticed (not a cached one)
-        with late_notice(None if self.opts.quiet or self.noticed else notice) as said:
+        with self.compile_timer(f"ga bucket {self.bucket}"), \
+                late_notice(None if self.opts.quiet or self.noticed else notice) as said:
             jax.block_until_ready(track(frames, self.opts.config.replace(max_generations=1, stall_generations=1),
                                         self.key, warm=self.opts.warm, tracking=one_generation,
                                         refine=self.opts.refine, lengths=lengths, carry=carry,
                                         frame_offset=self.offset, streams=self.streams, graspable_mask=True))
         self.noticed = self.noticed or said.is_set()
-        self._book(f"ga bucket {self.bucket}", time.perf_counter() - t0)
         self.compiled.add(shape_key)
+
+    @contextlib.contextmanager
+    def compile_timer(self, program: str) -> Iterator[None]:
+        """Book the block's seconds as ``program``'s compile, also when it is interrupted (a
+        summary written while it runs counts the seconds so far: ``stats``)."""
+        t0 = time.perf_counter()
+        self.compiling = (program, t0)
+        try:
+            yield
+        finally:
+            self.compiling = None
+            self._book(program, time.perf_counter() - t0)
 
     def _book(self, program: str, seconds: float) -> None:
         """Count ``seconds`` of compile, in all and for ``program``."""
@@ -227,8 +238,11 @@ class ChunkTracker:
             self.compile_by_program[program] = self.compile_by_program.get(program, 0.0) + seconds
 
     def stats(self) -> dict:
-        """The run's timings and shapes (summary.json)."""
-        return dict(compile_seconds=self.compile_seconds, compile_seconds_by_program=dict(self.compile_by_program),
+        """The run's timings and shapes (summary.json); a compile under way counts its seconds so far."""
+        by_program, compiling = dict(self.compile_by_program), self.compiling
+        if compiling is not None:
+            by_program[compiling[0]] = by_program.get(compiling[0], 0.0) + time.perf_counter() - compiling[1]
+        return dict(compile_seconds=sum(by_program.values()), compile_seconds_by_program=by_program,
                     ga_seconds=self.ga_seconds, chunks=self.chunks,
                     chunk_frames=self.shape[1], bucket=self.bucket, padded_slots=self.padded_slots)
 
