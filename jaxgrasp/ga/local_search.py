@@ -8,7 +8,6 @@ with two fingers in each of two corners against an optimum with two in one).
 from __future__ import annotations
 
 import itertools
-from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -87,13 +86,16 @@ def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max
     table = ColumnTable(contact_columns(boundary, reach_of(boundary, params, structure)), 0) if structure.robust else None
     _, fit0 = evaluate(boundary, indices[None], params, positions, table, reference)
 
+    group_fingers = jnp.asarray(groups, jnp.int32)  # (groups, fingers a move places)
+
     def best_move(idx, group):
+        """The best grasp with the fingers ``group`` (traced: one program for every group) moved."""
         def body(c, best):
             k = c * chunk + jnp.arange(chunk, dtype=jnp.int32)
             cand = k[:, None] if moves == 1 else unordered_pair(k)
             trial = jnp.broadcast_to(idx, (chunk, 4))
-            for slot, finger in enumerate(group):
-                trial = jnp.where(lanes == finger, cand[:, slot : slot + 1], trial)
+            for slot in range(group_fingers.shape[1]):
+                trial = jnp.where(lanes == group[slot], cand[:, slot : slot + 1], trial)
             _, fit = evaluate(boundary, trial, params, positions, table, reference)
             fit = jnp.where(k < n_trials, fit, -jnp.inf)
             j = jnp.argmax(fit)
@@ -123,18 +125,25 @@ def polish(boundary: Boundary, indices, params: GAParams, *, moves: int = 2, max
         j = jnp.argmax(fit)
         return fit[j], trial[j]
 
-    def sweep(carry):
-        idx, fit, n, _ = carry
-        moved = jnp.bool_(False)
-        searches = [partial(best_move, group=g) for g in groups]
-        if moves == 3:  # three-finger moves: what jumps between grasps with two fingers in
-            searches += [partial(best_triple, kept=f) for f in range(4)]  # each of two corners
-        for search in searches:
-            best_fit, move = search(idx)
+    def tried(search):
+        """A loop body: the best move of search(idx, i) taken if it raises the fitness."""
+        def body(i, state):
+            idx, fit, moved = state
+            best_fit, move = search(idx, i)
             better = best_fit > fit
-            idx = jnp.where(better, move, idx)
-            fit = jnp.where(better, best_fit, fit)
-            moved = moved | better
+            return jnp.where(better, move, idx), jnp.where(better, best_fit, fit), moved | better
+
+        return body
+
+    def sweep(carry):
+        # the searches one after the other as loops (each sees the moves before it), not
+        # unrolled: one copy of the fitness for all groups, compiled once
+        idx, fit, n, _ = carry
+        state = jax.lax.fori_loop(0, len(groups), tried(lambda idx, i: best_move(idx, group_fingers[i])),
+                                  (idx, fit, jnp.bool_(False)))
+        if moves == 3:  # three-finger moves: what jumps between grasps with two fingers in
+            state = jax.lax.fori_loop(0, 4, tried(best_triple), state)  # each of two corners
+        idx, fit, moved = state
         return sort4(idx), fit, n + 1, moved
 
     def cond(carry):
