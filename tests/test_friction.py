@@ -323,6 +323,20 @@ def test_bad_inputs_say_what_is_wrong(suite):
         F.friction_margin_of_points(np.zeros((4, 2)), np.zeros((3, 2)), 0.5, [0, 0], 1.0)
     with pytest.raises(ValueError, match=r"wrenches must have shape \(\.\.\., k, e, 3\)"):
         F.ferrari_canny_l1_of_wrenches(np.zeros((4, 3)))
+    # the margin's tolerances: a slide beyond turn_rate's 1 mm reach has no bound on the normal's turn
+    with pytest.raises(ValueError, match="slide_mm must be >= 0 and at most 1"):
+        F.friction_margin(b, jnp.zeros((5, 3), jnp.int32), 0.5, slide_mm=3.0)
+    with pytest.raises(ValueError, match="slide_mm must be >= 0"):
+        F.friction_margin_of_points(np.zeros((2, 2)), np.ones((2, 2)), 0.5, [0, 0], 1.0, slide_mm=-0.5)
+    with pytest.raises(ValueError, match="angle_deg must be >= 0"):
+        F.friction_margin(b, jnp.zeros((5, 3), jnp.int32), 0.5, angle_deg=-5.0)
+
+
+def test_fewer_than_four_generators_have_no_volume(suite):
+    # one contact (two edges), or two frictionless ones: no volume, not an error
+    b = Boundary.from_points(suite.shapes()[0])
+    assert float(F.gws_volume(b, jnp.array([1]), 0.5)) == 0.0
+    assert np.asarray(F.gws_volume(b, jnp.array([[1, 5], [2, 9]]), 0.0)).tolist() == [0.0, 0.0]
 
 
 def test_public_names():

@@ -33,8 +33,9 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from ..boundary import Boundary
+from ..boundary import TURN_REACH_MM, Boundary
 from ..checks import check_boundary
 from .quality import FRICTION_CLOSURE_TOL, l1_of_edges
 from .wrenches import (ContactFields, array_fields, check_contact_indices, check_mu, check_points, edges_of_contacts,
@@ -59,9 +60,23 @@ def friction_reach(fields: ContactFields, mu_lo, angle_rad, slide_mm, rho) -> ja
     return force * eta
 
 
-def _margin(where: str, fields: ContactFields, mu, angle_deg, slide_mm, dmu, rho, tol) -> jax.Array:
+def _check_tolerance(where: str, value, name: str, most: float | None = None) -> None:
+    """A concrete tolerance must be finite, >= 0 and at most ``most`` (a traced one is the
+    caller's to vouch for, as in ``check_mu``)."""
+    if isinstance(value, jax.core.Tracer):
+        return
+    v = np.asarray(value, np.float64)
+    if v.size and (not np.all(np.isfinite(v)) or np.any(v < 0) or (most is not None and np.any(v > most))):
+        limit = "" if most is None else f" and at most {most:g} (the reach of Boundary.turn_rate)"
+        raise ValueError(f"{where}: {name} must be >= 0{limit} and finite, got {value!r}")
+
+
+def _margin(where: str, fields: ContactFields, mu, angle_deg, slide_mm, dmu, rho, tol, most_slide=None) -> jax.Array:
     check_mu(where, mu)
     check_mu(where, dmu, "the friction-coefficient error dmu")
+    _check_tolerance(where, angle_deg, "the normal error angle_deg")
+    # along a boundary the normal's turn is bounded only within turn_rate's reach: beyond, no bound
+    _check_tolerance(where, slide_mm, "the position error slide_mm", most_slide)
     frictionless = is_frictionless(mu)  # mu = 0: mu_lo = 0 whatever dmu
     mu_lo = 0.0 if frictionless else jnp.maximum(jnp.asarray(mu, jnp.float32) - dmu, 0.0)
     edges = edges_of_contacts(fields.ax, fields.ay, fields.m, fields.d, mu_lo, frictionless)
@@ -82,12 +97,16 @@ def friction_margin(boundary: Boundary, indices, mu, angle_deg=0.0, slide_mm=0.0
       boundary: one ``Boundary`` (vmap over a batch).
       indices: integer array (..., k), k >= 1 (modulo ``boundary.count``).
       mu: the planned friction coefficient (>= 0).
-      angle_deg: normal-direction error (degrees); slide_mm: position error (mm);
-      dmu: friction-coefficient error (>= 0).
+      angle_deg: normal-direction error (degrees, >= 0); slide_mm: position error (mm, in
+        [0, 1]: ``Boundary.turn_rate`` bounds the normal's turn within 1 mm, as
+        ``GAConfig``'s slide tolerance); dmu: friction-coefficient error (>= 0).
       tol: the closure threshold.
 
     Returns:
       float32 array (...), unit-free wrench units; -max eta when not in closure at mu_lo.
+
+    Raises:
+      ValueError: a concrete negative or non-finite mu, dmu or angle, or a slide outside [0, 1] mm.
 
     >>> from jaxgrasp.boundary import Boundary
     >>> sq = Boundary.from_points([[0, 0], [2, 0], [4, 0], [4, 2], [4, 4], [2, 4], [0, 4], [0, 2]], window=1)
@@ -98,7 +117,7 @@ def friction_margin(boundary: Boundary, indices, mu, angle_deg=0.0, slide_mm=0.0
     check_boundary("friction_margin", boundary, (2,), hint="vmap the kernel over a batch")
     check_contact_indices("friction_margin", indices)
     return _margin("friction_margin", gather_fields(boundary, indices, turn=True), mu, angle_deg, slide_mm, dmu,
-                   boundary.rho, tol)
+                   boundary.rho, tol, most_slide=TURN_REACH_MM)
 
 
 def friction_margin_of_points(points, normals, mu, centroid, rho, angle_deg=0.0, slide_mm=0.0, dmu=0.0,

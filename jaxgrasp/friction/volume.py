@@ -73,6 +73,8 @@ def volume_of_edges(e: EdgeSet) -> jax.Array:
     generators), not unrolled: a small program that compiles in about a second.
     """
     n = e.count
+    if n < 4:  # fewer than four generators span no volume
+        return jnp.zeros(jnp.broadcast_shapes(*(jnp.shape(v) for v in e.x)), jnp.float32)
     gens = jnp.stack([jnp.stack(e.x, -1), jnp.stack(e.y, -1), jnp.stack(e.z, -1)], -1)  # (..., n, 3)
     triples = np.array(list(itertools.combinations(range(n), 3)), np.int32).reshape(-1, 3)
     others = np.array([[m for m in range(n) if m not in t] for t in triples], np.int32).reshape(len(triples), n - 3)
