@@ -106,7 +106,20 @@ def test_a_chunk_that_starts_cold_and_one_that_starts_warm_share_one_program(fra
     assert len(compiled) == 0
     assert np.asarray(whole.grasp.indices[:, 2:4]).tolist() == np.asarray(b.grasp.indices).tolist()
     assert np.asarray(whole.grasp.generations[:, :2]).tolist() == np.asarray(a.grasp.generations).tolist()
-    assert not np.asarray(a.retried[:, 0]).any()  # a cold first frame is no retry
+
+
+@pytest.mark.slow
+def test_a_cold_first_frame_beside_carried_grasps_is_no_retry(frames):
+    # a chunk whose carry lacks a grasp for one sequence starts cold for all; the others'
+    # dropped warm attempts (one generation, often infeasible) are no cold retries
+    robust = jg.GAConfig(stall_generations=60, max_generations=400, polish="none")
+    first, second = (jax.tree_util.tree_map(lambda x: x[:, s], frames) for s in (slice(0, 2), slice(2, 5)))
+    a = jg.track(first, robust, jax.random.key(7))
+    carry = a.carry._replace(have_prev=a.carry.have_prev.at[1].set(False))
+    b = jg.track(second, robust, jax.random.key(7), carry=carry, frame_offset=2)
+    assert not np.asarray(b.retried[:, 0]).any()
+    # frame 0 is each sequence's cold search: its generations, not the warm attempt's one added
+    assert (np.asarray(b.grasp.generations[:, 0]) > 1).all()
 
 
 @pytest.mark.slow
