@@ -112,7 +112,7 @@ def child(name: str, video: str | None, chunk: int, out_json: str) -> None:
             raise SystemExit(f"jaxgrasp track exited {status}")
         summary = json.loads(next(out.glob("**/summary.json")).read_text())
         found["summary_compile_s"] = summary.get("compile_seconds")
-        found["summary_fps"] = summary.get("frames_per_second")
+        found["summary_fps"] = summary.get("fps")
     else:
         _library(name)
     found["call_s"] = time.perf_counter() - t0
@@ -158,6 +158,7 @@ def main() -> None:
             progs = {k: v for k, v in res["programs"].items() if k != "(persistent cache)"}
             rows.append({"scenario": name, "cache": when,
                          "first_frame_s": res.get("first_frame_s"), "process_s": res["process_s"],
+                         "fps": res.get("summary_fps"),
                          "trace_s": sum(v.get("trace", 0) for v in progs.values()),
                          "lower_s": sum(v.get("lower", 0) for v in progs.values()),
                          "compile_s": sum(v.get("compile", 0) for v in progs.values()),

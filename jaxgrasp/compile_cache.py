@@ -1,6 +1,6 @@
 """JAX's persistent compilation cache for the ``jaxgrasp`` command: compile once per machine.
 
-A tracking run spends 20-40 s compiling its GA on a 2-core CPU before the first frame; the
+A tracking run spends 5-15 s compiling its GA on a 2-core CPU before the first frame; the
 compiled programs do not change from run to run, so the command keeps them in the user's
 cache folder, and a second run loads them instead (docs/performance.md, "Compilation").
 The library itself never calls this: JAX's configuration is the process's, and a library

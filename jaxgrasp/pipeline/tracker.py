@@ -23,7 +23,7 @@ from .chunk import ChunkFrame, ChunkResult
 from .recording import RecordingRun, segment_gray
 
 #: What the compile line says it takes (measured: docs/performance.md, "Compilation").
-COMPILE_HINT = "about 20-40 s on a 2-core CPU"
+COMPILE_HINT = "about 5-15 s on a 2-core CPU"
 
 
 class ChunkTracker:
