@@ -40,6 +40,7 @@ def test_track_exact_is_every_frames_cold_proof():
         assert np.all(out.valid)
 
 
+@pytest.mark.slow  # over 5 s of CPU in the dev loop (-m 'not slow'), most of it compiling
 def test_a_cold_and_a_warm_proof_share_one_program(compiles):
     # a cold proof gets the warm proofs' rows (of -1): one compiled program a bucket
     frames = jg.synthetic_suite(0, n_sequences=1, frames=2, spacing_mm=3.0).sequence_boundaries()

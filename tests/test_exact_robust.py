@@ -29,6 +29,7 @@ def polygon(seed: int, index: int, spacing: float) -> jg.Boundary:
                                                             .vertices[index][0], spacing))
 
 
+@pytest.mark.slow  # over 5 s of CPU in the dev loop (-m 'not slow'), most of it compiling
 @pytest.mark.parametrize("angle, slide, sep", [(20.0, 1.0, 0.0), (40.0, 1.0, 4.0)])
 def test_no_feasible_grasp_ranks_the_infeasible_ones_as_brute_force(angle, slide, sep):
     """Closed grasps exist, none with the margin: the best is the one nearest robust closure
@@ -58,6 +59,7 @@ def test_no_closed_grasp_at_all_ranks_every_box():
     assert r.top_indices.tolist() == want_idx.tolist() and r.top_fitness.tolist() == want_fit.tolist()
 
 
+@pytest.mark.slow  # over 5 s of CPU in the dev loop (-m 'not slow'), most of it compiling
 def test_robust_count_skips_only_boxes_without_a_robust_grasp():
     """The face filter (a robust grasp has every face beyond its own points' eta) leaves the
     robust count and the optimum brute force's."""

@@ -82,6 +82,7 @@ def sequences():
 
 
 # ---------------------------------------------------------------- ties and bad incumbents
+@pytest.mark.slow  # over 5 s of CPU in the dev loop (-m 'not slow'), most of it compiling
 def test_tie_quick():
     """The rectangle's two tied optima (test_exhaustive's doctest: [1, 15, 17, 31] is kept,
     value 4800): the larger one as the incumbent still gives the smaller."""

@@ -282,6 +282,7 @@ def test_margin_is_a_lower_bound_under_perturbation(suite):
 
 
 # ---------------------------------------------------------------- jit, vmap, shapes
+@pytest.mark.slow  # over 5 s of CPU in the dev loop (-m 'not slow'), most of it compiling
 def test_batched_shapes_and_vmap(suite):
     shapes = [suite.shapes()[i] for i in (0, 50, 101)]
     bs = pad_boundaries(shapes)

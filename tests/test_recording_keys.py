@@ -23,6 +23,7 @@ def _answers(res, s: int) -> tuple:
             np.asarray(g.generations)[s].tolist())
 
 
+@pytest.mark.slow  # over 5 s of CPU in the dev loop (-m 'not slow'), most of it compiling
 def test_a_sequence_given_stream_0_tracks_as_it_does_alone():
     seqs = jg.synthetic_suite(0).sequence_boundaries().select(slice(0, 3))
     key = jax.random.key(5)

@@ -94,6 +94,7 @@ def test_the_mask_is_in_pixels_whatever_the_scale():
     assert np.array_equal(*masks)
 
 
+@pytest.mark.slow  # over 5 s of CPU in the dev loop (-m 'not slow'), most of it compiling
 def test_no_planned_contact_is_at_a_tip():
     outline, tips = star_px(points=6)
     fb = vision.frame_boundary(frame(outline, seed=1))

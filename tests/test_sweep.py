@@ -159,6 +159,7 @@ def test_plan_groups_by_structure_and_bucket():
 
 
 # ======================================================================== end to end
+@pytest.mark.slow  # over 5 s of CPU in the dev loop (-m 'not slow'), most of it compiling
 def test_tiny_sweep_end_to_end(reference, capsys):
     out, rows = reference
     assert len(rows) == N_ROWS
