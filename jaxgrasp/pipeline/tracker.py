@@ -51,7 +51,7 @@ class ChunkTracker:
         self.offset = 0
         self.compiled: set = set()
         self.noticed = False  # the compile notice was printed
-        self.compile_seconds = self.ga_seconds = 0.0
+        self.ga_seconds = 0.0
         self.compile_by_program: dict[str, float] = {}  # "<solver> bucket <B>": seconds
         self.compiling: tuple[str, float] | None = None  # (program, start) of a compile under way
         self.chunks = self.padded_slots = 0
@@ -229,13 +229,12 @@ class ChunkTracker:
             yield
         finally:
             self.compiling = None
-            self._book(program, time.perf_counter() - t0)
+            self.compile_by_program[program] = self.compile_by_program.get(program, 0.0) + time.perf_counter() - t0
 
-    def _book(self, program: str, seconds: float) -> None:
-        """Count ``seconds`` of compile, in all and for ``program``."""
-        self.compile_seconds += seconds
-        if seconds:
-            self.compile_by_program[program] = self.compile_by_program.get(program, 0.0) + seconds
+    @property
+    def compile_seconds(self) -> float:
+        """The compile seconds booked so far, all programs."""
+        return sum(self.compile_by_program.values())
 
     def stats(self) -> dict:
         """The run's timings and shapes (summary.json); a compile under way counts its seconds so far."""
