@@ -254,29 +254,37 @@ def _frame_update(carry: TrackCarry, b: Boundary, res: SolveResult, valid):
 
 def _frames_step(carry: TrackCarry, frames: Boundary, t, lengths, seeds, params: GAParams, structure: GAStructure,
                  is_warm, mapping: str, n_mutants: int, radius, use_travel: bool, refine: RefineConfig | None,
-                 retry: tuple | None = None, cold_retry: bool = True, force_cold=None):
+                 retry: tuple | None = None, cold_retry: bool = True, force_cold=None, numbers=None):
     """Frame t of every sequence (leading axis S): the GAs vmapped over the sequences, then
     their finalize and polish (``ga.finalize_frames``, as in ``solve_batch``). ``retry``:
     (cold params, cold structure) to solve again, cold, the warm frames left infeasible
-    (``cold_retry``) and every frame when ``force_cold`` (a traced bool: a chunk's frame 0
-    without a carried grasp), whose warm attempt then stops after one generation and is
-    dropped: a chunk that starts cold and one that starts warm run one program."""
-    def solve_and_finalize(params, structure, is_warm):
-        ga = partial(_frame_ga, t=t, params=params, structure=structure, is_warm=is_warm, mapping=mapping,
+    (``cold_retry``) and the frames of ``force_cold`` ((S,) traced bools: a chunk's frame 0
+    of a sequence without a carried grasp), whose warm attempt then stops after one
+    generation and is dropped: a chunk that starts cold and one that starts warm run one
+    program, and a sequence's frame 0 is cold or warm by its own carry alone."""
+    numbers = jnp.broadcast_to(t, (frames.points.shape[0],)) if numbers is None else numbers
+
+    def solve_and_finalize(params, structure, is_warm, max_generations=None):
+        ga = partial(_frame_ga, structure=structure, is_warm=is_warm, mapping=mapping,
                      n_mutants=n_mutants, radius=radius, use_travel=use_travel)
-        state, mapped, p, ref = jax.vmap(lambda c, b, s: ga(c, b, seed=s))(carry, frames, seeds)
+        if max_generations is None:
+            run = jax.vmap(lambda c, b, s, n: ga(c, b, n, seed=s, params=params))
+            state, mapped, p, ref = run(carry, frames, seeds, numbers)
+        else:  # each sequence its own budget
+            run = jax.vmap(lambda c, b, s, n, g: ga(c, b, n, seed=s, params=params._replace(max_generations=g)))
+            state, mapped, p, ref = run(carry, frames, seeds, numbers, max_generations)
         return finalize_frames(frames, state, p, structure, references=ref), mapped, p
 
-    attempt = params
+    budget = None
     if force_cold is not None:
-        attempt = params._replace(max_generations=jnp.where(force_cold, jnp.int32(1), params.max_generations))
-    res, mapped, p = solve_and_finalize(attempt, structure, is_warm)
+        budget = jnp.where(force_cold, jnp.int32(1), params.max_generations)
+    res, mapped, p = solve_and_finalize(params, structure, is_warm, budget)
     p = p._replace(max_generations=params.max_generations)
     valid = t < lengths
     retried = jnp.zeros_like(valid)
     if retry is not None:
         failed = valid & carry.have_prev & (res.violations > 0) if cold_retry else jnp.zeros_like(valid)
-        forced = jnp.zeros_like(valid) if force_cold is None else jnp.broadcast_to(force_cold, valid.shape)
+        forced = jnp.zeros_like(valid) if force_cold is None else force_cold
 
         def again(res):
             cold, _, _ = solve_and_finalize(*retry, False)
@@ -300,12 +308,13 @@ def _frames_step(carry: TrackCarry, frames: Boundary, t, lengths, seeds, params:
 
 @partial(jax.jit, static_argnames=("cold", "warm", "mapping", "n_mutants", "use_travel", "refine", "cold_retry"),
          compiler_options=COMPILER_OPTIONS)
-def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, radius, cold_first, cold, warm,
+def _track_jit(frames, lengths, keys, carry, numbers, cold_params, warm_params, radius, cold, warm,
                mapping, n_mutants, use_travel, refine=None, cold_retry=False, streams=None):
     """All sequences: ``lax.scan`` over the frames (time-major), every frame with the warm
-    GA, frame 0 solved cold instead when ``cold_first`` (traced: one program for the chunks
-    that start cold and warm), or every frame cold when ``warm`` is None (Case I);
-    ``cold_retry``: warm frames left infeasible are solved again cold."""
+    GA, frame 0 of a sequence without a carried grasp solved cold instead (traced: one
+    program for the chunks that start cold and warm), or every frame cold when ``warm`` is
+    None (Case I); ``cold_retry``: warm frames left infeasible are solved again cold.
+    ``numbers``: (S, T) the index each frame's key is folded with."""
     n_seq, n_frames = frames.points.shape[:2]
     if streams is None or keys.ndim:
         seeds = frame_seeds(keys, n_seq)
@@ -314,20 +323,24 @@ def _track_jit(frames, lengths, keys, carry, offset, cold_params, warm_params, r
     common = dict(mapping=mapping, n_mutants=n_mutants, radius=radius, use_travel=use_travel, refine=refine)
     by_time = jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 1, 0), frames)  # (T, S, ...)
     local = jnp.arange(n_frames, dtype=jnp.int32)
+    xs = (by_time, local, jnp.moveaxis(numbers, 1, 0))
 
     if warm is None:
         def cold_body(c, xs):
-            b, t = xs
-            return _frames_step(c, b, t + offset, lengths + offset, seeds, cold_params, cold, False, **common)
+            b, t, n = xs
+            return _frames_step(c, b, t, lengths, seeds, cold_params, cold, False, **common, numbers=n)
 
-        carry, outs = jax.lax.scan(cold_body, carry, (by_time, local))
+        carry, outs = jax.lax.scan(cold_body, carry, xs)
     else:
-        def warm_body(c, xs):
-            b, t = xs
-            return _frames_step(c, b, t + offset, lengths + offset, seeds, warm_params, warm, True, **common,
-                                retry=(cold_params, cold), cold_retry=cold_retry, force_cold=cold_first & (t == 0))
+        cold_first = ~carry.have_prev  # (S,): no grasp to start from
 
-        carry, outs = jax.lax.scan(warm_body, carry, (by_time, local))
+        def warm_body(c, xs):
+            b, t, n = xs
+            return _frames_step(c, b, t, lengths, seeds, warm_params, warm, True, **common,
+                                retry=(cold_params, cold), cold_retry=cold_retry, force_cold=cold_first & (t == 0),
+                                numbers=n)
+
+        carry, outs = jax.lax.scan(warm_body, carry, xs)
     res, per_finger, total, mapped, valid, retried = jax.tree_util.tree_map(lambda x: jnp.moveaxis(x, 0, 1), outs)
     return TrackResult(res, per_finger, total, mapped, valid, carry, retried)
 
@@ -355,6 +368,7 @@ def track(
     lengths=None,
     carry: TrackCarry | None = None,
     frame_offset: int = 0,
+    frame_numbers=None,
     streams=None,
     graspable_mask: bool | None = None,
 ) -> TrackResult:
@@ -367,9 +381,9 @@ def track(
       key: a jax.random key (split over sequences) or S keys.
       warm: Case II of the paper (True) or Case I (False: every frame from scratch).
       tracking: the warm-frame policy (``TrackConfig()`` by default): the GA of warm frames
-        (``tracking.warm_config(config)``), the mapping and the mutants. Frame 0 of a chunk
+        (``tracking.warm_config(config)``), the mapping and the mutants. Frame 0 of a sequence
         without a carried grasp is solved with ``config``, the other frames with the warm
-        GA; a carry in which some sequences have no grasp yet makes frame 0 cold for all.
+        GA: a sequence's answer does not depend on the carries of the others.
       refine: a ``refine.RefineConfig``: every frame's grasp is then refined along the
         boundary (``refine.refine_results``) before it passes to the next frame.
       lengths: (S,) number of valid frames per sequence (default: all T).
@@ -377,6 +391,10 @@ def track(
         boundaries must share this chunk's bucket).
       frame_offset: the index of this chunk's first frame (keys are folded with the frame
         index, so a sequence tracked in chunks gives the same answer as in one piece).
+      frame_numbers: (S, T) ints >= 0, instead of ``frame_offset``: the index each frame's
+        key is folded with (default ``frame_offset + t``). The pipeline passes the frames'
+        numbers in their recording, so that a frame's numbers are its own: the same after
+        a failed frame before it, or in a run resumed at any frame.
       streams: (S,) ints, with one ``key``: the index each sequence's key is folded with
         (default 0..S-1, its place in the batch). Equal indices draw equal numbers wherever
         the sequences sit: the pipeline gives every recording 0, what it gets tracked alone.
@@ -412,7 +430,6 @@ def track(
     use_travel = config.travel_weight > 0 or warm_config.travel_weight > 0
     if carry is None:
         carry = initial_carry(frames)
-    cold_first = bool(warm) and not bool(np.all(np.asarray(carry.have_prev)))
     # every point graspable: the generations skip gathering the mask (unless asked to)
     masked = bool(graspable_mask) or not frames.all_graspable()
     if streams is not None:
@@ -420,7 +437,17 @@ def track(
         if streams.shape != (n_seq,) or not np.issubdtype(streams.dtype, np.integer) or (streams < 0).any():
             raise ValueError(f"streams must be {n_seq} integers >= 0 (one a sequence), got {streams!r}")
         streams = jnp.asarray(streams, jnp.int32)
-    return _track_jit(frames, lengths, keys, carry, jnp.int32(frame_offset), config.params(), warm_config.params(),
-                      jnp.float32(tracking.mutant_radius), jnp.bool_(cold_first), config.structure()._replace(masked=masked),
+    if frame_numbers is None:
+        numbers = jnp.broadcast_to(jnp.int32(frame_offset) + jnp.arange(n_frames, dtype=jnp.int32), (n_seq, n_frames))
+    else:
+        numbers = np.asarray(frame_numbers)
+        if numbers.shape != (n_seq, n_frames) or not np.issubdtype(numbers.dtype, np.integer) or (numbers < 0).any():
+            raise ValueError(f"frame_numbers must be ({n_seq}, {n_frames}) integers >= 0 (one a frame), "
+                             f"got shape {numbers.shape} of {numbers.dtype}")
+        if frame_offset:
+            raise ValueError("pass frame_numbers or frame_offset, not both")
+        numbers = jnp.asarray(numbers, jnp.int32)
+    return _track_jit(frames, lengths, keys, carry, numbers, config.params(), warm_config.params(),
+                      jnp.float32(tracking.mutant_radius), config.structure()._replace(masked=masked),
                       warm_config.structure()._replace(masked=masked) if warm else None, tracking.mapping,
                       n_mutants, use_travel, refine, tracking.cold_retry, streams)

@@ -110,16 +110,25 @@ def test_a_chunk_that_starts_cold_and_one_that_starts_warm_share_one_program(fra
 
 @pytest.mark.slow
 def test_a_cold_first_frame_beside_carried_grasps_is_no_retry(frames):
-    # a chunk whose carry lacks a grasp for one sequence starts cold for all; the others'
-    # dropped warm attempts (one generation, often infeasible) are no cold retries
+    # a chunk whose carry lacks a grasp for one sequence starts that one cold, and only that
+    # one: its dropped warm attempt (one generation, often infeasible) is no cold retry, and
+    # the others go on warm, as each does alone with its own carry
     robust = jg.GAConfig(stall_generations=60, max_generations=400, polish="none")
     first, second = (jax.tree_util.tree_map(lambda x: x[:, s], frames) for s in (slice(0, 2), slice(2, 5)))
-    a = jg.track(first, robust, jax.random.key(7))
+    a = jg.track(first, robust, jax.random.key(7), streams=[0] * 4)
     carry = a.carry._replace(have_prev=a.carry.have_prev.at[1].set(False))
-    b = jg.track(second, robust, jax.random.key(7), carry=carry, frame_offset=2)
-    assert not np.asarray(b.retried[:, 0]).any()
-    # frame 0 is each sequence's cold search: its generations, not the warm attempt's one added
+    b = jg.track(second, robust, jax.random.key(7), carry=carry, frame_offset=2, streams=[0] * 4)
+    assert not np.asarray(b.retried[1, 0])
+    # frame 0 of sequence 1 is its cold search: its generations, not the warm attempt's one added
     assert (np.asarray(b.grasp.generations[:, 0]) > 1).all()
+    for s in (0, 1):  # each as it is tracked alone, with its own carry (the answer: a batch
+        # of another size may round a float32 margin differently in its last bit)
+        alone = jg.track(jax.tree_util.tree_map(lambda x: x[s:s + 1], second), robust, jax.random.key(7),
+                         carry=jax.tree_util.tree_map(lambda x: x[s:s + 1], carry), frame_offset=2, streams=[0])
+        for field in ("indices", "objective", "violations", "generations"):
+            got, want = getattr(b.grasp, field), getattr(alone.grasp, field)
+            assert np.array_equal(np.asarray(got)[s], np.asarray(want)[0]), field
+        assert np.array_equal(np.asarray(b.retried)[s], np.asarray(alone.retried)[0])
 
 
 @pytest.mark.slow
