@@ -66,3 +66,30 @@ def test_a_recording_alone_and_with_others_writes_the_same_records(tmp_path):
     assert len(alone_a) == 5 and len(alone_b) == 4
     assert _without_timings(records(tmp_path / "together" / "a")) == _without_timings(alone_a)
     assert _without_timings(records(tmp_path / "together" / "b")) == _without_timings(alone_b)
+
+
+@pytest.mark.slow
+def test_recordings_of_different_buckets_each_run_on_their_own(tmp_path):
+    # a small object is not padded to a large one's bucket (issue 26, item 4): each
+    # recording keeps the bucket it gets alone, so its records are those it gets alone
+    small = image_folder(tmp_path / "small", render_demo_frames(4, size=64, seed=1))
+    large = image_folder(tmp_path / "large", render_demo_frames(4, size=200, seed=2))
+    (tmp_path / "tiny.toml").write_text(TINY_TOML)
+    cfg = load_config(str(tmp_path / "tiny.toml"))
+
+    def run(inputs, out):
+        opts = TrackOptions(config=cfg.ga, tracking=cfg.track, config_source=cfg.source, chunk=4, quiet=True,
+                            progress=False, annotate=False)
+        return run_tracking(resolve_inputs([str(p) for p in inputs]), tmp_path / out, opts)
+
+    alone_small, alone_large = run([small], "alone_small"), run([large], "alone_large")
+    together = run([large, small], "together")
+    assert alone_small["bucket"] < alone_large["bucket"]
+    assert together["buckets"] == [alone_large["bucket"], alone_small["bucket"]]
+    assert together["bucket"] == alone_large["bucket"]
+    # one GA program for each bucket
+    assert sorted(together["compile_seconds_by_program"]) == sorted(
+        f"ga bucket {b}" for b in (alone_small["bucket"], alone_large["bucket"]))
+    assert together["padded_slots"] == 0
+    for name, alone in (("small", "alone_small"), ("large", "alone_large")):
+        assert _without_timings(records(tmp_path / "together" / name)) == _without_timings(records(tmp_path / alone))

@@ -126,6 +126,26 @@ def test_resume_repairs_cut_and_missing_outputs(run, tmp_path):
 
 
 @pytest.mark.slow
+def test_a_resumed_run_writes_the_records_of_an_uninterrupted_one(run, tmp_path):
+    """Killed after frame 2 of 8 (its records a prefix), then --resume: frames 3-7 get the
+    records they get uninterrupted, though they now sit elsewhere in the chunks (keys are
+    folded with a frame's number, and the carry is the last record's grasp)."""
+    folder = image_folder(tmp_path / "seq", frames(8))
+    rc, out, _, err = run(folder)
+    assert rc == 0, err
+    whole = records(out)
+    lines = (recording_dir(out) / "grasps.jsonl").read_text().splitlines(keepends=True)
+    (recording_dir(out) / "grasps.jsonl").write_text("".join(lines[:3]))
+    rc, _, _, err = run(folder, extra=["--resume"])
+    assert rc == 0, err
+    resumed = records(out)
+    assert json.loads((out / "summary.json").read_text())["frames_this_run"] == 5
+    def untimed(recs):
+        return [{k: v for k, v in r.items() if not k.startswith("seconds")} for r in recs]
+    assert untimed(resumed) == untimed(whole)
+
+
+@pytest.mark.slow
 def test_summary_agrees_with_the_records_after_an_interrupt(run, config, tmp_path, monkeypatch):
     from jaxgrasp import cli
 

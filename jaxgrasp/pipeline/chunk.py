@@ -38,15 +38,15 @@ class ChunkResult(NamedTuple):
       tracked: the ``TrackResult`` with numpy fields (leading axes (S, T)), without carry.
       frame_seconds: (S, T) the GA time of each frame: its share of the call, by its
         generations among all the frames of the call.
-      had_grasp: (S,) whether each recording's carry held a grasp before the chunk.
-      cold_first: whether the chunk's frame 0 was solved cold.
-      solver: ``"ga"`` or ``"exact"`` (the chunk's frames were proved).
-      certificates: with ``"exact"``, ``[s][t]`` each frame's ``certified.Certificate``.
+      had_grasp: (S,) whether each recording's carry held a grasp before the chunk (its
+        frame 0 was warm when it did, with warm starts on).
+      solver: per recording, ``"ga"`` or ``"exact"`` (its frames were proved).
+      certificates: where some were proved, ``[s][t]`` each frame's
+        ``certified.Certificate`` (None for frames the GA planned); else None.
     """
 
     tracked: TrackResult
     frame_seconds: np.ndarray
     had_grasp: np.ndarray
-    cold_first: bool
-    solver: str = "ga"
+    solver: list
     certificates: list | None = None

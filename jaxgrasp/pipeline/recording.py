@@ -208,7 +208,7 @@ class RecordingRun:
         grasp = jax.tree_util.tree_map(lambda x: x[si, t], tracked.grasp)
         seconds_ga = float(result.frame_seconds[si, t])
         had_previous = t > 0 or bool(result.had_grasp[si])
-        warm = self.opts.warm and (t > 0 or (bool(result.had_grasp[si]) and not result.cold_first))
+        warm = self.opts.warm and (t > 0 or bool(result.had_grasp[si]))
         fb = item.boundary
         return grasp_record(
             item.number, grasp, image_shape=fb.image_shape, mm_per_px=self.opts.mm_per_px,
@@ -216,7 +216,7 @@ class RecordingRun:
             points=int(fb.boundary.count), touches_border=fb.touches_border,
             travel_mm=float(tracked.total_travel[si, t]) if had_previous else None,
             warm=warm, retried=bool(tracked.retried[si, t]), source=item.frame.source, notes=fb.notes,
-            solver=result.solver, certificate=None if result.certificates is None else result.certificates[si][t],
+            solver=result.solver[si], certificate=None if result.certificates is None else result.certificates[si][t],
             graspable=int(np.sum(np.asarray(fb.boundary.graspable)[:int(fb.boundary.count)])),
             closure=closure_terms(self.opts.config), objective=self.opts.config.objective)
 

@@ -1,5 +1,6 @@
-"""The track step of a run: one ``regrasp.track`` call per chunk over all recordings, with
-the bucket, the carry and the timings kept from chunk to chunk."""
+"""The track step of a run: per chunk, one ``regrasp.track`` call for each bucket its
+recordings need, with each recording's bucket and carry, and the timings, kept from chunk
+to chunk."""
 from __future__ import annotations
 
 import contextlib
@@ -27,8 +28,13 @@ COMPILE_HINT = "about 5-15 s on a 2-core CPU"
 
 
 class ChunkTracker:
-    """The track step: one ``regrasp.track`` call per chunk, over all recordings, with the
-    bucket, the carry and the timings kept from chunk to chunk.
+    """The track step: per chunk, one ``regrasp.track`` call for each bucket the recordings
+    need (recordings of one bucket batched together), with each recording's bucket and
+    carry kept from chunk to chunk.
+
+    Every recording has its own bucket, the one it gets tracked alone: a small object is
+    not padded to a large one's (a frame costs what it costs alone), and its records are
+    the same whatever it is tracked with.
 
     Args:
       n_recordings: S.
@@ -43,18 +49,21 @@ class ChunkTracker:
         self.shape = (n_recordings, chunk_frames)
         self.opts, self.tracking, self.params = opts, tracking, params
         self.key = jax.random.key(opts.seed)
-        # every recording draws from stream 0 of the key, as when tracked alone: its answer
-        # does not depend on the recordings batched with it (nor on a Ray task's share)
-        self.streams = np.zeros(n_recordings, np.int32)
-        self.bucket = opts.bucket
-        self.carry: TrackCarry | None = None  # host (numpy) arrays, cheap to edit between chunks
-        self.offset = 0
+        self.buckets: list[int | None] = [opts.bucket] * n_recordings
+        # per recording, host (numpy) arrays with a leading axis of 1, cheap to edit between chunks
+        self.carries: list[TrackCarry | None] = [None] * n_recordings
         self.compiled: set = set()
         self.noticed = False  # the compile notice was printed
         self.ga_seconds = 0.0
         self.compile_by_program: dict[str, float] = {}  # "<solver> bucket <B>": seconds
         self.compiling: tuple[str, float] | None = None  # (program, start) of a compile under way
         self.chunks = self.padded_slots = 0
+
+    @property
+    def bucket(self) -> int | None:
+        """The largest bucket of the run's recordings (None before the first boundary)."""
+        known = [b for b in self.buckets if b is not None]
+        return max(known) if known else None
 
     def track(self, runs: Sequence[RecordingRun], chunks: Sequence[list[ChunkFrame]]) -> ChunkResult | None:
         """Track the ok frames of one chunk of every recording.
@@ -64,114 +73,111 @@ class ChunkTracker:
           chunks: each recording's chunk (:meth:`RecordingRun.read_chunk`).
 
         Returns:
-          The :class:`ChunkResult`, or None when no frame is ok.
+          The :class:`ChunkResult` (rows of recordings without an ok frame zero), or None
+          when no frame is ok.
         """
         oks = [[item.boundary.boundary for item in chunk if item.kind == "ok"] for chunk in chunks]
         if not any(oks):
             return None
-        n_seq, n_frames = self.shape
-        self._fit_bucket(max(int(b.count) for ok in oks for b in ok))
-        frames = self._stack(oks)
-        if self.carry is None:
-            self.carry = _to_host(initial_carry(frames))
-        self.carry = self.seed_resumed(self.carry, runs, [bool(ok) for ok in oks])
+        numbers = [[item.number for item in chunk if item.kind == "ok"] for chunk in chunks]
+        groups: dict[int, list[int]] = {}  # bucket -> the recordings tracked at it, in order
+        for si, ok in enumerate(oks):
+            if ok:
+                self._fit_bucket(si, max(int(b.count) for b in ok))
+                groups.setdefault(self.buckets[si], []).append(si)
+        parts = [(members, self._track_group(bucket, [oks[si] for si in members], [numbers[si] for si in members],
+                                             [runs[si] for si in members], members))
+                 for bucket, members in sorted(groups.items())]
+        self.chunks += 1
+        return _merge(parts, self.shape)
+
+    def _track_group(self, bucket: int, oks: list[list[Boundary]], numbers: list[list[int]],
+                     runs: list[RecordingRun], members: list[int]) -> ChunkResult:
+        """One call for the recordings ``members`` of one bucket (their ok boundaries and
+        those frames' numbers); their carries move on. A frame's key is folded with its
+        number in its recording: the same in a resumed run, or after a failed frame."""
+        n_frames = self.shape[1]
+        frames = pad_boundaries([b for ok in oks for b in ok + [ok[-1]] * (n_frames - len(ok))], bucket=bucket,
+                                shape=(len(members), n_frames))
+        numbers = np.asarray([n + [n[-1]] * (n_frames - len(n)) for n in numbers], np.int32)  # padding: dropped
+        fresh = _to_host(initial_carry(frames))
+        rows = [self.carries[si] if self.carries[si] is not None else _select(fresh, j) for j, si in enumerate(members)]
+        carry = self.seed_resumed(_concat(rows), runs, bucket)
         lengths = np.asarray([len(ok) for ok in oks], np.int32)
-        had_grasp = np.asarray(self.carry.have_prev).copy()
-        # recordings with nothing to track in this chunk must not make frame 0 of the
-        # others cold (track cold-starts frame 0 when a carry has no grasp): mark them,
-        # and restore after (their carry does not change: length 0)
-        idle = (lengths == 0) & ~had_grasp
-        carry = self.carry._replace(have_prev=had_grasp | idle) if idle.any() else self.carry
-        cold_first = self.opts.warm and not bool(np.all(carry.have_prev))
-        if solver_for(self.opts.solver, self.bucket) == "exact":
-            return self._prove(frames, lengths, carry, idle, had_grasp, cold_first)
+        had_grasp = np.asarray(carry.have_prev).copy()
+        self.padded_slots += len(members) * n_frames - int(lengths.sum())
+        if solver_for(self.opts.solver, bucket) == "exact":
+            part, carry = self._prove(bucket, frames, lengths, carry, had_grasp)
+        else:
+            part, carry = self._ga(bucket, frames, numbers, lengths, carry, had_grasp)
+        for j, si in enumerate(members):
+            self.carries[si] = _select(carry, j)
+        return part
+
+    def _ga(self, bucket: int, frames: Boundary, numbers: np.ndarray, lengths: np.ndarray, carry: TrackCarry,
+            had_grasp: np.ndarray) -> tuple[ChunkResult, TrackCarry]:
+        """The GA's track call; a frame's time is its share of the call by its generations."""
         # one program a bucket: the GA always gathers the graspable mask (the answer is the same)
-        self._compile((n_seq, n_frames, self.bucket), frames, lengths, carry)
+        self._compile(bucket, frames, numbers, lengths, carry)
         t0 = time.perf_counter()
         out = track(frames, self.opts.config, self.key, warm=self.opts.warm, tracking=self.tracking,
-                    refine=self.opts.refine, lengths=lengths, carry=carry, frame_offset=self.offset,
-                    streams=self.streams, graspable_mask=True)
+                    refine=self.opts.refine, lengths=lengths, carry=carry, frame_numbers=numbers,
+                    streams=np.zeros(len(lengths), np.int32), graspable_mask=True)
         jax.block_until_ready(out)
         wall = time.perf_counter() - t0
         self.ga_seconds += wall
-        self.chunks += 1
-        self.offset += n_frames
-        self.padded_slots += n_seq * n_frames - int(lengths.sum())
         tracked = jax.tree_util.tree_map(np.asarray, out._replace(carry=None))
-        self.carry = _to_host(out.carry)
-        if idle.any():
-            self.carry = self.carry._replace(have_prev=np.where(idle, False, self.carry.have_prev))
-        return ChunkResult(tracked, frame_seconds(tracked.grasp.generations, lengths, wall), had_grasp, cold_first)
+        seconds = frame_seconds(tracked.grasp.generations, lengths, wall)
+        return ChunkResult(tracked, seconds, had_grasp, ["ga"] * len(lengths)), _to_host(out.carry)
 
-    def _prove(self, frames: Boundary, lengths: np.ndarray, carry: TrackCarry, idle: np.ndarray,
-               had_grasp: np.ndarray, cold_first: bool) -> ChunkResult:
-        """The track step with the exact solver: every frame's proven optimum, each proof
+    def _prove(self, bucket: int, frames: Boundary, lengths: np.ndarray, carry: TrackCarry, had_grasp: np.ndarray
+               ) -> tuple[ChunkResult, TrackCarry]:
+        """The track call with the exact solver: every frame's proven optimum, each proof
         warm-started from the previous frame's (``certified.track_exact``); a frame's time
         is its own proof's. A bucket's programs are compiled first, on a cold and a warm proof
-        of the chunk's first frame, timed as compile (not as a frame's)."""
-        if ("exact", self.bucket) not in self.compiled:
-            s = int(np.argmax(lengths > 0))  # the first recording with frames
-            twice = jax.tree_util.tree_map(lambda x: jnp.repeat(x[s:s + 1, :1], 2, axis=1), frames)
-            notice = f"compiling the proofs of a {self.bucket}-point bucket ({COMPILE_HINT})"
-            with self.compile_timer(f"exact bucket {self.bucket}"), \
+        of the first recording's first frame, timed as compile (not as a frame's)."""
+        if ("exact", bucket) not in self.compiled:
+            twice = jax.tree_util.tree_map(lambda x: jnp.repeat(x[:1, :1], 2, axis=1), frames)
+            notice = f"compiling the proofs of a {bucket}-point bucket ({COMPILE_HINT})"
+            with self.compile_timer(f"exact bucket {bucket}"), \
                     late_notice(None if self.opts.quiet or self.noticed else notice) as said:
                 track_exact(twice, self.opts.config, warm=self.opts.warm, mapping=self.tracking.mapping)
             self.noticed = self.noticed or said.is_set()
-            self.compiled.add(("exact", self.bucket))
+            self.compiled.add(("exact", bucket))
         t0 = time.perf_counter()
         tracked, certs = track_exact(frames, self.opts.config, warm=self.opts.warm, lengths=lengths, carry=carry,
                                      mapping=self.tracking.mapping)
-        wall = time.perf_counter() - t0
+        self.ga_seconds += time.perf_counter() - t0
         seconds = np.array([[0.0 if c is None else c.seconds for c in row] for row in certs])
-        self.ga_seconds += wall
-        self.chunks += 1
-        self.offset += self.shape[1]
-        self.padded_slots += self.shape[0] * self.shape[1] - int(lengths.sum())
-        self.carry = _to_host(tracked.carry)
-        if idle.any():
-            self.carry = self.carry._replace(have_prev=np.where(idle, False, self.carry.have_prev))
-        return ChunkResult(tracked._replace(carry=None), seconds, had_grasp, cold_first, "exact", certs)
+        part = ChunkResult(jax.tree_util.tree_map(np.asarray, tracked._replace(carry=None)), seconds, had_grasp,
+                           ["exact"] * len(lengths), certs)
+        return part, _to_host(tracked.carry)
 
-    def _fit_bucket(self, need: int) -> None:
-        """A bucket for ``need`` points: with room for the object to grow (a new bucket
-        recompiles), within MAX_BUCKET; a carried boundary follows a grown bucket."""
+    def _fit_bucket(self, si: int, need: int) -> None:
+        """Recording ``si``'s bucket for ``need`` points: with room for the object to grow (a
+        new bucket recompiles), within MAX_BUCKET; its carried boundary follows a grown bucket."""
         roomy = max(bucket_for(need), min(bucket_for(int(math.ceil(need * 1.25))), MAX_BUCKET))
-        if self.bucket is None:
-            self.bucket = roomy
-        elif need > self.bucket:
-            old, self.bucket = self.bucket, roomy
+        old = self.buckets[si]
+        if old is None:
+            self.buckets[si] = roomy
+        elif need > old:
+            self.buckets[si] = roomy
             if not self.opts.quiet:
-                warnings.warn(f"a boundary of {need} points exceeds the bucket {old}: re-padding to {self.bucket} "
-                              "(one more compilation)", PipelineWarning, stacklevel=3)
-            if self.carry is not None:
-                self.carry = self.carry._replace(boundary=self.carry.boundary.repad(self.bucket))
+                warnings.warn(f"a boundary of {need} points exceeds the bucket {old}: re-padding to {roomy} "
+                              "(one more compilation)", PipelineWarning, stacklevel=4)
+            if self.carries[si] is not None:
+                carry = self.carries[si]
+                self.carries[si] = carry._replace(boundary=carry.boundary.repad(roomy))
 
-    def _stack(self, oks: list[list[Boundary]]) -> Boundary:
-        """The chunk's (S, T) batch: every recording's ok boundaries, filled up to T with
-        its last one (or its carried one, or any ok one of the chunk)."""
-        n_frames = self.shape[1]
-        any_ok = next(ok[0] for ok in oks if ok)
-        flat = []
-        for si, ok in enumerate(oks):
-            if ok:
-                fill = ok[-1]
-            elif self.carry is not None and bool(self.carry.have_prev[si]):
-                fill = self.carry.boundary.select(si)
-            else:
-                fill = any_ok
-            flat.extend(ok + [fill] * (n_frames - len(ok)))
-        return pad_boundaries(flat, bucket=self.bucket, shape=self.shape)
-
-    def seed_resumed(self, carry: TrackCarry, runs: Sequence[RecordingRun], tracks_now: list[bool]) -> TrackCarry:
+    def seed_resumed(self, carry: TrackCarry, runs: Sequence[RecordingRun], bucket: int) -> TrackCarry:
         """The resume step: the carry of each recording resumed after an ok frame takes that
         frame, segmented again, and its recorded grasp (a warm start from where the last run
         stopped).
 
         Args:
-          carry: the host carry before the chunk.
-          runs: the recordings' runs.
-          tracks_now: per recording, whether this chunk tracks a frame of it (otherwise its
-            seed waits for a chunk that does).
+          carry: the host carry of the recordings ``runs``, before the chunk (one row each).
+          runs: recordings that each track a frame in this chunk.
+          bucket: their bucket.
 
         Returns:
           The carry, seeded where a resumed recording had no grasp yet.
@@ -180,7 +186,7 @@ class ChunkTracker:
         indices, points, have = np.array(carry.indices), np.array(carry.points), np.array(carry.have_prev)
         changed = False
         for si, run in enumerate(runs):
-            if run.last_ok_gray is None or not tracks_now[si]:
+            if run.last_ok_gray is None:
                 continue
             record, gray = run.last_ok_record, run.last_ok_gray
             run.last_ok_gray = None
@@ -188,9 +194,9 @@ class ChunkTracker:
                 continue
             fb = segment_gray(gray, self.opts, self.params, index=int(record["frame"]))
             count = int(fb.boundary.count) if fb.ok else None
-            if count is None or count != record.get("points") or count > self.bucket:
+            if count is None or count != record.get("points") or count > bucket:
                 continue  # the frame no longer gives the recorded boundary: start cold
-            seeded = fb.boundary.to_host().repad(self.bucket)
+            seeded = fb.boundary.to_host().repad(bucket)
             for name, value in fields.items():
                 value[si] = getattr(seeded, name)
             grasp = np.asarray(record["indices"], np.int32)
@@ -200,22 +206,25 @@ class ChunkTracker:
             changed = True
         return TrackCarry(Boundary(**fields), indices, points, have) if changed else carry
 
-    def _compile(self, shape_key: tuple, frames: Boundary, lengths: np.ndarray, carry: TrackCarry) -> None:
+    def _compile(self, bucket: int, frames: Boundary, numbers: np.ndarray, lengths: np.ndarray,
+                 carry: TrackCarry) -> None:
         """Compile a new shape on a one-generation run, so that its time is not the GA's."""
+        n_seq, n_frames = frames.points.shape[:2]
+        shape_key = ("ga", n_seq, n_frames, bucket)
         if shape_key in self.compiled:
             return
-        n_seq, n_frames = self.shape
         notice = (f"compiling the GA for chunks of {n_frames} frame{'s' * (n_frames > 1)}"
-                  f"{f' x {n_seq} recordings' if n_seq > 1 else ''} of a {self.bucket}-point bucket "
+                  f"{f' x {n_seq} recordings' if n_seq > 1 else ''} of a {bucket}-point bucket "
                   f"({COMPILE_HINT})")
         one_generation = self.tracking.replace(warm_max_generations=1, warm_stall_generations=1)
         # said once a run, and only when a compile takes long enough to be noticed (not a cached one)
-        with self.compile_timer(f"ga bucket {self.bucket}"), \
+        with self.compile_timer(f"ga bucket {bucket}"), \
                 late_notice(None if self.opts.quiet or self.noticed else notice) as said:
             jax.block_until_ready(track(frames, self.opts.config.replace(max_generations=1, stall_generations=1),
                                         self.key, warm=self.opts.warm, tracking=one_generation,
                                         refine=self.opts.refine, lengths=lengths, carry=carry,
-                                        frame_offset=self.offset, streams=self.streams, graspable_mask=True))
+                                        frame_numbers=numbers, streams=np.zeros(n_seq, np.int32),
+                                        graspable_mask=True))
         self.noticed = self.noticed or said.is_set()
         self.compiled.add(shape_key)
 
@@ -242,8 +251,8 @@ class ChunkTracker:
         if compiling is not None:
             by_program[compiling[0]] = by_program.get(compiling[0], 0.0) + time.perf_counter() - compiling[1]
         return dict(compile_seconds=sum(by_program.values()), compile_seconds_by_program=by_program,
-                    ga_seconds=self.ga_seconds, chunks=self.chunks,
-                    chunk_frames=self.shape[1], bucket=self.bucket, padded_slots=self.padded_slots)
+                    ga_seconds=self.ga_seconds, chunks=self.chunks, chunk_frames=self.shape[1],
+                    bucket=self.bucket, buckets=list(self.buckets), padded_slots=self.padded_slots)
 
 
 #: A compile still running after this many seconds is announced (a cached one takes less).
@@ -285,6 +294,41 @@ def late_notice(message: str | None, after: float = NOTICE_AFTER_SECONDS, file=N
 
 def _to_host(carry: TrackCarry) -> TrackCarry:
     return jax.tree_util.tree_map(np.asarray, carry)
+
+
+def _select(carry: TrackCarry, j: int) -> TrackCarry:
+    """Row j of a host carry, keeping the leading axis."""
+    return jax.tree_util.tree_map(lambda x: x[j:j + 1], carry)
+
+
+def _concat(rows: list[TrackCarry]) -> TrackCarry:
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=0), *rows)
+
+
+def _merge(parts: list[tuple[list[int], ChunkResult]], shape: tuple[int, int]) -> ChunkResult:
+    """The calls' answers, one per bucket, as one ``ChunkResult`` over all S recordings
+    (zero rows for a recording without an ok frame in the chunk)."""
+    n_seq, n_frames = shape
+    if len(parts) == 1 and parts[0][0] == list(range(n_seq)):
+        return parts[0][1]
+    first = parts[0][1]
+    tracked = jax.tree_util.tree_map(lambda x: np.zeros((n_seq,) + x.shape[1:], x.dtype), first.tracked)
+    seconds, had = np.zeros((n_seq, n_frames)), np.zeros(n_seq, bool)
+    solvers, certs = ["ga"] * n_seq, [[None] * n_frames for _ in range(n_seq)]
+    for members, part in parts:
+        rows = np.asarray(members)
+
+        def put(whole, piece):
+            whole[rows] = piece
+            return whole
+        tracked = jax.tree_util.tree_map(put, tracked, part.tracked)
+        seconds[rows], had[rows] = part.frame_seconds, part.had_grasp
+        for j, si in enumerate(members):
+            solvers[si] = part.solver[j]
+            if part.certificates is not None:
+                certs[si] = part.certificates[j]
+    return ChunkResult(tracked, seconds, had, solvers,
+                       certs if any(p.certificates is not None for _, p in parts) else None)
 
 
 def frame_seconds(generations: np.ndarray, lengths: np.ndarray, wall: float) -> np.ndarray:
