@@ -146,6 +146,24 @@ def test_a_resumed_run_writes_the_records_of_an_uninterrupted_one(run, tmp_path)
 
 
 @pytest.mark.slow
+def test_a_resumed_run_keeps_the_recordings_polarity(run, tmp_path):
+    """--object auto fixes a recording's polarity at its first object; frames 3-5, the
+    same scene inverted, are then "not an object". Resumed after frame 2, the run takes the
+    polarity back from the earlier run's first grasped frame, not from frame 3."""
+    shots = frames(6)
+    folder = image_folder(tmp_path / "seq", [f if i < 3 else 255 - f for i, f in enumerate(shots)])
+    rc, out, _, err = run(folder)
+    whole = records(out)
+    assert [r["status"] for r in whole] == ["ok"] * 3 + ["failed"] * 3, err
+    assert all("not an object" in r["reason"] for r in whole[3:])
+    lines = (recording_dir(out) / "grasps.jsonl").read_text().splitlines(keepends=True)
+    (recording_dir(out) / "grasps.jsonl").write_text("".join(lines[:3]))
+    rc, _, _, err = run(folder, extra=["--resume"])
+    assert [(r["status"], r.get("reason", "")[:13]) for r in records(out)] == (
+        [(r["status"], r.get("reason", "")[:13]) for r in whole])
+
+
+@pytest.mark.slow
 def test_summary_agrees_with_the_records_after_an_interrupt(run, config, tmp_path, monkeypatch):
     from jaxgrasp import cli
 

@@ -62,6 +62,9 @@ class RecordingRun:
         # infeasible (the carry of an uninterrupted run holds either)
         self.last_ok_record: dict | None = None
         self.last_ok_gray: np.ndarray | None = None
+        # the first frame with a grasp: segmented again on resume, it gives back the
+        # recording's polarity (--object auto), which the earlier run fixed
+        self.first_ok_frame: int | None = None
         identity = recording_identity(recording)
         if opts.resume:
             check_resumable(out, identity)
@@ -107,6 +110,9 @@ class RecordingRun:
                 if (record.get("status") in ("ok", "infeasible") and record.get("indices") is not None
                         and (last is None or n > int(last["frame"]))):
                     self.last_ok_record = record
+                if record.get("status") in ("ok", "infeasible") and (self.first_ok_frame is None
+                                                                     or n < self.first_ok_frame):
+                    self.first_ok_frame = n
 
     # ------------------------------------------------------------------ read, segment
     def read_chunk(self, n_frames: int, params: SegmentParams) -> list[ChunkFrame]:
@@ -127,7 +133,7 @@ class RecordingRun:
                 self.done = True
                 break
             if frame.number in self.finished:
-                items.append(self._pass_over(frame))
+                items.append(self._pass_over(frame, params))
                 continue
             boundary, reason, seconds = self.segment(frame, params)
             n_new += 1
@@ -135,11 +141,16 @@ class RecordingRun:
             items.append(ChunkFrame(kind, frame, frame.number, boundary, reason, seconds))
         return items
 
-    def _pass_over(self, frame: Frame) -> ChunkFrame:
+    def _pass_over(self, frame: Frame, params: SegmentParams) -> ChunkFrame:
         """A frame an earlier run finished: its size, its image when the resumed grasp was
-        found on it, and the frame itself when its PNG must be redrawn."""
+        found on it, the recording's polarity from its first frame with a grasp, and the
+        frame itself when its PNG must be redrawn."""
         if self.first_shape is None and frame.gray is not None:
             self.first_shape = frame.gray.shape
+        if frame.number == self.first_ok_frame and frame.gray is not None and self.polarity.polarity is None:
+            info = segment_gray(frame.gray, self.opts, params, index=frame.number).segment_info
+            if info is not None:
+                self.polarity.check(info, frame.number)
         last = self.last_ok_record
         if last is not None and frame.number == int(last["frame"]) and frame.gray is not None:
             self.last_ok_gray = frame.gray
