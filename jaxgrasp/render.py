@@ -197,3 +197,33 @@ def render_demo_frames(n: int = 60, *, size: int = 100, seed: int = 0, noise: fl
     (2, 64, 64)
     """
     return np.stack(list(iter_demo_frames(n, size=size, seed=seed, noise=noise, blur=blur)))
+
+
+def render_growing_frames(n: int = 60, *, size: int = 200, scale: tuple[float, float] = (0.4, 1.2), seed: int = 0,
+                          noise: float = 5.0, blur: float = 0.8) -> np.ndarray:
+    """The demo's deforming blob growing steadily from ``scale[0]`` to ``scale[1]`` times its
+    size over the n frames (about the centre): a boundary that passes through several
+    buckets, as an object coming closer to the camera.
+
+    Args:
+      n: frames.
+      size: the frame's side in pixels.
+      scale: the blob's size at the first and at the last frame (1: the demo's, R = 0.27 size).
+      seed, noise, blur: as in :func:`render_demo_frames`.
+
+    Returns:
+      (n, size, size) uint8 frames.
+
+    >>> render_growing_frames(2, size=64).shape
+    (2, 64, 64)
+    """
+    rng = np.random.default_rng(seed)
+    blob = DeformingBlob.random(rng, size, period=max(n, 40))
+    background = lit_background((size, size))
+    centre = np.array([0.5 * size, 0.5 * size])
+    frames = []
+    for t in range(n):
+        grow = scale[0] + (scale[1] - scale[0]) * t / max(n - 1, 1)
+        frames.append(render_outline(centre + grow * (blob.outline(t) - centre), background, blur=blur, noise=noise,
+                                     rng=rng))
+    return np.stack(frames)

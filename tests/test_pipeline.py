@@ -5,6 +5,7 @@ slow; the steps before tracking (read, segment, the warm-frame policy) are quick
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import cv2
@@ -155,3 +156,28 @@ def test_a_summary_written_during_a_compile_counts_its_seconds(config):
     assert set(after["compile_seconds_by_program"]) == {"ga bucket 128", "exact bucket 128"}
     assert after["compile_seconds"] == pytest.approx(sum(after["compile_seconds_by_program"].values()))
     assert after["compile_seconds"] >= during["compile_seconds"]
+
+
+@pytest.mark.slow
+def test_a_growing_object_finds_its_next_bucket_compiled_ahead(config, tmp_path, monkeypatch):
+    # the boundary grows from 105 to 256 points over 16 frames: a chunk nearing the bucket of
+    # 192 has the 256-point program compiled in the background, and the chunk that outgrows
+    # 192 runs on it; compiling ahead changes no record
+    from jaxgrasp.pipeline import ahead
+    from jaxgrasp.render import render_growing_frames
+
+    folder = image_folder(tmp_path / "seq", render_growing_frames(16, size=128, scale=(0.55, 1.25)))
+    opts = lambda: dataclasses.replace(options(config), bucket=None, annotate=False)  # noqa: E731
+    s = P.run_tracking(resolve_inputs([str(folder)]), tmp_path / "ahead", opts())
+    assert s["buckets"] == [256]
+    assert s["programs_from_ahead"] == ["ga bucket 256"]
+    assert "ga bucket 256" in s["compiled_ahead_seconds"]
+    monkeypatch.setattr(ahead, "AHEAD_SHARE", 2.0)  # never near: every bucket compiled when needed
+    monkeypatch.setattr(ahead, "AHEAD_SECONDS", 0.0)
+    off = P.run_tracking(resolve_inputs([str(folder)]), tmp_path / "off", opts())
+    assert off["programs_from_ahead"] == [] and off["compiled_ahead_seconds"] == {}
+    assert off["buckets"] == [256]
+
+    def untimed(out):
+        return [{k: v for k, v in r.items() if not k.startswith("seconds")} for r in records(out)]
+    assert untimed(tmp_path / "ahead") == untimed(tmp_path / "off")

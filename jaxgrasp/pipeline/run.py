@@ -148,6 +148,8 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
     said_auto = opts.solver != "auto"
 
     def close(stopped: KeyboardInterrupt | None) -> dict | None:  # the finish step, also the interrupt path
+        if stopped is None and not failed:
+            tracker.close()  # (a compile ahead still running: its seconds are the run's compile time)
         stats = dict(wall_seconds=time.perf_counter() - t_start, **tracker.stats(), interrupted=stopped is not None,
                      signal=None if stopped is None else (str(stopped) if isinstance(stopped, Interrupted)
                                                           else "SIGINT"))
@@ -166,8 +168,11 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
                     chunks = [run.read_chunk(chunk_frames, params) for run in runs]
                 stop.check()
                 compiled_before = tracker.compile_seconds
+                left = [None if r.n_frames is None else
+                        max(0, r.n_frames - run.records_before - run.processed - sum(i.kind != "skip" for i in c))
+                        for r, run, c in zip(recordings, runs, chunks)]
                 with stop.abandonable():
-                    result = tracker.track(runs, chunks)
+                    result = tracker.track(runs, chunks, left)
                 said_auto = said_auto or _say_auto(tracker.bucket, chunks, opts)
                 progress.exclude(tracker.compile_seconds - compiled_before)
                 for si, (run, chunk) in enumerate(zip(runs, chunks)):

@@ -20,6 +20,7 @@ from ..certified import solver_for, track_exact
 from ..regrasp import TrackCarry, TrackConfig, initial_carry, track
 from ..vision import SegmentParams
 from .options import PipelineWarning, TrackOptions
+from .ahead import AheadCompiler, nears, next_bucket
 from .chunk import ChunkFrame, ChunkResult
 from .recording import RecordingRun, segment_gray
 
@@ -58,6 +59,9 @@ class ChunkTracker:
         self.compile_by_program: dict[str, float] = {}  # "<solver> bucket <B>": seconds
         self.compiling: tuple[str, float] | None = None  # (program, start) of a compile under way
         self.chunks = self.padded_slots = 0
+        self.ahead = AheadCompiler()  # the next bucket's programs, while the chunks go on
+        self.from_ahead: list[str] = []  # the programs a chunk found compiled ahead
+        self.needs: list[int | None] = [None] * n_recordings  # each recording's points in its last chunk
 
     @property
     def bucket(self) -> int | None:
@@ -65,12 +69,15 @@ class ChunkTracker:
         known = [b for b in self.buckets if b is not None]
         return max(known) if known else None
 
-    def track(self, runs: Sequence[RecordingRun], chunks: Sequence[list[ChunkFrame]]) -> ChunkResult | None:
+    def track(self, runs: Sequence[RecordingRun], chunks: Sequence[list[ChunkFrame]],
+              frames_left: Sequence[int | None] | None = None) -> ChunkResult | None:
         """Track the ok frames of one chunk of every recording.
 
         Args:
           runs: the recordings' runs (for the resume step).
           chunks: each recording's chunk (:meth:`RecordingRun.read_chunk`).
+          frames_left: per recording, the frames after this chunk (None: not known): no
+            program is compiled ahead for a recording that ends before it could use it.
 
         Returns:
           The :class:`ChunkResult` (rows of recordings without an ok frame zero), or None
@@ -85,14 +92,15 @@ class ChunkTracker:
             if ok:
                 self._fit_bucket(si, max(int(b.count) for b in ok))
                 groups.setdefault(self.buckets[si], []).append(si)
+        left = list(frames_left) if frames_left is not None else [None] * len(chunks)
         parts = [(members, self._track_group(bucket, [oks[si] for si in members], [numbers[si] for si in members],
-                                             [runs[si] for si in members], members))
+                                             [runs[si] for si in members], members, [left[si] for si in members]))
                  for bucket, members in sorted(groups.items())]
         self.chunks += 1
         return _merge(parts, self.shape)
 
     def _track_group(self, bucket: int, oks: list[list[Boundary]], numbers: list[list[int]],
-                     runs: list[RecordingRun], members: list[int]) -> ChunkResult:
+                     runs: list[RecordingRun], members: list[int], left: list[int | None]) -> ChunkResult:
         """One call for the recordings ``members`` of one bucket (their ok boundaries and
         those frames' numbers); their carries move on. A frame's key is folded with its
         number in its recording: the same in a resumed run, or after a failed frame."""
@@ -106,19 +114,45 @@ class ChunkTracker:
         lengths = np.asarray([len(ok) for ok in oks], np.int32)
         had_grasp = np.asarray(carry.have_prev).copy()
         self.padded_slots += len(members) * n_frames - int(lengths.sum())
+        t0 = time.perf_counter()
         if solver_for(self.opts.solver, bucket) == "exact":
             part, carry = self._prove(bucket, frames, lengths, carry, had_grasp)
         else:
             part, carry = self._ga(bucket, frames, numbers, lengths, carry, had_grasp)
+        wall = time.perf_counter() - t0
         for j, si in enumerate(members):
             self.carries[si] = _select(carry, j)
+        needs = [max(int(b.count) for b in ok) for ok in oks]
+        growth = [0 if self.needs[si] is None else need - self.needs[si] for si, need in zip(members, needs)]
+        for si, need in zip(members, needs):
+            self.needs[si] = need
+        near = [j for j, need in enumerate(needs) if nears(need, bucket, growth[j], wall)
+                and _may_outgrow(bucket - need, growth[j], left[j], n_frames)]
+        if near:
+            self._compile_ahead(bucket, near, frames, numbers, lengths, carry)
         return part
+
+    def _compile_ahead(self, bucket: int, near: list[int], frames: Boundary, numbers: np.ndarray,
+                       lengths: np.ndarray, carry: TrackCarry) -> None:
+        """The recordings ``near`` of this call, whose boundaries near the bucket's size: compile
+        the program of the next bucket for them in the background (``ahead.AheadCompiler``)."""
+        nxt = next_bucket(bucket)
+        rows = np.asarray(near)
+        grown = jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], frames).repad(nxt)
+        grown_carry = jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], carry)
+        grown_carry = grown_carry._replace(boundary=grown_carry.boundary.repad(nxt))
+        if solver_for(self.opts.solver, nxt) == "exact":
+            key, compile_fn = ("exact", nxt), self._proof_warmup(grown)
+        else:
+            key = ("ga", len(near), self.shape[1], nxt)
+            compile_fn = self._ga_warmup(grown, numbers[rows], lengths[rows], grown_carry)
+        self.ahead.start(key, f"{key[0]} bucket {nxt}", compile_fn)
 
     def _ga(self, bucket: int, frames: Boundary, numbers: np.ndarray, lengths: np.ndarray, carry: TrackCarry,
             had_grasp: np.ndarray) -> tuple[ChunkResult, TrackCarry]:
         """The GA's track call; a frame's time is its share of the call by its generations."""
         # one program a bucket: the GA always gathers the graspable mask (the answer is the same)
-        self._compile(bucket, frames, numbers, lengths, carry)
+        self._compile(frames, numbers, lengths, carry)
         t0 = time.perf_counter()
         out = track(frames, self.opts.config, self.key, warm=self.opts.warm, tracking=self.tracking,
                     refine=self.opts.refine, lengths=lengths, carry=carry, frame_numbers=numbers,
@@ -136,14 +170,17 @@ class ChunkTracker:
         warm-started from the previous frame's (``certified.track_exact``); a frame's time
         is its own proof's. A bucket's programs are compiled first, on a cold and a warm proof
         of the first recording's first frame, timed as compile (not as a frame's)."""
-        if ("exact", bucket) not in self.compiled:
-            twice = jax.tree_util.tree_map(lambda x: jnp.repeat(x[:1, :1], 2, axis=1), frames)
+        key = ("exact", bucket)
+        if key not in self.compiled:
             notice = f"compiling the proofs of a {bucket}-point bucket ({COMPILE_HINT})"
             with self.compile_timer(f"exact bucket {bucket}"), \
                     late_notice(None if self.opts.quiet or self.noticed else notice) as said:
-                track_exact(twice, self.opts.config, warm=self.opts.warm, mapping=self.tracking.mapping)
+                if self.ahead.wait(key):
+                    self.from_ahead.append(f"exact bucket {bucket}")
+                else:
+                    self._proof_warmup(frames)()
             self.noticed = self.noticed or said.is_set()
-            self.compiled.add(("exact", bucket))
+            self.compiled.add(key)
         t0 = time.perf_counter()
         tracked, certs = track_exact(frames, self.opts.config, warm=self.opts.warm, lengths=lengths, carry=carry,
                                      mapping=self.tracking.mapping)
@@ -155,12 +192,14 @@ class ChunkTracker:
 
     def _fit_bucket(self, si: int, need: int) -> None:
         """Recording ``si``'s bucket for ``need`` points: with room for the object to grow (a
-        new bucket recompiles), within MAX_BUCKET; its carried boundary follows a grown bucket."""
+        new bucket recompiles), within MAX_BUCKET; a grown bucket is the one compiled ahead
+        (``ahead.next_bucket``) when that holds ``need``, and the carried boundary follows it."""
         roomy = max(bucket_for(need), min(bucket_for(int(math.ceil(need * 1.25))), MAX_BUCKET))
         old = self.buckets[si]
         if old is None:
             self.buckets[si] = roomy
         elif need > old:
+            roomy = next_bucket(old) if need <= next_bucket(old) else roomy
             self.buckets[si] = roomy
             if not self.opts.quiet:
                 warnings.warn(f"a boundary of {need} points exceeds the bucket {old}: re-padding to {roomy} "
@@ -206,27 +245,49 @@ class ChunkTracker:
             changed = True
         return TrackCarry(Boundary(**fields), indices, points, have) if changed else carry
 
-    def _compile(self, bucket: int, frames: Boundary, numbers: np.ndarray, lengths: np.ndarray,
-                 carry: TrackCarry) -> None:
-        """Compile a new shape on a one-generation run, so that its time is not the GA's."""
-        n_seq, n_frames = frames.points.shape[:2]
+    def close(self) -> None:
+        """The end of a run: wait for the programs still compiling ahead (booked as compile
+        time, "ahead, waited for at the end")."""
+        if self.ahead.running:
+            with self.compile_timer("ahead, waited for at the end"):
+                self.ahead.wait_all()
+
+    def _compile(self, frames: Boundary, numbers: np.ndarray, lengths: np.ndarray, carry: TrackCarry) -> None:
+        """Compile a new shape on a one-generation run, so that its time is not the GA's
+        (or wait for the compile ahead of it to finish)."""
+        n_seq, n_frames, bucket = frames.points.shape[:3]
         shape_key = ("ga", n_seq, n_frames, bucket)
         if shape_key in self.compiled:
             return
         notice = (f"compiling the GA for chunks of {n_frames} frame{'s' * (n_frames > 1)}"
                   f"{f' x {n_seq} recordings' if n_seq > 1 else ''} of a {bucket}-point bucket "
                   f"({COMPILE_HINT})")
-        one_generation = self.tracking.replace(warm_max_generations=1, warm_stall_generations=1)
         # said once a run, and only when a compile takes long enough to be noticed (not a cached one)
         with self.compile_timer(f"ga bucket {bucket}"), \
                 late_notice(None if self.opts.quiet or self.noticed else notice) as said:
-            jax.block_until_ready(track(frames, self.opts.config.replace(max_generations=1, stall_generations=1),
-                                        self.key, warm=self.opts.warm, tracking=one_generation,
-                                        refine=self.opts.refine, lengths=lengths, carry=carry,
-                                        frame_numbers=numbers, streams=np.zeros(n_seq, np.int32),
-                                        graspable_mask=True))
+            if self.ahead.wait(shape_key):
+                self.from_ahead.append(f"ga bucket {bucket}")
+            else:
+                self._ga_warmup(frames, numbers, lengths, carry)()
         self.noticed = self.noticed or said.is_set()
         self.compiled.add(shape_key)
+
+    def _ga_warmup(self, frames: Boundary, numbers: np.ndarray, lengths: np.ndarray, carry: TrackCarry):
+        """A one-generation track call of this shape (what compiles its program)."""
+        one_generation = self.tracking.replace(warm_max_generations=1, warm_stall_generations=1)
+        config = self.opts.config.replace(max_generations=1, stall_generations=1)
+
+        def run():
+            jax.block_until_ready(track(frames, config, self.key, warm=self.opts.warm, tracking=one_generation,
+                                        refine=self.opts.refine, lengths=lengths, carry=carry, frame_numbers=numbers,
+                                        streams=np.zeros(len(lengths), np.int32), graspable_mask=True))
+        return run
+
+    def _proof_warmup(self, frames: Boundary):
+        """A cold and a warm proof of the first recording's first frame (what compiles a
+        bucket's proof programs)."""
+        twice = jax.tree_util.tree_map(lambda x: jnp.repeat(jnp.asarray(x)[:1, :1], 2, axis=1), frames)
+        return lambda: track_exact(twice, self.opts.config, warm=self.opts.warm, mapping=self.tracking.mapping)
 
     @contextlib.contextmanager
     def compile_timer(self, program: str) -> Iterator[None]:
@@ -251,6 +312,7 @@ class ChunkTracker:
         if compiling is not None:
             by_program[compiling[0]] = by_program.get(compiling[0], 0.0) + time.perf_counter() - compiling[1]
         return dict(compile_seconds=sum(by_program.values()), compile_seconds_by_program=by_program,
+                    compiled_ahead_seconds=dict(self.ahead.seconds), programs_from_ahead=list(self.from_ahead),
                     ga_seconds=self.ga_seconds, chunks=self.chunks, chunk_frames=self.shape[1],
                     bucket=self.bucket, buckets=list(self.buckets), padded_slots=self.padded_slots)
 
@@ -294,6 +356,19 @@ def late_notice(message: str | None, after: float = NOTICE_AFTER_SECONDS, file=N
 
 def _to_host(carry: TrackCarry) -> TrackCarry:
     return jax.tree_util.tree_map(np.asarray, carry)
+
+
+def _may_outgrow(room: int, growth: int, frames_left: int | None, chunk_frames: int) -> bool:
+    """Whether a recording with ``room`` points to spare in its bucket, growing ``growth``
+    points a chunk, may outgrow it before its last frame (``frames_left``; None: unknown).
+
+    >>> _may_outgrow(30, 10, 64, 32), _may_outgrow(30, 10, 128, 32), _may_outgrow(30, 0, None, 32)
+    (False, True, True)
+    """
+    if frames_left is None:
+        return True
+    chunks_left = -(-frames_left // chunk_frames)
+    return chunks_left >= 2 and (growth <= 0 or room / growth < chunks_left)
 
 
 def _select(carry: TrackCarry, j: int) -> TrackCarry:

@@ -1,0 +1,97 @@
+"""Programs compiled ahead, in the background: a recording whose object nears the size of
+its bucket has the next bucket's program compiled while its chunks go on, so that the chunk
+that outgrows the bucket does not wait for a compile (issue 26, item 3)."""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Callable, Hashable
+
+from ..boundary import MAX_BUCKET, bucket_for
+
+#: A recording whose boundary fills more than this share of its bucket has the next
+#: bucket's program compiled ahead (a new bucket leaves room for 25% more points, so an
+#: object that grows reaches this share chunks before it outgrows the bucket).
+AHEAD_SHARE = 0.85
+
+
+def next_bucket(bucket: int) -> int:
+    """The bucket a recording outgrowing ``bucket`` by a point moves to (room for 25% more,
+    as ``ChunkTracker``'s first bucket), within MAX_BUCKET.
+
+    >>> next_bucket(128), next_bucket(384)
+    (192, 512)
+    """
+    return min(bucket_for(int(math.ceil((bucket + 1) * 1.25))), MAX_BUCKET)
+
+
+#: ... or whose boundary, growing as over its last chunk, outgrows the bucket within this
+#: many seconds of tracking (about twice a program's compile on a 2-core CPU).
+AHEAD_SECONDS = 30.0
+
+
+def nears(need: int, bucket: int, growth: float = 0.0, chunk_seconds: float = 0.0) -> bool:
+    """Whether a boundary of ``need`` points nears ``bucket`` (and a larger one exists):
+    past AHEAD_SHARE of it, or outgrowing it within AHEAD_SECONDS at ``growth`` points a
+    chunk of ``chunk_seconds``.
+
+    >>> nears(100, 128), nears(110, 128), nears(1900, MAX_BUCKET)
+    (False, True, False)
+    >>> nears(150, 256, growth=2, chunk_seconds=2.0), nears(150, 256, growth=10, chunk_seconds=0.5)
+    (False, True)
+    """
+    if bucket >= MAX_BUCKET:
+        return False
+    soon = growth > 0 and (bucket - need) / growth * chunk_seconds < AHEAD_SECONDS
+    return need > AHEAD_SHARE * bucket or soon
+
+
+class AheadCompiler:
+    """Compiles in daemon threads, one a program, each started at most once a run.
+
+    A program is named by a key (what the tracker's ``compiled`` set holds) and a label
+    (its ``compile_seconds_by_program`` name). The caller that needs it :meth:`wait`s: at
+    once when the thread is done, else for the rest of its compile. A compile ahead that
+    fails is the caller's to do again (the error is kept in ``errors``).
+    """
+
+    def __init__(self) -> None:
+        self.running: dict[Hashable, threading.Thread] = {}
+        self.done: set = set()
+        self.seconds: dict[str, float] = {}  # label -> seconds of the thread's compile
+        self.errors: list[str] = []
+
+    def start(self, key: Hashable, label: str, compile_fn: Callable[[], object]) -> bool:
+        """Run ``compile_fn`` in a thread unless ``key`` was started before; True if started."""
+        if key in self.running or key in self.done:
+            return False
+
+        def work() -> None:
+            t0 = time.perf_counter()
+            try:
+                compile_fn()
+            except Exception as err:  # noqa: BLE001 (the chunk that needs it compiles it, and raises)
+                self.errors.append(f"{label}: {type(err).__name__}: {err}")
+            else:
+                self.done.add(key)
+            finally:
+                self.seconds[label] = self.seconds.get(label, 0.0) + time.perf_counter() - t0
+
+        thread = threading.Thread(target=work, name=f"jaxgrasp compile ahead: {label}", daemon=True)
+        self.running[key] = thread
+        thread.start()
+        return True
+
+    def wait_all(self) -> None:
+        """Wait for every compile still running (a run's end: a daemon thread left inside
+        XLA when the interpreter exits can abort the process)."""
+        for key in list(self.running):
+            self.wait(key)
+
+    def wait(self, key: Hashable) -> bool:
+        """Wait for ``key``'s thread, if one runs; True when its program is compiled."""
+        thread = self.running.pop(key, None)
+        while thread is not None and thread.is_alive():
+            thread.join(0.1)  # (short joins: a signal's handler runs between them)
+        return key in self.done
