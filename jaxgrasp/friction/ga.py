@@ -1,0 +1,373 @@
+"""A genetic algorithm for the frictional two- and three-finger problem (``problem``), with
+a coordinate-wise polish; one compiled program per (k, bucket, static config).
+
+The GA is the project's GA (``jaxgrasp.ga``) on a genome of k sorted point indices: the same
+counter-based uniforms (``ga.rng.uniform_stream``, stream t for generation t), the same
+``feasible`` roulette (``ga.operators.selection_weights`` and ``roulette``) on a fitness of
+the same order (``objective``'s: a feasible grasp's eps_1, else PAPER_PENALTY times its
+number of violated constraints), the paper's elitism (the worst of a generation <- the best
+so far), single-point crossover of genome i with i + m/2, and every gene redrawn with the
+mutation rate; it stops after ``stall_generations`` without a gain above ``gain_tol`` or at
+``max_generations``. Two differences, both for k genes on a frictional problem: genes are
+drawn uniformly among the graspable points only (eps_1 does not follow |m| as the paper's
+objective does: no moment sampling), and crossover cuts in [1, k).
+
+``islands`` independent populations run side by side (vmapped), each from its own
+sub-seed (``ga.rng.fold_seed``).
+
+The polish then improves, in two steps, the best so far of every population and the
+``polish_starts`` best distinct genomes of its final generation. (1) A coordinate-wise
+local search: a sweep tries every finger at every point within ``polish_window`` boundary
+points of where it is (0: anywhere on the boundary), the others held, and takes the best
+move while it raises the fitness. (2) ``completion`` moves from the ``completion_starts``
+best distinct results: each finger in turn held within ``completion_window`` points of its
+place and the others anywhere, the best such grasp found by the proof's branch and bound
+(``completion.best_completion``: a large neighbourhood, searched exactly). The answer is
+the best polished grasp, ties to the smallest sorted index tuple (as ``exhaustive``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import itertools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..boundary import Boundary
+from ..ga.operators import roulette, selection_weights
+from ..ga.config import GAStructure
+from ..ga.rng import check_keys, fold_seed, seed_words, uniform_stream
+from ..objective import PAPER_PENALTY
+from .completion import completion_sweeps as completion_polish
+from .exhaustive import sphere_directions, support_table
+from .problem import check_problem, point_table, separated
+from .quality import l1_of_edges
+from .wrenches import edges_of_fields, gather_fields
+
+
+
+#: The defaults that depend on the fingers (measured on the 200 shapes at mu = 0.5:
+#: docs/performance.md): two fingers have a rugged landscape of thin closure bands, where
+#: diversity and a wide completion window pay and cost little (one free finger a move).
+PER_FINGERS = {2: {"islands": 4, "completion_window": 64, "completion_boxes": 0},
+               3: {"islands": 1, "completion_window": 16, "completion_boxes": 16}}
+
+
+@dataclasses.dataclass(frozen=True)
+class FrictionGAConfig:
+    """The frictional GA's parameters (the measured defaults: docs/performance.md,
+    "Frictional solvers for two and three fingers").
+
+    Attributes:
+      generation_size: m, even, >= 4 (static).
+      crossover_rate, mutation_rate: in [0, 1] (traced).
+      max_generations, stall_generations: > 0 (traced).
+      gain_tol: the smallest gain that resets the stall counter (traced).
+      islands: independent populations run side by side (vmapped; static, > 0): the
+        answer is the best of their polished grasps. None: PER_FINGERS[k]'s.
+      polish_starts: how many of the final generation's best distinct genomes are polished,
+        besides the best so far (static, >= 0).
+      polish_window: a polish move places a finger within this many boundary points of
+        its place (static; 0: anywhere on the boundary).
+      polish_sweeps: the most polish sweeps (static, > 0).
+      completion_sweeps: then, from the best polished grasp, at most this many sweeps of
+        ``completion`` moves: each finger in turn held within ``completion_window`` points
+        around its place, the others anywhere, by branch and bound (static, >= 0; 0: none).
+      completion_window: see ``completion_sweeps`` (static, 1 .. 64). None: PER_FINGERS[k]'s.
+      completion_boxes: a completion move evaluates at most this many boxes, the highest
+        bounds first (static, >= 0; 0: all the bound leaves, the exact best of the move).
+        None: PER_FINGERS[k]'s.
+      completion_starts: the completion polishes this many of the best distinct polished
+        grasps (static, > 0).
+    """
+
+    generation_size: int = 60
+    crossover_rate: float = 0.8
+    mutation_rate: float = 0.3
+    max_generations: int = 60
+    stall_generations: int = 60
+    gain_tol: float = 1e-6
+    islands: int | None = None
+    polish_starts: int = 4
+    polish_window: int = 0
+    polish_sweeps: int = 32
+    completion_sweeps: int = 3
+    completion_window: int | None = None
+    completion_starts: int = 1
+    completion_boxes: int | None = None
+
+    def __post_init__(self):
+        m = self.generation_size
+        if isinstance(m, bool) or not isinstance(m, int) or m < 4 or m % 2:
+            raise ValueError(f"generation_size must be an even integer >= 4, got {m!r}")
+        for name in ("crossover_rate", "mutation_rate"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= float(v) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {v!r}")
+        for name in ("max_generations", "stall_generations", "polish_sweeps", "islands", "completion_starts"):
+            v = getattr(self, name)
+            if v is None and name in PER_FINGERS[2]:
+                continue
+            if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        w = self.completion_window
+        if w is not None and (isinstance(w, bool) or not isinstance(w, int) or not 1 <= w <= 64):
+            raise ValueError(f"completion_window must be an integer in [1, 64], got {w!r}")
+        for name in ("polish_starts", "polish_window", "completion_sweeps", "completion_boxes"):
+            v = getattr(self, name)
+            if v is None and name in PER_FINGERS[2]:
+                continue
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
+        if not isinstance(self.gain_tol, (int, float)) or not self.gain_tol >= 0:
+            raise ValueError(f"gain_tol must be >= 0, got {self.gain_tol!r}")
+
+    def replace(self, **changes) -> "FrictionGAConfig":
+        """A copy with some fields changed (validated like a new config)."""
+        return dataclasses.replace(self, **changes)
+
+    def for_fingers(self, k: int) -> "FrictionGAConfig":
+        """The config with every None field set to PER_FINGERS[k]'s value."""
+        return self.replace(**{name: v for name, v in PER_FINGERS[k].items() if getattr(self, name) is None})
+
+
+class FrictionGAResult(NamedTuple):
+    """One frame's answer.
+
+    Fields:
+      indices: (k,) int32 sorted point indices of the best grasp found.
+      epsilon: () float32 its Ferrari-Canny L1 quality (0 when not feasible).
+      feasible: () bool.
+      fitness: () float32 (``objective.fitness``' order: eps_1, or the penalty).
+      generations: () int32 generations run (the most of the islands).
+      polish_sweeps: () int32 coordinate sweeps plus completion moves of the polish start
+        that gave the answer.
+    """
+
+    indices: jax.Array
+    epsilon: jax.Array
+    feasible: jax.Array
+    fitness: jax.Array
+    generations: jax.Array
+    polish_sweeps: jax.Array
+
+
+def grasp_fitness(boundary: Boundary, genomes, mu, min_sep2) -> tuple[jax.Array, jax.Array]:
+    """(eps_1, fitness) of genomes (..., k) of indices in [0, count): the fitness is eps_1
+    when feasible, else PAPER_PENALTY x the violations (not in force closure; two contacts
+    on one point or closer than the separation; a contact on a point not graspable)."""
+    closed, eps = l1_of_edges(edges_of_fields(gather_fields(boundary, genomes), mu))
+    k = genomes.shape[-1]
+    p, g = boundary.points[genomes], boundary.graspable[genomes]
+    apart, on_object = jnp.ones(genomes.shape[:-1], bool), g[..., 0]
+    for a, b in itertools.combinations(range(k), 2):
+        d2 = jnp.square(p[..., a, 0] - p[..., b, 0]) + jnp.square(p[..., a, 1] - p[..., b, 1])
+        apart = apart & (genomes[..., a] != genomes[..., b]) & (d2 >= min_sep2)
+    for c in range(1, k):
+        on_object = on_object & g[..., c]
+    violations = (~closed).astype(jnp.int32) + (~apart).astype(jnp.int32) + (~on_object).astype(jnp.int32)
+    return eps, jnp.where(violations == 0, eps, PAPER_PENALTY * violations.astype(jnp.float32))
+
+
+def sort_rows(rows) -> jax.Array:
+    """Rows (..., k), k <= 3, sorted by a compare-exchange network (XLA's sort is a
+    comparator loop on the CPU, several times slower for rows this short)."""
+    cols = [rows[..., c] for c in range(rows.shape[-1])]
+    for a, b in ((0, 1), (1, 2), (0, 1))[: 3 if len(cols) == 3 else 1]:
+        if b < len(cols):
+            cols[a], cols[b] = jnp.minimum(cols[a], cols[b]), jnp.maximum(cols[a], cols[b])
+    return jnp.stack(cols, -1)
+
+
+def _first(mask) -> jax.Array:
+    """The first True of a 1-d mask (0 when none)."""
+    return jnp.argmax(mask)
+
+
+def _best_of(fit, genomes) -> tuple[jax.Array, jax.Array]:
+    """The best fitness of rows (n, k) and its lexicographically smallest row."""
+    top = jnp.max(fit)
+    rows = jnp.where((fit == top)[:, None], genomes, jnp.iinfo(jnp.int32).max)
+    for c in range(genomes.shape[1]):  # lexicographic minimum, column by column
+        rows = jnp.where((rows[:, c] == jnp.min(rows[:, c]))[:, None], rows, jnp.iinfo(jnp.int32).max)
+    return top, genomes[_first(rows[:, 0] < jnp.iinfo(jnp.int32).max)]
+
+
+def draw_genes(u, graspable_list, n_graspable) -> jax.Array:
+    """Uniforms in [0, 1) to point indices, uniform over the graspable points."""
+    slot = jnp.minimum(jnp.floor(u * n_graspable).astype(jnp.int32), n_graspable - 1)
+    return graspable_list[slot]
+
+
+def crossover_k(u, genomes, rate) -> jax.Array:
+    """Single-point crossover of genome i with i + m/2 with ``rate``, cut in [1, k)."""
+    m, k = genomes.shape
+    a, b = genomes[: m // 2], genomes[m // 2 :]
+    cut = 1 + jnp.floor(u[1] * (k - 1)).astype(jnp.int32)
+    swap = (u[0] < rate)[:, None] & (jnp.arange(k)[None, :] >= cut[:, None])
+    return jnp.concatenate([jnp.where(swap, b, a), jnp.where(swap, a, b)])
+
+
+def polish_moves(boundary: Boundary, grasp, fit, mu, min_sep2, window: int, sweeps: int):
+    """Coordinate-wise local search from one grasp (module docstring): returns (sorted
+    grasp, fitness, sweeps run)."""
+    k = grasp.shape[0]
+    count = boundary.count
+    if window == 0:  # every point of the bucket, those beyond count masked
+        offsets, span = jnp.arange(boundary.points.shape[-2], dtype=jnp.int32), None
+    else:
+        offsets, span = jnp.arange(-window, window + 1, dtype=jnp.int32), window
+
+    def trials(g):
+        places = offsets if span is None else jnp.mod(g[:, None] + offsets[None, :], count)  # (k, n) or (n,)
+        rows = []
+        for c in range(k):
+            col = places if span is None else places[c]
+            rows.append(jnp.where(jnp.arange(k)[None, :] == c, col[:, None], g[None, :]))
+        t = jnp.concatenate(rows)
+        valid = jnp.all(t < count, axis=-1)
+        return sort_rows(t), valid
+
+    def cond(s):
+        return s[3] & (s[2] < sweeps)
+
+    def body(s):
+        g, f, n, _ = s
+        t, valid = trials(g)
+        _, tf = grasp_fitness(boundary, jnp.where(valid[:, None], t, 0), mu, min_sep2)
+        tf = jnp.where(valid, tf, -jnp.inf)
+        top, row = _best_of(tf, t)
+        moved = top > f
+        return jnp.where(moved, row, g), jnp.where(moved, top, f), n + 1, moved
+
+    g, f, n, _ = jax.lax.while_loop(cond, body, (sort_rows(grasp), fit, jnp.int32(0), jnp.bool_(True)))
+    return g, f, n
+
+
+def run_island(boundary: Boundary, seed, mu, min_sep2, rates, k: int, m: int, ok_list, n_ok):
+    """One GA population run to its stop (module docstring): (its last generation (m, k),
+    the best genome so far (k,), its fitness, generations run)."""
+    (cross_rate, mut_rate, gain_tol), (max_gen, stall_gen) = rates
+    structure = GAStructure(generation_size=m, selection="feasible")  # the roulette's variant
+    slots = jnp.arange(m)
+    genomes0 = sort_rows(draw_genes(uniform_stream(seed, 0, m * k).reshape(m, k), ok_list, n_ok))
+    state0 = (genomes0, genomes0[0], jnp.float32(-jnp.inf), jnp.int32(0), jnp.int32(0), jnp.bool_(True))
+
+    def body(s):
+        genomes, best_g, best_f, t, stall, _ = s
+        t = t + 1
+        _, fit = grasp_fitness(boundary, genomes, mu, min_sep2)
+        put = (slots == _first(fit == jnp.min(fit))) & (t > 1)  # elitism: the worst <- the best so far
+        genomes = jnp.where(put[:, None], best_g[None], genomes)
+        fit = jnp.where(put, best_f, fit)
+        gen_f = jnp.max(fit)
+        new_best_g = jnp.where(gen_f > best_f, genomes[_first(fit == gen_f)], best_g)
+        stall = jnp.where(gen_f - best_f > gain_tol, 0, stall + 1)
+        running = (stall <= stall_gen) & (t < max_gen)
+        u = uniform_stream(seed, t, 2 * m + 2 * m * k)
+        parents = genomes[roulette(u[:m], selection_weights(fit, t, structure))]
+        children = crossover_k(u[m : 2 * m].reshape(2, m // 2), parents, cross_rate)
+        u_mut = u[2 * m :].reshape(2, m, k)
+        children = jnp.where(u_mut[0] < mut_rate, draw_genes(u_mut[1], ok_list, n_ok), children)
+        return sort_rows(children), new_best_g, jnp.maximum(best_f, gen_f), t, stall, running
+
+    last, best_g, best_f, t, _, _ = jax.lax.while_loop(lambda s: s[5], body, state0)
+    return last, best_g, best_f, t
+
+
+def polish_starts_of(boundary: Boundary, last, best_g, best_f, mu, min_sep2, n: int):
+    """The polish starts of one population: its best so far and the n best distinct
+    genomes of its last generation (the children, unevaluated when the loop stopped)."""
+    m = last.shape[0]
+    _, fit = grasp_fitness(boundary, last, mu, min_sep2)
+    starts, start_fit = [best_g], [best_f]
+    taken = jnp.zeros((m,), bool)
+    for _ in range(n):
+        same = jnp.all(last == jnp.stack(starts)[:, None, :], axis=-1).any(0) | taken
+        j = jnp.argmax(jnp.where(same, -jnp.inf, fit))
+        taken = taken | (jnp.arange(m) == j)
+        starts.append(last[j])
+        start_fit.append(fit[j])
+    return jnp.stack(starts), jnp.stack(start_fit)
+
+
+@functools.partial(jax.jit, static_argnames=("k", "generation_size", "islands", "polish_starts", "polish_window",
+                                             "polish_sweeps", "completion_sweeps", "completion_window",
+                                             "completion_starts", "completion_boxes"))
+def ga_program(boundary: Boundary, key, mu, min_separation_mm, rates, k: int, generation_size: int, islands: int,
+               polish_starts: int, polish_window: int, polish_sweeps: int, completion_sweeps: int,
+               completion_window: int, completion_starts: int, completion_boxes: int = 0) -> FrictionGAResult:
+    """``friction_ga`` as one compiled program (no checks). ``rates``: (crossover, mutation,
+    gain_tol) float32 and (max_generations, stall_generations) int32, a tuple."""
+    seeds = jax.vmap(lambda r: fold_seed(seed_words(key), r))(jnp.arange(islands, dtype=jnp.int32))
+    bucket = boundary.points.shape[-2]
+    min_sep2 = jnp.square(jnp.asarray(min_separation_mm, jnp.float32))
+    ok = (jnp.arange(bucket) < boundary.count) & boundary.graspable
+    n_ok = jnp.sum(ok.astype(jnp.int32))
+    ok_list = jnp.nonzero(ok, size=bucket, fill_value=0)[0].astype(jnp.int32)
+    last, best_g, best_f, t = jax.vmap(
+        lambda s: run_island(boundary, s, mu, min_sep2, rates, k, generation_size, ok_list, n_ok))(seeds)
+    starts, start_fit = jax.vmap(
+        lambda a, b, c: polish_starts_of(boundary, a, b, c, mu, min_sep2, polish_starts))(last, best_g, best_f)
+    starts, start_fit = starts.reshape(-1, k), start_fit.reshape(-1)
+    grasps, fits, sweeps = jax.vmap(
+        lambda g, f: polish_moves(boundary, g, f, mu, min_sep2, polish_window, polish_sweeps))(starts, start_fit)
+    if completion_sweeps:  # from the best completion_starts distinct polished grasps
+        table = point_table(boundary)
+        support = support_table(table, mu, sphere_directions())
+        sep = separated(boundary, min_separation_mm)
+        picks, taken = [], jnp.zeros(fits.shape, bool)
+        for _ in range(min(completion_starts, fits.shape[0])):
+            f = jnp.where(taken, -jnp.inf, fits)
+            top, row = _best_of(f, grasps)
+            j = _first((f == top) & jnp.all(grasps == row, axis=-1))
+            taken = taken | jnp.all(grasps == row, axis=-1)
+            picks.append(j)
+        picks = jnp.stack(picks)
+        more_g, more_f, more = jax.vmap(lambda g, f: completion_polish(
+            table, support, sep, mu, g, f, k, completion_sweeps, completion_window,
+            completion_boxes or None))(grasps[picks], fits[picks])
+        grasps, fits, sweeps = more_g, more_f, sweeps[picks] + more
+    top, answer = _best_of(fits, grasps)
+    sweeps = sweeps[_first((fits == top) & jnp.all(grasps == answer, axis=-1))]
+    eps, _ = grasp_fitness(boundary, answer[None], mu, min_sep2)
+    feasible = top > 0
+    return FrictionGAResult(answer, jnp.where(feasible, eps[0], 0.0), feasible, top, jnp.max(t), sweeps)
+
+
+def friction_ga(boundary: Boundary, k: int, mu: float, key, config: FrictionGAConfig = FrictionGAConfig(),
+                min_separation_mm: float = 0.0) -> FrictionGAResult:
+    """The GA's best grasp of k = 2 or 3 contacts with Coulomb friction mu on one boundary
+    (feasibility and value as ``exhaustive.friction_optimum``; method: module docstring).
+
+    Args:
+      boundary: one ``Boundary``.
+      k: 2 or 3 fingers (static).
+      mu: the friction coefficient, a finite number > 0 (traced).
+      key: a ``jax.random.key``: the same key gives the same answer bit for bit.
+      config: ``FrictionGAConfig``.
+      min_separation_mm: the smallest distance between two contacts.
+
+    Returns:
+      ``FrictionGAResult`` of device arrays.
+
+    Raises:
+      TypeError: ``boundary`` is not one ``Boundary``.
+      ValueError: k not in {2, 3}, mu not finite or <= 0, a bad separation or key, or
+        fewer than k graspable points.
+    """
+    k, mu, sep = check_problem("friction_ga", boundary, k, mu, min_separation_mm)
+    if not isinstance(config, FrictionGAConfig):
+        raise TypeError(f"friction_ga: config must be a FrictionGAConfig, got {type(config).__name__}")
+    key = check_keys(key, 1, "friction_ga").reshape(())
+    config = config.for_fingers(k)
+    f32, i32 = np.float32, np.int32
+    rates = ((f32(config.crossover_rate), f32(config.mutation_rate), f32(config.gain_tol)),
+             (i32(config.max_generations), i32(config.stall_generations)))
+    return ga_program(boundary, key, f32(mu), f32(sep), rates, k, config.generation_size, config.islands,
+                      config.polish_starts,
+                      config.polish_window, config.polish_sweeps, config.completion_sweeps,
+                      config.completion_window, config.completion_starts, config.completion_boxes)

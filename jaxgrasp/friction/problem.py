@@ -1,0 +1,91 @@
+"""The frictional grasp problem of ``exhaustive`` and ``ga``: k in {2, 3} contacts with
+Coulomb friction mu > 0 on one padded ``Boundary``.
+
+A grasp is k point indices i_1 < .. < i_k below ``boundary.count``; it is *feasible* when
+every contact is graspable (``Boundary.graspable``), every two contacts are at least
+``min_separation_mm`` apart (squared distance >= min_separation_mm^2, as
+``objective.terms_of_contacts``' u1 tests it for the GA) and the grasp is in force closure
+(``quality.force_closure``). Its value is the Ferrari-Canny L1 quality eps_1
+(``quality.ferrari_canny_l1``); a feasible grasp has eps_1 > FRICTION_CLOSURE_TOL.
+
+This module holds the argument checks both solvers share and the per-point tables they
+read (the points' contact fields, which points may be contacts, the separation table).
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..boundary import Boundary
+from ..checks import check_boundary
+from .wrenches import gather_fields
+
+#: The numbers of fingers the frictional solvers take (k = 4 is the frictionless GA's and
+#: ``exhaustive``'s).
+FINGERS = (2, 3)
+
+
+def check_problem(where: str, boundary: Boundary, k, mu, min_separation_mm) -> tuple[int, float, float]:
+    """Validate a frictional problem on the host; return (k, mu, min_separation_mm).
+
+    Raises:
+      TypeError: ``boundary`` is not one ``Boundary``.
+      ValueError: k not in {2, 3}; mu not a finite number > 0; a negative or non-finite
+        separation; fewer than k graspable points (the message says how many there are).
+    """
+    check_boundary(where, boundary, (2,), hint="call it once per frame")
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or int(k) not in FINGERS:
+        raise ValueError(f"{where}: k must be 2 or 3 fingers (the frictionless four-finger problem is "
+                         f"jaxgrasp.exhaustive / jaxgrasp.solve), got {k!r}")
+    try:
+        mu_f = float(mu)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: mu must be a finite number > 0, got {mu!r}") from None
+    if not math.isfinite(mu_f) or mu_f <= 0:
+        raise ValueError(f"{where}: mu must be a finite number > 0 (with mu = 0 two or three point contacts "
+                         f"never reach force closure in the plane), got {mu!r}")
+    try:
+        sep = float(min_separation_mm)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: min_separation_mm must be a finite number >= 0, "
+                         f"got {min_separation_mm!r}") from None
+    if not math.isfinite(sep) or sep < 0:
+        raise ValueError(f"{where}: min_separation_mm must be a finite number >= 0, got {min_separation_mm!r}")
+    count = int(np.asarray(boundary.count))
+    graspable = int(np.sum(np.asarray(boundary.graspable)[:count]))
+    if graspable < int(k):
+        raise ValueError(f"{where}: the boundary has {graspable} graspable point(s) of {count}, fewer than the "
+                         f"k = {int(k)} contacts of a grasp")
+    return int(k), mu_f, sep
+
+
+class PointTable(NamedTuple):
+    """Per-point arrays (bucket,) of one boundary, the contact fields of
+    ``wrenches.gather_fields`` (so every eps computed from them is the kernels' own), with
+    ``ok``: the point is real (< count) and graspable."""
+
+    ax: jax.Array
+    ay: jax.Array
+    m: jax.Array
+    d: jax.Array
+    ok: jax.Array
+
+
+def point_table(boundary: Boundary) -> PointTable:
+    """The ``PointTable`` of every slot of the bucket (padded slots: ``ok`` False)."""
+    bucket = boundary.points.shape[-2]
+    f = gather_fields(boundary, jnp.arange(bucket, dtype=jnp.int32)[:, None])
+    ok = (jnp.arange(bucket) < boundary.count) & boundary.graspable
+    return PointTable(f.ax[0], f.ay[0], f.m[0], f.d[0], ok)
+
+
+def separated(boundary: Boundary, min_separation_mm) -> jax.Array:
+    """(bucket, bucket) bool: points i and j are at least ``min_separation_mm`` apart
+    (squared distances against the squared separation, as the GA's u1)."""
+    p = boundary.points
+    d2 = jnp.square(p[:, None, 0] - p[None, :, 0]) + jnp.square(p[:, None, 1] - p[None, :, 1])
+    return d2 >= jnp.square(jnp.asarray(min_separation_mm, p.dtype))
