@@ -129,6 +129,7 @@ def test_proof_nothing_feasible():
     assert not bool(r.feasible) and r.indices.tolist() == [-1, -1] and float(r.epsilon) == 0.0
 
 
+@pytest.mark.slow  # over 5 s of CPU in the dev loop (-m 'not slow'), most of it compiling
 def test_proof_respects_separation_on_a_shape():
     b = jg.synthetic_suite(0, n_sequences=1, frames=1, spacing_mm=4.0).boundaries().select(0)
     free = friction_optimum(b, 3, 0.5)
@@ -149,6 +150,7 @@ def test_proof_respects_separation_on_a_shape():
 
 
 # ---------------------------------------------------------------- the completion move
+@pytest.mark.slow  # over 5 s of CPU in the dev loop, most of it compiling
 def test_completion_is_the_best_with_one_finger_in_the_window():
     b = tiny_boundary(np.random.default_rng(3), 20)
     mu, center, window = 0.5, 7, 8
@@ -226,8 +228,8 @@ def test_bad_k_and_mu(solve, k, mu, match):
         solve(Boundary.from_points(SQUARE, window=1), k, mu)
 
 
-@pytest.mark.parametrize("solve", [friction_optimum, lambda b, k, mu: friction_ga(b, k, mu, jax.random.key(0))],
-                         ids=["proof", "ga"])
+@pytest.mark.parametrize("solve", [friction_optimum, pytest.param(
+    lambda b, k, mu: friction_ga(b, k, mu, jax.random.key(0)), id="ga", marks=pytest.mark.slow)], ids=["proof", "ga"])
 def test_too_few_graspable_points(solve):
     b = Boundary.from_points(SQUARE, window=1, graspable=[True, False, False, False, True, False, False, False])
     with pytest.raises(ValueError, match="2 graspable point\\(s\\) of 8, fewer than the k = 3"):

@@ -47,17 +47,24 @@ def _without_timings(recs: list[dict]) -> list[dict]:
     return [{k: v for k, v in r.items() if not k.startswith("seconds")} for r in recs]
 
 
-@pytest.mark.slow
-def test_a_recording_alone_and_with_others_writes_the_same_records(tmp_path):
-    a = image_folder(tmp_path / "a", render_demo_frames(5, size=64, seed=1))
-    b = image_folder(tmp_path / "b", render_demo_frames(4, size=72, seed=2))
+def _tiny_runner(tmp_path):
+    """``run(inputs, out)``: run_tracking of the tiny GA, chunks of 4, no annotation ->
+    the summary (DIR ``tmp_path / out``)."""
     (tmp_path / "tiny.toml").write_text(TINY_TOML)
     cfg = load_config(str(tmp_path / "tiny.toml"))
 
     def run(inputs, out):
         opts = TrackOptions(config=cfg.ga, tracking=cfg.track, config_source=cfg.source, chunk=4, quiet=True,
                             progress=False, annotate=False)
-        run_tracking(resolve_inputs([str(p) for p in inputs]), tmp_path / out, opts)
+        return run_tracking(resolve_inputs([str(p) for p in inputs]), tmp_path / out, opts)
+    return run
+
+
+@pytest.mark.slow
+def test_a_recording_alone_and_with_others_writes_the_same_records(tmp_path):
+    a = image_folder(tmp_path / "a", render_demo_frames(5, size=64, seed=1))
+    b = image_folder(tmp_path / "b", render_demo_frames(4, size=72, seed=2))
+    run = _tiny_runner(tmp_path)
 
     run([a], "alone_a")
     run([b], "alone_b")
@@ -74,13 +81,7 @@ def test_recordings_of_different_buckets_each_run_on_their_own(tmp_path):
     # recording keeps the bucket it gets alone, so its records are those it gets alone
     small = image_folder(tmp_path / "small", render_demo_frames(4, size=64, seed=1))
     large = image_folder(tmp_path / "large", render_demo_frames(4, size=200, seed=2))
-    (tmp_path / "tiny.toml").write_text(TINY_TOML)
-    cfg = load_config(str(tmp_path / "tiny.toml"))
-
-    def run(inputs, out):
-        opts = TrackOptions(config=cfg.ga, tracking=cfg.track, config_source=cfg.source, chunk=4, quiet=True,
-                            progress=False, annotate=False)
-        return run_tracking(resolve_inputs([str(p) for p in inputs]), tmp_path / out, opts)
+    run = _tiny_runner(tmp_path)
 
     alone_small, alone_large = run([small], "alone_small"), run([large], "alone_large")
     together = run([large, small], "together")
