@@ -114,12 +114,11 @@ class ChunkTracker:
         lengths = np.asarray([len(ok) for ok in oks], np.int32)
         had_grasp = np.asarray(carry.have_prev).copy()
         self.padded_slots += len(members) * n_frames - int(lengths.sum())
-        t0 = time.perf_counter()
         if solver_for(self.opts.solver, bucket) == "exact":
             part, carry = self._prove(bucket, frames, lengths, carry, had_grasp)
         else:
             part, carry = self._ga(bucket, frames, numbers, lengths, carry, had_grasp)
-        wall = time.perf_counter() - t0
+        wall = float(part.frame_seconds.sum())  # the frames' time, without a compile
         for j, si in enumerate(members):
             self.carries[si] = _select(carry, j)
         needs = [max(int(b.count) for b in ok) for ok in oks]
@@ -129,16 +128,20 @@ class ChunkTracker:
         near = [j for j, need in enumerate(needs) if nears(need, bucket, growth[j], wall)
                 and _may_outgrow(bucket - need, growth[j], left[j], n_frames)]
         if near:
-            self._compile_ahead(bucket, near, frames, numbers, lengths, carry)
+            self._compile_ahead(bucket, near, [oks[j] for j in near], numbers, lengths, carry)
         return part
 
-    def _compile_ahead(self, bucket: int, near: list[int], frames: Boundary, numbers: np.ndarray,
+    def _compile_ahead(self, bucket: int, near: list[int], oks: list[list[Boundary]], numbers: np.ndarray,
                        lengths: np.ndarray, carry: TrackCarry) -> None:
-        """The recordings ``near`` of this call, whose boundaries near the bucket's size: compile
-        the program of the next bucket for them in the background (``ahead.AheadCompiler``)."""
+        """The recordings ``near`` of this call (their ok boundaries ``oks``), whose boundaries
+        near the bucket's size: compile the program of the next bucket for them in the
+        background (``ahead.AheadCompiler``), on arguments made as a chunk's are (arrays of
+        another kind would miss the compiled program)."""
         nxt = next_bucket(bucket)
         rows = np.asarray(near)
-        grown = jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], frames).repad(nxt)
+        n_frames = self.shape[1]
+        grown = pad_boundaries([b for ok in oks for b in ok + [ok[-1]] * (n_frames - len(ok))], bucket=nxt,
+                               shape=(len(near), n_frames))
         grown_carry = jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], carry)
         grown_carry = grown_carry._replace(boundary=grown_carry.boundary.repad(nxt))
         if solver_for(self.opts.solver, nxt) == "exact":
