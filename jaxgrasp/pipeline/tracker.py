@@ -87,26 +87,28 @@ class ChunkTracker:
         if not any(oks):
             return None
         numbers = [[item.number for item in chunk if item.kind == "ok"] for chunk in chunks]
+        needs = [max((int(b.count) for b in ok), default=0) for ok in oks]
         groups: dict[int, list[int]] = {}  # bucket -> the recordings tracked at it, in order
         for si, ok in enumerate(oks):
             if ok:
-                self._fit_bucket(si, max(int(b.count) for b in ok))
+                self._fit_bucket(si, needs[si])
                 groups.setdefault(self.buckets[si], []).append(si)
         left = list(frames_left) if frames_left is not None else [None] * len(chunks)
         parts = [(members, self._track_group(bucket, [oks[si] for si in members], [numbers[si] for si in members],
-                                             [runs[si] for si in members], members, [left[si] for si in members]))
+                                             [runs[si] for si in members], members, [left[si] for si in members],
+                                             [needs[si] for si in members]))
                  for bucket, members in sorted(groups.items())]
         self.chunks += 1
         return _merge(parts, self.shape)
 
     def _track_group(self, bucket: int, oks: list[list[Boundary]], numbers: list[list[int]],
-                     runs: list[RecordingRun], members: list[int], left: list[int | None]) -> ChunkResult:
+                     runs: list[RecordingRun], members: list[int], left: list[int | None], needs: list[int]
+                     ) -> ChunkResult:
         """One call for the recordings ``members`` of one bucket (their ok boundaries and
         those frames' numbers); their carries move on. A frame's key is folded with its
         number in its recording: the same in a resumed run, or after a failed frame."""
         n_frames = self.shape[1]
-        frames = pad_boundaries([b for ok in oks for b in ok + [ok[-1]] * (n_frames - len(ok))], bucket=bucket,
-                                shape=(len(members), n_frames))
+        frames = self._stack(oks, bucket)
         numbers = np.asarray([n + [n[-1]] * (n_frames - len(n)) for n in numbers], np.int32)  # padding: dropped
         fresh = _to_host(initial_carry(frames))
         rows = [self.carries[si] if self.carries[si] is not None else _select(fresh, j) for j, si in enumerate(members)]
@@ -121,7 +123,6 @@ class ChunkTracker:
         wall = float(part.frame_seconds.sum())  # the frames' time, without a compile
         for j, si in enumerate(members):
             self.carries[si] = _select(carry, j)
-        needs = [max(int(b.count) for b in ok) for ok in oks]
         growth = [0 if self.needs[si] is None else need - self.needs[si] for si, need in zip(members, needs)]
         for si, need in zip(members, needs):
             self.needs[si] = need
@@ -139,9 +140,7 @@ class ChunkTracker:
         another kind would miss the compiled program)."""
         nxt = next_bucket(bucket)
         rows = np.asarray(near)
-        n_frames = self.shape[1]
-        grown = pad_boundaries([b for ok in oks for b in ok + [ok[-1]] * (n_frames - len(ok))], bucket=nxt,
-                               shape=(len(near), n_frames))
+        grown = self._stack(oks, nxt)
         grown_carry = jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], carry)
         grown_carry = grown_carry._replace(boundary=grown_carry.boundary.repad(nxt))
         if solver_for(self.opts.solver, nxt) == "exact":
@@ -150,6 +149,13 @@ class ChunkTracker:
             key = ("ga", len(near), self.shape[1], nxt)
             compile_fn = self._ga_warmup(grown, numbers[rows], lengths[rows], grown_carry)
         self.ahead.start(key, f"{key[0]} bucket {nxt}", compile_fn)
+
+    def _stack(self, oks: list[list[Boundary]], bucket: int) -> Boundary:
+        """The (len(oks), T) batch at ``bucket``: each recording's ok boundaries, filled up
+        to T with its last one (the fill is padding: ``lengths`` drops it)."""
+        n_frames = self.shape[1]
+        return pad_boundaries([b for ok in oks for b in ok + [ok[-1]] * (n_frames - len(ok))], bucket=bucket,
+                              shape=(len(oks), n_frames))
 
     def _ga(self, bucket: int, frames: Boundary, numbers: np.ndarray, lengths: np.ndarray, carry: TrackCarry,
             had_grasp: np.ndarray) -> tuple[ChunkResult, TrackCarry]:
