@@ -19,9 +19,13 @@ its summary) stays in this process, the driver. Needs the ``ray`` extra
 
 Every task asks for ``cpus_per_task`` CPUs (:func:`task_cpus`: by default this machine's
 cores, but never more than the cluster's largest node has); as many tasks run at once as
-the nodes hold. JAX runs one compiled call over all the cores it is given. Workers share
-the driver's compilation cache folder (``JAXGRASP_COMPILE_CACHE``) when it is on a disk
-they see, so a program compiles once per machine. A task lost with its node is run again
+the nodes hold. JAX runs one compiled call over all the cores it is given; a task that asks
+for fewer cores than its machine has runs on cores no other task holds
+(``jaxgrasp.core_claims``: unpinned, XLA's threads of every worker share every core). A program is
+compiled once a run, not once a node: each task gives back the compiled programs it wrote
+and the tasks after it get them (``jaxgrasp.ray_compiled``: through Ray's object store, so
+the nodes need no shared disk; workers use the driver's compilation cache folder
+``JAXGRASP_COMPILE_CACHE`` when they can, else their node's). A task lost with its node is run again
 elsewhere by Ray (:data:`TASK_RETRIES` times); a lost head ends the run with
 :class:`RayUnavailable` after the caller has written what finished.
 """
@@ -37,8 +41,11 @@ import warnings
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
+from .core_claims import claim_cores
+from .ray_compiled import CompiledExchange, run_sharing
+
 __all__ = ["CONNECT_SECONDS", "TASK_RETRIES", "RayUnavailable", "cpus_per_task_default", "node_cpus",
-           "parse_address", "ray_map", "ray_session", "task_cpus"]
+           "parse_address", "ray_map", "ray_session", "run_task", "task_cpus"]
 
 #: How long joining a cluster may take before the run gives up (seconds).
 CONNECT_SECONDS = 10.0
@@ -300,9 +307,16 @@ def _head_lost(head: str | None) -> bool:
     return False
 
 
+def run_task(fn: Callable, item, common, offered, cpus: int):
+    """A Ray task as :func:`ray_map` runs it: on ``cpus`` cores of its machine that no other
+    worker holds (``core_claims``), with the run's compiled programs (``ray_compiled``)."""
+    claim_cores(cpus)
+    return run_sharing(fn, item, common, offered)
+
+
 def ray_map(ray, fn: Callable, items: Iterable, *, common: Any = None, cpus_per_task: int | None = None,
             max_in_flight: int | None = None, poll: Callable[[], None] | None = None,
-            head: str | None = None) -> Iterator[tuple[Any, Any]]:
+            head: str | None = None, exchange: CompiledExchange | None = None) -> Iterator[tuple[Any, Any]]:
     """``fn(item, common)`` for every item as Ray tasks; yields ``(item, result)`` as each
     finishes (not in order).
 
@@ -318,6 +332,8 @@ def ray_map(ray, fn: Callable, items: Iterable, *, common: Any = None, cpus_per_
         the unfinished tasks are then cancelled).
       head: the cluster head's ``HOST:PORT`` (``ray_session.head``): while waiting, a head
         that stopped answering raises RayUnavailable.
+      exchange: the compiled programs passed between the tasks (``ray_compiled``; default
+        one for this call: give one to keep them over several calls and read its ``stats``).
 
     Yields:
       (item, result), the first finished first. A task's error is raised here.
@@ -327,14 +343,16 @@ def ray_map(ray, fn: Callable, items: Iterable, *, common: Any = None, cpus_per_
     """
     cpus = task_cpus(ray, cpus_per_task)
     limit = max_in_flight or 2 * task_slots(ray, cpus)
-    remote = ray.remote(num_cpus=cpus, max_retries=TASK_RETRIES)(fn)
+    remote = ray.remote(num_cpus=cpus, max_retries=TASK_RETRIES)(run_task)
+    exchange = CompiledExchange() if exchange is None else exchange
     shared = ray.put(common)
     pending: dict = {}
     queue = iter(items)
     waits = 0
+    submit = lambda it: remote.remote(fn, it, shared, exchange.offer(ray), cpus)  # noqa: E731
     try:
         for item in queue:
-            pending[remote.remote(item, shared)] = item
+            pending[submit(item)] = item
             if len(pending) >= limit:
                 break
         while pending:
@@ -348,10 +366,12 @@ def ray_map(ray, fn: Callable, items: Iterable, *, common: Any = None, cpus_per_
                                          "(start the head again, then --resume)")
                 continue
             item = pending.pop(ready[0])
+            result, package = ray.get(ready[0])
+            exchange.absorb(package)  # before the next submission: it gets these programs too
             nxt = next(queue, None)
             if nxt is not None:
-                pending[remote.remote(nxt, shared)] = nxt
-            yield item, ray.get(ready[0])
+                pending[submit(nxt)] = nxt
+            yield item, result
     finally:
         for ref in pending:  # stopped early: the unfinished tasks are not wanted
             try:

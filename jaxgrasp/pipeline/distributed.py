@@ -22,7 +22,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..compile_cache import ENV_VAR, cache_dir_from_env, enable_compile_cache
+from ..ray_compiled import CompiledExchange
 from ..ray_engine import RayUnavailable, ray_map, ray_session
 from ..results import records_by_frame, summarize, write_summary
 from ..vision import Recording
@@ -46,8 +46,6 @@ def track_one(item: tuple[Recording, Path], opts: TrackOptions) -> dict:
     """
     import ray
 
-    if os.environ.get(ENV_VAR):  # the driver's command keeps compiled programs there: compile once per machine
-        enable_compile_cache(cache_dir_from_env())
     recording, folder, cwd = item
     try:
         os.chdir(cwd)  # the driver's relative paths: its inputs, its DIR
@@ -107,10 +105,11 @@ def _run(ray, head, recordings, out_dir: Path, opts: TrackOptions, address, cpus
     t0 = time.perf_counter()
     stopped = lost = None
     cwd = os.getcwd()
+    exchange = CompiledExchange()  # a program compiled on one node is loaded by the others
     try:
         with stop_on_signals() as stop:
             finished = ray_map(ray, track_one, [(r, f, cwd) for r, f in zip(recordings, folders)], common=task_opts,
-                               cpus_per_task=cpus_per_task, poll=stop.check, head=head)
+                               cpus_per_task=cpus_per_task, poll=stop.check, head=head, exchange=exchange)
             for done, ((_, folder, _), summary) in enumerate(finished, 1):
                 by_folder[folder] = summary
                 if not opts.quiet:
@@ -136,7 +135,8 @@ def _run(ray, head, recordings, out_dir: Path, opts: TrackOptions, address, cpus
                  "padded_slots": sum(s["padded_slots"] for s in finished),
                  "interrupted": stopped is not None, "signal": None if stopped is None else str(stopped),
                  "engine": {"name": "ray", "address": address, "tasks": len(folders),
-                            "tasks_per_node": _per_node(finished), "error": None if lost is None else str(lost)}}
+                            "tasks_per_node": _per_node(finished), "programs_shared": dict(exchange.stats),
+                            "error": None if lost is None else str(lost)}}
         summary = summary_over(per, opts, opts.tracking, stats)
         write_summary(summary, out_dir / "summary.json")
     if stopped is not None:

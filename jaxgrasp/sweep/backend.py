@@ -23,11 +23,10 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
 from collections.abc import Callable, Iterable, Iterator
 from typing import Protocol
 
-from ..compile_cache import ENV_VAR, cache_dir_from_env, enable_compile_cache
+from ..ray_compiled import CompiledExchange
 from ..ray_engine import ray_map, ray_session, task_cpus, task_slots
 from .execute import ChunkResult, execute_chunk
 from .optimum import optima_one_by_one, optimum_records
@@ -60,6 +59,10 @@ class Backend(Protocol):
         of their records (``optimum.optimum_records``) as they finish, in any order."""
         ...
 
+    def engine(self) -> dict:
+        """What ran the sweep, for its summary (``engine``): the backend's name and its own figures."""
+        ...
+
 
 class LocalBackend:
     """Runs the chunks in this process, in order."""
@@ -84,21 +87,23 @@ class LocalBackend:
         one record a step, computed when the next is asked for."""
         return optima_one_by_one(todo, shapes)
 
+    def engine(self) -> dict:
+        """``{"name": "local"}``."""
+        return {"name": self.name}
+
 
 def _prepare_worker(cpus: int) -> None:
     """JAX in a Ray worker: one CPU device per core the task holds (as the command does
-    locally) and the driver's compilation cache."""
+    locally; ``ray_engine.ray_map`` has turned on the compilation cache)."""
     from ..ga import use_cpu_cores
 
-    if os.environ.get(ENV_VAR):  # the driver's command keeps compiled programs there
-        enable_compile_cache(cache_dir_from_env())
     with contextlib.suppress(RuntimeError):  # a reused worker: JAX has started already
         use_cpu_cores(cpus)
 
 
 def execute_on_worker(task: ChunkTask, shapes: ShapeSet, cpus: int = 1) -> ChunkResult:
     """:func:`execute.execute_chunk` in a Ray worker: JAX there with one CPU device per
-    core the task holds (as the command does locally) and the driver's compilation cache."""
+    core the task holds (as the command does locally)."""
     _prepare_worker(cpus)
     return execute_chunk(task, shapes)
 
@@ -206,7 +211,9 @@ class RayBackend:
         ``cpus_per_task`` CPUs.
 
     A chunk's ``stats`` (``chunks.jsonl``) name the nodes its pieces ran on (``nodes``), an
-    optimum's record (``optima.jsonl``) the node it ran on (``node``).
+    optimum's record (``optima.jsonl``) the node it ran on (``node``). A program compiled on
+    one node is loaded by the others (``exchange``, a ``ray_compiled.CompiledExchange``;
+    its ``stats`` are the summary's ``engine.programs_shared``).
     """
 
     name = "ray"
@@ -214,6 +221,7 @@ class RayBackend:
     def __init__(self, address: str | None = None, cpus_per_task: int | None = None, env: dict | None = None,
                  poll=None):
         self.address, self.poll = address, poll
+        self.exchange = CompiledExchange()  # programs compiled on one node, loaded on the others
         self.session = ray_session(address, env)
         self.ray = self.session.__enter__()
         try:
@@ -221,6 +229,12 @@ class RayBackend:
         except BaseException:
             self.close()
             raise
+
+    def engine(self) -> dict:
+        """The summary's ``engine``: ``ray``, the address (None: a local instance), the CPUs
+        a task asked for, and the compiled programs passed between the nodes."""
+        return {"name": self.name, "address": self.address, "cpus_per_task": getattr(self, "cpus_per_task", None),
+                "programs_shared": dict(self.exchange.stats)}
 
     def close(self) -> None:
         """Leave the cluster (stop a local instance); idempotent."""
@@ -251,7 +265,8 @@ class RayBackend:
             cpus = self.cpus_per_task
             groups = group_optima(list(todo), shapes.bucket, task_slots(self.ray, cpus))
             with contextlib.closing(ray_map(self.ray, _optima_task, groups, common=(shapes, cpus), cpus_per_task=cpus,
-                                            poll=self.poll, head=self.session.head)) as results:
+                                            poll=self.poll, head=self.session.head,
+                                            exchange=self.exchange)) as results:
                 for _, recs in results:
                     yield recs
         except BaseException:  # stopped or failed: the run ends here, and so does its Ray session
@@ -282,7 +297,7 @@ class RayBackend:
             wanted = {t.chunk: len(pieces) for t, pieces in split}
             items = [p for _, pieces in split for p in pieces]
             for piece, result in ray_map(self.ray, _execute_task, items, common=(shapes, cpus), cpus_per_task=cpus,
-                                         poll=self.poll, head=self.session.head):
+                                         poll=self.poll, head=self.session.head, exchange=self.exchange):
                 task, i = owner[id(piece)]
                 parts = done.setdefault(task.chunk, {})
                 parts[i] = result

@@ -69,7 +69,9 @@ def run_sweep(spec: SweepSpec, out, *, resume: bool = False, overwrite: bool = F
     cache = OptimumCache(folder.optima) if spec.gap else None
     # rows of an earlier run in the table's columns (one written before the solver key lacks it)
     rows = [_with_gap(done[k], cache) for k in sorted(done, key=lambda k: (k[0], k[2], k[1]))]
-    run = {"optimum_seconds": 0.0, "stopped": True}
+    # (a caller's own backend may predate engine(): its name stands for it)
+    engine = getattr(backend, "engine", lambda: {"name": backend.name})
+    run = {"optimum_seconds": 0.0, "stopped": True, "engine": engine}
     try:
         # (the command's exit guard may end the process in the abandonable steps, after this same finish)
         with stop_on_signals() as stop:
@@ -132,7 +134,7 @@ def _finish(folder: SweepFolder, spec: SweepSpec, plan: Plan, rows: list, run: d
                                          "bucket": g.bucket, "configs": len(g.configs), "frames": g.frames}
                                         for g in plan.groups],
         resumed_rows=plan.done_rows, wall_seconds=round(wall, 3),
-        optimum_seconds=round(run["optimum_seconds"], 3))
+        optimum_seconds=round(run["optimum_seconds"], 3), engine=run["engine"]())
     try:
         summary["figures"] = [p.name for p in write_figures(rows, folder.out)]
     except ImportError:  # the plot extra is optional: the table is the result
