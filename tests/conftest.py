@@ -115,6 +115,11 @@ NOT_IN_RUN_GROUP = ("tests/test_fault_injection.py",)
 ALSO_IN_RUN_GROUP = ("tests/test_resume_settings.py",)  # (its own fixture runs the same command)
 
 
+#: Doctests over 5 s (CPU, each compiles a whole solver): slow, as a test of that cost is
+#: (make test runs them; `pytest -m "not slow"` leaves them out).
+SLOW_DOCTESTS = ("jaxgrasp.exact.host.exhaustive", "jaxgrasp.refine.refine", "jaxgrasp.ga.batch.solve")
+
+
 def pytest_addoption(parser):
     suite_profile.add_option(parser)
 
@@ -127,14 +132,18 @@ def pytest_configure(config):
         config.option.loadscopereorder = False
 
 
+@pytest.hookimpl(tryfirst=True)  # before -m deselects: the doctests of SLOW_DOCTESTS are marked slow here
 def pytest_collection_modifyitems(session, config, items):
-    """Each file one work unit (``xdist_group``: its compiled programs stay in one worker), the
+    """The doctests of SLOW_DOCTESTS marked slow. Each file one work unit (``xdist_group``: its compiled programs stay in one worker), the
     files that use ``run`` one unit together (RUN_GROUP); the longest units first (estimated
     from their slow-marked tests), so that the two workers finish together instead of one
     waiting on a long unit handed out last."""
     def path(item):
         return item.nodeid.split("::")[0]
 
+    for item in items:
+        if isinstance(item, pytest.DoctestItem) and item.name in SLOW_DOCTESTS:
+            item.add_marker(pytest.mark.slow)
     shared = {path(item) for item in items if "run" in getattr(item, "fixturenames", ())} | set(ALSO_IN_RUN_GROUP)
     group = {path(item): RUN_GROUP if path(item) in shared and path(item) not in NOT_IN_RUN_GROUP else path(item)
              for item in items}

@@ -48,6 +48,7 @@ def test_no_feasible_grasp_ranks_the_infeasible_ones_as_brute_force(angle, slide
             assert r.n_feasible == 0
 
 
+@pytest.mark.slow  # over 5 s (the quick loop's rule)
 def test_no_closed_grasp_at_all_ranks_every_box():
     """A disc with its true normals has no closed grasp: every infeasible grasp has a fitness
     of -1e20 times its violations, so the bounds cannot spare a box and the lexicographically

@@ -132,6 +132,7 @@ def test_bad_incumbents_change_nothing():
             assert not r.restarted
 
 
+@pytest.mark.slow  # over 5 s (the quick loop's rule)
 def test_counts_are_minus_one_without_count():
     b = rectangle()
     r = exhaustive(b, count=False)

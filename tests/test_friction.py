@@ -238,6 +238,7 @@ def _rotate(v, angle):
     return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], -1)
 
 
+@pytest.mark.slow  # over 5 s (the quick loop's rule)
 def test_margin_is_a_lower_bound_under_perturbation(suite):
     """Where the margin is positive, every sampled perturbation within the tolerances stays
     in closure (by the LP oracle) with an L1 epsilon of at least the margin (ConvexHull)."""

@@ -202,6 +202,7 @@ def test_history_is_monotone(suite_small):
         assert np.all(np.isinf(row[n:]))
 
 
+@pytest.mark.slow  # over 5 s (the quick loop's rule)
 def test_rates_and_limits_do_not_recompile(suite_small, compiles):
     bs = suite_small.boundaries()
     jg.solve_batch(bs, FAST, jax.random.key(0))

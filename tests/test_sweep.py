@@ -176,6 +176,7 @@ def test_tiny_sweep_end_to_end(reference, capsys):
     assert sum(c["rows"] for c in iter_lines(out / "chunks.jsonl")) == N_ROWS
 
 
+@pytest.mark.slow  # over 5 s (the quick loop's rule)
 def test_final_lines_say_where_and_how_fast(tmp_path, capsys):
     path = _write(tmp_path, TINY)
     assert cli.main(["sweep", str(path), "--out", str(tmp_path / "o")]) == 0
