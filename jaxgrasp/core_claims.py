@@ -19,6 +19,7 @@ from pathlib import Path
 __all__ = ["claim_cores", "claimed_cores"]
 
 _held: list = []  # this process's lock files, open for its life
+_tried: list = []  # a process claims once: later, JAX's threads exist and would not follow the pin
 
 
 def _lock_dir() -> Path:
@@ -43,10 +44,12 @@ def claim_cores(count: int, folder: Path | None = None) -> list[int]:
     Returns:
       The cores claimed, or [] where nothing was pinned: ``count`` covers every core the
       process may use, other processes hold too many, or the platform has no affinity.
-      A process that holds a claim keeps it (a reused worker).
+      A process claims once, on its first call (a reused worker keeps what it got, a
+      claim or none: the threads JAX has started since would not follow a later pin).
     """
-    if _held:
+    if _tried:
         return claimed_cores()
+    _tried.append(count)
     if not hasattr(os, "sched_setaffinity") or count < 1:
         return []
     import fcntl

@@ -5,18 +5,25 @@ but the nodes of a cluster rarely share a disk: without help, every node compile
 program a run needs (3-15 s each on a small CPU). Here a task gives back the cache entries
 it wrote (JAX's ``*-cache`` files, ~1 MB each), the driver keeps them, and every task it
 submits later gets them and writes the ones its node lacks before it starts, so JAX finds
-them where it looks. A node then loads in a fraction of a second what another one compiled.
+them where it looks. A node then loads in a fraction of a second what another one compiled
+(the nodes of the first wave, which start before any task has finished, still compile).
 
 - **Which folder a worker uses** (:func:`worker_cache_folder`): the node's own
   ``JAXGRASP_NODE_COMPILE_CACHE`` (set where ``ray start`` ran on that machine), else the
   driver's folder (``JAXGRASP_COMPILE_CACHE``, which the command hands to its tasks) when
-  it can be created there, else a folder under the node's temporary directory; the
-  driver's ``off`` (``--no-compile-cache``) turns the cache and the passing off.
+  it can be created there, else a folder of the node's temporary directory that only the
+  user can write; a worker whose environment sets JAX's own ``JAX_COMPILATION_CACHE_DIR``
+  uses that; the driver's ``off`` (``--no-compile-cache``) turns the cache and the
+  passing off.
 - **Only between like machines**: a compiled CPU program is code for one instruction set,
   so entries are kept per :func:`machine_kind` (the OS, the architecture and the CPU's
   feature flags) and a node takes only its own kind's.
 - **Bounded**: the driver keeps at most :data:`MAX_BYTES` of entries (the first ones
-  given: a run's programs are few), and a task gives back only the entries it wrote.
+  given: a run's programs are few), and a task gives back only the entries that appeared
+  in its folder while it ran (on a folder several machines share, also theirs: give each
+  machine kind its own folder there).
+- **Not checked**: an entry a writer left short (a process killed inside JAX's write)
+  is passed as it is; JAX then warns and compiles, but keeps the short file.
 
 The answers are the programs' either way (JAX's cache key is the program, its options
 and the versions): passing them changes how long a node waits, not what it computes.
@@ -43,6 +50,7 @@ NODE_ENV_VAR = "JAXGRASP_NODE_COMPILE_CACHE"
 MAX_BYTES = 64 * 2**20
 #: JAX's persistent cache writes one file a program, named ``<program>-<key>-cache``.
 _SUFFIX = "-cache"
+_ATIME_SUFFIX = "-atime"
 #: A file this young (seconds) may still be being written.
 _SETTLE_SECONDS = 0.5
 
@@ -73,15 +81,28 @@ def worker_cache_folder(environ=os.environ) -> Path | None:
         return None
     if driver is not None and cache_dir_from_env(environ) is None:
         return None  # the driver's --no-compile-cache
-    uid = os.getuid() if hasattr(os, "getuid") else 0
-    candidates = [node, str(cache_dir_from_env(environ)) if driver is not None else None,
-                  os.path.join(tempfile.gettempdir(), f"jaxgrasp-compiled-{uid}")]
-    for candidate in candidates:
+    for candidate in (node, str(cache_dir_from_env(environ)) if driver is not None else None):
         if candidate:
             folder = enable_compile_cache(Path(candidate).expanduser())
             if folder is not None:
                 return folder
-    return None
+    private = _private_temp_folder()
+    return None if private is None else enable_compile_cache(private)
+
+
+def _private_temp_folder() -> Path | None:
+    """A folder of the temporary directory that only this user can write (compiled code is
+    loaded from it: another user's files must not be), or None."""
+    uid = os.getuid() if hasattr(os, "getuid") else 0
+    folder = Path(tempfile.gettempdir()) / f"jaxgrasp-compiled-{uid}"
+    try:
+        folder.mkdir(mode=0o700, exist_ok=True)
+        st = folder.lstat()
+    except OSError:
+        return None
+    if hasattr(os, "getuid") and (st.st_uid != uid or st.st_mode & 0o022 or not folder.is_dir() or folder.is_symlink()):
+        return None
+    return folder
 
 
 def _entries(folder: Path) -> set[str]:
@@ -114,6 +135,8 @@ def _take(folder: Path, offered: dict[str, dict[str, bytes]], kind: str) -> int:
         try:
             tmp.write_bytes(data)
             os.replace(tmp, folder / name)
+            # JAX's eviction (a cache of limited size) reads each entry's access time from this file
+            (folder / (name[: -len(_SUFFIX)] + _ATIME_SUFFIX)).write_bytes(time.time_ns().to_bytes(8, "little"))
             taken += 1
         except OSError:  # a full or read-only disk: the node compiles instead
             tmp.unlink(missing_ok=True)
@@ -152,8 +175,8 @@ def _written(folder: Path, names: set[str]) -> dict[str, bytes]:
             pass
     if stats:
         youngest = time.time() - max(st.st_mtime for st in stats.values())
-        if youngest < _SETTLE_SECONDS:
-            time.sleep(_SETTLE_SECONDS - youngest)
+        if youngest < _SETTLE_SECONDS:  # (a clock ahead of this one: still at most the settle time)
+            time.sleep(min(_SETTLE_SECONDS, _SETTLE_SECONDS - youngest))
     out = {}
     for name in sorted(stats):
         try:

@@ -31,13 +31,14 @@ def test_entries_go_to_nodes_of_the_same_kind_only(tmp_path):
     assert pkg.entries == {"jit_f-1-cache": b"program"} and pkg.kind == machine_kind()
     other = {"Plan9-mips-000000000000": {"jit_g-2-cache": b"foreign"}, pkg.kind: pkg.entries}
     _, got = run_with_programs(b, other, lambda: None)
-    assert got.taken == 1 and sorted(p.name for p in b.iterdir()) == ["jit_f-1-cache"]
+    # (with the access-time file JAX's eviction reads, for a cache of limited size)
+    assert got.taken == 1 and sorted(p.name for p in b.iterdir()) == ["jit_f-1-atime", "jit_f-1-cache"]
     # an entry the node has is not written again, and a name that is not an entry is refused
     (b / "jit_f-1-cache").write_bytes(b"mine")
     _, again = run_with_programs(b, {pkg.kind: {**pkg.entries, "../escape-cache": b"x", "notes.txt": b"y"}},
                                  lambda: None)
     assert again.taken == 0 and (b / "jit_f-1-cache").read_bytes() == b"mine"
-    assert sorted(p.name for p in b.iterdir()) == ["jit_f-1-cache"]
+    assert sorted(p.name for p in b.iterdir()) == ["jit_f-1-atime", "jit_f-1-cache"]
 
 
 def test_the_exchange_offers_what_tasks_gave_and_puts_it_once_per_change():
@@ -73,7 +74,7 @@ def _compile_something(item, common):
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     folder = Path(os.environ[ray_compiled.NODE_ENV_VAR])
-    had = sorted(p.name for p in folder.iterdir() if p.name.startswith("jit_shared_program"))
+    had = sorted(p.name for p in folder.iterdir() if p.name.startswith("jit_shared_program") and p.name.endswith("-cache"))
 
     def shared_program(x):
         return jnp.cumsum(jnp.sin(x) * common)
