@@ -39,6 +39,7 @@ _EXPORTS = {
                      "FrictionGAConfig", "FrictionGAResult"], "friction"),
     **dict.fromkeys(["ObjectiveTerms", "paper_objective", "paper_terms", "terms_of_contacts", "fitness",
                      "penalized"], "objective"),
+    **dict.fromkeys(["GraspProblem"], "problem"),
     **dict.fromkeys(["GAConfig", "GAParams", "GAStructure", "GAState", "SolveResult", "solve", "solve_batch",
                      "polish", "STOP_REASONS", "use_cpu_cores"], "ga"),
     **dict.fromkeys(["TrackConfig", "TrackCarry", "TrackResult", "map_contacts", "track"], "regrasp"),
@@ -48,7 +49,7 @@ _EXPORTS = {
     **dict.fromkeys(["load_config"], "configs"),
 }
 #: Subpackages and modules reachable as attributes (``jg.vision``, ``jg.datasets``, ...).
-_MODULES = ("boundary", "contacts", "closure", "objective", "ga", "regrasp", "refine", "exact", "shapes", "vision",
+_MODULES = ("boundary", "contacts", "closure", "objective", "problem", "ga", "regrasp", "refine", "exact", "shapes", "vision",
             "datasets", "friction",
             "configs", "results", "annotate", "render", "pipeline", "progress", "demo", "plot", "cli")
 

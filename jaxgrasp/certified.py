@@ -24,7 +24,8 @@ from .boundary import BUCKET_MULTIPLE, Boundary
 from .choices import AUTO_MAX_POINTS, SOLVERS  # (defined where the command line reads them without JAX)
 from .closure import accessibility_closure
 from .exact import DEFAULT_TILE, WARM_REACH, exhaustive, warm_incumbents
-from .ga import GAConfig, SolveResult
+from .ga import SolveResult
+from .problem import GraspProblem, problem_of
 from .ga.config import STOP_PROVEN
 from .ga.fitness import matched_travel
 from .regrasp import MAPPINGS, TrackCarry, TrackResult, initial_carry
@@ -108,14 +109,15 @@ ROBUST_SMALL_BUCKET = 384
 ROBUST_SMALL_TILE = 8
 
 
-def exact_tile(bucket: int, config: GAConfig) -> int:
-    """The tile ``exact_frame`` proves a frame of ``bucket`` points with (any tile gives the
-    same answer; only the time differs).
+def exact_tile(bucket: int, problem) -> int:
+    """The tile ``exact_frame`` proves a frame of ``bucket`` points of ``problem`` (a
+    ``GraspProblem``, or a ``GAConfig``'s) with (any tile gives the same answer; only the
+    time differs).
 
-    >>> exact_tile(384, GAConfig()), exact_tile(448, GAConfig()), exact_tile(192, GAConfig.paper())
+    >>> exact_tile(384, GraspProblem()), exact_tile(448, GraspProblem()), exact_tile(192, GraspProblem.paper())
     (8, 16, 16)
     """
-    robust = config.normal_tolerance_deg > 0 or config.slide_tolerance_mm > 0
+    robust = problem_of("exact_tile", problem).robust
     return ROBUST_SMALL_TILE if robust and bucket <= ROBUST_SMALL_BUCKET else DEFAULT_TILE
 
 
@@ -126,13 +128,14 @@ _accessibility = jax.jit(accessibility_closure)
 _travel = jax.jit(lambda points, reference: matched_travel(points, reference)[0])
 
 
-def exact_frame(boundary: Boundary, config: GAConfig, incumbent=None, *, count: bool = True,
+def exact_frame(boundary: Boundary, problem, incumbent=None, *, count: bool = True,
                 tile: int | None = None) -> tuple[SolveResult, Certificate]:
-    """The proven optimum of one frame under ``config``'s feasibility.
+    """The proven optimum of one frame of ``problem``.
 
     Args:
       boundary: one (unbatched) boundary.
-      config: the objective, the minimum separation and the robust tolerances to honour.
+      problem: the ``GraspProblem`` (four frictionless fingers), or a ``GAConfig`` whose
+        ``problem`` it is: the objective, the minimum separation and the robust tolerances.
       incumbent: (k, 4) candidate quadruples (``exact.warm_incumbents`` of the previous
         grasp) tried first, so the proof prunes from its first box; the answer does not
         depend on them.
@@ -143,15 +146,14 @@ def exact_frame(boundary: Boundary, config: GAConfig, incumbent=None, *, count: 
     Returns:
       (the frame's ``SolveResult``, unbatched host values, and its :class:`Certificate`).
     """
-    kwargs = {"min_separation_mm": config.min_separation_mm, "normal_tolerance_deg": config.normal_tolerance_deg,
-              "slide_tolerance_mm": config.slide_tolerance_mm}
+    problem = problem_of("exact_frame", problem)
     # a cold proof gets as many rows of -1 (ignored) as a warm one gets candidates: one
     # compiled program a bucket for both, the answer the same
-    kwargs["incumbent"] = (np.full((COLD_ROWS, 4), -1, np.int32) if incumbent is None
-                           else np.asarray(incumbent, np.int32).reshape(-1, 4))
+    rows = (np.full((COLD_ROWS, 4), -1, np.int32) if incumbent is None
+            else np.asarray(incumbent, np.int32).reshape(-1, 4))
     t0 = time.perf_counter()
-    tile = exact_tile(boundary.bucket, config) if tile is None else tile
-    r = exhaustive(boundary, config.objective, count=count, tile=tile, **kwargs)
+    tile = exact_tile(boundary.bucket, problem) if tile is None else tile
+    r = exhaustive(boundary, problem, count=count, tile=tile, incumbent=rows)
     seconds = time.perf_counter() - t0
     idx = np.asarray(r.indices, np.int32)
     pts = np.asarray(boundary.points)[idx]
@@ -169,14 +171,15 @@ def exact_frame(boundary: Boundary, config: GAConfig, incumbent=None, *, count: 
                               float(r.closing_bound), int(r.boxes_opened), int(r.n_boxes), seconds)
 
 
-def track_exact(frames: Boundary, config: GAConfig | None = None, *, warm: bool = True, lengths=None,
+def track_exact(frames: Boundary, problem=None, *, warm: bool = True, lengths=None,
                 carry: TrackCarry | None = None, mapping: str = "position", count: bool = False,
                 tile: int | None = None) -> tuple[TrackResult, list[list[Certificate | None]]]:
     """``regrasp.track`` with the exact solver: every frame's proven optimum.
 
     Args:
       frames: (S, T) boundaries on one bucket (``pad_boundaries(..., shape=(S, T))``).
-      config: the feasibility and objective to honour (default ``GAConfig()``).
+      problem: the ``GraspProblem`` to prove (four frictionless fingers), or a
+        ``GAConfig`` whose ``problem`` it is (default ``GraspProblem()``).
       warm: seed each frame's proof with the previous frame's optimum mapped onto it
         and its neighbours (``exact.warm_incumbents``); the answer is the same, only the
         time differs.
@@ -191,7 +194,7 @@ def track_exact(frames: Boundary, config: GAConfig | None = None, *, warm: bool 
       (a ``TrackResult`` of host arrays with leading axes (S, T): ``retried`` False,
       ``mapped_indices`` the warm start; the certificates, ``[s][t]``, None for padding).
     """
-    config = GAConfig() if config is None else config
+    problem = GraspProblem() if problem is None else problem_of("track_exact", problem)
     if mapping not in MAPPINGS:
         raise ValueError(f"unknown mapping {mapping!r}; choose one of {MAPPINGS}")
     n_seq, n_frames = frames.points.shape[:2]
@@ -210,7 +213,7 @@ def track_exact(frames: Boundary, config: GAConfig | None = None, *, warm: bool 
             seeds = np.asarray(_warm_incumbents(state.boundary, state.indices, b, mapping=mapping)) if have_prev else None
             m = seeds[0] if have_prev else np.zeros(4, np.int32)  # row 0: the previous grasp mapped
             if t < lengths[s]:
-                grasp, cert = exact_frame(b, config, seeds if warm else None, count=count, tile=tile)
+                grasp, cert = exact_frame(b, problem, seeds if warm else None, count=count, tile=tile)
                 tr = np.asarray(_travel(grasp.points, state.points)) if have_prev else np.zeros(4)
                 state = TrackCarry(b, grasp.indices, grasp.points, np.bool_(True))
             else:  # padding: the last real frame's answer, not a frame

@@ -21,7 +21,7 @@ DEFAULT_WINDOW = 3
 OBJECTIVES = ("paper", "epsilon")
 #: The camera pipeline's slide tolerance, pixels: the position error is the camera's, a
 #: fraction of a pixel whatever the mm scale (``GAConfig.slide_at_scale``). At 1 mm a pixel
-#: it is ``ga.config.DEFAULT_SLIDE_TOLERANCE_MM``.
+#: it is ``problem.DEFAULT_SLIDE_TOLERANCE_MM``.
 DEFAULT_SLIDE_TOLERANCE_PX = 0.5
 #: The largest slide tolerance: how far along the boundary a point's ``turn_rate`` looks
 #: (``boundary.TURN_REACH_MM``, which a test checks this equals).

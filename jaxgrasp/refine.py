@@ -39,6 +39,7 @@ from .ga.batch import SolveResult
 from .ga.config import GAConfig, GAParams, GAStructure
 from .ga.fitness import tolerance_of
 from .objective import CONTACT_PAIRS, PAPER_EPS, penalized, terms_of_contacts
+from .problem import GraspProblem
 
 __all__ = ["RefineConfig", "RefineResult", "contacts_at", "refine", "refine_results", "refine_frames"]
 
@@ -263,7 +264,7 @@ _refine_jit = jax.jit(refine_results, static_argnames=("structure", "config"))
 
 
 def refine_frames(boundaries: Boundary, results, ga: GAConfig, config: RefineConfig = RefineConfig(), *,
-                  params: GAParams | None = None):
+                  params: GAParams | None = None, problem: GraspProblem | None = None):
     """Refine a batch's results (``solve_batch``'s) in one compiled program.
 
     Args:
@@ -272,6 +273,8 @@ def refine_frames(boundaries: Boundary, results, ga: GAConfig, config: RefineCon
       ga: the config the batch was solved with (its objective, separation and tolerance).
       config: the optimizer's settings.
       params: per-frame ``GAParams`` when the batch had them.
+      problem: the ``GraspProblem`` the batch was solved for, when it was given to the
+        solver (it replaces ``ga``'s objective, separation and tolerances).
 
     Returns:
       The ``SolveResult``, refined where that helps (``refined``).
@@ -279,6 +282,8 @@ def refine_frames(boundaries: Boundary, results, ga: GAConfig, config: RefineCon
     check_boundary("refine_frames", boundaries, (3,), name="boundaries", hint="refine refines one grasp")
     check_type("refine_frames", "results", results, SolveResult, hint="solve_batch's answer for these boundaries")
     check_config("refine_frames", "ga", ga, GAConfig)
+    if problem is not None:
+        ga = ga.with_problem(problem, "refine_frames")
     check_config("refine_frames", "config", config, RefineConfig)
     if params is not None:
         check_type("refine_frames", "params", params, GAParams)

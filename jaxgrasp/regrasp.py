@@ -39,6 +39,7 @@ from .ga.loop import run_frame
 from .ga.rng import check_keys, fold_seed, frame_seeds, seed_words, uniform_stream
 from .ga.batch import COMPILER_OPTIONS, SolveResult, finalize_frames
 from .refine import RefineConfig, refine_results
+from .problem import GraspProblem
 
 MAPPINGS = ("position", "arclength")
 
@@ -371,6 +372,7 @@ def track(
     frame_numbers=None,
     streams=None,
     graspable_mask: bool | None = None,
+    problem: GraspProblem | None = None,
 ) -> TrackResult:
     """Track the optimal grasp through frame sequences.
 
@@ -401,6 +403,8 @@ def track(
       graspable_mask: whether the GA gathers ``Boundary.graspable`` (u5) every generation:
         None (default) or False only where some point of the frames is not graspable, True always
         (one compiled program whatever the frames hold; the answer is the same).
+      problem: the ``GraspProblem`` of every frame (four frictionless fingers), replacing
+        the config's objective, tolerances and separation; None: the config's own.
 
     Returns:
       ``TrackResult`` with leading axes (S, T) (a single sequence keeps S = 1).
@@ -409,6 +413,8 @@ def track(
     config = GAConfig() if config is None else config
     tracking = TrackConfig() if tracking is None else tracking
     check_config("track", "config", config, GAConfig)
+    if problem is not None:
+        config = config.with_problem(problem, "track")
     check_config("track", "tracking", tracking, TrackConfig)
     if refine is not None:
         check_config("track", "refine", refine, RefineConfig)

@@ -82,6 +82,8 @@ def test_robust_grasps_refined_and_the_boundary_model(run, tmp_path):
     assert (summary["ok"], summary["infeasible"], summary["failed"]) == (4 - len(infeasible), len(infeasible), 0)
     assert summary["boundary_model"] == "subpixel" and summary["refine"]["steps"] > 0
     assert summary["config"]["ga"]["normal_tolerance_deg"] == 3.0
+    problem = summary["config"]["problem"]  # the problem the run solved, apart from the GA
+    assert (problem["fingers"], problem["friction"], problem["normal_tolerance_deg"]) == (4, 0.0, 3.0)
     for r in recs:
         assert isinstance(r["refined"], bool)
         assert (r["robust_margin"] > 0) == (r["violations"] == 0)

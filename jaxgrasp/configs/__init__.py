@@ -1,8 +1,10 @@
 """The configurations shipped with the package, by name, and the loader of config files.
 
-A config file is TOML with a ``[ga]`` table (``GAConfig`` fields) and an optional
-``[track]`` table (``TrackConfig`` fields: the warm-frame policy), or GA keys at the top
-level. The package ships ``paper`` (the paper's GA) and ``realtime`` (a GA for camera frame
+A config file is TOML with a ``[ga]`` table (``GAConfig`` fields), an optional
+``[problem]`` table (``GraspProblem`` fields: what a feasible grasp is, replacing the
+``[ga]`` table's objective, tolerances and separation; each key in one table only) and an
+optional ``[track]`` table (``TrackConfig`` fields: the warm-frame policy), or GA keys at
+the top level. The package ships ``paper`` (the paper's GA) and ``realtime`` (a GA for camera frame
 rates); ``default`` is ``GAConfig()``.
 
 >>> load_config("paper").ga == GAConfig.paper()
@@ -18,6 +20,10 @@ from pathlib import Path
 from typing import NamedTuple
 
 from ..ga.config import GAConfig, read_toml
+from ..problem import GraspProblem
+
+#: The tables a config file may have.
+TABLES = ("ga", "problem", "track")
 
 
 class LoadedConfig(NamedTuple):
@@ -65,8 +71,8 @@ def file_digest(spec: str | None = None) -> str | None:
 
 
 def ga_keys(spec: str | None = None) -> frozenset:
-    """The ``[ga]`` keys a config spec's file names (none for ``default``): e.g. whether it
-    gives ``slide_tolerance_mm`` itself.
+    """The ``[ga]`` and ``[problem]`` keys a config spec's file names (none for
+    ``default``): e.g. whether it gives ``slide_tolerance_mm`` itself.
 
     >>> sorted(ga_keys("paper") & {"slide_tolerance_mm", "normal_tolerance_deg"})
     ['normal_tolerance_deg', 'slide_tolerance_mm']
@@ -76,7 +82,9 @@ def ga_keys(spec: str | None = None) -> frozenset:
     if spec is None or spec == "default":
         return frozenset()
     data = read_toml(_config_file(spec)[0])
-    return frozenset(data.get("ga", data if "track" not in data else {}))
+    if not set(TABLES) & set(data):
+        return frozenset(data)
+    return frozenset(data.get("ga", {})) | frozenset(data.get("problem", {}))
 
 
 def load_config(spec: str | None = None) -> LoadedConfig:
@@ -100,12 +108,22 @@ def load_config(spec: str | None = None) -> LoadedConfig:
         return LoadedConfig(GAConfig(), TrackConfig(), "default (GAConfig())")
     file, source = _config_file(spec)
     data = read_toml(file)
-    if "ga" in data or "track" in data:
-        other = sorted(set(data) - {"ga", "track"})
+    where = f"config {file}"
+    if set(TABLES) & set(data):
+        other = sorted(set(data) - set(TABLES))
         if other:
-            raise ValueError(f"config {file}: unknown table(s) or key(s) {other} beside [ga] and [track]")
-        ga, track = data.get("ga", {}), data.get("track", {})
+            raise ValueError(f"{where}: unknown table(s) or key(s) {other} beside [ga], [problem] and [track]")
+        ga, problem, track = data.get("ga", {}), data.get("problem"), data.get("track", {})
     else:
-        ga, track = data, {}
-    return LoadedConfig(GAConfig.from_dict(ga, source=f"config {file}"),
-                        TrackConfig.from_dict(track, source=f"config {file}"), source)
+        ga, problem, track = data, None, {}
+    config = GAConfig.from_dict(ga, source=where)
+    if problem is not None:
+        both = sorted(set(problem) & set(ga))
+        if both:
+            raise ValueError(f"{where}: {both} in both [ga] and [problem]: give each once (in [problem])")
+        problem = GraspProblem.from_dict(problem, source=where)
+        try:
+            config = config.with_problem(problem, where="the GA of [ga]")
+        except ValueError as err:
+            raise ValueError(f"{where}: {err}") from None
+    return LoadedConfig(config, TrackConfig.from_dict(track, source=where), source)

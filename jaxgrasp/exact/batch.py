@@ -19,7 +19,8 @@ from ..closure import Tolerance, tolerance
 from ..ga.devices import FRAME_AXIS, frame_devices, frame_mesh, frame_specs, pad_frames
 from ..regrasp import MAPPINGS, map_contacts
 from .result import ExhaustiveResult, result_fields
-from .host import DEFAULT_TILE, check_incumbent, check_options
+from ..problem import GraspProblem
+from .host import DEFAULT_TILE, check_incumbent, check_options, problem_arguments
 from .search import prove
 
 #: Each finger of the mapped grasp is moved by up to this many points, one finger at a time,
@@ -98,11 +99,11 @@ def exhaustive_batch_program(boundaries: Boundary, min_separation_mm, tol: Toler
 
 def exhaustive_batch(
     boundaries: Boundary,
-    objective: str = "paper",
+    objective: str | GraspProblem = "paper",
     *,
-    min_separation_mm: float = 0.0,
-    normal_tolerance_deg: float = 0.0,
-    slide_tolerance_mm: float = 0.0,
+    min_separation_mm: float | None = None,
+    normal_tolerance_deg: float | None = None,
+    slide_tolerance_mm: float | None = None,
     tile: int = DEFAULT_TILE,
     top_k: int = 1,
     incumbents=None,
@@ -117,7 +118,7 @@ def exhaustive_batch(
     Args:
       boundaries: a batched ``Boundary`` (leading axis F, e.g. ``pad_boundaries``).
       objective, min_separation_mm, normal_tolerance_deg, slide_tolerance_mm, tile, top_k:
-        as ``exhaustive`` (shared by all frames).
+        as ``exhaustive`` (shared by all frames; a ``GraspProblem`` as ``objective``).
       incumbents: None (cold), or (F, 4) / (F, k, 4) integer candidate quadruples per frame
         (rows outside [0, count) ignored: pad with -1), e.g. ``warm_incumbents``.
       count: also count the feasible and within-1% quadruples of every frame.
@@ -136,6 +137,8 @@ def exhaustive_batch(
     """
     check_boundary("exhaustive_batch", boundaries, (3,), name="boundaries", hint="for one frame use exhaustive")
     n = boundaries.points.shape[0]
+    objective, min_separation_mm, normal_tolerance_deg, slide_tolerance_mm = problem_arguments(
+        "exhaustive_batch", objective, min_separation_mm, normal_tolerance_deg, slide_tolerance_mm)
     ms, robust = check_options("exhaustive_batch", objective, boundaries.points.shape[1], tile, top_k,
                                min_separation_mm, normal_tolerance_deg, slide_tolerance_mm)
     inc = check_incumbent(None if incumbents is None else np.asarray(incumbents), (n,))

@@ -10,6 +10,7 @@ import numpy as np
 from ..boundary import TURN_REACH_MM, Boundary
 from ..checks import check_boundary
 from ..closure import tolerance
+from ..problem import FRICTIONLESS_FINGERS, GraspProblem
 from .result import ExhaustiveResult, result_fields, unpack_outputs
 from .search import INCUMBENT_ROWS, exhaustive_packed_program
 from .triples import CACHE_CHUNK
@@ -55,6 +56,29 @@ def table_bytes(bucket: int, tile: int) -> int:
     return triples * (tile**3 + 12 * tile**2 + 4) + 40 * math.comb(n_tiles + 3, 4)
 
 
+def problem_arguments(name: str, objective, min_separation_mm, normal_tolerance_deg,
+                      slide_tolerance_mm) -> tuple[str, float, float, float]:
+    """(objective, separation, normal and slide tolerances) of a proof: a ``GraspProblem``
+    given as ``objective`` (four frictionless fingers; the three keywords then unset), or
+    the objective's name and the keywords (unset: 0, the exact test).
+
+    Raises:
+      TypeError: a problem and a keyword both given (the problem says it once).
+      ValueError: a problem the four-finger proof does not solve (the message names what does).
+    """
+    given = {"min_separation_mm": min_separation_mm, "normal_tolerance_deg": normal_tolerance_deg,
+             "slide_tolerance_mm": slide_tolerance_mm}
+    if isinstance(objective, GraspProblem):
+        both = sorted(k for k, v in given.items() if v is not None)
+        if both:
+            raise TypeError(f"{name}: {', '.join(both)} given beside a GraspProblem: set it in the problem "
+                            f"(problem.replace({both[0]}=...))")
+        objective.require(name, (FRICTIONLESS_FINGERS,), False)
+        return (objective.objective, objective.min_separation_mm, objective.normal_tolerance_deg,
+                objective.slide_tolerance_mm)
+    return (objective,) + tuple(0.0 if v is None else v for v in given.values())
+
+
 def check_options(name: str, objective: str, bucket: int, tile, top_k, min_separation_mm, normal_tolerance_deg,
                   slide_tolerance_mm) -> tuple[float, bool]:
     """Validate the options ``exhaustive`` and ``exhaustive_batch`` share: (the separation
@@ -87,11 +111,11 @@ def check_options(name: str, objective: str, bucket: int, tile, top_k, min_separ
 
 def exhaustive(
     boundary: Boundary,
-    objective: str = "paper",
+    objective: str | GraspProblem = "paper",
     *,
-    min_separation_mm: float = 0.0,
-    normal_tolerance_deg: float = 0.0,
-    slide_tolerance_mm: float = 0.0,
+    min_separation_mm: float | None = None,
+    normal_tolerance_deg: float | None = None,
+    slide_tolerance_mm: float | None = None,
     tile: int = DEFAULT_TILE,
     top_k: int = 1,
     incumbent=None,
@@ -119,9 +143,12 @@ def exhaustive(
     Args:
       boundary: one (unbatched) ``Boundary`` (bucket <= 1024 points).
       objective: ``"paper"`` (maximize the paper's f) or ``"epsilon"`` (maximize epsilon
-        among feasible grasps).
-      min_separation_mm: the smallest distance between two contacts (as in GAConfig).
-      normal_tolerance_deg, slide_tolerance_mm: robust closure, as in GAConfig: a feasible
+        among feasible grasps); or a ``GraspProblem`` of four frictionless fingers, which
+        then also gives the separation and the tolerances (the keywords below unset).
+      min_separation_mm: the smallest distance between two contacts (as in GAConfig; 0
+        when unset).
+      normal_tolerance_deg, slide_tolerance_mm: robust closure, as in GAConfig (0 when
+        unset): a feasible
         grasp stays in form closure under these perception errors (0, 0: the exact test;
         otherwise every box with a closed quadruple is scanned quadruple by quadruple, with
         ``count=False`` only those whose bound passes).
@@ -161,6 +188,8 @@ def exhaustive(
     ([1, 15, 17, 31], 4800.0, -1)
     """
     check_boundary("exhaustive", boundary, (2,), hint="index a batch with .select(i)")
+    objective, min_separation_mm, normal_tolerance_deg, slide_tolerance_mm = problem_arguments(
+        "exhaustive", objective, min_separation_mm, normal_tolerance_deg, slide_tolerance_mm)
     ms, robust = check_options("exhaustive", objective, boundary.bucket, tile, top_k, min_separation_mm,
                                normal_tolerance_deg, slide_tolerance_mm)
     inc = check_incumbent(incumbent)

@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..boundary import Boundary
-from .problem import check_problem, point_table, separated
+from .problem import point_table, problem_arguments, separated
 from .quality import FRICTION_CLOSURE_TOL, l1_of_edges
 from .wrenches import edges_of_contacts
 
@@ -201,7 +201,8 @@ def optimum_program(boundary: Boundary, mu, min_separation_mm, k: int, tile: int
                            feasible, n, jnp.int32(boxes.shape[0]))
 
 
-def friction_optimum(boundary: Boundary, k: int, mu: float, min_separation_mm: float = 0.0) -> FrictionOptimum:
+def friction_optimum(boundary: Boundary, k, mu: float | None = None,
+                     min_separation_mm: float | None = None) -> FrictionOptimum:
     """The proven optimum of k = 2 or 3 contacts with Coulomb friction mu on one boundary:
     the feasible grasp (``problem``: graspable points, pairwise at least
     ``min_separation_mm`` apart, force closure) of the largest Ferrari-Canny L1 quality,
@@ -210,9 +211,11 @@ def friction_optimum(boundary: Boundary, k: int, mu: float, min_separation_mm: f
 
     Args:
       boundary: one ``Boundary``.
-      k: 2 or 3 fingers (static: one compile per k and bucket).
+      k: 2 or 3 fingers (static: one compile per k and bucket), or a ``GraspProblem`` of
+        two or three frictional fingers (mu and the separation then unset).
       mu: the friction coefficient, a finite number > 0 (traced).
-      min_separation_mm: the smallest distance between two contacts (as ``GAConfig``'s).
+      min_separation_mm: the smallest distance between two contacts (as ``GAConfig``'s;
+        unset: 0).
 
     Returns:
       ``FrictionOptimum`` of device arrays (indices -1 and epsilon 0 when nothing is feasible).
@@ -227,6 +230,9 @@ def friction_optimum(boundary: Boundary, k: int, mu: float, min_separation_mm: f
     >>> r = friction_optimum(sq, 2, 0.5)  # opposite corners: (0, 4) and (2, 6) tie, the smaller wins
     >>> r.indices.tolist(), round(float(r.epsilon), 4), bool(r.feasible)
     ([0, 4], 0.3333, True)
+    >>> from jaxgrasp.problem import GraspProblem
+    >>> friction_optimum(sq, GraspProblem(fingers=2, friction=0.5)).indices.tolist()
+    [0, 4]
     """
-    k, mu, sep = check_problem("friction_optimum", boundary, k, mu, min_separation_mm)
+    k, mu, sep = problem_arguments("friction_optimum", boundary, k, mu, min_separation_mm)
     return optimum_program(boundary, np.float32(mu), np.float32(sep), k)

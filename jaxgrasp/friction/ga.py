@@ -43,7 +43,8 @@ from ..ga.rng import check_keys, fold_seed, seed_words, uniform_stream
 from ..objective import PAPER_PENALTY
 from .completion import completion_sweeps as completion_polish
 from .exhaustive import sphere_directions, support_table
-from .problem import check_problem, point_table, separated
+from ..problem import GraspProblem
+from .problem import point_table, problem_arguments, separated
 from .quality import l1_of_edges
 from .wrenches import edges_of_fields, gather_fields
 
@@ -338,18 +339,22 @@ def ga_program(boundary: Boundary, key, mu, min_separation_mm, rates, k: int, ge
     return FrictionGAResult(answer, jnp.where(feasible, eps[0], 0.0), feasible, top, jnp.max(t), sweeps)
 
 
-def friction_ga(boundary: Boundary, k: int, mu: float, key, config: FrictionGAConfig = FrictionGAConfig(),
-                min_separation_mm: float = 0.0) -> FrictionGAResult:
+def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConfig = FrictionGAConfig(),
+                min_separation_mm: float | None = None) -> FrictionGAResult:
     """The GA's best grasp of k = 2 or 3 contacts with Coulomb friction mu on one boundary
     (feasibility and value as ``exhaustive.friction_optimum``; method: module docstring).
 
+    Called as ``friction_ga(boundary, problem, key[, config])`` with a ``GraspProblem``, or
+    as ``friction_ga(boundary, k, mu, key[, config, min_separation_mm])``.
+
     Args:
       boundary: one ``Boundary``.
-      k: 2 or 3 fingers (static).
+      k: 2 or 3 fingers (static), or a ``GraspProblem`` of two or three frictional
+        fingers (which says mu and the separation).
       mu: the friction coefficient, a finite number > 0 (traced).
       key: a ``jax.random.key``: the same key gives the same answer bit for bit.
       config: ``FrictionGAConfig``.
-      min_separation_mm: the smallest distance between two contacts.
+      min_separation_mm: the smallest distance between two contacts (unset: 0).
 
     Returns:
       ``FrictionGAResult`` of device arrays.
@@ -359,7 +364,9 @@ def friction_ga(boundary: Boundary, k: int, mu: float, key, config: FrictionGACo
       ValueError: k not in {2, 3}, mu not finite or <= 0, a bad separation or key, or
         fewer than k graspable points.
     """
-    k, mu, sep = check_problem("friction_ga", boundary, k, mu, min_separation_mm)
+    if isinstance(k, GraspProblem) and mu is not None:  # (boundary, problem, key[, config]): shifted one place
+        mu, key, config = None, mu, config if key is None else key
+    k, mu, sep = problem_arguments("friction_ga", boundary, k, mu, min_separation_mm)
     if not isinstance(config, FrictionGAConfig):
         raise TypeError(f"friction_ga: config must be a FrictionGAConfig, got {type(config).__name__}")
     key = check_keys(key, 1, "friction_ga").reshape(())

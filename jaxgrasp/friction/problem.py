@@ -22,6 +22,7 @@ import numpy as np
 
 from ..boundary import Boundary
 from ..checks import check_boundary
+from ..problem import GraspProblem
 from .wrenches import gather_fields
 
 #: The numbers of fingers the frictional solvers take (k = 4 is the frictionless GA's and
@@ -61,6 +62,24 @@ def check_problem(where: str, boundary: Boundary, k, mu, min_separation_mm) -> t
         raise ValueError(f"{where}: the boundary has {graspable} graspable point(s) of {count}, fewer than the "
                          f"k = {int(k)} contacts of a grasp")
     return int(k), mu_f, sep
+
+
+def problem_arguments(where: str, boundary: Boundary, k, mu, min_separation_mm) -> tuple[int, float, float]:
+    """``check_problem`` of a ``GraspProblem`` given as ``k`` (mu and the separation then
+    unset: the problem says them) or of (k, mu, separation; unset: 0).
+
+    Raises:
+      TypeError: a problem beside mu or a separation.
+      ValueError: as ``check_problem``; a problem of four fingers, or with a robust tolerance.
+    """
+    if isinstance(k, GraspProblem):
+        both = [name for name, v in (("mu", mu), ("min_separation_mm", min_separation_mm)) if v is not None]
+        if both:
+            raise TypeError(f"{where}: {', '.join(both)} given beside a GraspProblem: set it in the problem "
+                            f"(friction=, min_separation_mm=)")
+        k.require(where, FINGERS, True)
+        return check_problem(where, boundary, k.fingers, k.friction, k.min_separation_mm)
+    return check_problem(where, boundary, k, mu, 0.0 if min_separation_mm is None else min_separation_mm)
 
 
 class PointTable(NamedTuple):

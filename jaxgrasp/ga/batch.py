@@ -20,6 +20,7 @@ from ..checks import check_boundary, check_config, check_type
 from ..closure import FORM_CLOSURE_TOL, accessibility_of_arcs, epsilon_of_contacts, margin_of_contacts
 from ..contacts import TABLE_FREEDOM_START, TABLE_FREEDOM_WIDTH, RowTable, contact_table, contacts_of_rows, take_rows
 from ..objective import penalized, terms_of_contacts
+from ..problem import GraspProblem
 from .arrays import sort4
 from .config import GAConfig, GAParams, GAStructure
 from .fitness import tolerance_of
@@ -167,6 +168,7 @@ def solve_batch(
     history: bool = False,
     slots: int = POOL_SLOTS,
     devices=None,
+    problem: GraspProblem | None = None,
 ) -> SolveResult:
     """Solve a batch of frames with one compiled GA.
 
@@ -188,6 +190,9 @@ def solve_batch(
         sequence of distinct devices. Each takes a contiguous share of ceil(F / devices)
         frames (the last frame repeated, for one generation, to fill the last share). The
         answer does not depend on it.
+      problem: the ``GraspProblem`` to solve (four frictionless fingers): it replaces the
+        config's objective, tolerances and separation (``GAConfig.with_problem``). None:
+        the config's own (``config.problem``).
 
     Returns:
       A ``SolveResult`` with a leading axis F on every field.
@@ -195,6 +200,8 @@ def solve_batch(
     config = GAConfig() if config is None else config
     check_boundary("solve_batch", boundaries, (3,), name="boundaries", hint="for one frame use solve")
     check_config("solve_batch", "config", config, GAConfig)
+    if problem is not None:
+        config = config.with_problem(problem, "solve_batch")
     if params is not None:
         check_type("solve_batch", "params", params, GAParams, hint="config.params() gives one to edit")
     n = boundaries.points.shape[0]
@@ -240,7 +247,8 @@ def solve_batch(
 
 
 def solve(boundary: Boundary, config: GAConfig | None = None, key=None, init=None, **kwargs) -> SolveResult:
-    """Solve one frame: ``solve_batch`` on a batch of one, unbatched result.
+    """Solve one frame: ``solve_batch`` on a batch of one (its keyword arguments, ``problem=``
+    among them), unbatched result.
 
     >>> import jax, jaxgrasp as jg
     >>> pts = [[x, 0] for x in range(40)] + [[40, y] for y in range(30)] + \\

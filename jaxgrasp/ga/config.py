@@ -21,6 +21,7 @@ import numpy as np
 
 # (the objectives and slide tolerances the command line offers: defined where it reads them without NumPy)
 from ..choices import DEFAULT_SLIDE_TOLERANCE_PX, MAX_SLIDE_TOLERANCE_MM, OBJECTIVES
+from ..problem import DEFAULT_NORMAL_TOLERANCE_DEG, DEFAULT_SLIDE_TOLERANCE_MM, FRICTIONLESS_FINGERS, GraspProblem
 
 if TYPE_CHECKING:  # annotations only: importing this module must not start JAX
     import jax
@@ -30,11 +31,7 @@ SELECTIONS = ("paper", "feasible", "zero")
 ELITISMS = ("paper", "gordy")
 POLISHES = ("none", "single", "pairs", "triples")
 GENE_SAMPLINGS = ("uniform", "moment")
-#: The default robust closure tolerances: a contact's normal may be off by this many
-#: degrees and its position by this many mm along the boundary (chosen from the measured
-#: error of the sub-pixel boundary model: docs/performance.md, "Grasps on the real object").
-DEFAULT_NORMAL_TOLERANCE_DEG = 3.0
-DEFAULT_SLIDE_TOLERANCE_MM = 0.5
+# (DEFAULT_NORMAL_TOLERANCE_DEG, DEFAULT_SLIDE_TOLERANCE_MM: the problem's defaults, ``jaxgrasp.problem``)
 
 #: ``stop_reason`` codes of a solve result, and their names (in records).
 STOP_RUNNING, STOP_STALL, STOP_MAX_GENERATIONS = 0, 1, 2
@@ -210,9 +207,10 @@ class GAConfig:
                            self.gene_sampling, self.objective, self.robust)
 
     def slide_at_scale(self, mm_per_px, slide_px: float = DEFAULT_SLIDE_TOLERANCE_PX) -> "GAConfig":
-        """The config with its slide tolerance given in pixels of a camera frame: ``slide_px``
-        x the frame's mm per pixel (the larger of two scales), so that a frame at 0.1 mm a
-        pixel is planned with the camera's error (0.05 mm), not 0.5 mm (five pixels).
+        """The config with its slide tolerance given in pixels of a camera frame
+        (``GraspProblem.slide_at_scale``): ``slide_px`` x the frame's mm per pixel (the
+        larger of two scales), so that a frame at 0.1 mm a pixel is planned with the
+        camera's error (0.05 mm), not 0.5 mm (five pixels).
 
         >>> GAConfig().slide_at_scale(0.1).slide_tolerance_mm
         0.05
@@ -222,13 +220,37 @@ class GAConfig:
         Raises:
           ValueError: the slide in mm exceeds MAX_SLIDE_TOLERANCE_MM.
         """
-        scale = max(float(v) for v in np.atleast_1d(np.asarray(mm_per_px, np.float64)))
-        slide_mm = round(float(slide_px) * scale, 12)
-        if slide_mm > MAX_SLIDE_TOLERANCE_MM:
-            raise ValueError(f"a slide tolerance of {slide_px} px at {scale} mm per pixel is {slide_mm} mm, more "
-                             f"than the largest {MAX_SLIDE_TOLERANCE_MM} mm a boundary's turn rate covers; "
-                             f"give a smaller slide tolerance in pixels")
-        return self.replace(slide_tolerance_mm=slide_mm)
+        return self.replace(slide_tolerance_mm=self.problem.slide_at_scale(mm_per_px, slide_px).slide_tolerance_mm)
+
+    @property
+    def problem(self) -> GraspProblem:
+        """The grasp problem this config's fields describe: four frictionless fingers, its
+        objective, tolerances and separation (what a solver given no ``problem=`` solves).
+
+        >>> GAConfig().problem == GraspProblem(), GAConfig.paper().problem == GraspProblem.paper()
+        (True, True)
+        """
+        return GraspProblem(FRICTIONLESS_FINGERS, 0.0, self.objective, self.normal_tolerance_deg,
+                            self.slide_tolerance_mm, self.min_separation_mm)
+
+    def with_problem(self, problem: GraspProblem, where: str = "GAConfig.with_problem") -> "GAConfig":
+        """This config solving ``problem``: its objective, tolerances and separation
+        replaced by the problem's (the GA's own parameters kept).
+
+        >>> GAConfig.paper().with_problem(GraspProblem()) == GAConfig.paper().replace(
+        ...     normal_tolerance_deg=3.0, slide_tolerance_mm=0.5)
+        True
+
+        Raises:
+          TypeError: ``problem`` is not a ``GraspProblem``.
+          ValueError: a problem of fewer fingers or with friction (the four-finger GA does
+            not solve it; the message names what does).
+        """
+        if not isinstance(problem, GraspProblem):
+            raise TypeError(f"{where}: problem must be a GraspProblem, got {type(problem).__name__}")
+        problem.require(where, (FRICTIONLESS_FINGERS,), False)
+        return self.replace(objective=problem.objective, normal_tolerance_deg=problem.normal_tolerance_deg,
+                            slide_tolerance_mm=problem.slide_tolerance_mm, min_separation_mm=problem.min_separation_mm)
 
     @property
     def robust(self) -> bool:

@@ -16,6 +16,7 @@ from ..annotate import (VIDEO_NAMES, AnnotatedWriter, annotate_frame, frame_name
                         whole_png)
 from ..atomic import remove_partials
 from ..boundary import MAX_BUCKET
+from ..problem import problem_of
 from ..results import (OutputError, ResultsWarning, JsonlWriter, failed_record, grasp_record, iter_jsonl,
                        records_by_frame, summarize, write_csv, writing)
 from ..vision import Frame, FrameBoundary, PolarityWatch, Recording, SegmentParams, frame_boundary, iter_recording
@@ -307,18 +308,14 @@ def _existing_video(out: Path) -> dict | None:
 
 
 def closure_terms(config) -> str:
-    """What the config's feasibility calls closure, in the words of an infeasible record's
-    reason: ``"robust form closure"`` (a tolerance), ``"form closure"`` (the exact test),
-    and the least distance between contacts when there is one.
+    """What the config's feasibility calls closure (``GraspProblem.closure_terms`` of its
+    problem), in the words of an infeasible record's reason.
 
     >>> from jaxgrasp.ga.config import GAConfig
     >>> closure_terms(GAConfig()), closure_terms(GAConfig.paper().replace(min_separation_mm=4))
     ('robust form closure', 'form closure with contacts at least 4 mm apart')
     """
-    terms = "robust form closure" if config.robust else "form closure"
-    if config.min_separation_mm > 0:
-        terms += f" with contacts at least {config.min_separation_mm:g} mm apart"
-    return terms
+    return problem_of("closure_terms", config).closure_terms()
 
 
 def segment_gray(gray: np.ndarray, opts: TrackOptions, params: SegmentParams, *, index: int) -> FrameBoundary:

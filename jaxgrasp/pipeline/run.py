@@ -276,7 +276,7 @@ def summary_over(per: list[dict], opts: TrackOptions, tracking: TrackConfig, sta
         "fps": frames / busy if frames else None,
         "fps_including_compile": frames / max(stats["wall_seconds"], 1e-9) if frames else None,
         **stats,
-        "config": {"source": opts.config_source, "ga": dataclasses.asdict(cfg),
+        "config": {"source": opts.config_source, "ga": dataclasses.asdict(cfg), "problem": cfg.problem.fields(),
                    "warm_ga": dataclasses.asdict(tracking.warm_config(cfg)), "track": dataclasses.asdict(tracking)},
         "warm_start": opts.warm,
         "boundary_model": opts.boundary_model,

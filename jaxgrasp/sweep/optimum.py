@@ -16,7 +16,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 
-from ..ga.config import GAConfig
+from ..problem import GraspProblem, problem_of
 from ..results import JsonlWriter
 from .shapes import ShapeSet, SweepWarning
 from .table import iter_lines
@@ -27,10 +27,24 @@ __all__ = ["OptimumCache", "feasibility_key", "gap_of", "optima_one_by_one", "op
 FEASIBILITY_FIELDS = ("objective", "min_separation_mm", "normal_tolerance_deg", "slide_tolerance_mm")
 
 
-def feasibility_key(config: GAConfig | dict) -> tuple:
-    """The part of a configuration the optimum depends on (:data:`FEASIBILITY_FIELDS`)."""
-    get = config.get if isinstance(config, dict) else lambda k: getattr(config, k)
-    return (str(get("objective")),) + tuple(float(get(k)) for k in FEASIBILITY_FIELDS[1:])
+def feasibility_key(config) -> tuple:
+    """The part of a configuration the optimum depends on (``GraspProblem.feasibility_key``):
+    of a ``GraspProblem``, a ``GAConfig``'s problem, or a dict of :data:`FEASIBILITY_FIELDS`
+    (a row: its other fields ignored)."""
+    if isinstance(config, dict):
+        return GraspProblem.from_dict({k: config[k] for k in FEASIBILITY_FIELDS}, "row").feasibility_key()
+    return problem_of("feasibility_key", config).feasibility_key()
+
+
+def problem_of_key(key) -> GraspProblem:
+    """The ``GraspProblem`` a :func:`feasibility_key` (a tuple, or its list in ``optima.jsonl``) was made of.
+
+    >>> problem_of_key(feasibility_key(GraspProblem())) == GraspProblem()
+    True
+    """
+    objective, sep, normal, slide, *rest = key
+    return GraspProblem(*rest, objective=objective, normal_tolerance_deg=normal, slide_tolerance_mm=slide,
+                        min_separation_mm=sep)
 
 
 def gap_of(score, feasible: bool, optimum) -> float | None:
@@ -126,9 +140,7 @@ def optimum_records(items: Iterable[tuple[str, tuple]], shapes: ShapeSet) -> lis
 
     out = []
     for sid, key in items:
-        objective, sep, normal, slide = key
-        r = exhaustive(shapes.boundary(sid), objective, min_separation_mm=sep, normal_tolerance_deg=normal,
-                       slide_tolerance_mm=slide)
+        r = exhaustive(shapes.boundary(sid), problem_of_key(key))
         score = r.value  # the configured objective's, as a row's score (execute.answer_row)
         out.append({"shape": sid, "key": list(key), "optimum": float(score) if r.feasible else None,
                     "feasible": bool(r.feasible), "indices": [int(i) for i in r.indices],

@@ -25,6 +25,7 @@ from typing import NamedTuple
 from ..certified import AUTO_MAX_POINTS, solver_for
 from ..exact import MAX_EXHAUSTIVE_BUCKET
 from ..ga.config import GAConfig
+from ..problem import problem_of
 from .shapes import ShapeSet
 from .spec import SOLVER_KEY, SweepSpec, SweepSpecError
 
@@ -120,9 +121,10 @@ def row_key(config: int, shape: str, seed: int) -> tuple:
     return (int(config), str(shape), int(seed))
 
 
-def exact_structure(config: GAConfig) -> tuple:
-    """What a proof of ``config``'s feasibility compiles: (objective, robust or not)."""
-    return (config.objective, bool(config.robust))
+def exact_structure(config) -> tuple:
+    """What a proof of a problem (or a ``GAConfig``'s) compiles: (objective, robust or not)."""
+    problem = problem_of("exact_structure", config)
+    return (problem.objective, bool(problem.robust))
 
 
 def check_solvers(spec: SweepSpec, shapes: ShapeSet) -> None:

@@ -56,25 +56,24 @@ def prove_chunk(task: ChunkTask, shapes: ShapeSet) -> ChunkResult:
     keys = {(feasibility_key(cfg), exact_structure(cfg)) for cfg in configs.values()}
     if len(keys) != 1:
         raise ValueError(f"chunk {task.chunk} mixes {len(keys)} feasibility settings")
-    first = next(iter(configs.values()))
+    problem = next(iter(configs.values())).problem
     sids = list(dict.fromkeys(s for _, s, _ in task.rows))  # each shape once, in row order
     n = len(sids)
     if n > task.frames:
         raise ValueError(f"chunk {task.chunk} has {n} shapes for {task.frames} proofs")
     boundaries = shapes.batch(sids + [sids[-1]] * (task.frames - n))  # filled up: one program a group
-    options = {"min_separation_mm": first.min_separation_mm, "normal_tolerance_deg": first.normal_tolerance_deg,
-               "slide_tolerance_mm": first.slide_tolerance_mm, "tile": exact_tile(task.bucket, first)}
+    tile = exact_tile(task.bucket, problem)
 
     compile_seconds = 0.0
-    signature = (*exact_structure(first), task.bucket, task.frames, jax.local_device_count())
+    signature = (*exact_structure(problem), task.bucket, task.frames, jax.local_device_count())
     if signature not in _COMPILED:  # a one-box proof of every frame compiles the program; its time is not a proof's
         t0 = time.perf_counter()
         tiny = boundaries._replace(count=np.full_like(np.asarray(boundaries.count), _COMPILE_POINTS))
-        exhaustive_batch(tiny, first.objective, count=False, **options)
+        exhaustive_batch(tiny, problem, count=False, tile=tile)
         compile_seconds = time.perf_counter() - t0
         _COMPILED.add(signature)
     t0 = time.perf_counter()
-    r = exhaustive_batch(boundaries, first.objective, count=False, **options)
+    r = exhaustive_batch(boundaries, problem, count=False, tile=tile)
     wall = time.perf_counter() - t0
 
     opened = np.asarray(r.boxes_opened[:n], np.float64)
