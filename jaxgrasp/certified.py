@@ -4,8 +4,8 @@ frame's optimum mapped onto its boundary.
 
 ``track_exact`` is ``track`` with the exact solver: the same inputs and outputs
 (``TrackResult``, ``TrackCarry``), so the pipeline and the records take either. A frame's
-grasp is the optimum under the config's feasibility (objective, minimum separation, robust
-closure tolerances, graspable points), ``stop_reason`` is ``"proven"`` and
+grasp is the optimum of the grasp problem (``GraspProblem``: objective, minimum separation,
+robust closure tolerances; the graspable points are the boundary's), ``stop_reason`` is ``"proven"`` and
 ``generations`` 0; :class:`Certificate` says what proved it. ``solver_for`` is the
 ``auto`` rule: the exact solver where the bucket is small enough for a proof within the
 frame budget, the GA beyond.
@@ -128,8 +128,8 @@ _accessibility = jax.jit(accessibility_closure)
 _travel = jax.jit(lambda points, reference: matched_travel(points, reference)[0])
 
 
-def exact_frame(boundary: Boundary, problem, incumbent=None, *, count: bool = True,
-                tile: int | None = None) -> tuple[SolveResult, Certificate]:
+def exact_frame(boundary: Boundary, problem=None, incumbent=None, *, count: bool = True,
+                tile: int | None = None, config=None) -> tuple[SolveResult, Certificate]:
     """The proven optimum of one frame of ``problem``.
 
     Args:
@@ -142,11 +142,12 @@ def exact_frame(boundary: Boundary, problem, incumbent=None, *, count: bool = Tr
       count: also count the feasible quadruples (a proof that only wants the optimum
         skips it where the kernel can).
       tile: the proof's tile (None: ``exact_tile``'s choice; the answer does not depend on it).
+      config: the former name of ``problem`` (a ``GAConfig``), still taken.
 
     Returns:
       (the frame's ``SolveResult``, unbatched host values, and its :class:`Certificate`).
     """
-    problem = problem_of("exact_frame", problem)
+    problem = problem_of("exact_frame", _renamed("exact_frame", problem, config))
     # a cold proof gets as many rows of -1 (ignored) as a warm one gets candidates: one
     # compiled program a bucket for both, the answer the same
     rows = (np.full((COLD_ROWS, 4), -1, np.int32) if incumbent is None
@@ -173,7 +174,7 @@ def exact_frame(boundary: Boundary, problem, incumbent=None, *, count: bool = Tr
 
 def track_exact(frames: Boundary, problem=None, *, warm: bool = True, lengths=None,
                 carry: TrackCarry | None = None, mapping: str = "position", count: bool = False,
-                tile: int | None = None) -> tuple[TrackResult, list[list[Certificate | None]]]:
+                tile: int | None = None, config=None) -> tuple[TrackResult, list[list[Certificate | None]]]:
     """``regrasp.track`` with the exact solver: every frame's proven optimum.
 
     Args:
@@ -189,12 +190,13 @@ def track_exact(frames: Boundary, problem=None, *, warm: bool = True, lengths=No
         ``arclength``).
       count: also count every frame's feasible quadruples (slower: no pruning).
       tile: every proof's tile (None: ``exact_tile``'s choice per bucket).
+      config: the former name of ``problem`` (a ``GAConfig``), still taken.
 
     Returns:
       (a ``TrackResult`` of host arrays with leading axes (S, T): ``retried`` False,
       ``mapped_indices`` the warm start; the certificates, ``[s][t]``, None for padding).
     """
-    problem = GraspProblem() if problem is None else problem_of("track_exact", problem)
+    problem = problem_of("track_exact", _renamed("track_exact", problem, config, GraspProblem()))
     if mapping not in MAPPINGS:
         raise ValueError(f"unknown mapping {mapping!r}; choose one of {MAPPINGS}")
     n_seq, n_frames = frames.points.shape[:2]
@@ -237,6 +239,20 @@ def track_exact(frames: Boundary, problem=None, *, warm: bool = True, lengths=No
                          mapped_indices=np.asarray(mapped, np.int32), valid=valid, carry=new_carry,
                          retried=np.zeros((n_seq, n_frames), bool))
     return result, certs
+
+
+def _renamed(where: str, problem, config, default=None):
+    """The problem given as ``problem``, under its former name ``config``, or ``default``.
+
+    Raises:
+      TypeError: both names given, or neither and no default.
+    """
+    if problem is not None and config is not None:
+        raise TypeError(f"{where}: problem and config given: config is problem's former name, give one")
+    problem = config if problem is None else problem
+    if problem is None and default is None:
+        raise TypeError(f"{where}: give the problem to prove (a GraspProblem, or a GAConfig)")
+    return default if problem is None else problem
 
 
 def _empty(b: Boundary) -> SolveResult:

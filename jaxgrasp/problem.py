@@ -34,6 +34,7 @@ import math
 import numpy as np
 
 from .choices import DEFAULT_SLIDE_TOLERANCE_PX, MAX_SLIDE_TOLERANCE_MM, OBJECTIVES
+from .toml_tables import dataclass_from_table
 
 __all__ = ["DEFAULT_NORMAL_TOLERANCE_DEG", "DEFAULT_SLIDE_TOLERANCE_MM", "FINGERS", "FRICTIONLESS_FINGERS",
            "GraspProblem", "problem_of"]
@@ -67,8 +68,9 @@ class GraspProblem:
         module's defaults for four frictionless fingers, 0 for a frictional problem.
       min_separation_mm: the smallest distance between two fingertips (>= 0).
 
-    >>> GraspProblem()
-    GraspProblem(fingers=4, friction=0.0, objective='paper', normal_tolerance_deg=3.0, slide_tolerance_mm=0.5, min_separation_mm=0.0)
+    >>> p = GraspProblem()
+    >>> p.fingers, p.friction, p.objective, p.normal_tolerance_deg, p.slide_tolerance_mm, p.min_separation_mm
+    (4, 0.0, 'paper', 3.0, 0.5, 0.0)
     >>> GraspProblem(fingers=2, friction=0.5).objective, GraspProblem.paper().robust
     ('epsilon', False)
     """
@@ -126,18 +128,13 @@ class GraspProblem:
         Raises:
           ValueError: unknown keys or bad values (the message starts with ``source``).
         """
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ValueError(f"{source}: unknown problem key(s) {unknown}; known keys: {sorted(names)}")
-        try:
-            return cls(**data)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"{source}: {err}") from None
+        return dataclass_from_table(cls, data, source, "problem")
 
     def replace(self, **changes) -> "GraspProblem":
         """A copy with some fields changed; the defaults that depend on (k, mu) are
-        resolved again where a change of ``fingers`` or ``friction`` leaves them unnamed.
+        resolved again where a change of ``fingers`` or ``friction`` leaves them unnamed
+        and they hold the old problem's default (a value equal to the default, given or
+        not, counts as the default: name it to keep it).
 
         >>> GraspProblem().replace(fingers=3, friction=0.3).objective
         'epsilon'
@@ -165,7 +162,8 @@ class GraspProblem:
 
     def slide_at_scale(self, mm_per_px, slide_px: float = DEFAULT_SLIDE_TOLERANCE_PX) -> "GraspProblem":
         """The problem with its slide tolerance given in pixels of a camera frame:
-        ``slide_px`` x the frame's mm per pixel (the larger of two scales).
+        ``slide_px`` x the frame's mm per pixel (the larger of two scales). (A frictional
+        problem then has a tolerance its solvers refuse: they test closure exactly.)
 
         >>> GraspProblem().slide_at_scale(0.1).slide_tolerance_mm
         0.05
@@ -256,12 +254,9 @@ def problem_of(where: str, value) -> GraspProblem:
 
 
 def _number(name: str, value) -> float:
-    if isinstance(value, bool):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number, got {value!r}") from None
+    v = float(value)
     if not math.isfinite(v):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     return v

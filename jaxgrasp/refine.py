@@ -283,6 +283,9 @@ def refine_frames(boundaries: Boundary, results, ga: GAConfig, config: RefineCon
     check_type("refine_frames", "results", results, SolveResult, hint="solve_batch's answer for these boundaries")
     check_config("refine_frames", "ga", ga, GAConfig)
     if problem is not None:
+        if params is not None:
+            raise ValueError("refine_frames: give problem= or params=, not both: params holds the separation and "
+                             "tolerances; build it from ga.with_problem(problem).params()")
         ga = ga.with_problem(problem, "refine_frames")
     check_config("refine_frames", "config", config, RefineConfig)
     if params is not None:

@@ -44,12 +44,10 @@ def test_defaults_follow_the_fingers_and_the_friction():
     ({"normal_tolerance_deg": 90}, "normal_tolerance_deg must be in [0, 90)"),
     ({"slide_tolerance_mm": 1.5}, "slide_tolerance_mm must be in [0, 1.0]"),
     ({"min_separation_mm": -1}, "min_separation_mm must be a finite number >= 0"),
-    ({"min_separation_mm": "2"}, None),  # a number as text is a number
+    ({"min_separation_mm": "2"}, "min_separation_mm must be a finite number, got '2'"),  # as GAConfig refuses it
+    ({"friction": True}, "friction must be a finite number"),
 ])
 def test_bad_problems_are_refused_with_what_is_wrong(fields, words):
-    if words is None:
-        assert GraspProblem(**fields).min_separation_mm == 2.0
-        return
     with pytest.raises(ValueError) as err:
         GraspProblem(**fields)
     assert words in str(err.value)
@@ -163,8 +161,38 @@ def test_a_config_file_states_the_problem_in_its_own_table(tmp_path):
     with pytest.raises(ValueError, match=r"\['objective'\] in both \[ga\] and \[problem\]"):
         load_config(str(f))
     f.write_text('[problem]\nfingers = 3\nfriction = 0.5\n')
-    with pytest.raises(ValueError, match=r"c.toml: the GA of \[ga\] solves 4 frictionless fingers, not 3"):
+    with pytest.raises(ValueError, match=r"c.toml: \[problem\] asks for 3 fingers with friction 0.5; a config "
+                                         r"file's GA \(and the command line\) plans four frictionless fingers"):
         load_config(str(f))
     f.write_text('[problem]\nmu = 0.5\n')
     with pytest.raises(ValueError, match=r"c.toml: unknown problem key\(s\) \['mu'\]"):
         load_config(str(f))
+
+
+def test_what_the_review_found_is_mended(tmp_path):
+    from jaxgrasp.configs import load_config
+
+    # a [problem] table changes the keys it names, not the ones [ga] set
+    f = tmp_path / "c.toml"
+    f.write_text('[ga]\nobjective = "epsilon"\nnormal_tolerance_deg = 0.0\nslide_tolerance_mm = 0.0\n'
+                 '[problem]\nmin_separation_mm = 4.0\n')
+    assert load_config(str(f)).ga.problem == GraspProblem(objective="epsilon", normal_tolerance_deg=0,
+                                                            slide_tolerance_mm=0, min_separation_mm=4)
+    assert jg.GAConfig.from_toml(f) == load_config(str(f)).ga  # the same file, the same config
+    # GAConfig refuses what the problem refuses, with the problem's words
+    with pytest.raises(ValueError, match="min_separation_mm must be a finite number, got '2'"):
+        jg.GAConfig(min_separation_mm="2")
+    with pytest.raises(ValueError, match=r"slide_tolerance_mm must be in \[0, 1.0\]"):
+        jg.GAConfig(slide_tolerance_mm=2.0)
+    b = rectangle()
+    with pytest.raises(ValueError, match="give problem= or params=, not both"):
+        jg.solve(b, jg.GAConfig(), jax.random.key(0), problem=GraspProblem(), params=jg.GAConfig().params())
+    with pytest.raises(TypeError, match="mu given beside a GraspProblem"):  # mu= by name is not the key
+        jg.friction_ga(b, GraspProblem(fingers=2, friction=0.5), mu=0.5, key=jax.random.key(0))
+    with pytest.raises(TypeError, match="problem and config given"):
+        certified.track_exact(None, GraspProblem(), config=jg.GAConfig())
+    with pytest.raises(TypeError, match="give the problem to prove"):
+        certified.exact_frame(b)
+    assert feasibility_key({**jg.GAConfig().__dict__, "fingers": 2, "friction": 0.5, "objective": "epsilon",
+                            "normal_tolerance_deg": 0, "slide_tolerance_mm": 0}) == GraspProblem(
+        fingers=2, friction=0.5, min_separation_mm=0).feasibility_key()

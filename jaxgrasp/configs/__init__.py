@@ -20,7 +20,6 @@ from pathlib import Path
 from typing import NamedTuple
 
 from ..ga.config import GAConfig, read_toml
-from ..problem import GraspProblem
 
 #: The tables a config file may have.
 TABLES = ("ga", "problem", "track")
@@ -116,14 +115,5 @@ def load_config(spec: str | None = None) -> LoadedConfig:
         ga, problem, track = data.get("ga", {}), data.get("problem"), data.get("track", {})
     else:
         ga, problem, track = data, None, {}
-    config = GAConfig.from_dict(ga, source=where)
-    if problem is not None:
-        both = sorted(set(problem) & set(ga))
-        if both:
-            raise ValueError(f"{where}: {both} in both [ga] and [problem]: give each once (in [problem])")
-        problem = GraspProblem.from_dict(problem, source=where)
-        try:
-            config = config.with_problem(problem, where="the GA of [ga]")
-        except ValueError as err:
-            raise ValueError(f"{where}: {err}") from None
+    config = GAConfig.from_dict(ga, source=where).with_problem_table(problem, ga, where)
     return LoadedConfig(config, TrackConfig.from_dict(track, source=where), source)

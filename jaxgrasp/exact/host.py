@@ -10,7 +10,7 @@ import numpy as np
 from ..boundary import TURN_REACH_MM, Boundary
 from ..checks import check_boundary
 from ..closure import tolerance
-from ..problem import FRICTIONLESS_FINGERS, GraspProblem
+from ..problem import FRICTIONLESS_FINGERS, GraspProblem, problem_of
 from .result import ExhaustiveResult, result_fields, unpack_outputs
 from .search import INCUMBENT_ROWS, exhaustive_packed_program
 from .triples import CACHE_CHUNK
@@ -59,8 +59,9 @@ def table_bytes(bucket: int, tile: int) -> int:
 def problem_arguments(name: str, objective, min_separation_mm, normal_tolerance_deg,
                       slide_tolerance_mm) -> tuple[str, float, float, float]:
     """(objective, separation, normal and slide tolerances) of a proof: a ``GraspProblem``
-    given as ``objective`` (four frictionless fingers; the three keywords then unset), or
-    the objective's name and the keywords (unset: 0, the exact test).
+    (or a ``GAConfig``, its problem) given as ``objective`` (four frictionless fingers; the
+    three keywords then unset), or the objective's name and the keywords (unset: 0, the
+    exact test).
 
     Raises:
       TypeError: a problem and a keyword both given (the problem says it once).
@@ -68,7 +69,8 @@ def problem_arguments(name: str, objective, min_separation_mm, normal_tolerance_
     """
     given = {"min_separation_mm": min_separation_mm, "normal_tolerance_deg": normal_tolerance_deg,
              "slide_tolerance_mm": slide_tolerance_mm}
-    if isinstance(objective, GraspProblem):
+    if not isinstance(objective, str):  # a problem, or a GAConfig's
+        objective = problem_of(name, objective)
         both = sorted(k for k, v in given.items() if v is not None)
         if both:
             raise TypeError(f"{name}: {', '.join(both)} given beside a GraspProblem: set it in the problem "
@@ -143,8 +145,11 @@ def exhaustive(
     Args:
       boundary: one (unbatched) ``Boundary`` (bucket <= 1024 points).
       objective: ``"paper"`` (maximize the paper's f) or ``"epsilon"`` (maximize epsilon
-        among feasible grasps); or a ``GraspProblem`` of four frictionless fingers, which
-        then also gives the separation and the tolerances (the keywords below unset).
+        among feasible grasps); or a ``GraspProblem`` of four frictionless fingers (or a
+        ``GAConfig``, its ``problem``), which then also gives the separation and the
+        tolerances (the keywords below unset). A name alone is the exact test:
+        ``exhaustive(b)`` is ``exhaustive(b, GraspProblem.paper())``, not the robust
+        ``GraspProblem()``.
       min_separation_mm: the smallest distance between two contacts (as in GAConfig; 0
         when unset).
       normal_tolerance_deg, slide_tolerance_mm: robust closure, as in GAConfig (0 when

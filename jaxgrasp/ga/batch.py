@@ -192,7 +192,7 @@ def solve_batch(
         answer does not depend on it.
       problem: the ``GraspProblem`` to solve (four frictionless fingers): it replaces the
         config's objective, tolerances and separation (``GAConfig.with_problem``). None:
-        the config's own (``config.problem``).
+        the config's own (``config.problem``). Not with ``params``, which holds them too.
 
     Returns:
       A ``SolveResult`` with a leading axis F on every field.
@@ -201,6 +201,9 @@ def solve_batch(
     check_boundary("solve_batch", boundaries, (3,), name="boundaries", hint="for one frame use solve")
     check_config("solve_batch", "config", config, GAConfig)
     if problem is not None:
+        if params is not None:  # (params carries a separation and tolerances of its own)
+            raise ValueError("solve_batch: give problem= or params=, not both: params holds the separation and "
+                             "tolerances; build it from config.with_problem(problem).params()")
         config = config.with_problem(problem, "solve_batch")
     if params is not None:
         check_type("solve_batch", "params", params, GAParams, hint="config.params() gives one to edit")

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
-from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -22,6 +20,7 @@ import numpy as np
 # (the objectives and slide tolerances the command line offers: defined where it reads them without NumPy)
 from ..choices import DEFAULT_SLIDE_TOLERANCE_PX, MAX_SLIDE_TOLERANCE_MM, OBJECTIVES
 from ..problem import DEFAULT_NORMAL_TOLERANCE_DEG, DEFAULT_SLIDE_TOLERANCE_MM, FRICTIONLESS_FINGERS, GraspProblem
+from ..toml_tables import dataclass_from_table, read_toml  # (importable from here, as before)
 
 if TYPE_CHECKING:  # annotations only: importing this module must not start JAX
     import jax
@@ -39,36 +38,6 @@ STOP_RUNNING, STOP_STALL, STOP_MAX_GENERATIONS = 0, 1, 2
 STOP_PROVEN = 3
 STOP_REASONS = {STOP_RUNNING: "running", STOP_STALL: "stall", STOP_MAX_GENERATIONS: "max_generations",
                 STOP_PROVEN: "proven"}
-
-
-def read_toml(path) -> dict:
-    """The tables of a TOML file: the one reader of the project's config files.
-
-    Raises:
-      ValueError: a missing or unreadable file, or invalid TOML (the message names it).
-    """
-    path = Path(path)
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ValueError(f"config file not found: {path}") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ValueError(f"cannot read config {path}: {err}") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"config {path} is not valid TOML: {err}") from None
-
-
-def dataclass_from_table(cls, data: dict, source: str, table: str):
-    """A frozen config dataclass from a TOML table: unknown keys and bad values raise a
-    ValueError that starts with ``source`` and names the ``table`` ("GA", "[track]")."""
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ValueError(f"{source}: unknown {table} key(s) {unknown}; known keys: {sorted(names)}")
-    try:
-        return cls(**data)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"{source}: {err}") from None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,23 +117,18 @@ class GAConfig:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
         if not isinstance(self.gain_tol, (int, float)) or self.gain_tol < 0:
             raise ValueError(f"gain_tol must be >= 0, got {self.gain_tol!r}")
-        ms = self.min_separation_mm
-        if not isinstance(ms, (int, float)) or not math.isfinite(ms) or ms < 0:
-            raise ValueError(f"min_separation_mm must be a finite number >= 0, got {ms!r}")
-        for name in ("travel_weight", "slide_tolerance_mm"):
+        v = self.travel_weight
+        if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise ValueError(f"travel_weight must be a finite number >= 0, got {v!r}")
+        for name in ("min_separation_mm", "normal_tolerance_deg", "slide_tolerance_mm"):
             v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
-        if self.slide_tolerance_mm > MAX_SLIDE_TOLERANCE_MM:
-            raise ValueError(f"slide_tolerance_mm must be at most {MAX_SLIDE_TOLERANCE_MM}, "
-                             f"got {self.slide_tolerance_mm!r}")
-        a = self.normal_tolerance_deg
-        if not isinstance(a, (int, float)) or not 0 <= a < 90:
-            raise ValueError(f"normal_tolerance_deg must be in [0, 90), got {a!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
         for name, allowed in (("elitism", ELITISMS), ("encoding", ENCODINGS), ("selection", SELECTIONS),
                               ("polish", POLISHES), ("gene_sampling", GENE_SAMPLINGS), ("objective", OBJECTIVES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"unknown {name} {getattr(self, name)!r}; choose one of {allowed}")
+        self.problem  # the problem fields' ranges: GraspProblem's checks, one definition
 
     @classmethod
     def paper(cls) -> "GAConfig":
@@ -178,14 +142,19 @@ class GAConfig:
 
     @classmethod
     def from_toml(cls, path) -> "GAConfig":
-        """Read a config from a TOML file: keys under ``[ga]``, or at the top level.
+        """Read a config from a TOML file: keys under ``[ga]`` (and a ``[problem]`` table
+        over them: ``with_problem_table``), or at the top level. Other tables are left to
+        their readers (``load_config`` reads ``[track]``).
 
         Raises:
           ValueError: a missing or unreadable file, invalid TOML, unknown keys or values
             out of range (the message names the file).
         """
         data = read_toml(path)
-        return cls.from_dict(data.get("ga", data), source=str(path))
+        if "ga" not in data and "problem" not in data:
+            return cls.from_dict(data, source=str(path))
+        ga = data.get("ga", {})
+        return cls.from_dict(ga, source=str(path)).with_problem_table(data.get("problem"), ga, str(path))
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "config") -> "GAConfig":
@@ -196,6 +165,35 @@ class GAConfig:
             message starts with ``source``).
         """
         return dataclass_from_table(cls, data, source, "GA")
+
+    def with_problem_table(self, table: dict | None, ga_table: dict, source: str) -> "GAConfig":
+        """This config (read from ``ga_table``) with a config file's ``[problem]`` table over
+        its problem: the keys the table names replace the config's, the others stay as
+        ``[ga]`` (or the defaults) set them. None: no such table.
+
+        >>> GAConfig.paper().with_problem_table({"min_separation_mm": 4}, {}, "f.toml").problem == (
+        ...     GraspProblem.paper().replace(min_separation_mm=4))
+        True
+
+        Raises:
+          ValueError: a key in both tables, an unknown key or a bad value, or a problem this
+            GA does not plan (each message starts with ``source``).
+        """
+        if table is None:
+            return self
+        both = sorted(set(table) & set(ga_table))
+        if both:
+            raise ValueError(f"{source}: {both} in both [ga] and [problem]: give each once (in [problem])")
+        dataclass_from_table(GraspProblem, table, source, "problem")  # the keys and values checked
+        try:
+            problem = self.problem.replace(**table)
+        except ValueError as err:  # (the table with [ga]'s problem fields)
+            raise ValueError(f"{source}: {err}") from None
+        if problem.fingers != FRICTIONLESS_FINGERS or not problem.frictionless:
+            raise ValueError(f"{source}: [problem] asks for {problem.fingers} fingers with friction "
+                             f"{problem.friction:g}; a config file's GA (and the command line) plans four "
+                             f"frictionless fingers (in Python: {problem.solvers()})")
+        return self.with_problem(problem)
 
     def replace(self, **changes) -> "GAConfig":
         """A copy with some fields changed (validated like a new config)."""
@@ -255,7 +253,7 @@ class GAConfig:
     @property
     def robust(self) -> bool:
         """Whether feasibility includes the robust closure margin (a tolerance is set)."""
-        return self.normal_tolerance_deg > 0 or self.slide_tolerance_mm > 0
+        return self.problem.robust
 
     def params(self) -> "GAParams":
         """The traced part, as 0-d numpy arrays: they go to the device with the call (a

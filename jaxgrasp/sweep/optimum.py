@@ -30,9 +30,11 @@ FEASIBILITY_FIELDS = ("objective", "min_separation_mm", "normal_tolerance_deg", 
 def feasibility_key(config) -> tuple:
     """The part of a configuration the optimum depends on (``GraspProblem.feasibility_key``):
     of a ``GraspProblem``, a ``GAConfig``'s problem, or a dict of :data:`FEASIBILITY_FIELDS`
-    (a row: its other fields ignored)."""
+    (a row: its other fields ignored, but ``fingers`` and ``friction`` where it has them)."""
     if isinstance(config, dict):
-        return GraspProblem.from_dict({k: config[k] for k in FEASIBILITY_FIELDS}, "row").feasibility_key()
+        fields = {k: config[k] for k in FEASIBILITY_FIELDS} | {k: config[k] for k in ("fingers", "friction")
+                                                                if k in config}
+        return GraspProblem.from_dict(fields, "row").feasibility_key()
     return problem_of("feasibility_key", config).feasibility_key()
 
 
