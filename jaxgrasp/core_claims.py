@@ -6,25 +6,22 @@ one-CPU tasks on a 2-core machine each ran a sweep chunk in 34.7-35.6 s, against
 pinned one a core (docs/performance.md, "Ray past one machine"). A worker whose task asks
 for fewer CPUs than its machine has therefore claims that many cores before JAX starts:
 each core is a lock file (``fcntl.flock``, released when the process ends, however it
-ends) under the machine's temporary directory, and the worker runs on the cores it locked.
+ends) in a folder of the machine's temporary directory that only the user can write
+(``user_temp``), and the worker runs on the cores it locked.
 Where it cannot lock enough (other workers hold them) or the platform has no CPU affinity,
 it runs unpinned, as before. Pinning changes where threads run, not what they compute.
 """
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
+
+from .user_temp import private_temp_folder
 
 __all__ = ["claim_cores", "claimed_cores"]
 
 _held: list = []  # this process's lock files, open for its life
 _tried: list = []  # a process claims once: later, JAX's threads exist and would not follow the pin
-
-
-def _lock_dir() -> Path:
-    uid = os.getuid() if hasattr(os, "getuid") else 0
-    return Path(tempfile.gettempdir()) / f"jaxgrasp-cores-{uid}"
 
 
 def claimed_cores() -> list[int]:
@@ -38,8 +35,8 @@ def claim_cores(count: int, folder: Path | None = None) -> list[int]:
 
     Args:
       count: the cores the task asked for.
-      folder: where the cores' lock files are (default a folder of this machine's
-        temporary directory, shared by the user's processes).
+      folder: where the cores' lock files are (default ``user_temp.private_temp_folder``'s
+        folder for them, shared by the user's processes; none there: nothing is pinned).
 
     Returns:
       The cores claimed, or [] where nothing was pinned: ``count`` covers every core the
@@ -57,8 +54,10 @@ def claim_cores(count: int, folder: Path | None = None) -> list[int]:
     allowed = sorted(os.sched_getaffinity(0))
     if count >= len(allowed):
         return []  # the whole machine: nobody to share it with
-    folder = _lock_dir() if folder is None else folder
+    folder = private_temp_folder("cores") if folder is None else folder
     try:
+        if folder is None:  # no folder of this user's alone: nothing to lock in
+            return []
         folder.mkdir(parents=True, exist_ok=True)
     except OSError:
         return []

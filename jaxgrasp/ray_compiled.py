@@ -33,13 +33,13 @@ from __future__ import annotations
 import hashlib
 import os
 import platform
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .compile_cache import ENV_VAR, cache_dir_from_env, enable_compile_cache
+from .user_temp import private_temp_folder
 
 __all__ = ["MAX_BYTES", "NODE_ENV_VAR", "CompiledExchange", "Package", "machine_kind", "run_sharing",
            "run_with_programs", "worker_cache_folder"]
@@ -86,23 +86,8 @@ def worker_cache_folder(environ=os.environ) -> Path | None:
             folder = enable_compile_cache(Path(candidate).expanduser())
             if folder is not None:
                 return folder
-    private = _private_temp_folder()
+    private = private_temp_folder("compiled")
     return None if private is None else enable_compile_cache(private)
-
-
-def _private_temp_folder() -> Path | None:
-    """A folder of the temporary directory that only this user can write (compiled code is
-    loaded from it: another user's files must not be), or None."""
-    uid = os.getuid() if hasattr(os, "getuid") else 0
-    folder = Path(tempfile.gettempdir()) / f"jaxgrasp-compiled-{uid}"
-    try:
-        folder.mkdir(mode=0o700, exist_ok=True)
-        st = folder.lstat()
-    except OSError:
-        return None
-    if hasattr(os, "getuid") and (st.st_uid != uid or st.st_mode & 0o022 or not folder.is_dir() or folder.is_symlink()):
-        return None
-    return folder
 
 
 def _entries(folder: Path) -> set[str]:

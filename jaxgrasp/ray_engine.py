@@ -22,9 +22,10 @@ cores, but never more than the cluster's largest node has); as many tasks run at
 the nodes hold. JAX runs one compiled call over all the cores it is given; a task that asks
 for fewer cores than its machine has runs on cores no other task holds
 (``jaxgrasp.core_claims``: unpinned, XLA's threads of every worker share every core). Each
-task gives back the compiled programs it wrote and the tasks submitted after it get them (``jaxgrasp.ray_compiled``: through Ray's object store, so
-the nodes need no shared disk; workers use the driver's compilation cache folder
-``JAXGRASP_COMPILE_CACHE`` when they can, else their node's). A task lost with its node is run again
+task gives back the compiled programs it wrote and the tasks submitted after it get them
+(``jaxgrasp.ray_compiled``: through Ray's object store, so the nodes need no shared disk;
+workers use the driver's compilation cache folder ``JAXGRASP_COMPILE_CACHE`` when they
+can, else their node's). A task lost with its node is run again
 elsewhere by Ray (:data:`TASK_RETRIES` times); a lost head ends the run with
 :class:`RayUnavailable` after the caller has written what finished.
 """

@@ -1,6 +1,8 @@
 """Helpers shared by the end-to-end tests of the pipeline and the CLI."""
 from __future__ import annotations
 
+import contextlib
+import os
 from pathlib import Path
 
 import cv2
@@ -79,3 +81,23 @@ def needs(*parts) -> Path:
     if not p.exists():
         pytest.skip(f"shared data not available: {p} is missing (set {D.DATA_ENV})")
     return p
+
+
+#: What a local ``ray.cluster_utils.Cluster`` of the tests needs in the environment: no usage
+#: reports, and its nodes on 127.0.0.1 on any platform.
+RAY_CLUSTER_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+
+
+@contextlib.contextmanager
+def ray_cluster_environment():
+    """``RAY_CLUSTER_ENV`` set inside the block, the variables as they were after it."""
+    saved = {k: os.environ.get(k) for k in RAY_CLUSTER_ENV}
+    os.environ.update(RAY_CLUSTER_ENV)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v

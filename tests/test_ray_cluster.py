@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import TINY_SWEEP, TINY_TOML, image_folder, records
+from helpers import TINY_SWEEP, TINY_TOML, image_folder, ray_cluster_environment, records
 
 from jaxgrasp import cli
 from jaxgrasp.render import render_demo_frames
@@ -30,21 +30,15 @@ def cluster():
     """A head and two worker nodes, 1 CPU each, all on 127.0.0.1, no dashboard, no token."""
     from ray.cluster_utils import Cluster
 
-    saved = {k: os.environ.get(k) for k in ("RAY_USAGE_STATS_ENABLED", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER")}
-    os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
-    os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"  # this process's nodes on 127.0.0.1
-    c = Cluster(initialize_head=True, enable_token_auth=False, head_node_args=dict(include_dashboard=False, **_NODE))
-    c.workers = [c.add_node(**_NODE) for _ in range(2)]
-    c.wait_for_nodes()
-    try:
-        yield c
-    finally:
-        c.shutdown()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    with ray_cluster_environment():  # this process's nodes on 127.0.0.1
+        c = Cluster(initialize_head=True, enable_token_auth=False,
+                    head_node_args=dict(include_dashboard=False, **_NODE))
+        c.workers = [c.add_node(**_NODE) for _ in range(2)]
+        c.wait_for_nodes()
+        try:
+            yield c
+        finally:
+            c.shutdown()
 
 
 def _kill_a_worker_when(cluster, ready) -> threading.Thread:

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import ray_cluster_environment
 
 from jaxgrasp import ray_compiled
 from jaxgrasp.compile_cache import ENV_VAR
@@ -91,38 +92,31 @@ def test_a_node_loads_the_program_another_node_compiled(tmp_path):
     from jaxgrasp.ray_engine import ray_map, ray_session
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the task is this file's function
-    saved = {k: os.environ.get(k) for k in ("RAY_USAGE_STATS_ENABLED", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER")}
-    os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
-    os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
     node = lambda name: dict(num_cpus=1, node_ip_address="127.0.0.1",  # noqa: E731
                              env_vars={ray_compiled.NODE_ENV_VAR: str(tmp_path / name),
                                        "JAX_COMPILATION_CACHE_DIR": ""})  # not the test session's
-    cluster = Cluster(initialize_head=True, enable_token_auth=False,
-                      head_node_args=dict(include_dashboard=False, num_cpus=0, node_ip_address="127.0.0.1"))
-    session = None
-    try:
-        first = cluster.add_node(**node("a"))
-        cluster.wait_for_nodes()
-        session = ray_session(cluster.address, {ENV_VAR: str(tmp_path / "driver")})
-        session.__enter__()
-        exchange = CompiledExchange()
-        done = list(ray_map(ray, _compile_something, [1.0, 2.0], common=2.0, exchange=exchange, max_in_flight=1))
-        assert {n for _, (n, _) in done} == {first.node_id[:12]} and exchange.stats["programs_given"] >= 1
-        assert not (tmp_path / "driver").exists()  # the node's own folder, not the driver's path
-        cluster.add_node(**node("b"))  # a machine of its own: an empty folder
-        cluster.remove_node(first, allow_graceful=False)
-        cluster.wait_for_nodes()
-        later = list(ray_map(ray, _compile_something, [3.0], common=2.0, exchange=exchange))
-        (_, (where, had)), = later
-        assert where != first.node_id[:12]
-        assert had and set(had) <= {p.name for p in (tmp_path / "a").iterdir()}  # a's program, before b compiled
-        assert exchange.stats["programs_taken"] >= 1
-    finally:
-        if session is not None:
-            session.__exit__(None, None, None)
-        cluster.shutdown()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    with ray_cluster_environment():
+        cluster = Cluster(initialize_head=True, enable_token_auth=False,
+                          head_node_args=dict(include_dashboard=False, num_cpus=0, node_ip_address="127.0.0.1"))
+        session = None
+        try:
+            first = cluster.add_node(**node("a"))
+            cluster.wait_for_nodes()
+            session = ray_session(cluster.address, {ENV_VAR: str(tmp_path / "driver")})
+            session.__enter__()
+            exchange = CompiledExchange()
+            done = list(ray_map(ray, _compile_something, [1.0, 2.0], common=2.0, exchange=exchange, max_in_flight=1))
+            assert {n for _, (n, _) in done} == {first.node_id[:12]} and exchange.stats["programs_given"] >= 1
+            assert not (tmp_path / "driver").exists()  # the node's own folder, not the driver's path
+            cluster.add_node(**node("b"))  # a machine of its own: an empty folder
+            cluster.remove_node(first, allow_graceful=False)
+            cluster.wait_for_nodes()
+            later = list(ray_map(ray, _compile_something, [3.0], common=2.0, exchange=exchange))
+            (_, (where, had)), = later
+            assert where != first.node_id[:12]
+            assert had and set(had) <= {p.name for p in (tmp_path / "a").iterdir()}  # a's program, before b compiled
+            assert exchange.stats["programs_taken"] >= 1
+        finally:
+            if session is not None:
+                session.__exit__(None, None, None)
+            cluster.shutdown()

@@ -233,7 +233,7 @@ class RayBackend:
     def engine(self) -> dict:
         """The summary's ``engine``: ``ray``, the address (None: a local instance), the CPUs
         a task asked for, and the compiled programs passed between the nodes."""
-        return {"name": self.name, "address": self.address, "cpus_per_task": getattr(self, "cpus_per_task", None),
+        return {"name": self.name, "address": self.address, "cpus_per_task": self.cpus_per_task,
                 "programs_shared": dict(self.exchange.stats)}
 
     def close(self) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from .. import __version__
@@ -71,11 +72,11 @@ def run_sweep(spec: SweepSpec, out, *, resume: bool = False, overwrite: bool = F
     rows = [_with_gap(done[k], cache) for k in sorted(done, key=lambda k: (k[0], k[2], k[1]))]
     # (a caller's own backend may predate engine(): its name stands for it)
     engine = getattr(backend, "engine", lambda: {"name": backend.name})
-    run = {"optimum_seconds": 0.0, "stopped": True, "engine": engine}
+    run = {"optimum_seconds": 0.0, "stopped": True}
     try:
         # (the command's exit guard may end the process in the abandonable steps, after this same finish)
         with stop_on_signals() as stop:
-            stop.abandon_with(lambda _: _finish(folder, spec, plan, rows, run, time.perf_counter() - t_start))
+            stop.abandon_with(lambda _: _finish(folder, spec, plan, rows, run, engine, time.perf_counter() - t_start))
             if cache is not None:
                 needs = {(s, feasibility_key(plan.configs[c])) for t in plan.tasks for c, s, _ in t.rows}
                 with stop.abandonable():  # (optima.jsonl gets a flushed line at a time, as a kill would leave it)
@@ -106,9 +107,9 @@ def run_sweep(spec: SweepSpec, out, *, resume: bool = False, overwrite: bool = F
     except BaseException:
         # the rows so far as CSV and summary; a failure here must not hide the first one
         with contextlib.suppress(Exception):
-            _finish(folder, spec, plan, rows, run, time.perf_counter() - t_start)
+            _finish(folder, spec, plan, rows, run, engine, time.perf_counter() - t_start)
         raise
-    _finish(folder, spec, plan, rows, run, time.perf_counter() - t_start)
+    _finish(folder, spec, plan, rows, run, engine, time.perf_counter() - t_start)
     return run["summary"]
 
 
@@ -119,8 +120,10 @@ def _with_gap(row: dict, cache: OptimumCache | None) -> dict:
     return {k: row.get(k) for k in ROW_COLUMNS}  # the table's column order
 
 
-def _finish(folder: SweepFolder, spec: SweepSpec, plan: Plan, rows: list, run: dict, wall: float) -> None:
-    """Write ``rows.csv`` and ``summary.json`` (also after a stop: the rows so far)."""
+def _finish(folder: SweepFolder, spec: SweepSpec, plan: Plan, rows: list, run: dict, engine: Callable[[], dict],
+            wall: float) -> None:
+    """Write ``rows.csv`` and ``summary.json`` (also after a stop: the rows so far), the
+    summary's ``engine`` from ``engine()``."""
     key = lambda r: (r["config"], r["seed"], r["shape"])
     rows.sort(key=key)
     write_rows_csv(rows, folder.csv)
@@ -134,7 +137,7 @@ def _finish(folder: SweepFolder, spec: SweepSpec, plan: Plan, rows: list, run: d
                                          "bucket": g.bucket, "configs": len(g.configs), "frames": g.frames}
                                         for g in plan.groups],
         resumed_rows=plan.done_rows, wall_seconds=round(wall, 3),
-        optimum_seconds=round(run["optimum_seconds"], 3), engine=run["engine"]())
+        optimum_seconds=round(run["optimum_seconds"], 3), engine=engine())
     try:
         summary["figures"] = [p.name for p in write_figures(rows, folder.out)]
     except ImportError:  # the plot extra is optional: the table is the result
