@@ -105,11 +105,12 @@ def _oracle_rows(suite, ks, seed):
     return rows
 
 
-@pytest.fixture(scope="module", params=[pytest.param((2, 3), id="k2-3"),
+@pytest.fixture(scope="module", params=[pytest.param((2, 3), id="k2-3", marks=pytest.mark.slow),
                                         pytest.param((4,), id="k4", marks=pytest.mark.slow)])
 def oracle_rows(suite, request):
-    """200 grasps with two and three fingers (fast: small programs), 100 with four (slow: the
-    56-triple L1 program compiles for ~10 s on the loaded 2-core machine)."""
+    """200 grasps with two and three fingers, 100 with four; both slow (the oracle LPs and
+    the programs: ~7 s of the dev loop for k = 2, 3; the 56-triple L1 program of k = 4
+    compiles for ~10 s on the loaded 2-core machine)."""
     return _oracle_rows(suite, request.param, 27 + len(request.param))
 
 

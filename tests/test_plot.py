@@ -29,6 +29,7 @@ def _figure():
     return Figure()
 
 
+@pytest.mark.slow  # a GA compiles for its fixture: ~4 s in the dev loop
 def test_plot_grasp_draws_outline_contacts_normals(solved):
     b, r = solved
     ax = _figure().subplots()

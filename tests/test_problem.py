@@ -91,16 +91,18 @@ def test_the_feasibility_keys_of_sweeps_are_what_they_were():
     assert len(GraspProblem(fingers=3, friction=0.5).feasibility_key()) == 6  # frictional keys say k and mu
 
 
+def _same_proofs(b, problem):
+    new = jg.exhaustive(b, problem)
+    old = jg.exhaustive(b, problem.objective, min_separation_mm=problem.min_separation_mm,
+                        normal_tolerance_deg=problem.normal_tolerance_deg, slide_tolerance_mm=problem.slide_tolerance_mm)
+    for f in ("indices", "value", "objective", "violations", "feasible", "n_feasible"):
+        np.testing.assert_array_equal(getattr(new, f), getattr(old, f), err_msg=f)
+
+
 def test_the_proofs_take_the_problem_and_give_the_old_answer():
     b = rectangle()
-    same = ("indices", "value", "objective", "violations", "feasible", "n_feasible")
-    for problem in (GraspProblem.paper(), GraspProblem(min_separation_mm=6.0, slide_tolerance_mm=0.0)):
-        new = jg.exhaustive(b, problem)
-        old = jg.exhaustive(b, problem.objective, min_separation_mm=problem.min_separation_mm,
-                            normal_tolerance_deg=problem.normal_tolerance_deg,
-                            slide_tolerance_mm=problem.slide_tolerance_mm)
-        for f in same:
-            np.testing.assert_array_equal(getattr(new, f), getattr(old, f), err_msg=f)
+    for problem in (GraspProblem.paper(), GraspProblem.paper().replace(min_separation_mm=6.0)):  # one program
+        _same_proofs(b, problem)
     grasp, cert = certified.exact_frame(b, GraspProblem.paper())
     grasp_cfg, cert_cfg = certified.exact_frame(b, jg.GAConfig.paper())
     assert grasp.indices.tolist() == grasp_cfg.indices.tolist() and cert.optimum == cert_cfg.optimum
@@ -112,6 +114,11 @@ def test_the_proofs_take_the_problem_and_give_the_old_answer():
         jg.exhaustive(b, GraspProblem(friction=0.5))
     with pytest.raises(TypeError, match="exact_frame: expected a GraspProblem"):
         certified.exact_frame(b, "paper")
+
+
+@pytest.mark.slow  # robust proofs compile for ~5 s each
+def test_robust_proofs_take_the_problem_and_give_the_old_answer():
+    _same_proofs(rectangle(), GraspProblem(min_separation_mm=6.0, slide_tolerance_mm=0.0))
 
 
 def test_the_frictional_solvers_take_the_problem():

@@ -76,6 +76,7 @@ def _perturbed(b: jg.Boundary, idx, rng, angle, slide):
     return np.array(out_p), np.array(out_a)
 
 
+@pytest.mark.slow  # 40 perturbations of 60 grasps a shape, the robust programs compiled: ~4 s
 @pytest.mark.parametrize("make", [ellipse, polygon])
 def test_a_robust_grasp_survives_every_perturbation_drawn(make):
     b = make()

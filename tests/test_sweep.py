@@ -194,6 +194,7 @@ def test_rows_do_not_depend_on_chunking(reference, tmp_path):
     assert _by_key(_rows(tmp_path / "out")) == reference[1]
 
 
+@pytest.mark.slow  # the module's reference sweep (~7 s, compiling) is run for the first of these
 def test_rerun_refused_then_overwrite(reference, tmp_path, capsys):
     path = _write(tmp_path, TINY)
     out = tmp_path / "out"
@@ -470,6 +471,7 @@ def test_resume_of_a_mixed_sweep(mixed, tmp_path):
     assert [c["solver"] for c in new] == ["ga", "exact"] and sum(c["rows"] for c in new) == 16
 
 
+@pytest.mark.slow  # the module's reference sweep (~7 s, compiling) is run for the first of these
 def test_resume_of_a_sweep_written_before_the_solver_key(reference, tmp_path):
     import shutil
 
