@@ -6,10 +6,11 @@ Ferrari-Canny L1 quality eps_1, graspable points, no separation, the exact closu
 
 * k = 2, 3, mu > 0: ``jg.friction_optimum`` (branch and bound over every pair or triple);
 * k = 4, mu = 0: ``jg.exhaustive`` with ``objective="epsilon"`` (every quadruple);
-* k = 4, mu > 0: no solver plans it yet. The row is a **lower bound**: the frictionless
-  optimum's grasp with its eps_1 under friction (``jg.ferrari_canny_l1``: friction only adds
-  wrenches, so a grasp in form closure stays in closure and its eps_1 does not shrink);
-  a frame without a frictionless grasp counts as without one (a lower bound on the share);
+* k = 4, mu > 0: no solver plans it yet. The row is a **lower bound**: the better of the
+  frictionless optimum's grasp with its eps_1 under friction (``jg.ferrari_canny_l1``:
+  friction only adds wrenches, so a grasp in form closure stays in closure and its eps_1
+  does not shrink) and the three-finger optimum at the same mu (a fourth contact only adds
+  wrenches too: it may push with zero force); the frame's grasp survives when either does;
 * k = 2, 3, mu = 0: no planar grasp exists (form closure needs four frictionless contacts).
 
 Beside feasibility, whether each frame's best grasp survives the camera's error: its
@@ -98,10 +99,10 @@ def best_grasps(b: jg.Boundary) -> dict:
         for k in (2, 3):
             r = jg.friction_optimum(b, jg.GraspProblem(fingers=k, friction=mu))
             out[(k, mu)] = (bool(r.feasible), float(r.epsilon), True, survives(bool(r.feasible), r.indices, mu))
-        if frictionless.feasible:
-            out[(4, mu)] = (True, float(jg.ferrari_canny_l1(b, idx, mu)), False, survives(True, idx, mu))
-        else:
-            out[(4, mu)] = (False, 0.0, False, False)
+        three = out[(3, mu)]
+        four = ((True, float(jg.ferrari_canny_l1(b, idx, mu)), False, survives(True, idx, mu))
+                if frictionless.feasible else (False, 0.0, False, False))
+        out[(4, mu)] = (four[0] or three[0], max(four[1], three[1]), False, four[3] or three[3])
     return out
 
 
@@ -137,15 +138,15 @@ def figure(rows: list[dict], path: Path) -> Path | None:
             mus = [r["mu"] for r in rs]
             style = dict(color=color, marker="o")
             exact = [r["proven"] for r in rs]
-            label = f"k = {k}" + ("" if all(exact) else " (mu > 0: lower bound)")
-            axes[0, j].plot(mus, [100 * r["feasible_share"] for r in rs], label=label,
-                            linestyle="-" if all(exact) else "--", **style)
-            axes[1, j].plot(mus, [100 * r["survives_share"] for r in rs], label=label,
-                            linestyle="-" if all(exact) else "--", **style)
-            axes[2, j].plot(mus, [r["eps_median_all"] for r in rs], label=label,
-                            linestyle="-" if all(exact) else "--", **style)
+            label = f"k = {k}" + ("" if all(exact) else " (mu > 0, dashed: lower bound)")
+            for row, field, scale in ((0, "feasible_share", 100), (1, "survives_share", 100), (2, "eps_median_all", 1)):
+                ys = [scale * r[field] for r in rs]
+                axes[row, j].plot(mus, ys, label=label, linestyle="-" if all(exact) else "--", **style)
+                if not all(exact):  # the proven points (mu = 0) drawn filled on the dashed line
+                    axes[row, j].plot([m for m, e in zip(mus, exact) if e], [y for y, e in zip(ys, exact) if e],
+                                      linestyle="none", markersize=9, **style)
         frames = rs[0]["frames"] if rs else 0
-        axes[0, j].set_title(f"{source} ({frames} frames)")
+        axes[0, j].set_title(f"{source}: {frames} frames")
         axes[0, j].set_ylabel("frames with a feasible grasp (%)")
         axes[1, j].set_ylabel(f"best grasp survives {ANGLE_DEG:g} deg / {SLIDE_MM:g} mm (%)")
         axes[2, j].set_ylabel("median best eps_1 (0: none)")
@@ -180,7 +181,7 @@ def main(argv=None):
     sets = {"synthetic": synthetic_boundaries(args.quick)}
     real, counts = real_boundaries(3 if args.quick else args.real)
     if real:
-        sets["real (100x100 frames)"] = real
+        sets["real, 100x100"] = real
     rows, seconds, per_frame_out = [], {}, {}
     for source, items in sets.items():
         t0 = time.perf_counter()

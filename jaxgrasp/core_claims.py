@@ -40,7 +40,8 @@ def claim_cores(count: int, folder: Path | None = None) -> list[int]:
 
     Returns:
       The cores claimed, or [] where nothing was pinned: ``count`` covers every core the
-      process may use, other processes hold too many, or the platform has no affinity.
+      process may use, other processes hold too many, the platform has no affinity, or
+      there is no folder for the locks of this user's alone (``user_temp``).
       A process claims once, on its first call (a reused worker keeps what it got, a
       claim or none: the threads JAX has started since would not follow a later pin).
     """

@@ -186,8 +186,8 @@ def test_what_the_review_found_is_mended(tmp_path):
     assert load_config(str(f)).ga.problem == GraspProblem(objective="epsilon", normal_tolerance_deg=0,
                                                             slide_tolerance_mm=0, min_separation_mm=4)
     assert jg.GAConfig.from_toml(f) == load_config(str(f)).ga  # the same file, the same config
-    # GAConfig refuses what the problem refuses, with the problem's words
-    with pytest.raises(ValueError, match="min_separation_mm must be a finite number, got '2'"):
+    # GAConfig refuses what the problem refuses (and, for JSON, NumPy scalars)
+    with pytest.raises(ValueError, match="min_separation_mm must be a Python int or float, got '2'"):
         jg.GAConfig(min_separation_mm="2")
     with pytest.raises(ValueError, match=r"slide_tolerance_mm must be in \[0, 1.0\]"):
         jg.GAConfig(slide_tolerance_mm=2.0)
@@ -203,3 +203,28 @@ def test_what_the_review_found_is_mended(tmp_path):
     assert feasibility_key({**jg.GAConfig().__dict__, "fingers": 2, "friction": 0.5, "objective": "epsilon",
                             "normal_tolerance_deg": 0, "slide_tolerance_mm": 0}) == GraspProblem(
         fingers=2, friction=0.5, min_separation_mm=0).feasibility_key()
+
+
+def test_from_toml_and_load_config_read_the_same_tables(tmp_path):
+    from jaxgrasp.configs import load_config
+
+    f = tmp_path / "c.toml"
+    f.write_text('mutation_rate = 0.2\n[problem]\nmin_separation_mm = 4.0\n')  # top-level GA keys beside a table
+    for read in (jg.GAConfig.from_toml, lambda p: load_config(str(p))):
+        with pytest.raises(ValueError, match=r"unknown table\(s\) or key\(s\) \['mutation_rate'\] beside"):
+            read(f)
+    f.write_text('[trak]\nwarm_stall_generations = 5\n')  # a misspelt table: GA keys at the top level
+    for read in (jg.GAConfig.from_toml, lambda p: load_config(str(p))):
+        with pytest.raises(ValueError, match=r"unknown GA key\(s\) \['trak'\]"):
+            read(f)
+    f.write_text('[track]\nwarm_stall_generations = 5\n')  # a [track] table alone: the default GA
+    assert jg.GAConfig.from_toml(f) == load_config(str(f)).ga == jg.GAConfig()
+    f.write_text('[problem]\nfingers = 2\n')  # checked merged: the message is about the four-finger GA
+    with pytest.raises(ValueError, match="2 frictionless fingers never hold"):
+        load_config(str(f))
+    with pytest.raises(ValueError, match="travel_weight must be a finite number"):
+        jg.GAConfig(travel_weight=True)
+    with pytest.raises(ValueError, match="min_separation_mm must be a Python int or float, got np.float32"):
+        jg.GAConfig(min_separation_mm=np.float32(2.0))
+    with pytest.raises(TypeError, match="mu given beside a GraspProblem"):  # mu= by name, no key: still mu
+        jg.friction_ga(rectangle(), GraspProblem(fingers=2, friction=0.5), mu=0.5)

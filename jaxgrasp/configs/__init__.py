@@ -19,10 +19,7 @@ from importlib import resources
 from pathlib import Path
 from typing import NamedTuple
 
-from ..ga.config import GAConfig, read_toml
-
-#: The tables a config file may have.
-TABLES = ("ga", "problem", "track")
+from ..ga.config import CONFIG_TABLES, GAConfig, config_tables, read_toml
 
 
 class LoadedConfig(NamedTuple):
@@ -81,7 +78,7 @@ def ga_keys(spec: str | None = None) -> frozenset:
     if spec is None or spec == "default":
         return frozenset()
     data = read_toml(_config_file(spec)[0])
-    if not set(TABLES) & set(data):
+    if not set(CONFIG_TABLES) & set(data):
         return frozenset(data)
     return frozenset(data.get("ga", {})) | frozenset(data.get("problem", {}))
 
@@ -108,12 +105,6 @@ def load_config(spec: str | None = None) -> LoadedConfig:
     file, source = _config_file(spec)
     data = read_toml(file)
     where = f"config {file}"
-    if set(TABLES) & set(data):
-        other = sorted(set(data) - set(TABLES))
-        if other:
-            raise ValueError(f"{where}: unknown table(s) or key(s) {other} beside [ga], [problem] and [track]")
-        ga, problem, track = data.get("ga", {}), data.get("problem"), data.get("track", {})
-    else:
-        ga, problem, track = data, None, {}
+    ga, problem, track = config_tables(data, str(file))
     config = GAConfig.from_dict(ga, source=where).with_problem_table(problem, ga, where)
     return LoadedConfig(config, TrackConfig.from_dict(track, source=where), source)

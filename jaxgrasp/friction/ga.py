@@ -364,7 +364,8 @@ def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConf
       ValueError: k not in {2, 3}, mu not finite or <= 0, a bad separation or key, or
         fewer than k graspable points.
     """
-    if isinstance(k, GraspProblem) and mu is not None and (key is None or isinstance(key, FrictionGAConfig)):
+    real = isinstance(mu, (int, float, np.integer, np.floating)) and not isinstance(mu, bool)
+    if isinstance(k, GraspProblem) and mu is not None and not real and (key is None or isinstance(key, FrictionGAConfig)):
         mu, key, config = None, mu, config if key is None else key  # (boundary, problem, key[, config]): one place on
     k, mu, sep = problem_arguments("friction_ga", boundary, k, mu, min_separation_mm)
     if not isinstance(config, FrictionGAConfig):

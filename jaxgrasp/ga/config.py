@@ -40,6 +40,28 @@ STOP_REASONS = {STOP_RUNNING: "running", STOP_STALL: "stall", STOP_MAX_GENERATIO
                 STOP_PROVEN: "proven"}
 
 
+#: The tables a config file may have.
+CONFIG_TABLES = ("ga", "problem", "track")
+
+
+def config_tables(data: dict, source: str) -> tuple[dict, dict | None, dict]:
+    """A config file's tables: (``[ga]``, ``[problem]`` or None, ``[track]``); a file of
+    no tables holds GA keys at the top level.
+
+    >>> config_tables({"mutation_rate": 0.2}, "f.toml")
+    ({'mutation_rate': 0.2}, None, {})
+
+    Raises:
+      ValueError: a table other than CONFIG_TABLES, or top-level keys beside the tables.
+    """
+    if not set(CONFIG_TABLES) & set(data):
+        return data, None, {}
+    other = sorted(set(data) - set(CONFIG_TABLES))
+    if other:
+        raise ValueError(f"config {source}: unknown table(s) or key(s) {other} beside [ga], [problem] and [track]")
+    return data.get("ga", {}), data.get("problem"), data.get("track", {})
+
+
 @dataclasses.dataclass(frozen=True)
 class GAConfig:
     """GA parameters. The defaults are the measured best variant (docs/performance.md, "GA"): the
@@ -118,12 +140,12 @@ class GAConfig:
         if not isinstance(self.gain_tol, (int, float)) or self.gain_tol < 0:
             raise ValueError(f"gain_tol must be >= 0, got {self.gain_tol!r}")
         v = self.travel_weight
-        if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
             raise ValueError(f"travel_weight must be a finite number >= 0, got {v!r}")
         for name in ("min_separation_mm", "normal_tolerance_deg", "slide_tolerance_mm"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ValueError(f"{name} must be a finite number, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)):  # (a config is written as JSON: no NumPy scalars)
+                raise ValueError(f"{name} must be a Python int or float, got {v!r}")
         for name, allowed in (("elitism", ELITISMS), ("encoding", ENCODINGS), ("selection", SELECTIONS),
                               ("polish", POLISHES), ("gene_sampling", GENE_SAMPLINGS), ("objective", OBJECTIVES)):
             if getattr(self, name) not in allowed:
@@ -142,19 +164,16 @@ class GAConfig:
 
     @classmethod
     def from_toml(cls, path) -> "GAConfig":
-        """Read a config from a TOML file: keys under ``[ga]`` (and a ``[problem]`` table
-        over them: ``with_problem_table``), or at the top level. Other tables are left to
-        their readers (``load_config`` reads ``[track]``).
+        """Read a config from a TOML file (``config_tables``: keys under ``[ga]`` with a
+        ``[problem]`` table over them, or GA keys at the top level); ``load_config`` also
+        reads its ``[track]`` table.
 
         Raises:
           ValueError: a missing or unreadable file, invalid TOML, unknown keys or values
             out of range (the message names the file).
         """
-        data = read_toml(path)
-        if "ga" not in data and "problem" not in data:
-            return cls.from_dict(data, source=str(path))
-        ga = data.get("ga", {})
-        return cls.from_dict(ga, source=str(path)).with_problem_table(data.get("problem"), ga, str(path))
+        ga, problem, _ = config_tables(read_toml(path), str(path))
+        return cls.from_dict(ga, source=str(path)).with_problem_table(problem, ga, str(path))
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "config") -> "GAConfig":
@@ -184,10 +203,13 @@ class GAConfig:
         both = sorted(set(table) & set(ga_table))
         if both:
             raise ValueError(f"{source}: {both} in both [ga] and [problem]: give each once (in [problem])")
-        dataclass_from_table(GraspProblem, table, source, "problem")  # the keys and values checked
-        try:
+        names = {f.name for f in dataclasses.fields(GraspProblem)}
+        unknown = sorted(set(table) - names)
+        if unknown:
+            raise ValueError(f"{source}: unknown problem key(s) {unknown}; known keys: {sorted(names)}")
+        try:  # (the values are checked on the merged problem)
             problem = self.problem.replace(**table)
-        except ValueError as err:  # (the table with [ga]'s problem fields)
+        except (TypeError, ValueError) as err:  # (the table with [ga]'s problem fields)
             raise ValueError(f"{source}: {err}") from None
         if problem.fingers != FRICTIONLESS_FINGERS or not problem.frictionless:
             raise ValueError(f"{source}: [problem] asks for {problem.fingers} fingers with friction "
