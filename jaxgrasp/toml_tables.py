@@ -9,7 +9,7 @@ import dataclasses
 import tomllib
 from pathlib import Path
 
-__all__ = ["dataclass_from_table", "read_toml"]
+__all__ = ["check_table_keys", "dataclass_from_table", "read_toml"]
 
 
 def read_toml(path) -> dict:
@@ -32,11 +32,17 @@ def read_toml(path) -> dict:
 def dataclass_from_table(cls, data: dict, source: str, table: str):
     """A frozen config dataclass from a TOML table: unknown keys and bad values raise a
     ValueError that starts with ``source`` and names the ``table`` ("GA", "[track]")."""
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ValueError(f"{source}: unknown {table} key(s) {unknown}; known keys: {sorted(names)}")
+    check_table_keys(cls, data, source, table)
     try:
         return cls(**data)
     except (TypeError, ValueError) as err:
         raise ValueError(f"{source}: {err}") from None
+
+
+def check_table_keys(cls, data: dict, source: str, table: str) -> None:
+    """Refuse keys of a TOML table that are not fields of the dataclass ``cls``: a
+    ValueError that starts with ``source``, names the ``table`` and lists the known keys."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f"{source}: unknown {table} key(s) {unknown}; known keys: {sorted(names)}")

@@ -20,7 +20,7 @@ import numpy as np
 # (the objectives and slide tolerances the command line offers: defined where it reads them without NumPy)
 from ..choices import DEFAULT_SLIDE_TOLERANCE_PX, MAX_SLIDE_TOLERANCE_MM, OBJECTIVES
 from ..problem import DEFAULT_NORMAL_TOLERANCE_DEG, DEFAULT_SLIDE_TOLERANCE_MM, FRICTIONLESS_FINGERS, GraspProblem
-from ..toml_tables import dataclass_from_table, read_toml  # (importable from here, as before)
+from ..toml_tables import check_table_keys, dataclass_from_table, read_toml  # (read_toml importable here, as before)
 
 if TYPE_CHECKING:  # annotations only: importing this module must not start JAX
     import jax
@@ -144,7 +144,8 @@ class GAConfig:
             raise ValueError(f"travel_weight must be a finite number >= 0, got {v!r}")
         for name in ("min_separation_mm", "normal_tolerance_deg", "slide_tolerance_mm"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)):  # (a config is written as JSON: no NumPy scalars)
+            # (a config is written as JSON: no NumPy scalars)
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ValueError(f"{name} must be a Python int or float, got {v!r}")
         for name, allowed in (("elitism", ELITISMS), ("encoding", ENCODINGS), ("selection", SELECTIONS),
                               ("polish", POLISHES), ("gene_sampling", GENE_SAMPLINGS), ("objective", OBJECTIVES)):
@@ -203,10 +204,7 @@ class GAConfig:
         both = sorted(set(table) & set(ga_table))
         if both:
             raise ValueError(f"{source}: {both} in both [ga] and [problem]: give each once (in [problem])")
-        names = {f.name for f in dataclasses.fields(GraspProblem)}
-        unknown = sorted(set(table) - names)
-        if unknown:
-            raise ValueError(f"{source}: unknown problem key(s) {unknown}; known keys: {sorted(names)}")
+        check_table_keys(GraspProblem, table, source, "problem")
         try:  # (the values are checked on the merged problem)
             problem = self.problem.replace(**table)
         except (TypeError, ValueError) as err:  # (the table with [ga]'s problem fields)
