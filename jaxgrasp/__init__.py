@@ -37,6 +37,7 @@ _EXPORTS = {
                      "force_closure_of_wrenches", "ferrari_canny_l1_of_wrenches", "ferrari_canny_linf_of_wrenches",
                      "gws_volume_of_wrenches", "friction_optimum", "FrictionOptimum", "friction_ga",
                      "FrictionGAConfig", "FrictionGAResult"], "friction"),
+    **dict.fromkeys(["track_friction", "plan_frame", "FrictionGrasp", "FrictionTrack"], "friction.track"),
     **dict.fromkeys(["ObjectiveTerms", "paper_objective", "paper_terms", "terms_of_contacts", "fitness",
                      "penalized"], "objective"),
     **dict.fromkeys(["GraspProblem"], "problem"),

@@ -1,4 +1,4 @@
-"""Annotated frames and videos: a frame's boundary, contacts and inward normals drawn on it.
+"""Annotated frames and videos: a frame's boundary, contacts, inward normals and friction cones drawn on it.
 
 :func:`annotate_frame` draws one record (``jaxgrasp.results``) on its grey frame;
 :class:`AnnotatedWriter` writes a run's ``annotated/NNNNN.png`` and ``annotated.mp4``
@@ -40,7 +40,8 @@ from .atomic import partial_path, remove_partials, write_bytes
 from .results import ResultsWarning, failure_kind
 
 __all__ = [
-    "ARROW_FRACTION", "BAND_BGR", "BORDER_BGR", "BOUNDARY_BGR", "CONTACT_BGR", "FAILED_BGR", "LABEL_BGR", "NORMAL_BGR",
+    "ARROW_FRACTION", "BAND_BGR", "BORDER_BGR", "BOUNDARY_BGR", "CONE_BGR", "CONTACT_BGR", "FAILED_BGR", "LABEL_BGR",
+    "NORMAL_BGR",
     "TEXT_BGR", "AnnotatedWriter", "annotate_frame", "annotated_shape", "annotation_scale", "band_height",
     "frame_name", "open_video_writer", "partial_video_path", "remove_frame_pngs", "VIDEO_NAMES", "video_frame_count",
     "whole_png", "write_video",
@@ -50,6 +51,8 @@ __all__ = [
 BOUNDARY_BGR = (60, 200, 60)
 CONTACT_BGR = (40, 40, 230)
 NORMAL_BGR = (230, 150, 30)
+#: The friction cone's edges (a frictional record: ``friction`` > 0).
+CONE_BGR = (200, 90, 230)
 TEXT_BGR = (20, 220, 255)
 FAILED_BGR = (40, 40, 230)
 BORDER_BGR = (0, 165, 255)
@@ -185,7 +188,9 @@ def _caption_text(record: Mapping[str, Any] | None, label: str | None, ok: bool)
     head = label if label is not None else f"frame {record.get('frame')}"
     if not ok:
         return f"{head}  FAILED: {failure_kind(str(record.get('reason', '')))}", FAILED_BGR
-    fc = "FC" if record.get("form_closure") else "no FC"
+    mu = record.get("friction") or 0
+    fc = ("FC" if record.get("form_closure") else "no FC") if not mu else \
+        f"{'force closure' if record.get('form_closure') else 'no closure'} mu={mu:g}"
     obj = record.get("objective")
     obj_s = "-" if obj is None else (f"{obj:.4g}" if abs(obj) < 1e15 else f"{obj:.1e}")
     text = f"{head}  f={obj_s}  eps={record.get('epsilon') or 0:.3f}  {fc}"
@@ -243,9 +248,10 @@ def _arrow_length(contour_px, contacts_px) -> float:
 def annotate_frame(gray, record: Mapping[str, Any] | None = None, *, contour_px=None,
                    scale: int | None = None, mm_per_px=1.0, arrow_px: float | None = None,
                    label: str | None = None) -> np.ndarray:
-    """Draw a frame's grasp: the grey frame in colour, the boundary, the four contacts as
-    filled circles and their inward normals as arrows, and under the frame a band with a
-    one-line caption and a legend (module docstring).
+    """Draw a frame's grasp: the grey frame in colour, the boundary, the contacts as filled
+    circles and their inward normals as arrows (with friction, each contact's friction cone
+    as two thin lines at atan(mu) either side of its normal), and under the frame a band
+    with a one-line caption and a legend (module docstring).
 
     Args:
       gray: the (H, W) grey frame (or a BGR image).
@@ -291,6 +297,16 @@ def annotate_frame(gray, record: Mapping[str, Any] | None = None, *, contour_px=
             d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
             start = (px + 0.5) * scale - 0.5
             tip = min(0.5, max(0.25, 3.0 * thick / length))  # a short arrow keeps a visible head
+            mu = float(record.get("friction") or 0.0)
+            if mu > 0:  # the cone's edges, turned in the mm frame (a scale that differs in x and y skews them)
+                half = np.arctan(mu)
+                for p0, ni in zip(start, n):
+                    for a in (-half, half):
+                        c, si = np.cos(a), np.sin(a)
+                        e = np.array([(c * ni[0] - si * ni[1]) / s[0], -(si * ni[0] + c * ni[1]) / s[1]])
+                        p1 = p0 + e / max(np.linalg.norm(e), 1e-12) * length * 0.8
+                        cv2.line(img, tuple(np.rint(p0 * _ONE).astype(int)), tuple(np.rint(p1 * _ONE).astype(int)),
+                                 CONE_BGR, max(1, thick // 2), cv2.LINE_AA, _SHIFT)
             for p0, di in zip(start, d):
                 p1 = p0 + di * length
                 cv2.arrowedLine(img, tuple(np.rint(p0 * _ONE).astype(int)), tuple(np.rint(p1 * _ONE).astype(int)),

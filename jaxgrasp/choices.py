@@ -8,7 +8,7 @@ tolerances), ``certified`` (solvers), ``vision.subpixel`` (boundary models).
 from __future__ import annotations
 
 __all__ = ["AUTO_MAX_POINTS", "BOUNDARY_MODELS", "BUCKET_MULTIPLE", "DEFAULT_SLIDE_TOLERANCE_PX", "DEFAULT_WINDOW",
-           "MAX_BUCKET", "MAX_SLIDE_TOLERANCE_MM", "OBJECTIVES", "SOLVERS"]
+           "FRICTION_AUTO_MAX_POINTS", "MAX_BUCKET", "MAX_SLIDE_TOLERANCE_MM", "OBJECTIVES", "SOLVERS"]
 
 #: Boundaries are padded to a multiple of this many points (a bucket: one compiled program each).
 BUCKET_MULTIPLE = 64
@@ -31,6 +31,11 @@ SOLVERS = ("ga", "exact", "auto")
 #: ``auto`` proves frames whose bucket holds at most this many points (a proof's time grows
 #: about as N^4 / tile^4 boxes: docs/performance.md, "Exhaustive"), and runs the GA beyond.
 AUTO_MAX_POINTS = 320
+#: ``auto`` with friction, by the number of fingers: a two-finger proof takes 1-2 ms up to
+#: 1000 points, every bucket is proved; a three-finger proof grows as the triples (16 ms at
+#: 256 points, 240 ms at 510), the four-finger limit holds (docs/performance.md,
+#: "Frictional tracking on recorded sequences").
+FRICTION_AUTO_MAX_POINTS = {2: MAX_BUCKET, 3: AUTO_MAX_POINTS}
 #: How ``vision`` turns a traced contour into a Boundary: ``subpixel`` (the threshold
 #: crossing of the grey image, a smooth curve and its normals: the default) or ``pixels``
 #: (the contour's pixel centres with window-k normals: the paper's pipeline).

@@ -144,6 +144,17 @@ def _check_track(args) -> None:
         raise CLIError(f"--bucket must be a multiple of {BUCKET_MULTIPLE} up to {MAX_BUCKET}, got {args.bucket}")
     if args.min_points < 4:
         raise CLIError(f"--min-points must be >= 4, got {args.min_points}")
+    if (args.fingers, args.friction) != (4, 0.0):
+        asked = [flag for flag, given in (("--objective paper", args.objective == "paper"),
+                                          ("--normal-tolerance", args.normal_tolerance_deg is not None),
+                                          ("--slide-tolerance", args.slide_tolerance_px is not None),
+                                          ("--slide-tolerance-mm", args.slide_tolerance_mm is not None),
+                                          ("--refine", args.refine)) if given]
+        if asked:
+            raise CLIError(f"{', '.join(asked)}: not with --fingers {args.fingers} --friction {args.friction:g} "
+                           "(the frictional solvers maximise epsilon and test force closure exactly; a record's "
+                           "robust_margin says whether a grasp survives the camera's error; --refine moves four "
+                           "frictionless contacts)")
 
 
 def _track(args) -> int:
@@ -160,6 +171,7 @@ def _track(args) -> int:
         segment.update(method="fixed", threshold=args.threshold)
     recordings = resolve_inputs(args.inputs)
     ga = _grasp_options(loaded, args)
+    problem = _problem(ga, args)
     opts = TrackOptions(
         config=ga, tracking=loaded.track, config_source=loaded.source, config_sha256=file_digest(args.config),
         warm=not args.cold,
@@ -167,7 +179,7 @@ def _track(args) -> int:
         segment=segment, chunk=args.chunk, seed=args.seed, bucket=args.bucket, annotate=not args.no_annotated,
         pngs=not args.no_pngs, scale=args.annotate_scale, resume=args.resume, overwrite=args.overwrite, fps=args.fps,
         progress=True if args.progress else None, quiet=args.quiet, boundary_model=args.boundary,
-        refine=RefineConfig() if args.refine else None, solver=args.solver)
+        refine=RefineConfig() if args.refine else None, solver=args.solver, problem=problem)
     if args.ray is None:
         summary = run_tracking(recordings, Path(args.out), opts)
     else:
@@ -206,6 +218,23 @@ def _grasp_options(loaded: LoadedConfig, args) -> GAConfig:
         return config if slide_px is None else config.slide_at_scale(args.mm_per_px, slide_px)
     except ValueError as err:
         raise CLIError(str(err)) from None
+
+
+def _problem(config: GAConfig, args):
+    """``--fingers`` and ``--friction``: None for the config's four frictionless fingers,
+    else the frictional problem (the config's separation kept), refused where no solver
+    of ``track`` plans it."""
+    if (args.fingers, args.friction) == (4, 0.0):
+        return None
+    from .problem import GraspProblem
+
+    try:
+        problem = GraspProblem(fingers=args.fingers, friction=args.friction,
+                               min_separation_mm=config.min_separation_mm)
+        problem.require("jaxgrasp track", (2, 3), frictional=True)
+    except ValueError as err:
+        raise CLIError(f"--fingers {args.fingers} --friction {args.friction:g}: {err}") from None
+    return problem
 
 
 def _default_slide(config: GAConfig, mm_per_px) -> GAConfig:
@@ -323,7 +352,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     t = sub.add_parser("track", help="track grasps through videos, image folders or globs",
-                       description="Segment every frame, find four contacts in form closure with the GA "
+                       description="Segment every frame, find four contacts in form closure (or two or three "
+                                   "with friction: --fingers, --friction) with the GA "
                                    "(warm-started from the previous frame), and write grasps.jsonl, grasps.csv, "
                                    "annotated/NNNNN.png, annotated.mp4 and summary.json.")
     t.add_argument("inputs", nargs="+", metavar="INPUT",
@@ -383,6 +413,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--solver", choices=SOLVERS, default="ga",
                    help="ga (default); exact: every frame's proven optimum (warm-started proofs); auto: exact where "
                         f"a frame's bucket holds at most {AUTO_MAX_POINTS} points, the GA beyond")
+    t.add_argument("--fingers", type=int, choices=(2, 3, 4), default=4, metavar="K",
+                   help="fingertips of a grasp: 2 or 3 with --friction (planned by the frictional GA or, with "
+                        "--solver exact, proven), or 4 (default: the paper's frictionless problem)")
+    t.add_argument("--friction", type=_nonnegative_float, default=0.0, metavar="MU",
+                   help="Coulomb friction coefficient of every contact (default 0: frictionless, four fingers); "
+                        "a frictional grasp is in force closure and maximises epsilon")
     t.add_argument("--refine", action="store_true",
                    help="refine every grasp by moving its contacts continuously along the boundary (optax)")
     t.add_argument("--no-annotated", action="store_true", help="write no annotated frames or video")

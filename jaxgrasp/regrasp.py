@@ -346,14 +346,15 @@ def _track_jit(frames, lengths, keys, carry, numbers, cold_params, warm_params, 
     return TrackResult(res, per_finger, total, mapped, valid, carry, retried)
 
 
-def initial_carry(frames: Boundary) -> TrackCarry:
-    """The carry before any frame: no previous grasp (frames has leading axes (S, T))."""
+def initial_carry(frames: Boundary, fingers: int = 4) -> TrackCarry:
+    """The carry before any frame: no previous grasp of ``fingers`` contacts (frames has
+    leading axes (S, T))."""
     n_seq = frames.points.shape[0]
     b0 = jax.tree_util.tree_map(lambda x: x[:, 0], frames)
     return TrackCarry(
         b0,
-        jnp.zeros((n_seq, 4), jnp.int32),
-        jnp.zeros((n_seq, 4, 2), frames.points.dtype),
+        jnp.zeros((n_seq, fingers), jnp.int32),
+        jnp.zeros((n_seq, fingers, 2), frames.points.dtype),
         jnp.zeros((n_seq,), bool),
     )
 

@@ -12,17 +12,20 @@ docs/design.md (:data:`RECORD_KEYS`)::
                            for: no object, a boundary too small, an unreadable frame ...)
     reason                 "" when ok, else why (``kind: detail``): for "infeasible"
                            :func:`infeasible_reason`, for "failed" the vision's reason
-    contacts_px            [[x, y] x 4] pixel (column, row) of the four contacts, or null
-    contacts_mm            [[x, y] x 4] mm, x right, y up (vision.pixels_to_mm), or null
-    normals                [[ax, ay] x 4] inward unit normals (mm frame), or null
+    contacts_px            [[x, y] x k] pixel (column, row) of the k contacts (four, or
+                           the problem's ``fingers``), or null
+    contacts_mm            [[x, y] x k] mm, x right, y up (vision.pixels_to_mm), or null
+    normals                [[ax, ay] x k] inward unit normals (mm frame), or null
     objective              the configured objective (eq. 2's f in mm, or epsilon with
                            ``--objective epsilon``): the value when feasible, else
                            value + violations * -1e20; null when failed
     feasible               bool, the grasp meets every constraint of the config (form
                            closure, the robust margin, the separation): violations == 0
     epsilon                Ferrari-Canny quality (0 when not in form closure)
-    form_closure           bool, the exact test
-    accessibility_closure  bool, the paper's translational test
+    form_closure           bool, the exact test (force closure under the friction with
+                           ``--friction``)
+    accessibility_closure  bool, the paper's translational test; null for frictional
+                           grasps (the test is for frictionless contacts)
     generations            GA iterations run for this frame
     seconds                the frame's time: segmentation + its share of the GA (see pipeline)
 
@@ -36,7 +39,8 @@ frame left without a feasible grasp and solved again cold: ``TrackConfig.cold_re
 ``travel_mm`` (the fingers' total travel from the previous grasp, matched),
 ``touches_border``,
 ``image_shape`` ([H, W]), ``seconds_vision``, ``seconds_ga``, ``source`` (the file of
-the frame, for image folders) and ``notes``.
+the frame, for image folders), ``notes``, and the problem's ``fingers`` (k) and
+``friction`` (mu; 0 for the paper's contacts).
 
 Counts: ``ok + infeasible + failed == frames`` in every summary
 (:class:`SummaryAccumulator`); the grasp statistics (objective, epsilon, form closure,
@@ -106,10 +110,11 @@ RECORD_KEYS = (
 EXTRA_KEYS = (
     "indices", "points", "value", "violations", "robust_margin", "refined", "stop_reason", "warm", "retried",
     "travel_mm", "touches_border", "image_shape", "seconds_vision", "seconds_ga", "source", "notes",
-    "solver", "n_feasible", "n_quadruples", "incumbent",
+    "solver", "n_feasible", "n_quadruples", "incumbent", "fingers", "friction",
 )
 #: The columns of ``grasps.csv``: contacts flattened (x1, y1 .. x4, y4 in pixels,
-#: x1_mm .. y4_mm, nx1 .. ny4), the rest as in the record.
+#: x1_mm .. y4_mm, nx1 .. ny4; a grasp of k < 4 fingers leaves the columns past k empty),
+#: the rest as in the record.
 CSV_COLUMNS = (
     ("frame", "status", "reason")
     + tuple(f"{a}{i}" for i in range(1, 5) for a in ("x", "y"))
@@ -117,7 +122,8 @@ CSV_COLUMNS = (
     + tuple(f"{a}{i}" for i in range(1, 5) for a in ("nx", "ny"))
     + ("objective", "feasible", "epsilon", "form_closure", "accessibility_closure", "generations",
        "seconds", "points", "value", "violations", "robust_margin", "refined", "stop_reason", "warm", "retried", "travel_mm",
-       "touches_border", "seconds_vision", "seconds_ga", "source", "solver", "n_feasible", "n_quadruples", "incumbent")
+       "touches_border", "seconds_vision", "seconds_ga", "source", "solver", "n_feasible", "n_quadruples", "incumbent",
+       "fingers", "friction")
 )
 
 
@@ -187,7 +193,7 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
                  travel_mm: float | None = None, warm: bool | None = None, retried: bool = False,
                  source: str | None = None, notes: Iterable[str] = (), solver: str = "ga",
                  certificate=None, graspable: int | None = None, closure: str = "robust form closure",
-                 objective: str = "paper") -> dict:
+                 objective: str = "paper", friction: float = 0.0) -> dict:
     """The record of a frame whose grasp was searched for: ``status`` "ok" when the grasp
     is feasible (no violated constraint), else "infeasible" with the reason
     (:func:`infeasible_reason`); an infeasible grasp's contacts and terms are kept.
@@ -195,10 +201,12 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
     Args:
       frame: the frame number in its recording.
       grasp: one frame's solve result (``ga.SolveResult`` with unbatched numpy or jax
-        fields: ``indices`` (4,), ``points`` (4, 2) mm, ``normals`` (4, 2), ``objective``,
-        ``value``, ``violations``, ``epsilon``, ``form_closure``,
-        ``accessibility_closure``, ``generations``, ``stop_reason``, and optionally
-        ``robust_margin`` (default epsilon) and ``refined`` (default False)).
+        fields, or a frictional ``friction.track.FrictionGrasp``: ``indices`` (k,),
+        ``points`` (k, 2) mm, ``normals`` (k, 2), ``objective``, ``value``,
+        ``violations``, ``epsilon``, ``form_closure``, ``accessibility_closure`` (None:
+        not tested), ``generations``, ``stop_reason``, and optionally ``robust_margin``
+        (default epsilon) and ``refined`` (default False)). Indices below 0 (a proof
+        that found nothing feasible) leave the contacts null.
       image_shape: (H, W) of the frame (H maps mm back to pixel rows).
       mm_per_px: the scale s used for the boundary (scalar or (sx, sy)).
       seconds: the frame's total time.
@@ -221,6 +229,7 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
         grasp's ``value`` (and a feasible grasp's ``objective``) are its epsilon, written
         from the one number to epsilon's decimals (:data:`EPSILON_DECIMALS`): the device
         computes them apart and may differ in the last bit.
+      friction: the problem's mu (0: the paper's frictionless contacts).
 
     Returns:
       A dict with :data:`RECORD_KEYS` then :data:`EXTRA_KEYS`.
@@ -238,8 +247,11 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
     >>> r["status"], r["reason"], r["contacts_px"][0]
     ('infeasible', 'no grasp in robust form closure: none found on this boundary', [1.0, 1.0])
     """
+    indices = [int(i) for i in np.asarray(grasp.indices)]
+    contacts = min(indices) >= 0
     pts = np.asarray(grasp.points, np.float64)
-    px = mm_to_pixels(pts, int(image_shape[0]), mm_per_px)
+    px = mm_to_pixels(pts, int(image_shape[0]), mm_per_px) if contacts else None
+    access = getattr(grasp, "accessibility_closure", None)
     feasible = bool(getattr(grasp, "feasible", int(grasp.violations) == 0))
     value_decimals, value, total = None, grasp.value, grasp.objective  # the paper's value: every digit
     if objective == "epsilon":  # one number: two device computations of it may differ in the last bit
@@ -249,21 +261,21 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
         "frame": int(frame),
         "status": "ok" if feasible else "infeasible",
         "reason": "",
-        "contacts_px": _pairs(px, 3),
-        "contacts_mm": _pairs(pts, 4),
-        "normals": _pairs(grasp.normals, 5),
+        "contacts_px": _pairs(px, 3) if contacts else None,
+        "contacts_mm": _pairs(pts, 4) if contacts else None,
+        "normals": _pairs(grasp.normals, 5) if contacts else None,
         "objective": _f(total, value_decimals),
         "feasible": feasible,
         "epsilon": _f(grasp.epsilon, EPSILON_DECIMALS),
         "form_closure": bool(grasp.form_closure),
-        "accessibility_closure": bool(grasp.accessibility_closure),
+        "accessibility_closure": None if access is None else bool(access),
         "generations": int(grasp.generations),
         "seconds": _f(seconds, 6),
-        "indices": [int(i) for i in np.asarray(grasp.indices)],
+        "indices": indices if contacts else None,
         "points": None if points is None else int(points),
         "value": _f(value, value_decimals),
         "violations": int(grasp.violations),
-        "robust_margin": _f(getattr(grasp, "robust_margin", grasp.epsilon), 7),
+        "robust_margin": _f(getattr(grasp, "robust_margin", grasp.epsilon), 7) if contacts else None,
         "refined": bool(getattr(grasp, "refined", False)),
         "stop_reason": _stop_name(grasp.stop_reason),
         "warm": None if warm is None else bool(warm),
@@ -279,6 +291,8 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
         "n_feasible": None if certificate is None or certificate.n_feasible < 0 else int(certificate.n_feasible),
         "n_quadruples": None if certificate is None else int(certificate.n_quadruples),
         "incumbent": None if certificate is None or not np.isfinite(certificate.incumbent) else _f(certificate.incumbent),
+        "fingers": len(indices),
+        "friction": float(friction),
     }
     if not feasible:
         record["reason"] = infeasible_reason(record, graspable=graspable, closure=closure)
@@ -290,7 +304,8 @@ def infeasible_reason(record: Mapping[str, Any], *, graspable: int | None = None
     """Why a frame's grasp is infeasible, in the user's terms (``kind: detail``, the kind
     before the colon: summary.json's ``infeasible_kinds``), from what its record knows.
 
-    In order: fewer than four graspable points (no four distinct contacts exist); the
+    In order: fewer graspable points than the grasp's fingers (record ``fingers``, default
+    4: no k distinct contacts exist); the
     object reaches the frame's edge (``touches_border``: the points there are not the
     object's and may not be contacts); else no grasp in ``closure`` on the boundary. The
     GA's search says "none found", the exact solver's proof (``solver`` "exact") "none
@@ -318,8 +333,9 @@ def infeasible_reason(record: Mapping[str, Any], *, graspable: int | None = None
     proven = record.get("solver") == "exact"
     points = record.get("points")
     of = "" if points is None else f" of {int(points)}"
-    if graspable is not None and graspable < 4:
-        return f"too few graspable points: {int(graspable)}{of} (a grasp needs 4)"
+    fingers = int(record.get("fingers") or 4)
+    if graspable is not None and graspable < fingers:
+        return f"too few graspable points: {int(graspable)}{of} (a grasp needs {fingers})"
     some = graspable is not None and (points is None or graspable < int(points))  # not every point graspable
     verb = "exists" if proven else "found"
     tail = " (proven)" if proven else ""
@@ -535,11 +551,11 @@ def _csv_row(rec: Mapping[str, Any]) -> dict:
         pts = rec.get(key)
         for i in range(4):
             for j, a in enumerate(names):
-                row[f"{a}{i + 1}"] = None if pts is None else pts[i][j]
+                row[f"{a}{i + 1}"] = None if pts is None or i >= len(pts) else pts[i][j]
     pts = rec.get("contacts_mm")
     for i in range(4):
         for j, a in enumerate(("x", "y")):
-            row[f"{a}{i + 1}_mm"] = None if pts is None else pts[i][j]
+            row[f"{a}{i + 1}_mm"] = None if pts is None or i >= len(pts) else pts[i][j]
     return {k: ("" if v is None else v) for k, v in row.items()}
 
 

@@ -88,10 +88,11 @@ class SummaryAccumulator:
         else:
             self.infeasible += 1
             self._tally(rec, "infeasible", self.infeasible_kinds, self.infeasible_frames)
-        fc, ac = bool(rec.get("form_closure")), bool(rec.get("accessibility_closure"))
+        fc, ac = bool(rec.get("form_closure")), rec.get("accessibility_closure")
         self.form_closure += fc
-        self.accessibility += ac
-        self.disagree += fc != ac
+        if ac is not None:  # null: a frictional grasp, where the paper's second test does not apply
+            self.accessibility += bool(ac)
+            self.disagree += fc != bool(ac)
         self.warm += bool(rec.get("warm"))
         sr = rec.get("stop_reason") or "unknown"
         self.stop[sr] = self.stop.get(sr, 0) + 1

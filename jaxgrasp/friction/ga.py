@@ -248,13 +248,15 @@ def polish_moves(boundary: Boundary, grasp, fit, mu, min_sep2, window: int, swee
     return g, f, n
 
 
-def run_island(boundary: Boundary, seed, mu, min_sep2, rates, k: int, m: int, ok_list, n_ok):
+def run_island(boundary: Boundary, seed, mu, min_sep2, rates, k: int, m: int, ok_list, n_ok, warm_start, warm):
     """One GA population run to its stop (module docstring): (its last generation (m, k),
-    the best genome so far (k,), its fitness, generations run)."""
+    the best genome so far (k,), its fitness, generations run). With ``warm`` (traced),
+    genome 0 of the first generation is ``warm_start`` (k,)."""
     (cross_rate, mut_rate, gain_tol), (max_gen, stall_gen) = rates
     structure = GAStructure(generation_size=m, selection="feasible")  # the roulette's variant
     slots = jnp.arange(m)
-    genomes0 = sort_rows(draw_genes(uniform_stream(seed, 0, m * k).reshape(m, k), ok_list, n_ok))
+    genomes0 = draw_genes(uniform_stream(seed, 0, m * k).reshape(m, k), ok_list, n_ok)
+    genomes0 = sort_rows(jnp.where((slots == 0)[:, None] & warm, warm_start[None], genomes0))
     state0 = (genomes0, genomes0[0], jnp.float32(-jnp.inf), jnp.int32(0), jnp.int32(0), jnp.bool_(True))
 
     def body(s):
@@ -279,11 +281,15 @@ def run_island(boundary: Boundary, seed, mu, min_sep2, rates, k: int, m: int, ok
     return last, best_g, best_f, t
 
 
-def polish_starts_of(boundary: Boundary, last, best_g, best_f, mu, min_sep2, n: int):
-    """The polish starts of one population: its best so far and the n best distinct
-    genomes of its last generation (the children, unevaluated when the loop stopped)."""
+def polish_starts_of(boundary: Boundary, last, best_g, best_f, mu, min_sep2, n: int, warm_start, warm):
+    """The polish starts of one population: its best so far, the n best distinct genomes of
+    its last generation (the children, unevaluated when the loop stopped), and with ``warm``
+    the warm start itself (else the best so far again: one program for warm and cold, the
+    same answer as without the slot)."""
     m = last.shape[0]
     _, fit = grasp_fitness(boundary, last, mu, min_sep2)
+    seeded = sort_rows(warm_start)
+    _, seed_fit = grasp_fitness(boundary, seeded[None], mu, min_sep2)
     starts, start_fit = [best_g], [best_f]
     taken = jnp.zeros((m,), bool)
     for _ in range(n):
@@ -292,6 +298,8 @@ def polish_starts_of(boundary: Boundary, last, best_g, best_f, mu, min_sep2, n: 
         taken = taken | (jnp.arange(m) == j)
         starts.append(last[j])
         start_fit.append(fit[j])
+    starts.append(jnp.where(warm, seeded, best_g))
+    start_fit.append(jnp.where(warm, seed_fit[0], best_f))
     return jnp.stack(starts), jnp.stack(start_fit)
 
 
@@ -300,9 +308,13 @@ def polish_starts_of(boundary: Boundary, last, best_g, best_f, mu, min_sep2, n: 
                                              "completion_starts", "completion_boxes"))
 def ga_program(boundary: Boundary, key, mu, min_separation_mm, rates, k: int, generation_size: int, islands: int,
                polish_starts: int, polish_window: int, polish_sweeps: int, completion_sweeps: int,
-               completion_window: int, completion_starts: int, completion_boxes: int = 0) -> FrictionGAResult:
+               completion_window: int, completion_starts: int, completion_boxes: int = 0, warm_start=None,
+               warm=None) -> FrictionGAResult:
     """``friction_ga`` as one compiled program (no checks). ``rates``: (crossover, mutation,
-    gain_tol) float32 and (max_generations, stall_generations) int32, a tuple."""
+    gain_tol) float32 and (max_generations, stall_generations) int32, a tuple. ``warm_start``
+    (k,) int32 and ``warm`` () bool are data: warm and cold frames share the program."""
+    warm_start = jnp.zeros((k,), jnp.int32) if warm_start is None else jnp.asarray(warm_start, jnp.int32)
+    warm = jnp.bool_(False) if warm is None else jnp.asarray(warm, bool)
     seeds = jax.vmap(lambda r: fold_seed(seed_words(key), r))(jnp.arange(islands, dtype=jnp.int32))
     bucket = boundary.points.shape[-2]
     min_sep2 = jnp.square(jnp.asarray(min_separation_mm, jnp.float32))
@@ -310,9 +322,10 @@ def ga_program(boundary: Boundary, key, mu, min_separation_mm, rates, k: int, ge
     n_ok = jnp.sum(ok.astype(jnp.int32))
     ok_list = jnp.nonzero(ok, size=bucket, fill_value=0)[0].astype(jnp.int32)
     last, best_g, best_f, t = jax.vmap(
-        lambda s: run_island(boundary, s, mu, min_sep2, rates, k, generation_size, ok_list, n_ok))(seeds)
-    starts, start_fit = jax.vmap(
-        lambda a, b, c: polish_starts_of(boundary, a, b, c, mu, min_sep2, polish_starts))(last, best_g, best_f)
+        lambda s: run_island(boundary, s, mu, min_sep2, rates, k, generation_size, ok_list, n_ok, warm_start, warm)
+    )(seeds)
+    starts, start_fit = jax.vmap(lambda a, b, c: polish_starts_of(
+        boundary, a, b, c, mu, min_sep2, polish_starts, warm_start, warm))(last, best_g, best_f)
     starts, start_fit = starts.reshape(-1, k), start_fit.reshape(-1)
     grasps, fits, sweeps = jax.vmap(
         lambda g, f: polish_moves(boundary, g, f, mu, min_sep2, polish_window, polish_sweeps))(starts, start_fit)
@@ -340,7 +353,7 @@ def ga_program(boundary: Boundary, key, mu, min_separation_mm, rates, k: int, ge
 
 
 def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConfig = FrictionGAConfig(),
-                min_separation_mm: float | None = None) -> FrictionGAResult:
+                min_separation_mm: float | None = None, warm_start=None) -> FrictionGAResult:
     """The GA's best grasp of k = 2 or 3 contacts with Coulomb friction mu on one boundary
     (feasibility and value as ``exhaustive.friction_optimum``; method: module docstring).
 
@@ -355,14 +368,18 @@ def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConf
       key: a ``jax.random.key``: the same key gives the same answer bit for bit.
       config: ``FrictionGAConfig``.
       min_separation_mm: the smallest distance between two contacts (unset: 0).
+      warm_start: (k,) point indices of a grasp to start from (the previous frame's,
+        mapped: ``regrasp.map_contacts``), or None. It is genome 0 of every population's
+        first generation and a polish start of its own, so the answer is at least as good
+        as the polished warm start; warm and cold calls share one compiled program.
 
     Returns:
       ``FrictionGAResult`` of device arrays.
 
     Raises:
       TypeError: ``boundary`` is not one ``Boundary``.
-      ValueError: k not in {2, 3}, mu not finite or <= 0, a bad separation or key, or
-        fewer than k graspable points.
+      ValueError: k not in {2, 3}, mu not finite or <= 0, a bad separation or key, a
+        warm start that is not k indices in [0, count), or fewer than k graspable points.
     """
     real = isinstance(mu, (int, float, np.integer, np.floating)) and not isinstance(mu, bool)
     if isinstance(k, GraspProblem) and mu is not None and not real and (key is None or isinstance(key, FrictionGAConfig)):
@@ -371,6 +388,14 @@ def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConf
     if not isinstance(config, FrictionGAConfig):
         raise TypeError(f"friction_ga: config must be a FrictionGAConfig, got {type(config).__name__}")
     key = check_keys(key, 1, "friction_ga").reshape(())
+    warm = warm_start is not None
+    if warm:
+        warm_start = np.asarray(warm_start)
+        count = int(boundary.count)
+        if (warm_start.shape != (k,) or not np.issubdtype(warm_start.dtype, np.integer)
+                or warm_start.min() < 0 or warm_start.max() >= count):
+            raise ValueError(f"friction_ga: warm_start must be {k} integer point indices in [0, {count}), "
+                             f"got {warm_start.tolist()!r}")
     config = config.for_fingers(k)
     f32, i32 = np.float32, np.int32
     rates = ((f32(config.crossover_rate), f32(config.mutation_rate), f32(config.gain_tol)),
@@ -378,4 +403,5 @@ def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConf
     return ga_program(boundary, key, f32(mu), f32(sep), rates, k, config.generation_size, config.islands,
                       config.polish_starts,
                       config.polish_window, config.polish_sweeps, config.completion_sweeps,
-                      config.completion_window, config.completion_starts, config.completion_boxes)
+                      config.completion_window, config.completion_starts, config.completion_boxes,
+                      np.asarray(warm_start if warm else np.zeros(k), np.int32), np.bool_(warm))

@@ -20,7 +20,8 @@ from ..objective import ObjectiveTerms, fitness, terms_of_contacts
 from .config import GAParams, GAStructure
 from .operators import decode
 
-_PERMUTATIONS = tuple(itertools.permutations(range(4)))
+#: The finger assignments of k = 2, 3, 4 fingers (matched_travel tries every one).
+_PERMUTATIONS = {k: tuple(itertools.permutations(range(k))) for k in (2, 3, 4)}
 
 
 def evaluate(boundary: FrameLike, genomes, params: GAParams, structure: GAStructure, table=None, reference=None,
@@ -69,19 +70,20 @@ def reach_of(boundaries, params: GAParams, structure: GAStructure):
 
 
 def matched_travel(points, reference):
-    """Finger travel from ``reference`` (4, 2) to ``points`` (..., 4, 2), the fingers
-    matched to minimise the total (the best of the 24 assignments).
+    """Finger travel from ``reference`` (k, 2) to ``points`` (..., k, 2), k = 2, 3 or 4,
+    the fingers matched to minimise the total (the best of the k! assignments).
 
     Returns:
-      (per-finger travel (..., 4) in the order of ``points``, total (...)).
+      (per-finger travel (..., k) in the order of ``points``, total (...)).
 
     >>> p = jnp.array([[0.0, 0], [1, 0], [2, 0], [3, 0]])
     >>> [float(x) for x in matched_travel(p[::-1] + jnp.array([0.0, 1.0]), p)[0]]
     [1.0, 1.0, 1.0, 1.0]
     """
-    d = jnp.linalg.norm(points[..., :, None, :] - reference[..., None, :, :], axis=-1)  # (..., 4, 4)
-    totals = jnp.stack([sum(d[..., i, p[i]] for i in range(4)) for p in _PERMUTATIONS], -1)
+    k = points.shape[-2]
+    d = jnp.linalg.norm(points[..., :, None, :] - reference[..., None, :, :], axis=-1)  # (..., k, k)
+    totals = jnp.stack([sum(d[..., i, p[i]] for i in range(k)) for p in _PERMUTATIONS[k]], -1)
     best = jnp.argmin(totals, axis=-1)
-    perm = jnp.asarray(_PERMUTATIONS, jnp.int32)[best]  # (..., 4)
+    perm = jnp.asarray(_PERMUTATIONS[k], jnp.int32)[best]  # (..., k)
     per_finger = jnp.take_along_axis(d, perm[..., :, None], axis=-1)[..., 0]
     return per_finger, jnp.min(totals, axis=-1)

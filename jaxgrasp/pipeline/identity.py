@@ -255,6 +255,7 @@ _OPTION_OF = {
     "mm_per_px": "--mm-per-px", "boundary_model": "--boundary", "solver": "--solver", "warm": "--cold",
     "seed": "--seed", "window": "--window", "resample_mm": "--resample-mm", "min_points": "--min-points",
     "bucket": "--bucket", "refine": "--refine", "ga.objective": "--objective",
+    "problem.fingers": "--fingers", "problem.friction": "--friction",
     "ga.normal_tolerance_deg": "--normal-tolerance",
     "ga.slide_tolerance_mm": "--slide-tolerance or --slide-tolerance-mm", "segment.object": "--object",
     "segment.min_contrast": "--min-contrast", "segment.method": "--threshold", "segment.threshold": "--threshold",
@@ -275,7 +276,8 @@ def run_settings(opts: TrackOptions) -> dict:
       ``SegmentParams`` field (defaults filled in), ``mm_per_px``, ``boundary_model``,
       ``solver``, ``warm``, ``refine`` (its fields, or None), ``seed``, ``window``,
       ``resample_mm``, ``min_points`` and ``bucket`` (a fixed bucket pads every frame
-      alike: the GA's draws follow it).
+      alike: the GA's draws follow it), and for a frictional run ``problem.<field>`` for
+      every ``GraspProblem`` field.
     """
     settings = {"jaxgrasp": __version__, "config": opts.config_source, "config_sha256": opts.config_sha256}
     for prefix, fields in (("ga", dataclasses.asdict(opts.config)), ("track", dataclasses.asdict(opts.tracking)),
@@ -285,6 +287,8 @@ def run_settings(opts: TrackOptions) -> dict:
                     warm=opts.warm, refine=None if opts.refine is None else dataclasses.asdict(opts.refine),
                     seed=opts.seed, window=opts.window, resample_mm=opts.resample_mm, min_points=opts.min_points,
                     bucket=opts.bucket)
+    if opts.frictional:  # only then: the settings of a frictionless run read as they did before friction
+        settings.update({f"problem.{k}": v for k, v in opts.problem.fields().items()})
     return json.loads(json.dumps(settings))  # as read back: tuples as lists, numbers as JSON has them
 
 

@@ -4,7 +4,9 @@ from __future__ import annotations
 import dataclasses
 
 from ..boundary import DEFAULT_WINDOW
+from ..choices import AUTO_MAX_POINTS, FRICTION_AUTO_MAX_POINTS
 from ..ga.config import GAConfig
+from ..problem import GraspProblem
 from ..refine import RefineConfig
 from ..regrasp import TrackConfig
 
@@ -50,6 +52,10 @@ class TrackOptions:
       solver: ``"ga"``; ``"exact"``, every frame's proven optimum (``certified``); or
         ``"auto"``, exact where the bucket holds at most ``certified.AUTO_MAX_POINTS``
         points, the GA beyond.
+      problem: the grasp problem when it is not the config's four frictionless fingers:
+        two or three fingers with friction (``GraspProblem``), planned frame by frame by
+        ``friction.track.plan_frame`` (the frictional GA, warm-started, or its proof).
+        None: ``config.problem``.
     """
 
     config: GAConfig = dataclasses.field(default_factory=GAConfig)
@@ -76,3 +82,20 @@ class TrackOptions:
     boundary_model: str = "subpixel"
     refine: RefineConfig | None = None
     solver: str = "ga"
+    problem: GraspProblem | None = None
+
+    @property
+    def grasp_problem(self) -> GraspProblem:
+        """The run's problem: ``problem``, or the config's four frictionless fingers."""
+        return self.config.problem if self.problem is None else self.problem
+
+    @property
+    def auto_max_points(self) -> int:
+        """The largest bucket ``--solver auto`` proves: the four-finger limit, or with
+        friction the limit of its number of fingers (``choices.FRICTION_AUTO_MAX_POINTS``)."""
+        return FRICTION_AUTO_MAX_POINTS[self.problem.fingers] if self.frictional else AUTO_MAX_POINTS
+
+    @property
+    def frictional(self) -> bool:
+        """Whether the run plans a frictional problem (``friction.track``), not the paper's."""
+        return self.problem is not None and not self.problem.frictionless

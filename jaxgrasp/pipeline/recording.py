@@ -230,7 +230,8 @@ class RecordingRun:
             warm=warm, retried=bool(tracked.retried[si, t]), source=item.frame.source, notes=fb.notes,
             solver=result.solver[si], certificate=None if result.certificates is None else result.certificates[si][t],
             graspable=int(np.sum(np.asarray(fb.boundary.graspable)[:int(fb.boundary.count)])),
-            closure=closure_terms(self.opts.config), objective=self.opts.config.objective)
+            closure=closure_terms(self.opts.grasp_problem), objective=self.opts.grasp_problem.objective,
+            friction=self.opts.grasp_problem.friction)
 
     def _emit(self, record: dict, fb: FrameBoundary | None, gray: np.ndarray | None,
               on_record: Callable[[dict, Any], None] | None) -> None:
@@ -308,8 +309,8 @@ def _existing_video(out: Path) -> dict | None:
 
 
 def closure_terms(config) -> str:
-    """What the config's feasibility calls closure (``GraspProblem.closure_terms`` of its
-    problem), in the words of an infeasible record's reason.
+    """What the config's (or a problem's) feasibility calls closure (``GraspProblem.closure_terms``
+    of its problem), in the words of an infeasible record's reason.
 
     >>> from jaxgrasp.ga.config import GAConfig
     >>> closure_terms(GAConfig()), closure_terms(GAConfig.paper().replace(min_separation_mm=4))

@@ -193,7 +193,7 @@ def _say_auto(bucket: int | None, chunks, opts: TrackOptions) -> bool:
     """``--solver auto`` with a bucket too large to prove: say so once, with what to do
     (a warning; True once said)."""
     counts = [int(item.boundary.boundary.count) for chunk in chunks for item in chunk if item.kind == "ok"]
-    if bucket is None or not counts or solver_for("auto", bucket) == "exact":
+    if bucket is None or not counts or solver_for("auto", bucket, opts.auto_max_points) == "exact":
         return False
     warnings.warn(auto_note(bucket, max(counts), opts.resample_mm or opts.mm_per_px), PipelineWarning, stacklevel=3)
     return True
@@ -276,7 +276,7 @@ def summary_over(per: list[dict], opts: TrackOptions, tracking: TrackConfig, sta
         "fps": frames / busy if frames else None,
         "fps_including_compile": frames / max(stats["wall_seconds"], 1e-9) if frames else None,
         **stats,
-        "config": {"source": opts.config_source, "ga": dataclasses.asdict(cfg), "problem": cfg.problem.fields(),
+        "config": {"source": opts.config_source, "ga": dataclasses.asdict(cfg), "problem": opts.grasp_problem.fields(),
                    "warm_ga": dataclasses.asdict(tracking.warm_config(cfg)), "track": dataclasses.asdict(tracking)},
         "warm_start": opts.warm,
         "boundary_model": opts.boundary_model,

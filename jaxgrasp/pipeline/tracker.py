@@ -17,7 +17,8 @@ import numpy as np
 
 from ..boundary import MAX_BUCKET, Boundary, bucket_for, pad_boundaries
 from ..certified import solver_for, track_exact
-from ..regrasp import TrackCarry, TrackConfig, initial_carry, track
+from ..friction.track import FrictionGrasp, grasp_stack, mapped_grasp, plan_frame, travel_between
+from ..regrasp import TrackCarry, TrackConfig, TrackResult, initial_carry, track
 from ..vision import SegmentParams
 from .options import PipelineWarning, TrackOptions
 from .ahead import AheadCompiler, nears, next_bucket
@@ -110,13 +111,15 @@ class ChunkTracker:
         n_frames = self.shape[1]
         frames = self._stack(oks, bucket)
         numbers = np.asarray([n + [n[-1]] * (n_frames - len(n)) for n in numbers], np.int32)  # padding: dropped
-        fresh = _to_host(initial_carry(frames))
+        fresh = _to_host(initial_carry(frames, self.opts.grasp_problem.fingers))
         rows = [self.carries[si] if self.carries[si] is not None else _select(fresh, j) for j, si in enumerate(members)]
         carry = self.seed_resumed(_concat(rows), runs, bucket)
         lengths = np.asarray([len(ok) for ok in oks], np.int32)
         had_grasp = np.asarray(carry.have_prev).copy()
         self.padded_slots += len(members) * n_frames - int(lengths.sum())
-        if solver_for(self.opts.solver, bucket) == "exact":
+        if self.opts.frictional:
+            part, carry = self._friction(bucket, frames, numbers, lengths, carry, had_grasp)
+        elif solver_for(self.opts.solver, bucket) == "exact":
             part, carry = self._prove(bucket, frames, lengths, carry, had_grasp)
         else:
             part, carry = self._ga(bucket, frames, numbers, lengths, carry, had_grasp)
@@ -143,7 +146,10 @@ class ChunkTracker:
         grown = self._stack(oks, nxt)
         grown_carry = jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], carry)
         grown_carry = grown_carry._replace(boundary=grown_carry.boundary.repad(nxt))
-        if solver_for(self.opts.solver, nxt) == "exact":
+        if self.opts.frictional:
+            solver = solver_for(self.opts.solver, nxt, self.opts.auto_max_points)
+            key, compile_fn = ("friction", solver, nxt), self._friction_warmup(grown, solver)
+        elif solver_for(self.opts.solver, nxt) == "exact":
             key, compile_fn = ("exact", nxt), self._proof_warmup(grown)
         else:
             key = ("ga", len(near), self.shape[1], nxt)
@@ -198,6 +204,65 @@ class ChunkTracker:
         part = ChunkResult(jax.tree_util.tree_map(np.asarray, tracked._replace(carry=None)), seconds, had_grasp,
                            ["exact"] * len(lengths), certs)
         return part, _to_host(tracked.carry)
+
+    def _friction(self, bucket: int, frames: Boundary, numbers: np.ndarray, lengths: np.ndarray, carry: TrackCarry,
+                  had_grasp: np.ndarray) -> tuple[ChunkResult, TrackCarry]:
+        """The frictional problem, frame by frame (``friction.track.plan_frame``): the GA
+        warm-started from the carried grasp mapped onto the frame, or the proof; a frame's
+        time is its own solve's. A bucket's program is compiled first, on the first frame,
+        timed as compile."""
+        problem, solver = self.opts.problem, solver_for(self.opts.solver, bucket, self.opts.auto_max_points)
+        host = jax.tree_util.tree_map(np.asarray, frames)
+        key = ("friction", solver, bucket)
+        if key not in self.compiled:
+            notice = (f"compiling the frictional {'proof' if solver == 'exact' else 'GA'} of {problem.fingers} "
+                      f"fingers for a {bucket}-point bucket ({COMPILE_HINT})")
+            with self.compile_timer(f"friction {solver} bucket {bucket}"), \
+                    late_notice(None if self.opts.quiet or self.noticed else notice) as said:
+                if self.ahead.wait(key):
+                    self.from_ahead.append(f"friction {solver} bucket {bucket}")
+                else:
+                    self._friction_warmup(host, solver)()
+            self.noticed = self.noticed or said.is_set()
+            self.compiled.add(key)
+        n_seq, n_frames, k = len(lengths), self.shape[1], problem.fingers
+        boundary = {name: np.array(v) for name, v in carry.boundary._asdict().items()}
+        indices, points, have = np.array(carry.indices), np.array(carry.points), np.array(carry.have_prev)
+        grid: list[list[FrictionGrasp | None]] = [[None] * n_frames for _ in range(n_seq)]
+        seconds, total = np.zeros((n_seq, n_frames)), np.zeros((n_seq, n_frames))
+        travel, mapped = np.zeros((n_seq, n_frames, k)), np.zeros((n_seq, n_frames, k), np.int32)
+        for si in range(n_seq):
+            for t in range(int(lengths[si])):
+                b = Boundary(**{name: v[si, t] for name, v in host._asdict().items()})
+                start = None
+                if have[si]:
+                    prev = Boundary(**{name: v[si] for name, v in boundary.items()})
+                    mapped[si, t] = np.asarray(mapped_grasp(prev, indices[si], b, self.tracking.mapping))
+                    start = mapped[si, t] if self.opts.warm and solver == "ga" else None
+                g, seconds[si, t] = plan_frame(b, problem, jax.random.fold_in(self.key, int(numbers[si, t])),
+                                               solver=solver, warm_start=start)
+                grid[si][t] = g
+                if g.indices.min() < 0:
+                    continue  # nothing feasible (proven): the next frame starts from the grasp before
+                if have[si]:
+                    travel[si, t], total[si, t] = travel_between(g.points, points[si])
+                for name, v in boundary.items():
+                    v[si] = getattr(b, name)
+                indices[si], points[si], have[si] = g.indices, g.points, True
+        self.ga_seconds += float(seconds.sum())
+        valid = np.arange(n_frames)[None, :] < lengths[:, None]
+        tracked = TrackResult(grasp_stack(grid, k), travel, total, mapped, valid, None, np.zeros_like(valid))
+        part = ChunkResult(tracked, seconds, had_grasp, [solver] * n_seq)
+        return part, TrackCarry(Boundary(**boundary), indices, points, have)
+
+    def _friction_warmup(self, frames: Boundary, solver: str):
+        """A frictional solve of the first recording's first frame, warm (what compiles a
+        bucket's program: warm and cold frames share it)."""
+        b = Boundary(**{name: np.asarray(v)[0, 0] for name, v in frames._asdict().items()})
+        start = np.arange(self.opts.problem.fingers, dtype=np.int32) if solver == "ga" else None
+        return lambda: (mapped_grasp(b, start if start is not None else np.zeros(self.opts.problem.fingers, np.int32),
+                                     b, self.tracking.mapping),
+                        plan_frame(b, self.opts.problem, self.key, solver=solver, warm_start=start))
 
     def _fit_bucket(self, si: int, need: int) -> None:
         """Recording ``si``'s bucket for ``need`` points: with room for the object to grow (a

@@ -1,0 +1,259 @@
+"""Frame-to-frame planning of a frictional grasp of two or three fingers: each frame's grasp
+by the frictional GA warm-started from the previous frame's (mapped onto the new boundary),
+or by the proof (``friction_optimum``), with what a frame's record reads.
+
+``plan_frame`` plans one frame; ``track_friction`` a recording's frames in order, each
+warm-started from the one before (the paper's Case II with friction). The run of
+``jaxgrasp track --fingers K --friction MU`` calls ``plan_frame`` frame by frame
+(``pipeline.tracker``), one compiled program per (k, bucket) for warm and cold frames alike.
+
+A frame's grasp is feasible when its k contacts are in force closure under mu, on
+graspable points and pairwise at least the separation apart (``problem``); its value is
+its Ferrari-Canny L1 quality. ``robust_margin`` is ``friction_margin`` at the camera's
+tolerances (``problem.DEFAULT_NORMAL_TOLERANCE_DEG``, ``DEFAULT_SLIDE_TOLERANCE_MM``): > 0
+proves the grasp stays in force closure when every normal is off by up to 3 degrees and
+every contact by up to 0.5 mm along the boundary, which the frictional solvers do not
+require (they test closure exactly).
+"""
+from __future__ import annotations
+
+import functools
+import time
+from typing import NamedTuple, Sequence
+
+import jax
+import numpy as np
+
+from ..boundary import Boundary
+from ..ga.config import STOP_MAX_GENERATIONS, STOP_PROVEN, STOP_STALL
+from ..ga.fitness import matched_travel
+from ..objective import PAPER_PENALTY
+from ..problem import DEFAULT_NORMAL_TOLERANCE_DEG, DEFAULT_SLIDE_TOLERANCE_MM, GraspProblem
+from ..regrasp import MAPPINGS, map_contacts
+from .exhaustive import friction_optimum
+from .ga import FrictionGAConfig, friction_ga
+from .margin import friction_margin
+from .quality import force_closure
+
+#: The solvers of a frictional frame.
+FRICTION_SOLVERS = ("ga", "exact")
+
+
+class FrictionGrasp(NamedTuple):
+    """One frame's frictional grasp, in the fields a record reads (``results.grasp_record``;
+    host values).
+
+    Fields:
+      indices: (k,) int32 point indices, sorted; all -1 when the proof found nothing feasible.
+      points: (k, 2) float32 mm (nan without a grasp); normals: (k, 2) inward unit normals.
+      objective: its fitness: eps_1 when feasible, else PAPER_PENALTY x its violations.
+      value, epsilon: its Ferrari-Canny L1 quality under mu (0 when not feasible).
+      violations: the constraints it breaks (closure, separation, graspable points).
+      form_closure: whether the k contacts are in force closure under mu (the records'
+        closure field; "form" for the frictionless problem).
+      accessibility_closure: None (the paper's second test is for frictionless contacts).
+      generations: GA generations (0 for a proof).
+      stop_reason: ``ga.STOP_STALL`` or ``STOP_MAX_GENERATIONS`` for the GA, ``STOP_PROVEN``.
+      feasible: whether it is feasible.
+      robust_margin: ``friction_margin`` at the camera's tolerances (module docstring).
+      boxes_evaluated, boxes: the proof's boxes opened and all of them (0 for the GA).
+    """
+
+    indices: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    objective: float
+    value: float
+    violations: int
+    epsilon: float
+    form_closure: bool
+    accessibility_closure: None
+    generations: int
+    stop_reason: int
+    feasible: bool
+    robust_margin: float
+    boxes_evaluated: int = 0
+    boxes: int = 0
+
+
+def check_friction_problem(where: str, problem: GraspProblem) -> GraspProblem:
+    """The problem, refused unless two or three frictional fingers without robust
+    tolerances (what ``plan_frame`` solves)."""
+    if not isinstance(problem, GraspProblem):
+        raise TypeError(f"{where}: problem must be a GraspProblem, got {type(problem).__name__}")
+    problem.require(where, (2, 3), frictional=True)
+    return problem
+
+
+def plan_frame(boundary: Boundary, problem: GraspProblem, key, *, solver: str = "ga",
+               config: FrictionGAConfig = FrictionGAConfig(), warm_start=None) -> tuple[FrictionGrasp, float]:
+    """One frame's frictional grasp.
+
+    Args:
+      boundary: one ``Boundary``.
+      problem: two or three frictional fingers (``GraspProblem``).
+      key: a ``jax.random.key`` (the GA's; the proof takes none).
+      solver: ``"ga"`` (``friction_ga``) or ``"exact"`` (``friction_optimum``, the proven optimum).
+      config: the GA's parameters.
+      warm_start: (k,) point indices to start the GA from (the previous grasp, mapped), or None.
+
+    Returns:
+      (``FrictionGrasp``, the solver's wall seconds). A boundary with fewer than k
+      graspable points gets an infeasible grasp without contacts (indices -1), not an error.
+
+    Raises:
+      ValueError: an unknown solver, a problem the frictional solvers do not solve, or
+        what ``friction_ga`` / ``friction_optimum`` refuse.
+    """
+    check_friction_problem("plan_frame", problem)
+    if solver not in FRICTION_SOLVERS:
+        raise ValueError(f"plan_frame: unknown solver {solver!r}; choose one of {FRICTION_SOLVERS}")
+    count = int(np.asarray(boundary.count))
+    if int(np.sum(np.asarray(boundary.graspable)[:count])) < problem.fingers:
+        stop = STOP_PROVEN if solver == "exact" else STOP_STALL
+        return grasp_of(boundary, problem, np.full(problem.fingers, -1, np.int32), False, PAPER_PENALTY, 0.0, 0,
+                        stop), 0.0
+    t0 = time.perf_counter()
+    if solver == "exact":
+        proof = jax.block_until_ready(friction_optimum(boundary, problem))
+        seconds = time.perf_counter() - t0
+        indices = np.asarray(proof.indices, np.int32)
+        feasible = bool(proof.feasible)
+        fitness = float(proof.epsilon) if feasible else PAPER_PENALTY
+        eps = float(proof.epsilon)
+        generations, stop = 0, STOP_PROVEN
+        boxes = (int(proof.boxes_evaluated), int(proof.boxes))
+    else:
+        res = jax.block_until_ready(friction_ga(boundary, problem, key, config, warm_start=warm_start))
+        seconds = time.perf_counter() - t0
+        indices = np.asarray(res.indices, np.int32)
+        feasible, fitness, eps = bool(res.feasible), float(res.fitness), float(res.epsilon)
+        generations = int(res.generations)
+        stop = STOP_MAX_GENERATIONS if generations >= config.max_generations else STOP_STALL
+        boxes = (0, 0)
+    return grasp_of(boundary, problem, indices, feasible, fitness, eps, generations, stop, *boxes), seconds
+
+
+def grasp_of(boundary: Boundary, problem: GraspProblem, indices: np.ndarray, feasible: bool, fitness: float,
+             epsilon: float, generations: int, stop_reason: int, boxes_evaluated: int = 0,
+             boxes: int = 0) -> FrictionGrasp:
+    """The ``FrictionGrasp`` of ``indices`` on ``boundary`` with the solver's verdict
+    (``feasible``, ``fitness``, ``epsilon``; its closure and margin evaluated here)."""
+    k = problem.fingers
+    if indices.min() < 0:  # the proof: nothing feasible on this boundary
+        nan = np.full((k, 2), np.nan, np.float32)
+        return FrictionGrasp(indices, nan, nan, float(fitness), 0.0, 1, 0.0, False, None, generations, stop_reason,
+                             False, float("nan"), boxes_evaluated, boxes)
+    idx = np.asarray(indices, np.int32)
+    closed, margin = (bool(v) if i == 0 else float(v)
+                      for i, v in enumerate(_closure_and_margin(boundary, idx, np.float32(problem.friction))))
+    eps = float(epsilon) if feasible else 0.0
+    violations = 0 if feasible else max(1, int(round(fitness / PAPER_PENALTY)))
+    return FrictionGrasp(idx, np.asarray(boundary.points)[idx].astype(np.float32),
+                         np.asarray(boundary.normals)[idx].astype(np.float32), float(fitness), eps, violations, eps,
+                         closed, None, generations, stop_reason, feasible, margin, boxes_evaluated, boxes)
+
+
+@jax.jit
+def _closure_and_margin(boundary: Boundary, indices, mu):
+    """Force closure under mu and the margin at the camera's tolerances, one program (two
+    eager kernels cost a frame more than its GA)."""
+    return (force_closure(boundary, indices, mu),
+            friction_margin(boundary, indices, mu, DEFAULT_NORMAL_TOLERANCE_DEG, DEFAULT_SLIDE_TOLERANCE_MM))
+
+
+@functools.partial(jax.jit, static_argnames="mapping")
+def mapped_grasp(prev: Boundary, indices, new: Boundary, mapping: str = "position") -> jax.Array:
+    """``regrasp.map_contacts`` as one program (the warm start of a frame)."""
+    return map_contacts(prev, indices, new, mapping)
+
+
+class FrictionTrack(NamedTuple):
+    """``track_friction``'s answer, one entry per frame.
+
+    Fields:
+      grasps: the frames' ``FrictionGrasp``.
+      travel_mm: the fingers' total travel from the previous frame's grasp (matched; None
+        for the first frame and after a frame without a grasp).
+      warm: whether the frame's GA started from the previous grasp.
+      seconds: the solver's wall seconds (the first frame's include the compile).
+    """
+
+    grasps: list
+    travel_mm: list
+    warm: list
+    seconds: list
+
+
+def track_friction(boundaries: Sequence[Boundary], problem: GraspProblem, key, *, solver: str = "ga",
+                   config: FrictionGAConfig = FrictionGAConfig(), warm: bool = True,
+                   mapping: str = "position") -> FrictionTrack:
+    """A recording's frictional grasps, frame by frame, each GA warm-started from the
+    previous frame's grasp mapped onto the new boundary (``regrasp.map_contacts``).
+
+    Args:
+      boundaries: the frames' boundaries, in order (any buckets).
+      problem: two or three frictional fingers.
+      key: a ``jax.random.key``; frame t uses ``jax.random.fold_in(key, t)``.
+      solver: ``"ga"`` or ``"exact"`` (every frame's proven optimum: no warm start needed).
+      config: the GA's parameters.
+      warm: start each GA from the previous grasp (Case II) or not (Case I).
+      mapping: ``"position"`` or ``"arclength"`` (``map_contacts``).
+
+    Returns:
+      ``FrictionTrack``.
+
+    >>> import jaxgrasp as jg
+    >>> sq = [jg.Boundary.from_points([[0, 0], [2, 0], [4, 0], [4, 2], [4, 4], [2, 4], [0, 4], [0, 2]], window=1)] * 2
+    >>> out = track_friction(sq, jg.GraspProblem(fingers=2, friction=0.5), jax.random.key(0), solver="exact")
+    >>> [g.indices.tolist() for g in out.grasps], out.travel_mm
+    ([[0, 4], [0, 4]], [None, 0.0])
+    """
+    check_friction_problem("track_friction", problem)
+    if mapping not in MAPPINGS:
+        raise ValueError(f"track_friction: unknown mapping {mapping!r}; choose one of {MAPPINGS}")
+    grasps, travel, warms, seconds = [], [], [], []
+    prev: tuple[Boundary, FrictionGrasp] | None = None
+    for t, b in enumerate(boundaries):
+        start = None
+        if warm and prev is not None and solver == "ga":
+            start = np.asarray(mapped_grasp(prev[0], prev[1].indices, b, mapping))
+        g, s = plan_frame(b, problem, jax.random.fold_in(key, t), solver=solver, config=config, warm_start=start)
+        travel.append(None if prev is None or g.indices.min() < 0 else travel_of(g, prev[1]))
+        grasps.append(g)
+        warms.append(start is not None)
+        seconds.append(s)
+        prev = (b, g) if g.indices.min() >= 0 else None
+    return FrictionTrack(grasps, travel, warms, seconds)
+
+
+def travel_of(grasp: FrictionGrasp, previous: FrictionGrasp) -> float:
+    """The fingers' total travel (mm) from ``previous`` to ``grasp``, matched
+    (``ga.fitness.matched_travel``)."""
+    return travel_between(grasp.points, previous.points)[1]
+
+
+def travel_between(points, previous) -> tuple[np.ndarray, float]:
+    """(each finger's travel (k,), the total) in mm from the contacts ``previous`` (k, 2)
+    to ``points`` (k, 2), the fingers matched to minimise the total."""
+    per, total = _matched_travel(np.asarray(points, np.float32), np.asarray(previous, np.float32))
+    return np.asarray(per), float(total)
+
+
+_matched_travel = jax.jit(matched_travel)
+
+
+def grasp_stack(grid: Sequence[Sequence[FrictionGrasp | None]], fingers: int) -> FrictionGrasp:
+    """The grasps of an (S, T) grid as one ``FrictionGrasp`` of numpy arrays with leading
+    axes (S, T) (as ``regrasp.TrackResult.grasp``); an empty slot (a padded frame) holds
+    zeros."""
+    blank = FrictionGrasp(np.zeros(fingers, np.int32), np.zeros((fingers, 2), np.float32),
+                          np.zeros((fingers, 2), np.float32), 0.0, 0.0, 0, 0.0, False, None, 0, 0, False, 0.0)
+    rows = [[blank if g is None else g for g in row] for row in grid]
+    fields = {}
+    for name in FrictionGrasp._fields:
+        if name == "accessibility_closure":
+            fields[name] = None
+            continue
+        fields[name] = np.asarray([[np.asarray(getattr(g, name)) for g in row] for row in rows])
+    return FrictionGrasp(**fields)

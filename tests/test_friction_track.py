@@ -1,0 +1,180 @@
+"""Frictional grasps frame by frame (jaxgrasp.friction.track) and ``jaxgrasp track --fingers K
+--friction MU``: the records, the CSV, the annotation, resume and the refusals."""
+from __future__ import annotations
+
+import itertools
+import json
+
+import jax
+import numpy as np
+import pytest
+
+import jaxgrasp as jg
+from jaxgrasp import annotate as A
+from jaxgrasp import results as R
+from jaxgrasp.friction.ga import FrictionGAConfig
+from jaxgrasp.friction.track import grasp_stack, plan_frame, track_friction
+from jaxgrasp.render import render_demo_frames
+from jaxgrasp.summary import SummaryAccumulator
+
+from helpers import image_folder, recording_dir, records  # tests/helpers.py
+
+TWO = jg.GraspProblem(fingers=2, friction=0.5)
+
+
+def shapes(n=3):
+    return [jg.Boundary.from_points(p) for p in jg.synthetic_suite(0).shapes()[:n]]
+
+
+def test_exact_track_is_each_frames_optimum_with_matched_travel():
+    seq = shapes()
+    out = track_friction(seq, TWO, jax.random.key(0), solver="exact")
+    prev = None
+    for b, g, travel in zip(seq, out.grasps, out.travel_mm):
+        best = jg.friction_optimum(b, TWO)
+        assert g.indices.tolist() == np.asarray(best.indices).tolist() and g.epsilon == float(best.epsilon)
+        assert g.feasible and g.form_closure and g.generations == 0 and g.accessibility_closure is None
+        np.testing.assert_array_equal(g.points, np.asarray(b.points)[g.indices])
+        if prev is None:
+            assert travel is None
+        else:  # the oracle: every assignment of the fingers, the least total distance
+            brute = min(sum(np.linalg.norm(g.points[i] - prev.points[j]) for i, j in enumerate(p))
+                        for p in itertools.permutations(range(2)))
+            assert travel == pytest.approx(brute, rel=1e-6)
+        prev = g
+    assert out.warm == [False] * 3  # the proof needs no warm start
+
+
+@pytest.mark.slow  # (4 s: a GA program of its own)
+def test_a_warm_start_is_never_lost():
+    """A GA too short to find the optimum alone returns it when started from it."""
+    tiny = FrictionGAConfig(generation_size=4, max_generations=1, stall_generations=1, polish_sweeps=1,
+                            completion_sweeps=0, polish_starts=0, islands=1)
+    missed = 0
+    for i, b in enumerate(shapes(4)):
+        best = jg.friction_optimum(b, TWO)
+        cold, _ = plan_frame(b, TWO, jax.random.key(i), config=tiny)
+        warm, _ = plan_frame(b, TWO, jax.random.key(i), config=tiny, warm_start=np.asarray(best.indices))
+        assert warm.epsilon == float(best.epsilon) and warm.indices.tolist() == np.asarray(best.indices).tolist()
+        missed += cold.epsilon < float(best.epsilon)
+    assert missed > 0  # (else this GA is not short enough to show anything)
+
+
+def test_warm_start_is_checked():
+    b = shapes(1)[0]
+    with pytest.raises(ValueError, match="warm_start must be 2 integer point indices"):
+        jg.friction_ga(b, TWO, jax.random.key(0), warm_start=[0, int(b.count)])
+
+
+def test_too_few_graspable_points_is_an_infeasible_frame_without_contacts():
+    b = shapes(1)[0]
+    b = b._replace(graspable=np.arange(b.points.shape[0]) < 1)
+    g, seconds = plan_frame(b, TWO, jax.random.key(0), solver="exact")
+    assert not g.feasible and g.indices.tolist() == [-1, -1] and seconds == 0.0
+    rec = R.grasp_record(0, g, image_shape=(100, 100), points=int(b.count), graspable=1, friction=0.5)
+    assert rec["status"] == "infeasible" and rec["contacts_px"] is None and rec["indices"] is None
+    assert rec["reason"].startswith("too few graspable points: 1") and rec["reason"].endswith("(a grasp needs 2)")
+
+
+def test_problem_is_checked():
+    with pytest.raises(ValueError, match="no solver plans four fingers with friction"):
+        plan_frame(shapes(1)[0], jg.GraspProblem(fingers=4, friction=0.5), jax.random.key(0))
+    with pytest.raises(ValueError, match="unknown solver"):
+        plan_frame(shapes(1)[0], TWO, jax.random.key(0), solver="best")
+
+
+def test_two_finger_record_csv_and_summary():
+    b = shapes(1)[0]
+    g, _ = plan_frame(b, TWO, jax.random.key(0), solver="exact")
+    stacked = grasp_stack([[g, None]], 2)
+    assert stacked.indices.shape == (1, 2, 2) and stacked.accessibility_closure is None
+    one = jax.tree_util.tree_map(lambda x: x[0, 0], stacked)
+    rec = R.grasp_record(3, one, image_shape=(400, 400), solver="exact", objective="epsilon", friction=0.5)
+    assert rec["status"] == "ok" and len(rec["contacts_px"]) == 2 and rec["fingers"] == 2 and rec["friction"] == 0.5
+    assert rec["accessibility_closure"] is None and rec["value"] == rec["epsilon"] > 0
+    assert tuple(rec)[: len(R.RECORD_KEYS)] == R.RECORD_KEYS and set(R.EXTRA_KEYS) <= set(rec)
+    row = R._csv_row(rec)
+    assert row["x2"] != "" and row["x3"] == row["y4_mm"] == row["nx4"] == "" and row["fingers"] == 2
+    acc = SummaryAccumulator()
+    acc.add(rec)
+    s = acc.summary()
+    assert s["form_closure"] == 1 and s["accessibility_closure"] == 0 and s["accessibility_disagrees"] == 0
+
+
+def test_annotation_draws_the_friction_cones():
+    rec = R.failed_record(0, "no object: x")
+    rec.update(status="ok", contacts_px=[[20.0, 32.0], [44.0, 32.0]], normals=[[1.0, 0.0], [-1.0, 0.0]],
+               form_closure=True, feasible=True, objective=0.3, epsilon=0.3, fingers=2)
+    gray = np.full((64, 64), 255, np.uint8)
+    with_cones = A.annotate_frame(gray, dict(rec, friction=0.5), scale=4, arrow_px=10)
+    without = A.annotate_frame(gray, dict(rec, friction=0.0), scale=4, arrow_px=10)
+    drawn = np.any(with_cones != without, -1)[: 64 * 4]
+    assert drawn.sum() > 40
+    rows, _ = np.nonzero(drawn)
+    assert rows.min() < 32 * 4 - 8 and rows.max() > 32 * 4 + 8  # the edges open up and down from the normals
+    assert np.array_equal(A.annotate_frame(gray, rec, scale=4, arrow_px=10), without)  # no friction key: none
+
+
+# ============================================================================= the command
+def test_refused_combinations_say_why(run, tmp_path):
+    folder = image_folder(tmp_path / "seq", render_demo_frames(1, size=64))
+    rc, _, _, err = run(folder, extra=("--fingers", "4", "--friction", "0.3"))
+    assert rc == 2 and "no solver plans four fingers with friction" in err
+    rc, _, _, err = run(folder, extra=("--fingers", "2"))
+    assert rc == 2 and "--fingers 2 --friction 0" in err and "give friction > 0" in err
+    rc, _, _, err = run(folder, extra=("--fingers", "3", "--friction", "0.3", "--refine", "--objective", "paper"))
+    assert rc == 2 and "--objective paper, --refine: not with --fingers 3" in err
+    rc, _, _, err = run(folder, extra=("--fingers", "5", "--friction", "0.3"))
+    assert rc == 2 and "--fingers" in err
+
+
+@pytest.mark.slow
+def test_two_fingers_with_friction_end_to_end_and_resumed(run, tmp_path):
+    imgs = render_demo_frames(8, size=64)
+    whole_in = image_folder(tmp_path / "whole", imgs)
+    rc, out, _, err = run(whole_in, out="whole_out", extra=("--fingers", "2", "--friction", "0.5"))
+    assert rc == 0, err
+    whole = records(out)
+    assert [r["status"] for r in whole] == ["ok"] * 8
+    assert all(r["fingers"] == 2 and r["friction"] == 0.5 and len(r["contacts_px"]) == 2 for r in whole)
+    assert all(r["accessibility_closure"] is None and r["solver"] == "ga" for r in whole)
+    assert whole[0]["warm"] is False and all(r["warm"] for r in whole[1:])
+    assert whole[0]["travel_mm"] is None and all(r["travel_mm"] >= 0 for r in whole[1:])
+    csv = R.read_csv(recording_dir(out) / "grasps.csv")
+    assert len(csv) == 8 and csv[0]["x2"] != "" and csv[0]["x3"] == "" and csv[0]["fingers"] == "2"
+    s = json.loads((out / "summary.json").read_text())
+    assert s["config"]["problem"]["fingers"] == 2 and s["config"]["problem"]["objective"] == "epsilon"
+    assert list(s["compile_seconds_by_program"]) == ["friction ga bucket 128"]
+    # the same recording tracked in two runs, the second resumed: the same records
+    part = image_folder(tmp_path / "part", imgs[:4])
+    rc, out2, _, err = run(part, out="part_out", extra=("--fingers", "2", "--friction", "0.5"))
+    assert rc == 0, err
+    image_folder(part, imgs[4:], start=4)
+    rc, out2, _, err = run(part, out="part_out", extra=("--fingers", "2", "--friction", "0.5", "--resume"))
+    assert rc == 0, err
+    resumed = records(out2)
+    drop = ("seconds", "seconds_vision", "seconds_ga", "source")
+    assert [{k: v for k, v in r.items() if k not in drop} for r in resumed] == \
+        [{k: v for k, v in r.items() if k not in drop} for r in whole]
+    # another problem is not resumed into these records
+    rc, _, _, err = run(part, out="part_out", extra=("--fingers", "3", "--friction", "0.5", "--resume"))
+    assert rc == 2 and "problem.fingers (--fingers) 2 then, 3 now" in err
+
+
+@pytest.mark.slow
+def test_three_fingers_proven_frame_by_frame(run, tmp_path):
+    folder = image_folder(tmp_path / "seq", render_demo_frames(4, size=64))
+    rc, out, _, err = run(folder, extra=("--fingers", "3", "--friction", "0.3", "--solver", "exact"))
+    assert rc == 0, err
+    recs = records(out)
+    assert all(r["solver"] == "exact" and len(r["indices"]) == 3 and r["generations"] == 0 for r in recs)
+    assert all(r["stop_reason"] == "proven" for r in recs)
+
+
+def test_auto_proves_every_two_finger_bucket_and_small_three_finger_ones():
+    from jaxgrasp.certified import solver_for
+    from jaxgrasp.pipeline import TrackOptions
+
+    two, three = (TrackOptions(problem=jg.GraspProblem(fingers=k, friction=0.5)) for k in (2, 3))
+    solvers = [[solver_for("auto", b, o.auto_max_points) for b in (320, 384, 4096)] for o in (two, three, TrackOptions())]
+    assert solvers == [["exact"] * 3, ["exact", "ga", "ga"], ["exact", "ga", "ga"]]
