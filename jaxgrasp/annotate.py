@@ -284,9 +284,8 @@ def annotate_frame(gray, record: Mapping[str, Any] | None = None, *, contour_px=
         cv2.polylines(img, [_canvas_px(contour_px, scale).reshape(-1, 1, 2)], True, BOUNDARY_BGR,
                       thick, cv2.LINE_AA, _SHIFT)
     # an infeasible grasp is drawn too (its caption says so): the record keeps it for inspection
-    ok = (record is not None and record.get("status") in ("ok", "infeasible")
-          and record.get("contacts_px") is not None)
-    if ok:
+    searched = record is not None and record.get("status") in ("ok", "infeasible")
+    if searched and record.get("contacts_px") is not None:  # (a proof that found none has no contacts)
         px = np.asarray(record["contacts_px"], np.float64)
         s = np.broadcast_to(np.asarray(mm_per_px, np.float64), (2,))
         normals = record.get("normals")
@@ -314,7 +313,7 @@ def annotate_frame(gray, record: Mapping[str, Any] | None = None, *, contour_px=
         radius = round(max(2.0, 1.4 * scale) * _ONE)
         for c in _canvas_px(px, scale):
             cv2.circle(img, (int(c[0]), int(c[1])), radius, CONTACT_BGR, -1, cv2.LINE_AA, _SHIFT)
-    text, colour = _caption_text(record, label, ok)
+    text, colour = _caption_text(record, label, searched)
     band = _draw_band(img.shape[1], text, colour, bool(record is not None and record.get("touches_border")))
     return np.concatenate([img, band], axis=0)
 

@@ -146,15 +146,11 @@ def _check_track(args) -> None:
         raise CLIError(f"--min-points must be >= 4, got {args.min_points}")
     if (args.fingers, args.friction) != (4, 0.0):
         asked = [flag for flag, given in (("--objective paper", args.objective == "paper"),
-                                          ("--normal-tolerance", args.normal_tolerance_deg is not None),
-                                          ("--slide-tolerance", args.slide_tolerance_px is not None),
-                                          ("--slide-tolerance-mm", args.slide_tolerance_mm is not None),
                                           ("--refine", args.refine)) if given]
         if asked:
             raise CLIError(f"{', '.join(asked)}: not with --fingers {args.fingers} --friction {args.friction:g} "
-                           "(the frictional solvers maximise epsilon and test force closure exactly; a record's "
-                           "robust_margin says whether a grasp survives the camera's error; --refine moves four "
-                           "frictionless contacts)")
+                           "(a frictional grasp maximises epsilon: eq. 2 is for four frictionless contacts, and "
+                           "--refine moves four frictionless contacts)")
 
 
 def _track(args) -> int:
@@ -222,15 +218,18 @@ def _grasp_options(loaded: LoadedConfig, args) -> GAConfig:
 
 def _problem(config: GAConfig, args):
     """``--fingers`` and ``--friction``: None for the config's four frictionless fingers,
-    else the frictional problem (the config's separation kept), refused where no solver
-    of ``track`` plans it."""
+    else the frictional problem with the config's separation and robust tolerances as the
+    command line resolved them (``_grasp_options``: by default the camera's 3 degrees and
+    half a pixel), refused where no solver of ``track`` plans it."""
     if (args.fingers, args.friction) == (4, 0.0):
         return None
     from .problem import GraspProblem
 
     try:
         problem = GraspProblem(fingers=args.fingers, friction=args.friction,
-                               min_separation_mm=config.min_separation_mm)
+                               min_separation_mm=config.min_separation_mm,
+                               normal_tolerance_deg=config.normal_tolerance_deg,
+                               slide_tolerance_mm=config.slide_tolerance_mm)
         problem.require("jaxgrasp track", (2, 3), frictional=True)
     except ValueError as err:
         raise CLIError(f"--fingers {args.fingers} --friction {args.friction:g}: {err}") from None
@@ -418,7 +417,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "--solver exact, proven), or 4 (default: the paper's frictionless problem)")
     t.add_argument("--friction", type=_nonnegative_float, default=0.0, metavar="MU",
                    help="Coulomb friction coefficient of every contact (default 0: frictionless, four fingers); "
-                        "a frictional grasp is in force closure and maximises epsilon")
+                        "a frictional grasp is in robust force closure under the tolerances (--normal-tolerance, "
+                        "--slide-tolerance; 0 and 0: exact force closure) and maximises epsilon")
     t.add_argument("--refine", action="store_true",
                    help="refine every grasp by moving its contacts continuously along the boundary (optax)")
     t.add_argument("--no-annotated", action="store_true", help="write no annotated frames or video")

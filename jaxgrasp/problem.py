@@ -21,8 +21,11 @@ Defaults that depend on (k, mu), resolved when the problem is made:
   direction resists, per unit of contact force) is the field's measure for any k and mu
   (GraspIt!, Dex-Net) and needs no choice of weights.
 - the robust tolerances: ``DEFAULT_NORMAL_TOLERANCE_DEG`` and ``DEFAULT_SLIDE_TOLERANCE_MM``
-  for four frictionless fingers (the camera's measured error); 0 for frictional problems,
-  whose solvers test closure exactly (a non-zero tolerance there is refused, not ignored).
+  for four frictionless fingers (the camera's measured error); 0 for frictional problems
+  (exact force closure: the field's definition). A frictional problem with tolerances asks
+  *robust* force closure: ``friction_margin`` > 0 under them, which the frictional solvers
+  test exactly as they test closure (``friction.problem``); ``jaxgrasp track --friction``
+  plans with the camera's tolerances by default.
 
 This module imports no JAX: configuration files and result writers read it.
 """
@@ -222,8 +225,7 @@ class GraspProblem:
 
     def require(self, where: str, fingers: tuple[int, ...], frictional: bool) -> None:
         """Refuse a problem the solver ``where`` does not solve: its fingers not among
-        ``fingers``, friction where the solver has none (or none where it needs it), or a
-        robust tolerance on a frictional solver (its closure is exact).
+        ``fingers``, or friction where the solver has none (or none where it needs it).
 
         Raises:
           ValueError: naming the problem and what solves it (``solvers``).
@@ -232,9 +234,6 @@ class GraspProblem:
             raise ValueError(f"{where} solves {' or '.join(map(str, fingers))} "
                              f"{'frictional' if frictional else 'frictionless'} fingers, not "
                              f"{self.fingers} with friction {self.friction:g}: {self.solvers()}")
-        if frictional and self.robust:
-            raise ValueError(f"{where} tests force closure exactly: give normal_tolerance_deg=0 and "
-                             f"slide_tolerance_mm=0 (the robust margin of frictional grasps is friction_margin)")
 
 
 def problem_of(where: str, value) -> GraspProblem:

@@ -348,7 +348,8 @@ def infeasible_reason(record: Mapping[str, Any], *, graspable: int | None = None
 
 def failed_record(frame: int, reason: str, *, image_shape=None, seconds: float = 0.0,
                   touches_border: bool = False, points: int | None = None,
-                  source: str | None = None, notes: Iterable[str] = ()) -> dict:
+                  source: str | None = None, notes: Iterable[str] = (), fingers: int | None = None,
+                  friction: float | None = None) -> dict:
     """The record of a frame without a grasp (``status`` "failed").
 
     Args:
@@ -357,6 +358,8 @@ def failed_record(frame: int, reason: str, *, image_shape=None, seconds: float =
       image_shape: (H, W) when the frame was read.
       seconds: time spent on it.
       touches_border, points, source, notes: as in :func:`grasp_record`.
+      fingers, friction: the run's problem (None: not known). With friction the
+        ``accessibility_closure`` is null (not a test of frictional contacts), else false.
 
     Returns:
       A dict with every key of :func:`grasp_record`; grasp fields are null.
@@ -372,7 +375,10 @@ def failed_record(frame: int, reason: str, *, image_shape=None, seconds: float =
                touches_border=bool(touches_border), source=source, notes=list(notes),
                points=None if points is None else int(points),
                image_shape=None if image_shape is None else [int(image_shape[0]), int(image_shape[1])],
-               seconds_vision=_f(seconds, 6))
+               seconds_vision=_f(seconds, 6), fingers=None if fingers is None else int(fingers),
+               friction=None if friction is None else float(friction))
+    if friction:
+        rec["accessibility_closure"] = None
     return rec
 
 

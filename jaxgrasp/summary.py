@@ -50,6 +50,7 @@ class SummaryAccumulator:
     def __init__(self):
         self.frames = self.ok = self.failed = self.infeasible = 0
         self.touches_border = self.form_closure = self.accessibility = self.disagree = 0
+        self.accessibility_tested = 0  # grasp records with the paper's second test (frictional ones have none)
         self.warm = 0
         self.stop = {}
         self.kinds = {}
@@ -91,6 +92,7 @@ class SummaryAccumulator:
         fc, ac = bool(rec.get("form_closure")), rec.get("accessibility_closure")
         self.form_closure += fc
         if ac is not None:  # null: a frictional grasp, where the paper's second test does not apply
+            self.accessibility_tested += 1
             self.accessibility += bool(ac)
             self.disagree += fc != bool(ac)
         self.warm += bool(rec.get("warm"))
@@ -108,6 +110,9 @@ class SummaryAccumulator:
         if rec.get("travel_mm") is not None and rec.get("warm"):
             self._travel.append(float(rec["travel_mm"]))
 
+    def _untested(self) -> bool:
+        return self.ok + self.infeasible > 0 and self.accessibility_tested == 0
+
     def summary(self, **meta) -> dict:
         """The summary dict (``meta`` entries first)."""
         feasible = array("d", (v for v in self._obj if v > -1e19))
@@ -119,8 +124,9 @@ class SummaryAccumulator:
             "failed": self.failed,
             "touches_border": self.touches_border,
             "form_closure": self.form_closure,
-            "accessibility_closure": self.accessibility,
-            "accessibility_disagrees": self.disagree,
+            # null where grasps were planned and none had the test (a frictional run)
+            "accessibility_closure": None if self._untested() else self.accessibility,
+            "accessibility_disagrees": None if self._untested() else self.disagree,
             "warm_started": self.warm,
             "objective": _stats(self._obj),
             "objective_feasible": _stats(feasible),

@@ -253,3 +253,44 @@ def test_bad_separation_boundary_and_config():
         friction_ga(b, 2, 0.5, jax.random.key(0), config={"islands": 2})
     with pytest.raises(ValueError, match="keys must be jax.random.key"):
         friction_ga(b, 2, 0.5, 0)
+
+
+# ---------------------------------------------------------------- robust force closure
+def oracle_margin(b: Boundary, idx, mu: float, angle_deg: float, slide_mm: float) -> float:
+    """friction_margin's definition in float64 (margin.py, steps 1-3): the oracle's eps_1
+    less the largest wrench reach of the contacts."""
+    p = np.asarray(b.points, np.float64)[list(idx)]
+    r = np.linalg.norm(p - np.asarray(b.centroid, np.float64), axis=1) / float(b.rho)
+    turn = np.asarray(b.turn_rate, np.float64)[list(idx)]
+    a = 2 * np.sin(0.5 * np.minimum(np.deg2rad(angle_deg) + slide_mm * turn, np.pi))
+    eta = np.sqrt(1 + mu * mu) * np.sqrt(a ** 2 + (a * r + slide_mm / float(b.rho)) ** 2)
+    return oracle_eps(b, idx, mu) - float(eta.max())
+
+
+@pytest.mark.slow  # (25 s: the robust proofs and GAs of k = 2, 3 compile)
+@pytest.mark.parametrize("case", range(4))
+def test_robust_proof_matches_numpy_brute_force(case):
+    """With tolerances the proof's optimum is the best grasp whose oracle margin is positive
+    (within float32 noise of 0), and the GA's answer keeps a positive margin too."""
+    seed = (300, 302, 303, 306)[case]  # (301 draws a polygon that crosses itself)
+    rng = np.random.default_rng(seed)
+    k, mu = (2, 3)[case % 2], (0.5, 1.0)[case // 2]
+    b = tiny_boundary(rng, 18)
+    angle, slide = 1.0, 0.2
+    problem = jg.GraspProblem(fingers=k, friction=mu, normal_tolerance_deg=angle, slide_tolerance_mm=slide)
+    every = brute_force(b, k, mu)
+    margins = {t: oracle_margin(b, t, mu, angle, slide) for t in every}
+    robust = {t: e for t, e in every.items() if margins[t] > 0}
+    assert 0 < len(robust) < len(every)  # the tolerance rules some closed grasps out, not all
+    r = friction_optimum(b, problem)
+    got = tuple(r.indices.tolist())
+    assert bool(r.feasible) and got in every and margins[got] > -1e-5
+    best = max(robust.values())
+    loose = max(e for t, e in every.items() if margins[t] > -1e-5)  # what float32 noise could let in
+    assert best - max(RTOL * best, ATOL) <= float(r.epsilon) <= loose + max(RTOL * loose, ATOL)
+    cold = friction_optimum(b, k, mu)
+    assert float(cold.epsilon) >= float(r.epsilon)  # a robust grasp is a grasp
+    tiny = FrictionGAConfig(generation_size=8, max_generations=4, stall_generations=4, completion_sweeps=1)
+    g = friction_ga(b, problem, jax.random.key(seed), tiny)
+    assert bool(g.feasible) and float(jg.friction_margin(b, g.indices, mu, angle, slide)) > 0
+    assert float(g.epsilon) <= float(r.epsilon) + max(RTOL * float(r.epsilon), ATOL)

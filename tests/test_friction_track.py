@@ -11,6 +11,7 @@ import pytest
 
 import jaxgrasp as jg
 from jaxgrasp import annotate as A
+from jaxgrasp import cli
 from jaxgrasp import results as R
 from jaxgrasp.friction.ga import FrictionGAConfig
 from jaxgrasp.friction.track import grasp_stack, plan_frame, track_friction
@@ -42,7 +43,18 @@ def test_exact_track_is_each_frames_optimum_with_matched_travel():
                         for p in itertools.permutations(range(2)))
             assert travel == pytest.approx(brute, rel=1e-6)
         prev = g
-    assert out.warm == [False] * 3  # the proof needs no warm start
+
+
+def test_a_frame_without_contacts_keeps_the_grasp_before_it():
+    seq = shapes()
+    seq[1] = seq[1]._replace(graspable=np.arange(seq[1].points.shape[0]) < 1)  # one graspable point: no grasp
+    out = track_friction(seq, TWO, jax.random.key(0), solver="exact")
+    assert [g.indices.min() >= 0 for g in out.grasps] == [True, False, True]
+    assert out.travel_mm[1] is None and out.travel_mm[2] == pytest.approx(
+        min(sum(np.linalg.norm(out.grasps[2].points[i] - out.grasps[0].points[j]) for i, j in enumerate(p))
+            for p in itertools.permutations(range(2))), rel=1e-6)  # from frame 0's grasp
+    ga = track_friction(seq, TWO, jax.random.key(0))
+    assert ga.warm == [False, True, True] and ga.travel_mm[1] is None  # frame 2 from frame 0's grasp, mapped
 
 
 @pytest.mark.slow  # (4 s: a GA program of its own)
@@ -98,7 +110,7 @@ def test_two_finger_record_csv_and_summary():
     acc = SummaryAccumulator()
     acc.add(rec)
     s = acc.summary()
-    assert s["form_closure"] == 1 and s["accessibility_closure"] == 0 and s["accessibility_disagrees"] == 0
+    assert s["form_closure"] == 1 and s["accessibility_closure"] is None and s["accessibility_disagrees"] is None
 
 
 def test_annotation_draws_the_friction_cones():
@@ -123,7 +135,7 @@ def test_refused_combinations_say_why(run, tmp_path):
     rc, _, _, err = run(folder, extra=("--fingers", "2"))
     assert rc == 2 and "--fingers 2 --friction 0" in err and "give friction > 0" in err
     rc, _, _, err = run(folder, extra=("--fingers", "3", "--friction", "0.3", "--refine", "--objective", "paper"))
-    assert rc == 2 and "--objective paper, --refine: not with --fingers 3" in err
+    assert rc == 2 and "--objective paper, --refine: not with --fingers 3" in err and "eq. 2" in err
     rc, _, _, err = run(folder, extra=("--fingers", "5", "--friction", "0.3"))
     assert rc == 2 and "--fingers" in err
 
@@ -178,3 +190,23 @@ def test_auto_proves_every_two_finger_bucket_and_small_three_finger_ones():
     two, three = (TrackOptions(problem=jg.GraspProblem(fingers=k, friction=0.5)) for k in (2, 3))
     solvers = [[solver_for("auto", b, o.auto_max_points) for b in (320, 384, 4096)] for o in (two, three, TrackOptions())]
     assert solvers == [["exact"] * 3, ["exact", "ga", "ga"], ["exact", "ga", "ga"]]
+
+
+@pytest.mark.slow
+def test_frames_without_a_robust_grasp_are_infeasible_without_contacts(run, tmp_path):
+    """Friction too low for a grasp that survives the tolerances: the proof finds none, and
+    the records, the summary and the annotation say so (no travel, no warm start)."""
+    folder = image_folder(tmp_path / "seq", render_demo_frames(4, size=64))
+    rc, out, _, err = run(folder, extra=("--fingers", "2", "--friction", "0.01", "--solver", "exact",
+                                         "--normal-tolerance", "3", "--slide-tolerance-mm", "0.5"))
+    assert rc == cli.EXIT_FAILED, err
+    recs = records(out)
+    assert [r["status"] for r in recs] == ["infeasible"] * 4
+    assert all(r["contacts_px"] is None and r["travel_mm"] is None and r["warm"] is False for r in recs)
+    assert recs[0]["reason"] == "no grasp in robust force closure with friction 0.01: none exists on this boundary " \
+                                "(proven)"
+    s = json.loads((out / "summary.json").read_text())
+    assert s["infeasible"] == 4 and s["config"]["problem"]["normal_tolerance_deg"] == 3.0
+    assert "friction_ga" in s["config"] and "ga" not in s["config"]
+    png = A.annotate_frame(np.full((64, 64), 255, np.uint8), recs[0])
+    assert png.shape == A.annotated_shape((64, 64))

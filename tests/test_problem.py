@@ -131,8 +131,8 @@ def test_the_frictional_solvers_take_the_problem():
     with pytest.raises(ValueError, match="friction_optimum solves 2 or 3 frictional fingers, not 4 with friction 0: "
                                          "jaxgrasp.solve, solve_batch and track plan it"):
         jg.friction_optimum(b, GraspProblem())
-    with pytest.raises(ValueError, match="tests force closure exactly"):
-        jg.friction_ga(b, p.replace(normal_tolerance_deg=2.0), jax.random.key(0))
+    robust = jg.friction_optimum(b, p.replace(normal_tolerance_deg=2.0))  # robust force closure: its margin > 0
+    assert bool(robust.feasible) and float(jg.friction_margin(b, robust.indices, 0.5, 2.0)) > 0
 
 
 @pytest.mark.slow

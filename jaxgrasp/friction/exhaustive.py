@@ -140,20 +140,30 @@ def evaluate_box(table, sep, mu, starts, tile, held: bool = False):
         ok = axis(0, table.ok)
         for c in range(1, k):
             ok = ok & axis(c, table.ok)
+        reach = None
+        if table.reach is not None:  # robust: the largest reach of the slot's contacts
+            reach = axis(0, table.reach)
+            for c in range(1, k):
+                reach = jnp.maximum(reach, axis(c, table.reach))
         for a, b in itertools.combinations(range(k), 2):
             block = jax.lax.dynamic_slice(sep, (starts[a], starts[b]), (shape[a], shape[b]))
             shape_ab = [1] * k
             shape_ab[a], shape_ab[b] = shape[a], shape[b]
             order = (idx[a] != idx[b]) if (held and a == 0) else (idx[a] < idx[b])
             ok = ok & order & block.reshape(shape_ab)
-        return (jnp.stack(fields).reshape(4 * k, -1), jnp.stack(idx).reshape(k, -1), ok.reshape(-1))
+        flat = (jnp.stack(fields).reshape(4 * k, -1), jnp.stack(idx).reshape(k, -1), ok.reshape(-1))
+        return flat if reach is None else flat + (reach.reshape(-1),)
 
     # materialised before the maths reads them, on flat arrays: a conditional is never fused,
     # and fused into the maths' loop (or reduced over a box-shaped array) it is ~5x slower
     empty = (jnp.zeros((4 * k, size), jnp.float32), jnp.zeros((k, size), jnp.int32), jnp.zeros((size,), bool))
-    rows, idx, ok = jax.lax.cond(starts[0] >= 0, build, lambda: empty)
+    if table.reach is not None:
+        empty = empty + (jnp.zeros((size,), jnp.float32),)
+    rows, idx, ok, *reach = jax.lax.cond(starts[0] >= 0, build, lambda: empty)
     fields = [tuple(rows[f * k + c] for c in range(k)) for f in range(4)]
     closed, eps = l1_of_edges(edges_of_contacts(*fields, mu, False))
+    if reach:  # robust force closure: friction_margin = eps_1 - the largest reach > 0
+        closed = closed & (eps > reach[0])
     value = jnp.where(ok & closed, eps, -jnp.inf)
     best = jnp.argmax(value)  # the first maximum: the lexicographically smallest tuple
     return value[best], idx[:, best]
@@ -170,12 +180,13 @@ def lex_less(a, b) -> jax.Array:
 
 @functools.partial(jax.jit, static_argnames=("k", "tile", "directions"))
 def optimum_program(boundary: Boundary, mu, min_separation_mm, k: int, tile: int | None = None,
-                    directions: int = DIRECTIONS) -> FrictionOptimum:
+                    directions: int = DIRECTIONS, tolerances=None) -> FrictionOptimum:
     """``friction_optimum`` as one compiled program (no argument checks): one compile per
-    (k, bucket); mu, the separation and the count are traced."""
+    (k, bucket, robust or not); mu, the separation, the count and ``tolerances`` (None:
+    exact closure; else (normal_tolerance_deg, slide_tolerance_mm)) are traced."""
     bucket = boundary.points.shape[-2]
     tile = tile_size(k, bucket) if tile is None else tile
-    table = point_table(boundary)
+    table = point_table(boundary, mu, tolerances)
     sep = separated(boundary, min_separation_mm)
     boxes = tile_multisets(bucket // tile, k)
     bound = box_bounds(support_table(table, mu, sphere_directions(directions)), boxes, tile)
@@ -205,14 +216,17 @@ def friction_optimum(boundary: Boundary, k, mu: float | None = None,
                      min_separation_mm: float | None = None) -> FrictionOptimum:
     """The proven optimum of k = 2 or 3 contacts with Coulomb friction mu on one boundary:
     the feasible grasp (``problem``: graspable points, pairwise at least
-    ``min_separation_mm`` apart, force closure) of the largest Ferrari-Canny L1 quality,
+    ``min_separation_mm`` apart, force closure, robust under a problem's tolerances) of the
+    largest Ferrari-Canny L1 quality,
     ties to the lexicographically smallest indices, over every pair or triple of points
     (branch and bound: module docstring).
 
     Args:
       boundary: one ``Boundary``.
       k: 2 or 3 fingers (static: one compile per k and bucket), or a ``GraspProblem`` of
-        two or three frictional fingers (mu and the separation then unset).
+        two or three frictional fingers (mu and the separation then unset; its tolerances
+        ask robust force closure: ``friction_margin`` > 0; a robust problem's bound is the
+        same, its boxes test the margin too).
       mu: the friction coefficient, a finite number > 0 (traced).
       min_separation_mm: the smallest distance between two contacts (as ``GAConfig``'s;
         unset: 0).
@@ -234,5 +248,8 @@ def friction_optimum(boundary: Boundary, k, mu: float | None = None,
     >>> friction_optimum(sq, GraspProblem(fingers=2, friction=0.5)).indices.tolist()
     [0, 4]
     """
-    k, mu, sep = problem_arguments("friction_optimum", boundary, k, mu, min_separation_mm)
-    return optimum_program(boundary, np.float32(mu), np.float32(sep), k)
+    args = problem_arguments("friction_optimum", boundary, k, mu, min_separation_mm)
+    tolerances = ((np.float32(args.normal_tolerance_deg), np.float32(args.slide_tolerance_mm)) if args.robust
+                  else None)
+    return optimum_program(boundary, np.float32(args.mu), np.float32(args.min_separation_mm), args.k,
+                           tolerances=tolerances)

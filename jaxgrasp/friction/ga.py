@@ -156,17 +156,29 @@ class FrictionGAResult(NamedTuple):
     polish_sweeps: jax.Array
 
 
-def grasp_fitness(boundary: Boundary, genomes, mu, min_sep2) -> tuple[jax.Array, jax.Array]:
+class Feasibility(NamedTuple):
+    """What a feasible grasp must meet besides closure: ``min_sep2``, the squared separation
+    (mm^2), and ``reach`` (bucket,), the points' ``problem.PointTable.reach`` of a robust
+    problem (None: exact closure, a static choice)."""
+
+    min_sep2: jax.Array
+    reach: jax.Array | None = None
+
+
+def grasp_fitness(boundary: Boundary, genomes, mu, feas: Feasibility) -> tuple[jax.Array, jax.Array]:
     """(eps_1, fitness) of genomes (..., k) of indices in [0, count): the fitness is eps_1
-    when feasible, else PAPER_PENALTY x the violations (not in force closure; two contacts
-    on one point or closer than the separation; a contact on a point not graspable)."""
+    when feasible, else PAPER_PENALTY x the violations (not in force closure, robust force
+    closure with ``feas.reach``; two contacts on one point or closer than the separation; a
+    contact on a point not graspable)."""
     closed, eps = l1_of_edges(edges_of_fields(gather_fields(boundary, genomes), mu))
+    if feas.reach is not None:  # robust: friction_margin = eps_1 - the contacts' largest reach > 0
+        closed = closed & (eps > jnp.max(feas.reach[genomes], axis=-1))
     k = genomes.shape[-1]
     p, g = boundary.points[genomes], boundary.graspable[genomes]
     apart, on_object = jnp.ones(genomes.shape[:-1], bool), g[..., 0]
     for a, b in itertools.combinations(range(k), 2):
         d2 = jnp.square(p[..., a, 0] - p[..., b, 0]) + jnp.square(p[..., a, 1] - p[..., b, 1])
-        apart = apart & (genomes[..., a] != genomes[..., b]) & (d2 >= min_sep2)
+        apart = apart & (genomes[..., a] != genomes[..., b]) & (d2 >= feas.min_sep2)
     for c in range(1, k):
         on_object = on_object & g[..., c]
     violations = (~closed).astype(jnp.int32) + (~apart).astype(jnp.int32) + (~on_object).astype(jnp.int32)
@@ -212,7 +224,7 @@ def crossover_k(u, genomes, rate) -> jax.Array:
     return jnp.concatenate([jnp.where(swap, b, a), jnp.where(swap, a, b)])
 
 
-def polish_moves(boundary: Boundary, grasp, fit, mu, min_sep2, window: int, sweeps: int):
+def polish_moves(boundary: Boundary, grasp, fit, mu, feas, window: int, sweeps: int):
     """Coordinate-wise local search from one grasp (module docstring): returns (sorted
     grasp, fitness, sweeps run)."""
     k = grasp.shape[0]
@@ -238,7 +250,7 @@ def polish_moves(boundary: Boundary, grasp, fit, mu, min_sep2, window: int, swee
     def body(s):
         g, f, n, _ = s
         t, valid = trials(g)
-        _, tf = grasp_fitness(boundary, jnp.where(valid[:, None], t, 0), mu, min_sep2)
+        _, tf = grasp_fitness(boundary, jnp.where(valid[:, None], t, 0), mu, feas)
         tf = jnp.where(valid, tf, -jnp.inf)
         top, row = _best_of(tf, t)
         moved = top > f
@@ -248,7 +260,7 @@ def polish_moves(boundary: Boundary, grasp, fit, mu, min_sep2, window: int, swee
     return g, f, n
 
 
-def run_island(boundary: Boundary, seed, mu, min_sep2, rates, k: int, m: int, ok_list, n_ok, warm_start, warm):
+def run_island(boundary: Boundary, seed, mu, feas, rates, k: int, m: int, ok_list, n_ok, warm_start, warm):
     """One GA population run to its stop (module docstring): (its last generation (m, k),
     the best genome so far (k,), its fitness, generations run). With ``warm`` (traced),
     genome 0 of the first generation is ``warm_start`` (k,)."""
@@ -262,7 +274,7 @@ def run_island(boundary: Boundary, seed, mu, min_sep2, rates, k: int, m: int, ok
     def body(s):
         genomes, best_g, best_f, t, stall, _ = s
         t = t + 1
-        _, fit = grasp_fitness(boundary, genomes, mu, min_sep2)
+        _, fit = grasp_fitness(boundary, genomes, mu, feas)
         put = (slots == _first(fit == jnp.min(fit))) & (t > 1)  # elitism: the worst <- the best so far
         genomes = jnp.where(put[:, None], best_g[None], genomes)
         fit = jnp.where(put, best_f, fit)
@@ -281,15 +293,15 @@ def run_island(boundary: Boundary, seed, mu, min_sep2, rates, k: int, m: int, ok
     return last, best_g, best_f, t
 
 
-def polish_starts_of(boundary: Boundary, last, best_g, best_f, mu, min_sep2, n: int, warm_start, warm):
+def polish_starts_of(boundary: Boundary, last, best_g, best_f, mu, feas, n: int, warm_start, warm):
     """The polish starts of one population: its best so far, the n best distinct genomes of
     its last generation (the children, unevaluated when the loop stopped), and with ``warm``
     the warm start itself (else the best so far again: one program for warm and cold, the
     same answer as without the slot)."""
     m = last.shape[0]
-    _, fit = grasp_fitness(boundary, last, mu, min_sep2)
+    _, fit = grasp_fitness(boundary, last, mu, feas)
     seeded = sort_rows(warm_start)
-    _, seed_fit = grasp_fitness(boundary, seeded[None], mu, min_sep2)
+    _, seed_fit = grasp_fitness(boundary, seeded[None], mu, feas)
     starts, start_fit = [best_g], [best_f]
     taken = jnp.zeros((m,), bool)
     for _ in range(n):
@@ -309,28 +321,31 @@ def polish_starts_of(boundary: Boundary, last, best_g, best_f, mu, min_sep2, n: 
 def ga_program(boundary: Boundary, key, mu, min_separation_mm, rates, k: int, generation_size: int, islands: int,
                polish_starts: int, polish_window: int, polish_sweeps: int, completion_sweeps: int,
                completion_window: int, completion_starts: int, completion_boxes: int = 0, warm_start=None,
-               warm=None) -> FrictionGAResult:
+               warm=None, tolerances=None) -> FrictionGAResult:
     """``friction_ga`` as one compiled program (no checks). ``rates``: (crossover, mutation,
     gain_tol) float32 and (max_generations, stall_generations) int32, a tuple. ``warm_start``
-    (k,) int32 and ``warm`` () bool are data: warm and cold frames share the program."""
+    (k,) int32 and ``warm`` () bool are data: warm and cold frames share the program.
+    ``tolerances``: None (exact closure) or (normal_tolerance_deg, slide_tolerance_mm), traced
+    (robust force closure: a program of its own)."""
     warm_start = jnp.zeros((k,), jnp.int32) if warm_start is None else jnp.asarray(warm_start, jnp.int32)
     warm = jnp.bool_(False) if warm is None else jnp.asarray(warm, bool)
     seeds = jax.vmap(lambda r: fold_seed(seed_words(key), r))(jnp.arange(islands, dtype=jnp.int32))
     bucket = boundary.points.shape[-2]
-    min_sep2 = jnp.square(jnp.asarray(min_separation_mm, jnp.float32))
+    reach = None if tolerances is None else point_table(boundary, mu, tolerances).reach
+    feas = Feasibility(jnp.square(jnp.asarray(min_separation_mm, jnp.float32)), reach)
     ok = (jnp.arange(bucket) < boundary.count) & boundary.graspable
     n_ok = jnp.sum(ok.astype(jnp.int32))
     ok_list = jnp.nonzero(ok, size=bucket, fill_value=0)[0].astype(jnp.int32)
     last, best_g, best_f, t = jax.vmap(
-        lambda s: run_island(boundary, s, mu, min_sep2, rates, k, generation_size, ok_list, n_ok, warm_start, warm)
+        lambda s: run_island(boundary, s, mu, feas, rates, k, generation_size, ok_list, n_ok, warm_start, warm)
     )(seeds)
     starts, start_fit = jax.vmap(lambda a, b, c: polish_starts_of(
-        boundary, a, b, c, mu, min_sep2, polish_starts, warm_start, warm))(last, best_g, best_f)
+        boundary, a, b, c, mu, feas, polish_starts, warm_start, warm))(last, best_g, best_f)
     starts, start_fit = starts.reshape(-1, k), start_fit.reshape(-1)
     grasps, fits, sweeps = jax.vmap(
-        lambda g, f: polish_moves(boundary, g, f, mu, min_sep2, polish_window, polish_sweeps))(starts, start_fit)
+        lambda g, f: polish_moves(boundary, g, f, mu, feas, polish_window, polish_sweeps))(starts, start_fit)
     if completion_sweeps:  # from the best completion_starts distinct polished grasps
-        table = point_table(boundary)
+        table = point_table(boundary, mu, tolerances)
         support = support_table(table, mu, sphere_directions())
         sep = separated(boundary, min_separation_mm)
         picks, taken = [], jnp.zeros(fits.shape, bool)
@@ -347,7 +362,7 @@ def ga_program(boundary: Boundary, key, mu, min_separation_mm, rates, k: int, ge
         grasps, fits, sweeps = more_g, more_f, sweeps[picks] + more
     top, answer = _best_of(fits, grasps)
     sweeps = sweeps[_first((fits == top) & jnp.all(grasps == answer, axis=-1))]
-    eps, _ = grasp_fitness(boundary, answer[None], mu, min_sep2)
+    eps, _ = grasp_fitness(boundary, answer[None], mu, feas)
     feasible = top > 0
     return FrictionGAResult(answer, jnp.where(feasible, eps[0], 0.0), feasible, top, jnp.max(t), sweeps)
 
@@ -384,7 +399,8 @@ def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConf
     real = isinstance(mu, (int, float, np.integer, np.floating)) and not isinstance(mu, bool)
     if isinstance(k, GraspProblem) and mu is not None and not real and (key is None or isinstance(key, FrictionGAConfig)):
         mu, key, config = None, mu, config if key is None else key  # (boundary, problem, key[, config]): one place on
-    k, mu, sep = problem_arguments("friction_ga", boundary, k, mu, min_separation_mm)
+    args = problem_arguments("friction_ga", boundary, k, mu, min_separation_mm)
+    k, mu, sep = args.k, args.mu, args.min_separation_mm
     if not isinstance(config, FrictionGAConfig):
         raise TypeError(f"friction_ga: config must be a FrictionGAConfig, got {type(config).__name__}")
     key = check_keys(key, 1, "friction_ga").reshape(())
@@ -404,4 +420,5 @@ def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConf
                       config.polish_starts,
                       config.polish_window, config.polish_sweeps, config.completion_sweeps,
                       config.completion_window, config.completion_starts, config.completion_boxes,
-                      np.asarray(warm_start if warm else np.zeros(k), np.int32), np.bool_(warm))
+                      np.asarray(warm_start if warm else np.zeros(k), np.int32), np.bool_(warm),
+                      (f32(args.normal_tolerance_deg), f32(args.slide_tolerance_mm)) if args.robust else None)

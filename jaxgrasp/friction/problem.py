@@ -5,8 +5,12 @@ A grasp is k point indices i_1 < .. < i_k below ``boundary.count``; it is *feasi
 every contact is graspable (``Boundary.graspable``), every two contacts are at least
 ``min_separation_mm`` apart (squared distance >= min_separation_mm^2, as
 ``objective.terms_of_contacts``' u1 tests it for the GA) and the grasp is in force closure
-(``quality.force_closure``). Its value is the Ferrari-Canny L1 quality eps_1
-(``quality.ferrari_canny_l1``); a feasible grasp has eps_1 > FRICTION_CLOSURE_TOL.
+(``quality.force_closure``); with robust tolerances (a problem's ``normal_tolerance_deg``
+and ``slide_tolerance_mm``) in *robust* force closure: ``margin.friction_margin`` > 0, i.e.
+eps_1 above the largest wrench reach of its contacts (``PointTable.reach``), so that it
+stays closed when every normal turns and every contact slides within them. Its value is
+the Ferrari-Canny L1 quality eps_1 (``quality.ferrari_canny_l1``); a feasible grasp has
+eps_1 > FRICTION_CLOSURE_TOL.
 
 This module holds the argument checks both solvers share and the per-point tables they
 read (the points' contact fields, which points may be contacts, the separation table).
@@ -23,11 +27,27 @@ import numpy as np
 from ..boundary import Boundary
 from ..checks import check_boundary
 from ..problem import GraspProblem
+from .margin import friction_reach
 from .wrenches import gather_fields
 
 #: The numbers of fingers the frictional solvers take (k = 4 is the frictionless GA's and
 #: ``exhaustive``'s).
 FINGERS = (2, 3)
+
+
+class FrictionArguments(NamedTuple):
+    """A frictional problem's checked values (host floats)."""
+
+    k: int
+    mu: float
+    min_separation_mm: float
+    normal_tolerance_deg: float = 0.0
+    slide_tolerance_mm: float = 0.0
+
+    @property
+    def robust(self) -> bool:
+        """Whether feasibility asks robust force closure (a tolerance is set)."""
+        return self.normal_tolerance_deg > 0 or self.slide_tolerance_mm > 0
 
 
 def check_problem(where: str, boundary: Boundary, k, mu, min_separation_mm) -> tuple[int, float, float]:
@@ -64,13 +84,13 @@ def check_problem(where: str, boundary: Boundary, k, mu, min_separation_mm) -> t
     return int(k), mu_f, sep
 
 
-def problem_arguments(where: str, boundary: Boundary, k, mu, min_separation_mm) -> tuple[int, float, float]:
-    """``check_problem`` of a ``GraspProblem`` given as ``k`` (mu and the separation then
-    unset: the problem says them) or of (k, mu, separation; unset: 0).
+def problem_arguments(where: str, boundary: Boundary, k, mu, min_separation_mm) -> FrictionArguments:
+    """``check_problem`` of a ``GraspProblem`` given as ``k`` (mu, the separation and the
+    robust tolerances then the problem's) or of (k, mu, separation; unset: 0; no tolerance).
 
     Raises:
       TypeError: a problem beside mu or a separation.
-      ValueError: as ``check_problem``; a problem of four fingers, or with a robust tolerance.
+      ValueError: as ``check_problem``; a problem of four fingers.
     """
     if isinstance(k, GraspProblem):
         both = [name for name, v in (("mu", mu), ("min_separation_mm", min_separation_mm)) if v is not None]
@@ -78,28 +98,41 @@ def problem_arguments(where: str, boundary: Boundary, k, mu, min_separation_mm) 
             raise TypeError(f"{where}: {', '.join(both)} given beside a GraspProblem: set it in the problem "
                             f"(friction=, min_separation_mm=)")
         k.require(where, FINGERS, True)
-        return check_problem(where, boundary, k.fingers, k.friction, k.min_separation_mm)
-    return check_problem(where, boundary, k, mu, 0.0 if min_separation_mm is None else min_separation_mm)
+        return FrictionArguments(*check_problem(where, boundary, k.fingers, k.friction, k.min_separation_mm),
+                                 float(k.normal_tolerance_deg), float(k.slide_tolerance_mm))
+    return FrictionArguments(*check_problem(where, boundary, k, mu,
+                                            0.0 if min_separation_mm is None else min_separation_mm))
 
 
 class PointTable(NamedTuple):
     """Per-point arrays (bucket,) of one boundary, the contact fields of
     ``wrenches.gather_fields`` (so every eps computed from them is the kernels' own), with
-    ``ok``: the point is real (< count) and graspable."""
+    ``ok``: the point is real (< count) and graspable, and ``reach``: for a robust problem,
+    how far the point's edge wrenches may move under the tolerances (``margin.friction_reach``
+    of the one contact; a grasp is robust when its eps_1 exceeds its contacts' largest), else
+    None (exact closure: a static choice)."""
 
     ax: jax.Array
     ay: jax.Array
     m: jax.Array
     d: jax.Array
     ok: jax.Array
+    reach: jax.Array | None = None
 
 
-def point_table(boundary: Boundary) -> PointTable:
-    """The ``PointTable`` of every slot of the bucket (padded slots: ``ok`` False)."""
+def point_table(boundary: Boundary, mu=None, tolerances=None) -> PointTable:
+    """The ``PointTable`` of every slot of the bucket (padded slots: ``ok`` False); with
+    ``tolerances`` (normal_tolerance_deg, slide_tolerance_mm), traced, the points' ``reach``
+    under friction ``mu``."""
     bucket = boundary.points.shape[-2]
-    f = gather_fields(boundary, jnp.arange(bucket, dtype=jnp.int32)[:, None])
+    f = gather_fields(boundary, jnp.arange(bucket, dtype=jnp.int32)[:, None], turn=tolerances is not None)
     ok = (jnp.arange(bucket) < boundary.count) & boundary.graspable
-    return PointTable(f.ax[0], f.ay[0], f.m[0], f.d[0], ok)
+    reach = None
+    if tolerances is not None:
+        angle_deg, slide_mm = tolerances
+        reach = friction_reach(f, mu, jnp.deg2rad(jnp.asarray(angle_deg, jnp.float32)),
+                               jnp.asarray(slide_mm, jnp.float32), boundary.rho)
+    return PointTable(f.ax[0], f.ay[0], f.m[0], f.d[0], ok, reach)
 
 
 def separated(boundary: Boundary, min_separation_mm) -> jax.Array:

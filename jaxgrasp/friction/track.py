@@ -7,13 +7,14 @@ warm-started from the one before (the paper's Case II with friction). The run of
 ``jaxgrasp track --fingers K --friction MU`` calls ``plan_frame`` frame by frame
 (``pipeline.tracker``), one compiled program per (k, bucket) for warm and cold frames alike.
 
-A frame's grasp is feasible when its k contacts are in force closure under mu, on
-graspable points and pairwise at least the separation apart (``problem``); its value is
-its Ferrari-Canny L1 quality. ``robust_margin`` is ``friction_margin`` at the camera's
-tolerances (``problem.DEFAULT_NORMAL_TOLERANCE_DEG``, ``DEFAULT_SLIDE_TOLERANCE_MM``): > 0
-proves the grasp stays in force closure when every normal is off by up to 3 degrees and
-every contact by up to 0.5 mm along the boundary, which the frictional solvers do not
-require (they test closure exactly).
+A frame's grasp is feasible when its k contacts are in force closure under mu (robust
+force closure under a problem's tolerances), on graspable points and pairwise at least the
+separation apart (``friction.problem``); its value is its Ferrari-Canny L1 quality.
+``robust_margin`` is its ``friction_margin`` at the problem's tolerances, or, for a problem
+of exact closure, at the default ones of four fingers (``problem.DEFAULT_NORMAL_TOLERANCE_DEG``
+= 3 degrees, ``DEFAULT_SLIDE_TOLERANCE_MM`` = 0.5 mm, whatever the camera's scale): > 0 proves the grasp stays in force closure when every
+normal is off by up to that angle and every contact by up to that distance along the
+boundary.
 """
 from __future__ import annotations
 
@@ -55,7 +56,8 @@ class FrictionGrasp(NamedTuple):
       generations: GA generations (0 for a proof).
       stop_reason: ``ga.STOP_STALL`` or ``STOP_MAX_GENERATIONS`` for the GA, ``STOP_PROVEN``.
       feasible: whether it is feasible.
-      robust_margin: ``friction_margin`` at the camera's tolerances (module docstring).
+      robust_margin: ``friction_margin`` at the problem's tolerances, or 3 degrees / 0.5 mm
+        for a problem of exact closure (module docstring).
       boxes_evaluated, boxes: the proof's boxes opened and all of them (0 for the GA).
     """
 
@@ -98,7 +100,8 @@ def plan_frame(boundary: Boundary, problem: GraspProblem, key, *, solver: str = 
       warm_start: (k,) point indices to start the GA from (the previous grasp, mapped), or None.
 
     Returns:
-      (``FrictionGrasp``, the solver's wall seconds). A boundary with fewer than k
+      (``FrictionGrasp``, the frame's wall seconds: the solver's and its grasp's closure
+      and margin). A boundary with fewer than k
       graspable points gets an infeasible grasp without contacts (indices -1), not an error.
 
     Raises:
@@ -109,14 +112,12 @@ def plan_frame(boundary: Boundary, problem: GraspProblem, key, *, solver: str = 
     if solver not in FRICTION_SOLVERS:
         raise ValueError(f"plan_frame: unknown solver {solver!r}; choose one of {FRICTION_SOLVERS}")
     count = int(np.asarray(boundary.count))
-    if int(np.sum(np.asarray(boundary.graspable)[:count])) < problem.fingers:
-        stop = STOP_PROVEN if solver == "exact" else STOP_STALL
+    if int(np.sum(np.asarray(boundary.graspable)[:count])) < problem.fingers:  # proven: no k distinct contacts
         return grasp_of(boundary, problem, np.full(problem.fingers, -1, np.int32), False, PAPER_PENALTY, 0.0, 0,
-                        stop), 0.0
+                        STOP_PROVEN), 0.0
     t0 = time.perf_counter()
     if solver == "exact":
         proof = jax.block_until_ready(friction_optimum(boundary, problem))
-        seconds = time.perf_counter() - t0
         indices = np.asarray(proof.indices, np.int32)
         feasible = bool(proof.feasible)
         fitness = float(proof.epsilon) if feasible else PAPER_PENALTY
@@ -125,13 +126,13 @@ def plan_frame(boundary: Boundary, problem: GraspProblem, key, *, solver: str = 
         boxes = (int(proof.boxes_evaluated), int(proof.boxes))
     else:
         res = jax.block_until_ready(friction_ga(boundary, problem, key, config, warm_start=warm_start))
-        seconds = time.perf_counter() - t0
         indices = np.asarray(res.indices, np.int32)
         feasible, fitness, eps = bool(res.feasible), float(res.fitness), float(res.epsilon)
         generations = int(res.generations)
         stop = STOP_MAX_GENERATIONS if generations >= config.max_generations else STOP_STALL
         boxes = (0, 0)
-    return grasp_of(boundary, problem, indices, feasible, fitness, eps, generations, stop, *boxes), seconds
+    grasp = grasp_of(boundary, problem, indices, feasible, fitness, eps, generations, stop, *boxes)
+    return grasp, time.perf_counter() - t0
 
 
 def grasp_of(boundary: Boundary, problem: GraspProblem, indices: np.ndarray, feasible: bool, fitness: float,
@@ -145,8 +146,11 @@ def grasp_of(boundary: Boundary, problem: GraspProblem, indices: np.ndarray, fea
         return FrictionGrasp(indices, nan, nan, float(fitness), 0.0, 1, 0.0, False, None, generations, stop_reason,
                              False, float("nan"), boxes_evaluated, boxes)
     idx = np.asarray(indices, np.int32)
-    closed, margin = (bool(v) if i == 0 else float(v)
-                      for i, v in enumerate(_closure_and_margin(boundary, idx, np.float32(problem.friction))))
+    angle, slide = ((problem.normal_tolerance_deg, problem.slide_tolerance_mm) if problem.robust
+                    else (DEFAULT_NORMAL_TOLERANCE_DEG, DEFAULT_SLIDE_TOLERANCE_MM))
+    closed, margin = _closure_and_margin(boundary, idx, np.float32(problem.friction), np.float32(angle),
+                                         np.float32(slide))
+    closed, margin = bool(closed), float(margin)
     eps = float(epsilon) if feasible else 0.0
     violations = 0 if feasible else max(1, int(round(fitness / PAPER_PENALTY)))
     return FrictionGrasp(idx, np.asarray(boundary.points)[idx].astype(np.float32),
@@ -155,11 +159,10 @@ def grasp_of(boundary: Boundary, problem: GraspProblem, indices: np.ndarray, fea
 
 
 @jax.jit
-def _closure_and_margin(boundary: Boundary, indices, mu):
-    """Force closure under mu and the margin at the camera's tolerances, one program (two
-    eager kernels cost a frame more than its GA)."""
-    return (force_closure(boundary, indices, mu),
-            friction_margin(boundary, indices, mu, DEFAULT_NORMAL_TOLERANCE_DEG, DEFAULT_SLIDE_TOLERANCE_MM))
+def _closure_and_margin(boundary: Boundary, indices, mu, angle_deg, slide_mm):
+    """Force closure under mu and the margin at the tolerances, one program (two eager
+    kernels cost a frame more than its GA)."""
+    return force_closure(boundary, indices, mu), friction_margin(boundary, indices, mu, angle_deg, slide_mm)
 
 
 @functools.partial(jax.jit, static_argnames="mapping")
@@ -173,8 +176,9 @@ class FrictionTrack(NamedTuple):
 
     Fields:
       grasps: the frames' ``FrictionGrasp``.
-      travel_mm: the fingers' total travel from the previous frame's grasp (matched; None
-        for the first frame and after a frame without a grasp).
+      travel_mm: the fingers' total travel from the previous grasp (matched; None for the
+        first frame and a frame without contacts). A frame without contacts (nothing
+        feasible, proven) leaves the grasp before it: the next frame starts from that.
       warm: whether the frame's GA started from the previous grasp.
       seconds: the solver's wall seconds (the first frame's include the compile).
     """
@@ -223,7 +227,8 @@ def track_friction(boundaries: Sequence[Boundary], problem: GraspProblem, key, *
         grasps.append(g)
         warms.append(start is not None)
         seconds.append(s)
-        prev = (b, g) if g.indices.min() >= 0 else None
+        if g.indices.min() >= 0:  # (as the run of jaxgrasp track: a frame without contacts keeps the grasp before)
+            prev = (b, g)
     return FrictionTrack(grasps, travel, warms, seconds)
 
 

@@ -43,6 +43,11 @@ class ChunkResult(NamedTuple):
       solver: per recording, ``"ga"`` or ``"exact"`` (its frames were proved).
       certificates: where some were proved, ``[s][t]`` each frame's
         ``certified.Certificate`` (None for frames the GA planned); else None.
+      previous: (S, T) whether each frame had a previous grasp to travel from, and
+      warm: (S, T) whether it started from it; None: the four-finger rule (every frame after
+        the first of a recording, or the first when ``had_grasp``; warm with warm starts on).
+        The frictional track step sets both: a frame without contacts leaves the grasp
+        before it, and a proof takes no warm start.
     """
 
     tracked: TrackResult
@@ -50,3 +55,5 @@ class ChunkResult(NamedTuple):
     had_grasp: np.ndarray
     solver: list
     certificates: list | None = None
+    previous: np.ndarray | None = None
+    warm: np.ndarray | None = None

@@ -207,20 +207,26 @@ class RecordingRun:
 
     def _failed_record(self, item: ChunkFrame) -> dict:
         fb, gray = item.boundary, item.frame.gray
+        problem = self.opts.grasp_problem
         return failed_record(
             item.number, item.reason or "failed", seconds=item.seconds,
             image_shape=None if gray is None else gray.shape,
             touches_border=bool(fb.touches_border) if fb is not None else False,
             points=len(fb.contour_px) if fb is not None and len(fb.contour_px) else None,
-            source=item.frame.source, notes=fb.notes if fb is not None else ())
+            source=item.frame.source, notes=fb.notes if fb is not None else (),
+            fingers=problem.fingers, friction=problem.friction)
 
     def _grasp_record(self, item: ChunkFrame, result: ChunkResult, si: int, t: int) -> dict:
         """The record of the recording's t-th ok frame of the chunk (scan step t)."""
         tracked = result.tracked
         grasp = jax.tree_util.tree_map(lambda x: x[si, t], tracked.grasp)
         seconds_ga = float(result.frame_seconds[si, t])
-        had_previous = t > 0 or bool(result.had_grasp[si])
-        warm = self.opts.warm and (t > 0 or bool(result.had_grasp[si]))
+        if result.previous is None:
+            had_previous = t > 0 or bool(result.had_grasp[si])
+            warm = self.opts.warm and had_previous
+        else:
+            had_previous, warm = bool(result.previous[si, t]), bool(result.warm[si, t])
+        had_previous = had_previous and int(np.min(grasp.indices)) >= 0  # (no contacts: no travel)
         fb = item.boundary
         return grasp_record(
             item.number, grasp, image_shape=fb.image_shape, mm_per_px=self.opts.mm_per_px,

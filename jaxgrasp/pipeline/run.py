@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from ..certified import auto_note, solver_for
+from ..friction.ga import FrictionGAConfig
 from ..progress import ProgressBar
 from ..regrasp import TrackConfig
 from ..results import OutputError, write_summary
@@ -262,6 +263,13 @@ def summary_over(per: list[dict], opts: TrackOptions, tracking: TrackConfig, sta
     # (tasks on several machines compile at once: their driver says what is busy time)
     busy = max(stats.get("busy_seconds", stats["wall_seconds"] - stats["compile_seconds"]), 1e-9)
     cfg = opts.config
+    problem = opts.grasp_problem.fields()
+    config = {"source": opts.config_source, "ga": dataclasses.asdict(cfg), "problem": problem,
+              "warm_ga": dataclasses.asdict(tracking.warm_config(cfg)), "track": dataclasses.asdict(tracking)}
+    if opts.frictional:  # the frictional GA plans (or the proof): the config's GA is not used
+        config = {"source": opts.config_source, "problem": problem,
+                  "friction_ga": dataclasses.asdict(FrictionGAConfig().for_fingers(opts.problem.fingers)),
+                  "track": dataclasses.asdict(tracking)}
     summary = {
         "command": "jaxgrasp track",
         "recordings_count": len(per),
@@ -276,8 +284,7 @@ def summary_over(per: list[dict], opts: TrackOptions, tracking: TrackConfig, sta
         "fps": frames / busy if frames else None,
         "fps_including_compile": frames / max(stats["wall_seconds"], 1e-9) if frames else None,
         **stats,
-        "config": {"source": opts.config_source, "ga": dataclasses.asdict(cfg), "problem": opts.grasp_problem.fields(),
-                   "warm_ga": dataclasses.asdict(tracking.warm_config(cfg)), "track": dataclasses.asdict(tracking)},
+        "config": config,
         "warm_start": opts.warm,
         "boundary_model": opts.boundary_model,
         "refine": None if opts.refine is None else dataclasses.asdict(opts.refine),

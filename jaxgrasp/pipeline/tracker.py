@@ -231,14 +231,17 @@ class ChunkTracker:
         grid: list[list[FrictionGrasp | None]] = [[None] * n_frames for _ in range(n_seq)]
         seconds, total = np.zeros((n_seq, n_frames)), np.zeros((n_seq, n_frames))
         travel, mapped = np.zeros((n_seq, n_frames, k)), np.zeros((n_seq, n_frames, k), np.int32)
+        previous, warm = np.zeros((n_seq, n_frames), bool), np.zeros((n_seq, n_frames), bool)
         for si in range(n_seq):
             for t in range(int(lengths[si])):
                 b = Boundary(**{name: v[si, t] for name, v in host._asdict().items()})
                 start = None
+                previous[si, t] = have[si]
                 if have[si]:
                     prev = Boundary(**{name: v[si] for name, v in boundary.items()})
                     mapped[si, t] = np.asarray(mapped_grasp(prev, indices[si], b, self.tracking.mapping))
                     start = mapped[si, t] if self.opts.warm and solver == "ga" else None
+                warm[si, t] = start is not None
                 g, seconds[si, t] = plan_frame(b, problem, jax.random.fold_in(self.key, int(numbers[si, t])),
                                                solver=solver, warm_start=start)
                 grid[si][t] = g
@@ -252,13 +255,14 @@ class ChunkTracker:
         self.ga_seconds += float(seconds.sum())
         valid = np.arange(n_frames)[None, :] < lengths[:, None]
         tracked = TrackResult(grasp_stack(grid, k), travel, total, mapped, valid, None, np.zeros_like(valid))
-        part = ChunkResult(tracked, seconds, had_grasp, [solver] * n_seq)
+        part = ChunkResult(tracked, seconds, had_grasp, [solver] * n_seq, previous=previous, warm=warm)
         return part, TrackCarry(Boundary(**boundary), indices, points, have)
 
     def _friction_warmup(self, frames: Boundary, solver: str):
         """A frictional solve of the first recording's first frame, warm (what compiles a
         bucket's program: warm and cold frames share it)."""
         b = Boundary(**{name: np.asarray(v)[0, 0] for name, v in frames._asdict().items()})
+        b = b._replace(graspable=np.ones_like(b.graspable))  # (a frame without k graspable points solves nothing)
         start = np.arange(self.opts.problem.fingers, dtype=np.int32) if solver == "ga" else None
         return lambda: (mapped_grasp(b, start if start is not None else np.zeros(self.opts.problem.fingers, np.int32),
                                      b, self.tracking.mapping),
@@ -464,6 +468,7 @@ def _merge(parts: list[tuple[list[int], ChunkResult]], shape: tuple[int, int]) -
     tracked = jax.tree_util.tree_map(lambda x: np.zeros((n_seq,) + x.shape[1:], x.dtype), first.tracked)
     seconds, had = np.zeros((n_seq, n_frames)), np.zeros(n_seq, bool)
     solvers, certs = ["ga"] * n_seq, [[None] * n_frames for _ in range(n_seq)]
+    flags = None if first.previous is None else (np.zeros((n_seq, n_frames), bool), np.zeros((n_seq, n_frames), bool))
     for members, part in parts:
         rows = np.asarray(members)
 
@@ -472,12 +477,15 @@ def _merge(parts: list[tuple[list[int], ChunkResult]], shape: tuple[int, int]) -
             return whole
         tracked = jax.tree_util.tree_map(put, tracked, part.tracked)
         seconds[rows], had[rows] = part.frame_seconds, part.had_grasp
+        if flags is not None:  # (a run's calls are all frictional or none)
+            flags[0][rows], flags[1][rows] = part.previous, part.warm
         for j, si in enumerate(members):
             solvers[si] = part.solver[j]
             if part.certificates is not None:
                 certs[si] = part.certificates[j]
     return ChunkResult(tracked, seconds, had, solvers,
-                       certs if any(p.certificates is not None for _, p in parts) else None)
+                       certs if any(p.certificates is not None for _, p in parts) else None,
+                       *(flags or (None, None)))
 
 
 def frame_seconds(generations: np.ndarray, lengths: np.ndarray, wall: float) -> np.ndarray:
