@@ -210,3 +210,25 @@ def test_frames_without_a_robust_grasp_are_infeasible_without_contacts(run, tmp_
     assert "friction_ga" in s["config"] and "ga" not in s["config"]
     png = A.annotate_frame(np.full((64, 64), 255, np.uint8), recs[0])
     assert png.shape == A.annotated_shape((64, 64))
+
+
+@pytest.mark.slow
+def test_recordings_of_two_buckets_and_lengths_give_their_records_alone(config, tmp_path, capsys):
+    """Two recordings tracked together (each on its own bucket, one shorter) write the
+    records each writes when tracked alone."""
+    small = image_folder(tmp_path / "small", render_demo_frames(3, size=64))
+    large = image_folder(tmp_path / "large", render_demo_frames(5, size=128, seed=1))
+    common = ["--config", config, "--fingers", "2", "--friction", "0.5", "--solver", "exact", "--chunk", "4",
+              "--no-annotated", "-q"]
+    assert cli.main(["track", str(small), str(large), "--out", str(tmp_path / "both"), *common]) == 0
+    for name, folder in (("small", small), ("large", large)):
+        assert cli.main(["track", str(folder), "--out", str(tmp_path / name), *common]) == 0
+    s = json.loads((tmp_path / "both" / "summary.json").read_text())
+    assert len(set(s["buckets"])) == 2  # (else the merge of two calls is not what is tested)
+    drop = ("seconds", "seconds_vision", "seconds_ga")
+    for name in ("small", "large"):
+        together, alone = records(tmp_path / "both" / name), records(tmp_path / name)
+        assert [{k: v for k, v in r.items() if k not in drop} for r in together] == \
+            [{k: v for k, v in r.items() if k not in drop} for r in alone]
+    assert [len(records(tmp_path / "both" / n)) for n in ("small", "large")] == [3, 5]
+    capsys.readouterr()
