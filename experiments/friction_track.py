@@ -11,7 +11,10 @@ the share of frames where the GA's eps_1 is the optimum's (within 1e-5 relative)
 median and smallest ratio to it, the share with a feasible grasp, the share whose grasp
 keeps a positive robust margin at the camera's 3 degrees / 0.5 mm (``robust_margin``), the
 median fingers' travel a frame (mm) and the median and p90 solve time a frame, the first
-frame of each bucket (its compile) left out.
+frame of each bucket (its compile) left out. With ``--hold F`` (default 0.1) the proof runs a
+fourth time with the hold policy (``hold_or_move``: keep the previous grasp while it stays
+feasible and within F of the optimum): the share of frames held, the median travel and the
+smallest quality over the optimum's.
 
     python experiments/friction_track.py            # 4 sequences, k = 2, 3, mu = 0.3, 0.5, 1
     python experiments/friction_track.py --quick    # 20 frames of the CTC cell, mu = 0.5
@@ -76,7 +79,7 @@ def sequences(quick: bool) -> dict[str, list[jg.Boundary]]:
     return boundaries
 
 
-def row_of(name: str, k: int, mu: float, boundaries, runs: dict) -> dict:
+def row_of(name: str, k: int, mu: float, boundaries, runs: dict, hold: float) -> dict:
     exact, warm, cold = (runs[s] for s in ("exact", "warm", "cold"))
     opt = np.array([g.epsilon for g in exact.grasps])
     row = {"sequence": name, "k": k, "mu": mu, "frames": len(boundaries),
@@ -95,6 +98,12 @@ def row_of(name: str, k: int, mu: float, boundaries, runs: dict) -> dict:
         row[f"{label}_ms_p90"] = 1e3 * float(np.percentile(times, 90)) if times else None
         travel = [x for x in run.travel_mm if x is not None]
         row[f"{label}_travel_median_mm"] = float(np.median(travel)) if travel else None
+    held = runs["hold"]
+    row[f"hold{hold:g}_held_share"] = float(np.mean([g.held for g in held.grasps]))
+    moved = [x for x in held.travel_mm if x is not None]
+    row[f"hold{hold:g}_travel_median_mm"] = float(np.median(moved)) if moved else None
+    row[f"hold{hold:g}_ratio_min"] = float(min(np.where(opt > 0, np.array([g.epsilon for g in held.grasps]) /
+                                                         np.where(opt > 0, opt, 1.0), 1.0)))
     row["feasible_share"] = float(np.mean([g.feasible for g in exact.grasps]))
     row["warm_feasible_share"] = float(np.mean([g.feasible for g in warm.grasps]))
     row["warm_survives_share"] = float(np.mean([g.feasible and g.robust_margin > 0 for g in warm.grasps]))
@@ -140,6 +149,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="20 frames of the CTC cell, mu = 0.5")
     ap.add_argument("--sizes", action="store_true", help="only the proof's and the GA's time by boundary size")
+    ap.add_argument("--hold", type=float, default=0.1, help="the hold policy's fraction (default 0.1)")
     args = ap.parse_args(argv)
     if args.sizes:
         rows = sizes()
@@ -159,11 +169,13 @@ def main(argv=None) -> int:
                 problem = jg.GraspProblem(fingers=k, friction=mu)
                 runs = {"exact": track_friction(boundaries, problem, key, solver="exact"),
                         "warm": track_friction(boundaries, problem, key),
-                        "cold": track_friction(boundaries, problem, key, warm=False)}
-                rows.append(row_of(name, k, mu, boundaries, runs))
+                        "cold": track_friction(boundaries, problem, key, warm=False),
+                        "hold": track_friction(boundaries, problem, key, solver="exact", hold=args.hold)}
+                rows.append(row_of(name, k, mu, boundaries, runs, args.hold))
                 print(f"{name} k={k} mu={mu}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
     _common.print_table([{c: (round(v, 3) if isinstance(v, float) else v) for c, v in r.items()
-                          if not c.endswith(("_p90", "ratio_median", "_travel_median_mm")) or c.startswith("warm")}
+                          if not c.endswith(("_p90", "ratio_median", "_travel_median_mm"))
+                          or c.startswith(("warm", "hold"))}
                          for r in rows])
     out = _common.write_json("friction_track_quick.json" if args.quick else "friction_track.json",
                              {"rows": rows, "seconds": time.perf_counter() - t0, "machine": _common.machine(),

@@ -144,6 +144,11 @@ def _check_track(args) -> None:
         raise CLIError(f"--bucket must be a multiple of {BUCKET_MULTIPLE} up to {MAX_BUCKET}, got {args.bucket}")
     if args.min_points < 4:
         raise CLIError(f"--min-points must be >= 4, got {args.min_points}")
+    if args.hold is not None and not 0 <= args.hold < 1:
+        raise CLIError(f"--hold must be a fraction in [0, 1), got {args.hold:g}")
+    if args.hold is not None and (args.fingers, args.friction) == (4, 0.0):
+        raise CLIError("--hold keeps a frictional grasp (--fingers 2 or 3 with --friction); the four-finger GA's "
+                       "travel_weight is its way to keep the fingers near the previous grasp")
     if (args.fingers, args.friction) != (4, 0.0):
         asked = [flag for flag, given in (("--objective paper", args.objective == "paper"),
                                           ("--refine", args.refine)) if given]
@@ -175,7 +180,7 @@ def _track(args) -> int:
         segment=segment, chunk=args.chunk, seed=args.seed, bucket=args.bucket, annotate=not args.no_annotated,
         pngs=not args.no_pngs, scale=args.annotate_scale, resume=args.resume, overwrite=args.overwrite, fps=args.fps,
         progress=True if args.progress else None, quiet=args.quiet, boundary_model=args.boundary,
-        refine=RefineConfig() if args.refine else None, solver=args.solver, problem=problem)
+        refine=RefineConfig() if args.refine else None, solver=args.solver, problem=problem, hold=args.hold)
     if args.ray is None:
         summary = run_tracking(recordings, Path(args.out), opts)
     else:
@@ -419,6 +424,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Coulomb friction coefficient of every contact (default 0: frictionless, four fingers); "
                         "a frictional grasp is in robust force closure under the tolerances (--normal-tolerance, "
                         "--slide-tolerance; 0 and 0: exact force closure) and maximises epsilon")
+    t.add_argument("--hold", type=float, default=None, metavar="F",
+                   help="with --friction: keep the previous grasp while it stays feasible and within F (e.g. 0.1) "
+                        "of the frame's best quality; the fingers move only when it no longer does")
     t.add_argument("--refine", action="store_true",
                    help="refine every grasp by moving its contacts continuously along the boundary (optax)")
     t.add_argument("--no-annotated", action="store_true", help="write no annotated frames or video")

@@ -39,8 +39,9 @@ frame left without a feasible grasp and solved again cold: ``TrackConfig.cold_re
 ``travel_mm`` (the fingers' total travel from the previous grasp, matched),
 ``touches_border``,
 ``image_shape`` ([H, W]), ``seconds_vision``, ``seconds_ga``, ``source`` (the file of
-the frame, for image folders), ``notes``, and the problem's ``fingers`` (k) and
-``friction`` (mu; 0 for the paper's contacts).
+the frame, for image folders), ``notes``, the problem's ``fingers`` (k) and
+``friction`` (mu; 0 for the paper's contacts), and ``held`` (a frictional frame kept the
+previous grasp: ``--hold``; null for four fingers).
 
 Counts: ``ok + infeasible + failed == frames`` in every summary
 (:class:`SummaryAccumulator`); the grasp statistics (objective, epsilon, form closure,
@@ -110,7 +111,7 @@ RECORD_KEYS = (
 EXTRA_KEYS = (
     "indices", "points", "value", "violations", "robust_margin", "refined", "stop_reason", "warm", "retried",
     "travel_mm", "touches_border", "image_shape", "seconds_vision", "seconds_ga", "source", "notes",
-    "solver", "n_feasible", "n_quadruples", "incumbent", "fingers", "friction",
+    "solver", "n_feasible", "n_quadruples", "incumbent", "fingers", "friction", "held",
 )
 #: The columns of ``grasps.csv``: contacts flattened (x1, y1 .. x4, y4 in pixels,
 #: x1_mm .. y4_mm, nx1 .. ny4; a grasp of k < 4 fingers leaves the columns past k empty),
@@ -123,7 +124,7 @@ CSV_COLUMNS = (
     + ("objective", "feasible", "epsilon", "form_closure", "accessibility_closure", "generations",
        "seconds", "points", "value", "violations", "robust_margin", "refined", "stop_reason", "warm", "retried", "travel_mm",
        "touches_border", "seconds_vision", "seconds_ga", "source", "solver", "n_feasible", "n_quadruples", "incumbent",
-       "fingers", "friction")
+       "fingers", "friction", "held")
 )
 
 
@@ -293,6 +294,7 @@ def grasp_record(frame: int, grasp, *, image_shape, mm_per_px=1.0, seconds: floa
         "incumbent": None if certificate is None or not np.isfinite(certificate.incumbent) else _f(certificate.incumbent),
         "fingers": len(indices),
         "friction": float(friction),
+        "held": None if getattr(grasp, "held", None) is None else bool(grasp.held),
     }
     if not feasible:
         record["reason"] = infeasible_reason(record, graspable=graspable, closure=closure)

@@ -50,7 +50,8 @@ class SummaryAccumulator:
     def __init__(self):
         self.frames = self.ok = self.failed = self.infeasible = 0
         self.touches_border = self.form_closure = self.accessibility = self.disagree = 0
-        self.accessibility_tested = 0  # grasp records with the paper's second test (frictional ones have none)
+        self.accessibility_tested = 0
+        self.held = 0  # frictional frames that kept the previous grasp (--hold)  # grasp records with the paper's second test (frictional ones have none)
         self.warm = 0
         self.stop = {}
         self.kinds = {}
@@ -96,6 +97,7 @@ class SummaryAccumulator:
             self.accessibility += bool(ac)
             self.disagree += fc != bool(ac)
         self.warm += bool(rec.get("warm"))
+        self.held += bool(rec.get("held"))
         sr = rec.get("stop_reason") or "unknown"
         self.stop[sr] = self.stop.get(sr, 0) + 1
         if rec.get("objective") is not None:
@@ -128,6 +130,7 @@ class SummaryAccumulator:
             "accessibility_closure": None if self._untested() else self.accessibility,
             "accessibility_disagrees": None if self._untested() else self.disagree,
             "warm_started": self.warm,
+            "held": self.held,
             "objective": _stats(self._obj),
             "objective_feasible": _stats(feasible),
             "epsilon": _stats(self._eps),

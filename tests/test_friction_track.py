@@ -6,6 +6,7 @@ import itertools
 import json
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -138,6 +139,10 @@ def test_refused_combinations_say_why(run, tmp_path):
     assert rc == 2 and "--objective paper, --refine: not with --fingers 3" in err and "eq. 2" in err
     rc, _, _, err = run(folder, extra=("--fingers", "5", "--friction", "0.3"))
     assert rc == 2 and "--fingers" in err
+    rc, _, _, err = run(folder, extra=("--hold", "0.1"))
+    assert rc == 2 and "--hold keeps a frictional grasp" in err
+    rc, _, _, err = run(folder, extra=("--fingers", "2", "--friction", "0.3", "--hold", "1"))
+    assert rc == 2 and "--hold must be a fraction in [0, 1)" in err
 
 
 @pytest.mark.slow
@@ -157,6 +162,7 @@ def test_two_fingers_with_friction_end_to_end_and_resumed(run, tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["config"]["problem"]["fingers"] == 2 and s["config"]["problem"]["objective"] == "epsilon"
     assert list(s["compile_seconds_by_program"]) == ["friction ga bucket 128"]
+    assert all(r["held"] is False for r in whole) and s["held"] == 0
     # the same recording tracked in two runs, the second resumed: the same records
     part = image_folder(tmp_path / "part", imgs[:4])
     rc, out2, _, err = run(part, out="part_out", extra=("--fingers", "2", "--friction", "0.5"))
@@ -232,3 +238,36 @@ def test_recordings_of_two_buckets_and_lengths_give_their_records_alone(config, 
             [{k: v for k, v in r.items() if k not in drop} for r in alone]
     assert [len(records(tmp_path / "both" / n)) for n in ("small", "large")] == [3, 5]
     capsys.readouterr()
+
+
+def test_hold_keeps_the_previous_grasp_while_it_is_good_enough():
+    b = shapes(1)[0]
+    same = track_friction([b] * 3, TWO, jax.random.key(0), solver="exact", hold=0.05)
+    assert [g.held for g in same.grasps] == [False, True, True] and same.travel_mm[1:] == [0.0, 0.0]
+    seq = shapes(4)  # other shapes: the mapped grasp is kept only where feasible and within 10%
+    robust = TWO.replace(normal_tolerance_deg=2.0, slide_tolerance_mm=0.2)
+    best = track_friction(seq, robust, jax.random.key(0), solver="exact")
+    held = track_friction(seq, robust, jax.random.key(0), solver="exact", hold=0.1)
+    for b, g, o in zip(seq, held.grasps, best.grasps):
+        if g.held:
+            idx = jnp.asarray(g.indices)
+            assert bool(jg.force_closure(b, idx, 0.5)) and float(jg.friction_margin(b, idx, 0.5, 2.0, 0.2)) > 0
+            assert g.epsilon >= 0.9 * o.epsilon and g.feasible and g.robust_margin > 0
+        else:
+            assert g.indices.tolist() == o.indices.tolist()
+    with pytest.raises(ValueError, match="hold must be a fraction in"):
+        track_friction(seq, TWO, jax.random.key(0), hold=1.0)
+
+
+@pytest.mark.slow
+def test_hold_from_the_command_line(run, tmp_path):
+    folder = image_folder(tmp_path / "seq", render_demo_frames(6, size=64))
+    rc, out, _, err = run(folder, extra=("--fingers", "2", "--friction", "0.5", "--solver", "exact", "--hold", "0.2"))
+    assert rc == 0, err
+    recs = records(out)
+    s = json.loads((out / "summary.json").read_text())
+    assert recs[0]["held"] is False and s["held"] == sum(r["held"] for r in recs) > 0
+    assert all(r["travel_mm"] < 1.0 for r in recs if r["held"])  # (held: the fingers follow the outline only)
+    rc, _, _, err = run(folder, extra=("--fingers", "2", "--friction", "0.5", "--solver", "exact", "--hold", "0.1",
+                                       "--resume"))
+    assert rc == 2 and "hold (--hold) 0.2 then, 0.1 now" in err

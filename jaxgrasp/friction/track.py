@@ -3,7 +3,11 @@ by the frictional GA warm-started from the previous frame's (mapped onto the new
 or by the proof (``friction_optimum``), with what a frame's record reads.
 
 ``plan_frame`` plans one frame; ``track_friction`` a recording's frames in order, each
-warm-started from the one before (the paper's Case II with friction). The run of
+warm-started from the one before (the paper's Case II with friction). With ``hold`` a
+frame keeps the previous grasp, mapped onto it, while that grasp is still feasible and
+within ``hold`` of the frame's best quality (``hold_or_move``): the fingers move only when
+the object has deformed enough to make it worth it (with the proof, the kept grasp is
+proven within that fraction of the optimum). The run of
 ``jaxgrasp track --fingers K --friction MU`` calls ``plan_frame`` frame by frame
 (``pipeline.tracker``), one compiled program per (k, bucket) for warm and cold frames alike.
 
@@ -12,9 +16,9 @@ force closure under a problem's tolerances), on graspable points and pairwise at
 separation apart (``friction.problem``); its value is its Ferrari-Canny L1 quality.
 ``robust_margin`` is its ``friction_margin`` at the problem's tolerances, or, for a problem
 of exact closure, at the default ones of four fingers (``problem.DEFAULT_NORMAL_TOLERANCE_DEG``
-= 3 degrees, ``DEFAULT_SLIDE_TOLERANCE_MM`` = 0.5 mm, whatever the camera's scale): > 0 proves the grasp stays in force closure when every
-normal is off by up to that angle and every contact by up to that distance along the
-boundary.
+= 3 degrees, ``DEFAULT_SLIDE_TOLERANCE_MM`` = 0.5 mm, whatever the camera's scale): > 0
+proves the grasp stays in force closure when every normal is off by up to that angle and
+every contact by up to that distance along the boundary.
 """
 from __future__ import annotations
 
@@ -23,6 +27,7 @@ import time
 from typing import NamedTuple, Sequence
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ..boundary import Boundary
@@ -32,8 +37,9 @@ from ..objective import PAPER_PENALTY
 from ..problem import DEFAULT_NORMAL_TOLERANCE_DEG, DEFAULT_SLIDE_TOLERANCE_MM, GraspProblem
 from ..regrasp import MAPPINGS, map_contacts
 from .exhaustive import friction_optimum
-from .ga import FrictionGAConfig, friction_ga
+from .ga import Feasibility, FrictionGAConfig, friction_ga, grasp_fitness
 from .margin import friction_margin
+from .problem import point_table
 from .quality import force_closure
 
 #: The solvers of a frictional frame.
@@ -59,6 +65,7 @@ class FrictionGrasp(NamedTuple):
       robust_margin: ``friction_margin`` at the problem's tolerances, or 3 degrees / 0.5 mm
         for a problem of exact closure (module docstring).
       boxes_evaluated, boxes: the proof's boxes opened and all of them (0 for the GA).
+      held: the frame kept the previous grasp (``hold_or_move``) instead of the one planned.
     """
 
     indices: np.ndarray
@@ -76,6 +83,7 @@ class FrictionGrasp(NamedTuple):
     robust_margin: float
     boxes_evaluated: int = 0
     boxes: int = 0
+    held: bool = False
 
 
 def check_friction_problem(where: str, problem: GraspProblem) -> GraspProblem:
@@ -165,6 +173,57 @@ def _closure_and_margin(boundary: Boundary, indices, mu, angle_deg, slide_mm):
     return force_closure(boundary, indices, mu), friction_margin(boundary, indices, mu, angle_deg, slide_mm)
 
 
+@jax.jit
+def _fitness_of(boundary: Boundary, indices, mu, min_separation_mm, tolerances):
+    """(eps_1, fitness) of one grasp under the problem's feasibility (``ga.grasp_fitness``)."""
+    reach = None if tolerances is None else point_table(boundary, mu, tolerances).reach
+    feas = Feasibility(jnp.square(jnp.asarray(min_separation_mm, jnp.float32)), reach)
+    eps, fit = grasp_fitness(boundary, indices[None], mu, feas)
+    return eps[0], fit[0]
+
+
+def check_hold(where: str, hold) -> float | None:
+    """``hold``: None, or a fraction in [0, 1)."""
+    if hold is None:
+        return None
+    if isinstance(hold, bool) or not isinstance(hold, (int, float)) or not 0.0 <= float(hold) < 1.0:
+        raise ValueError(f"{where}: hold must be a fraction in [0, 1) of the frame's best quality, got {hold!r}")
+    return float(hold)
+
+
+def hold_or_move(boundary: Boundary, problem: GraspProblem, planned: FrictionGrasp, mapped, hold: float
+                 ) -> FrictionGrasp:
+    """The frame's grasp under the hold policy: the previous grasp mapped onto this frame
+    (``mapped``, (k,) indices) when it is feasible here and its eps_1 is at least
+    (1 - ``hold``) x the planned grasp's, else the planned grasp.
+
+    Args:
+      boundary: the frame's boundary.
+      problem: the frame's problem (its feasibility: closure, robust or not, separation,
+        graspable points).
+      planned: the frame's planned grasp (``plan_frame``).
+      mapped: the previous grasp's indices on this boundary.
+      hold: the fraction of the best quality the fingers may give up to stay where they are.
+
+    Returns:
+      ``planned``, or the kept grasp (``held`` True, its own quality and margin; the
+      planned grasp's generations, stop reason and boxes).
+    """
+    idx = np.sort(np.asarray(mapped, np.int32))
+    if len(set(idx.tolist())) < len(idx):
+        return planned  # two fingers mapped onto one point: not a grasp
+    tolerances = ((np.float32(problem.normal_tolerance_deg), np.float32(problem.slide_tolerance_mm))
+                  if problem.robust else None)
+    eps, fit = _fitness_of(boundary, idx, np.float32(problem.friction), np.float32(problem.min_separation_mm),
+                           tolerances)
+    eps, fit = float(eps), float(fit)
+    if not (fit > 0 and (not planned.feasible or eps >= (1.0 - hold) * planned.epsilon)):
+        return planned
+    kept = grasp_of(boundary, problem, idx, True, fit, eps, planned.generations, planned.stop_reason,
+                    planned.boxes_evaluated, planned.boxes)
+    return kept._replace(held=True)
+
+
 @functools.partial(jax.jit, static_argnames="mapping")
 def mapped_grasp(prev: Boundary, indices, new: Boundary, mapping: str = "position") -> jax.Array:
     """``regrasp.map_contacts`` as one program (the warm start of a frame)."""
@@ -191,7 +250,7 @@ class FrictionTrack(NamedTuple):
 
 def track_friction(boundaries: Sequence[Boundary], problem: GraspProblem, key, *, solver: str = "ga",
                    config: FrictionGAConfig = FrictionGAConfig(), warm: bool = True,
-                   mapping: str = "position") -> FrictionTrack:
+                   mapping: str = "position", hold: float | None = None) -> FrictionTrack:
     """A recording's frictional grasps, frame by frame, each GA warm-started from the
     previous frame's grasp mapped onto the new boundary (``regrasp.map_contacts``).
 
@@ -203,6 +262,8 @@ def track_friction(boundaries: Sequence[Boundary], problem: GraspProblem, key, *
       config: the GA's parameters.
       warm: start each GA from the previous grasp (Case II) or not (Case I).
       mapping: ``"position"`` or ``"arclength"`` (``map_contacts``).
+      hold: keep the previous grasp while it is feasible and within this fraction of the
+        frame's best quality (``hold_or_move``); None: every frame takes its planned grasp.
 
     Returns:
       ``FrictionTrack``.
@@ -214,15 +275,19 @@ def track_friction(boundaries: Sequence[Boundary], problem: GraspProblem, key, *
     ([[0, 4], [0, 4]], [None, 0.0])
     """
     check_friction_problem("track_friction", problem)
+    hold = check_hold("track_friction", hold)
     if mapping not in MAPPINGS:
         raise ValueError(f"track_friction: unknown mapping {mapping!r}; choose one of {MAPPINGS}")
     grasps, travel, warms, seconds = [], [], [], []
     prev: tuple[Boundary, FrictionGrasp] | None = None
     for t, b in enumerate(boundaries):
-        start = None
-        if warm and prev is not None and solver == "ga":
-            start = np.asarray(mapped_grasp(prev[0], prev[1].indices, b, mapping))
+        mapped = None if prev is None else np.asarray(mapped_grasp(prev[0], prev[1].indices, b, mapping))
+        start = mapped if warm and solver == "ga" else None
         g, s = plan_frame(b, problem, jax.random.fold_in(key, t), solver=solver, config=config, warm_start=start)
+        if hold is not None and mapped is not None:
+            t0 = time.perf_counter()
+            g = hold_or_move(b, problem, g, mapped, hold)
+            s += time.perf_counter() - t0
         travel.append(None if prev is None or g.indices.min() < 0 else travel_of(g, prev[1]))
         grasps.append(g)
         warms.append(start is not None)

@@ -255,7 +255,9 @@ _OPTION_OF = {
     "mm_per_px": "--mm-per-px", "boundary_model": "--boundary", "solver": "--solver", "warm": "--cold",
     "seed": "--seed", "window": "--window", "resample_mm": "--resample-mm", "min_points": "--min-points",
     "bucket": "--bucket", "refine": "--refine", "ga.objective": "--objective",
-    "problem.fingers": "--fingers", "problem.friction": "--friction",
+    "problem.fingers": "--fingers", "problem.friction": "--friction", "hold": "--hold",
+    "problem.normal_tolerance_deg": "--normal-tolerance",
+    "problem.slide_tolerance_mm": "--slide-tolerance or --slide-tolerance-mm",
     "ga.normal_tolerance_deg": "--normal-tolerance",
     "ga.slide_tolerance_mm": "--slide-tolerance or --slide-tolerance-mm", "segment.object": "--object",
     "segment.min_contrast": "--min-contrast", "segment.method": "--threshold", "segment.threshold": "--threshold",
@@ -277,7 +279,7 @@ def run_settings(opts: TrackOptions) -> dict:
       ``solver``, ``warm``, ``refine`` (its fields, or None), ``seed``, ``window``,
       ``resample_mm``, ``min_points`` and ``bucket`` (a fixed bucket pads every frame
       alike: the GA's draws follow it), and for a frictional run ``problem.<field>`` for
-      every ``GraspProblem`` field.
+      every ``GraspProblem`` field and ``hold``.
     """
     settings = {"jaxgrasp": __version__, "config": opts.config_source, "config_sha256": opts.config_sha256}
     for prefix, fields in (("ga", dataclasses.asdict(opts.config)), ("track", dataclasses.asdict(opts.tracking)),
@@ -288,7 +290,7 @@ def run_settings(opts: TrackOptions) -> dict:
                     seed=opts.seed, window=opts.window, resample_mm=opts.resample_mm, min_points=opts.min_points,
                     bucket=opts.bucket)
     if opts.frictional:  # only then: the settings of a frictionless run read as they did before friction
-        settings.update({f"problem.{k}": v for k, v in opts.problem.fields().items()})
+        settings.update({f"problem.{k}": v for k, v in opts.problem.fields().items()}, hold=opts.hold)
     return json.loads(json.dumps(settings))  # as read back: tuples as lists, numbers as JSON has them
 
 

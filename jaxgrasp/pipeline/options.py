@@ -56,6 +56,9 @@ class TrackOptions:
         two or three fingers with friction (``GraspProblem``), planned frame by frame by
         ``friction.track.plan_frame`` (the frictional GA, warm-started, or its proof).
         None: ``config.problem``.
+      hold: with a frictional problem, keep the previous grasp while it is feasible and
+        within this fraction of the frame's best quality (``friction.track.hold_or_move``);
+        None: every frame takes its planned grasp.
     """
 
     config: GAConfig = dataclasses.field(default_factory=GAConfig)
@@ -83,6 +86,7 @@ class TrackOptions:
     refine: RefineConfig | None = None
     solver: str = "ga"
     problem: GraspProblem | None = None
+    hold: float | None = None
 
     @property
     def grasp_problem(self) -> GraspProblem:

@@ -279,6 +279,7 @@ def summary_over(per: list[dict], opts: TrackOptions, tracking: TrackConfig, sta
         "failed": sum(p["failed"] for p in per),
         "touches_border": sum(p["touches_border"] for p in per),
         "form_closure": sum(p["form_closure"] for p in per),
+        "held": sum(p.get("held", 0) for p in per),
         "frames_this_run": frames,
         "frames_short": sum(p["frames_short"] for p in per),
         "fps": frames / busy if frames else None,

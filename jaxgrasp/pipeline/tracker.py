@@ -17,7 +17,7 @@ import numpy as np
 
 from ..boundary import MAX_BUCKET, Boundary, bucket_for, pad_boundaries
 from ..certified import solver_for, track_exact
-from ..friction.track import FrictionGrasp, grasp_stack, mapped_grasp, plan_frame, travel_between
+from ..friction.track import FrictionGrasp, grasp_stack, hold_or_move, mapped_grasp, plan_frame, travel_between
 from ..regrasp import TrackCarry, TrackConfig, TrackResult, initial_carry, track
 from ..vision import SegmentParams
 from .options import PipelineWarning, TrackOptions
@@ -244,6 +244,10 @@ class ChunkTracker:
                 warm[si, t] = start is not None
                 g, seconds[si, t] = plan_frame(b, problem, jax.random.fold_in(self.key, int(numbers[si, t])),
                                                solver=solver, warm_start=start)
+                if self.opts.hold is not None and have[si]:
+                    t0 = time.perf_counter()
+                    g = hold_or_move(b, problem, g, mapped[si, t], self.opts.hold)
+                    seconds[si, t] += time.perf_counter() - t0
                 grid[si][t] = g
                 if g.indices.min() < 0:
                     continue  # nothing feasible (proven): the next frame starts from the grasp before
