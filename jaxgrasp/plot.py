@@ -61,10 +61,12 @@ def boundary_points(boundary) -> np.ndarray:
 
 
 def grasp_arrays(result) -> tuple[np.ndarray, np.ndarray, dict] | None:
-    """(contacts (4, 2) mm, normals (4, 2), info) from a SolveResult or a record; None
-    when there is no grasp (None, or a failed record).
+    """(contacts (k, 2) mm, normals (k, 2), info) from a SolveResult, a frictional
+    ``friction.track.FrictionGrasp`` or a record (k = 2, 3 or 4); None when there is no
+    grasp (None, a failed record, or a frame without contacts).
 
-    ``info`` holds ``objective``, ``epsilon`` and ``form_closure`` when known.
+    ``info`` holds ``objective``, ``epsilon``, ``form_closure`` and ``friction`` (0 unless
+    the grasp is frictional) when known.
     """
     if result is None:
         return None
@@ -74,13 +76,17 @@ def grasp_arrays(result) -> tuple[np.ndarray, np.ndarray, dict] | None:
         pts = np.asarray(result["contacts_mm"], np.float64)
         nrm = np.asarray(result.get("normals") or np.zeros_like(pts), np.float64)
         info = {k: result.get(k) for k in ("objective", "epsilon", "form_closure")}
+        info["friction"] = float(result.get("friction") or 0.0)
         return pts, nrm, info
     pts = np.asarray(result.points, np.float64)
     nrm = np.asarray(result.normals, np.float64)
-    if pts.shape != (4, 2):
-        raise ValueError(f"plot a single grasp: points must be (4, 2), got {pts.shape}")
+    if pts.ndim != 2 or pts.shape[0] not in (2, 3, 4) or pts.shape[1] != 2:
+        raise ValueError(f"plot a single grasp: points must be (k, 2) with k = 2, 3 or 4, got {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        return None  # a frictional frame whose proof found no grasp
     info = {"objective": float(np.asarray(result.objective)), "epsilon": float(np.asarray(result.epsilon)),
-            "form_closure": bool(np.asarray(result.form_closure))}
+            "form_closure": bool(np.asarray(result.form_closure)),
+            "friction": float(np.asarray(getattr(result, "friction", 0.0)))}
     return pts, nrm, info
 
 
@@ -93,6 +99,8 @@ def _caption(info: dict) -> str:
         parts.append(f"eps = {info['epsilon']:.3f}")
     if info.get("form_closure") is not None:
         parts.append("closed" if info["form_closure"] else "NOT closed")
+    if info.get("friction"):
+        parts.append(f"mu = {info['friction']:g}")
     return ", ".join(parts)
 
 
@@ -104,7 +112,9 @@ def plot_grasp(ax, boundary, result=None, *, arrow_mm: float | None = None, titl
     Args:
       ax: a matplotlib ``Axes``.
       boundary: a Boundary, FrameBoundary or (N, 2) mm points (a closed polygon).
-      result: a SolveResult, a ``grasps.jsonl`` record, or None.
+      result: a SolveResult, a frictional ``FrictionGrasp`` (``jg.plan_frame``,
+        ``jg.track_friction``), a ``grasps.jsonl`` record, or None. A frictional grasp's
+        friction cones are drawn as two thin lines at atan(mu) either side of each normal.
       arrow_mm: normal arrow length in mm (default 15% of the shape's larger extent).
       title: the axes title (default: none; ``caption`` adds f, eps and closure below).
       caption: write the objective f, epsilon and whether the grasp is in form closure
@@ -131,6 +141,14 @@ def plot_grasp(ax, boundary, result=None, *, arrow_mm: float | None = None, titl
         ax.quiver(c[:, 0], c[:, 1], nn[:, 0] * length, nn[:, 1] * length, angles="xy",
                   scale_units="xy", scale=1.0, zorder=3,
                   **{"color": "tab:blue", "width": 0.006, **(arrow_kw or {})})
+        mu = float(info.get("friction") or 0.0)
+        if mu > 0:
+            half = np.arctan(mu)
+            for p, a in zip(c, nn):
+                for turn in (-half, half):
+                    e = np.array([np.cos(turn) * a[0] - np.sin(turn) * a[1], np.sin(turn) * a[0] + np.cos(turn) * a[1]])
+                    ax.plot([p[0], p[0] + 0.8 * length * e[0]], [p[1], p[1] + 0.8 * length * e[1]],
+                            color="tab:purple", lw=0.8, zorder=2)
         ax.scatter(c[:, 0], c[:, 1], zorder=4, **{"s": 45, "color": "tab:red", "edgecolors": "k",
                                                   "linewidths": 0.6, **(contact_kw or {})})
         if caption:

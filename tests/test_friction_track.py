@@ -271,3 +271,24 @@ def test_hold_from_the_command_line(run, tmp_path):
     rc, _, _, err = run(folder, extra=("--fingers", "2", "--friction", "0.5", "--solver", "exact", "--hold", "0.1",
                                        "--resume"))
     assert rc == 2 and "hold (--hold) 0.2 then, 0.1 now" in err
+
+
+def test_plot_grasp_draws_a_frictional_grasp_and_its_cones():
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from jaxgrasp.plot import grasp_arrays, plot_grasp
+
+    b = shapes(1)[0]
+    g, _ = plan_frame(b, TWO, jax.random.key(0), solver="exact")
+    pts, _, info = grasp_arrays(g)
+    assert pts.shape == (2, 2) and info["friction"] == 0.5
+    fig, ax = plt.subplots()
+    plot_grasp(ax, b, g)
+    assert len(ax.lines) == 1 + 2 * 2 and "mu = 0.5" in ax.get_xlabel()  # the outline, two edges a contact
+    plt.close(fig)
+    none = g._replace(points=np.full((2, 2), np.nan), indices=np.full(2, -1))
+    assert grasp_arrays(none) is None

@@ -66,6 +66,7 @@ class FrictionGrasp(NamedTuple):
         for a problem of exact closure (module docstring).
       boxes_evaluated, boxes: the proof's boxes opened and all of them (0 for the GA).
       held: the frame kept the previous grasp (``hold_or_move``) instead of the one planned.
+      friction: the problem's mu (what the cones of a drawing open by: ``plot.plot_grasp``).
     """
 
     indices: np.ndarray
@@ -84,6 +85,7 @@ class FrictionGrasp(NamedTuple):
     boxes_evaluated: int = 0
     boxes: int = 0
     held: bool = False
+    friction: float = 0.0
 
 
 def check_friction_problem(where: str, problem: GraspProblem) -> GraspProblem:
@@ -152,7 +154,7 @@ def grasp_of(boundary: Boundary, problem: GraspProblem, indices: np.ndarray, fea
     if indices.min() < 0:  # the proof: nothing feasible on this boundary
         nan = np.full((k, 2), np.nan, np.float32)
         return FrictionGrasp(indices, nan, nan, float(fitness), 0.0, 1, 0.0, False, None, generations, stop_reason,
-                             False, float("nan"), boxes_evaluated, boxes)
+                             False, float("nan"), boxes_evaluated, boxes, False, float(problem.friction))
     idx = np.asarray(indices, np.int32)
     angle, slide = ((problem.normal_tolerance_deg, problem.slide_tolerance_mm) if problem.robust
                     else (DEFAULT_NORMAL_TOLERANCE_DEG, DEFAULT_SLIDE_TOLERANCE_MM))
@@ -163,7 +165,8 @@ def grasp_of(boundary: Boundary, problem: GraspProblem, indices: np.ndarray, fea
     violations = 0 if feasible else max(1, int(round(fitness / PAPER_PENALTY)))
     return FrictionGrasp(idx, np.asarray(boundary.points)[idx].astype(np.float32),
                          np.asarray(boundary.normals)[idx].astype(np.float32), float(fitness), eps, violations, eps,
-                         closed, None, generations, stop_reason, feasible, margin, boxes_evaluated, boxes)
+                         closed, None, generations, stop_reason, feasible, margin, boxes_evaluated, boxes, False,
+                         float(problem.friction))
 
 
 @jax.jit
