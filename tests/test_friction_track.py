@@ -46,6 +46,7 @@ def test_exact_track_is_each_frames_optimum_with_matched_travel():
         prev = g
 
 
+@pytest.mark.slow  # (5 s: the frictional GA compiles)
 def test_a_frame_without_contacts_keeps_the_grasp_before_it():
     seq = shapes()
     seq[1] = seq[1]._replace(graspable=np.arange(seq[1].points.shape[0]) < 1)  # one graspable point: no grasp
@@ -240,6 +241,7 @@ def test_recordings_of_two_buckets_and_lengths_give_their_records_alone(config, 
     capsys.readouterr()
 
 
+@pytest.mark.slow  # (5 s: a robust proof compiles)
 def test_hold_keeps_the_previous_grasp_while_it_is_good_enough():
     b = shapes(1)[0]
     same = track_friction([b] * 3, TWO, jax.random.key(0), solver="exact", hold=0.05)
