@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 
 import jax
 import jax.numpy as jnp
@@ -188,6 +189,7 @@ def test_three_fingers_proven_frame_by_frame(run, tmp_path):
     recs = records(out)
     assert all(r["solver"] == "exact" and len(r["indices"]) == 3 and r["generations"] == 0 for r in recs)
     assert all(r["stop_reason"] == "proven" for r in recs)
+    assert all(r["n_quadruples"] == math.comb(r["points"], 3) and r["incumbent"] is None for r in recs)
 
 
 def test_auto_proves_every_two_finger_bucket_and_small_three_finger_ones():

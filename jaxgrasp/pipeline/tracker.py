@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..boundary import MAX_BUCKET, Boundary, bucket_for, pad_boundaries
-from ..certified import solver_for, track_exact
+from ..certified import Certificate, solver_for, track_exact
 from ..friction.track import FrictionGrasp, grasp_stack, hold_or_move, mapped_grasp, plan_frame, travel_between
 from ..regrasp import TrackCarry, TrackConfig, TrackResult, initial_carry, track
 from ..vision import SegmentParams
@@ -232,6 +232,7 @@ class ChunkTracker:
         seconds, total = np.zeros((n_seq, n_frames)), np.zeros((n_seq, n_frames))
         travel, mapped = np.zeros((n_seq, n_frames, k)), np.zeros((n_seq, n_frames, k), np.int32)
         previous, warm = np.zeros((n_seq, n_frames), bool), np.zeros((n_seq, n_frames), bool)
+        certs = [[None] * n_frames for _ in range(n_seq)] if solver == "exact" else None
         for si in range(n_seq):
             for t in range(int(lengths[si])):
                 b = Boundary(**{name: v[si, t] for name, v in host._asdict().items()})
@@ -249,6 +250,9 @@ class ChunkTracker:
                     g = hold_or_move(b, problem, g, mapped[si, t], self.opts.hold)
                     seconds[si, t] += time.perf_counter() - t0
                 grid[si][t] = g
+                if certs is not None:  # the proof covers every k-tuple of the boundary's points
+                    certs[si][t] = Certificate(g.epsilon, -1, math.comb(int(b.count), k), float("nan"), float("nan"),
+                                               g.boxes_evaluated, g.boxes, float(seconds[si, t]))
                 if g.indices.min() < 0:
                     continue  # nothing feasible (proven): the next frame starts from the grasp before
                 if have[si]:
@@ -259,7 +263,7 @@ class ChunkTracker:
         self.ga_seconds += float(seconds.sum())
         valid = np.arange(n_frames)[None, :] < lengths[:, None]
         tracked = TrackResult(grasp_stack(grid, k), travel, total, mapped, valid, None, np.zeros_like(valid))
-        part = ChunkResult(tracked, seconds, had_grasp, [solver] * n_seq, previous=previous, warm=warm)
+        part = ChunkResult(tracked, seconds, had_grasp, [solver] * n_seq, certs, previous=previous, warm=warm)
         return part, TrackCarry(Boundary(**boundary), indices, points, have)
 
     def _friction_warmup(self, frames: Boundary, solver: str):
