@@ -16,7 +16,7 @@ grasp), ``valid`` (of those, the share that holds on the truth: issue 27's targe
 the median true eps_1 over the planned one, and (in the JSON) each failure's largest angle
 between a planned and its true normal.
 
-    python experiments/friction_outline.py            # 25 cases a source: ~4 min (2 cores)
+    python experiments/friction_outline.py            # 25 cases a source: ~45 s (2 cores)
     python experiments/friction_outline.py --quick    # 6 cases a source, mu = 0.5
     python experiments/friction_outline.py --cases 0  # every case of every source
 

@@ -166,7 +166,7 @@ class GraspProblem:
     def slide_at_scale(self, mm_per_px, slide_px: float = DEFAULT_SLIDE_TOLERANCE_PX) -> "GraspProblem":
         """The problem with its slide tolerance given in pixels of a camera frame:
         ``slide_px`` x the frame's mm per pixel (the larger of two scales). (A frictional
-        problem then has a tolerance its solvers refuse: they test closure exactly.)
+        problem then asks robust force closure under it.)
 
         >>> GraspProblem().slide_at_scale(0.1).slide_tolerance_mm
         0.05

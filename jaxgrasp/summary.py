@@ -50,8 +50,8 @@ class SummaryAccumulator:
     def __init__(self):
         self.frames = self.ok = self.failed = self.infeasible = 0
         self.touches_border = self.form_closure = self.accessibility = self.disagree = 0
-        self.accessibility_tested = 0
-        self.held = 0  # frictional frames that kept the previous grasp (--hold)  # grasp records with the paper's second test (frictional ones have none)
+        self.accessibility_tested = 0  # grasp records with the paper's second test (frictional ones have none)
+        self.held = 0  # frictional frames that kept the previous grasp (--hold)
         self.warm = 0
         self.stop = {}
         self.kinds = {}
@@ -109,7 +109,8 @@ class SummaryAccumulator:
         self.refined += bool(rec.get("refined"))
         self.retried += bool(rec.get("retried"))
         self._gen.append(float(rec.get("generations") or 0))
-        if rec.get("travel_mm") is not None and rec.get("warm"):
+        # (four fingers: the warm frames' travel; frictional frames travel whatever planned them)
+        if rec.get("travel_mm") is not None and (rec.get("warm") or rec.get("friction")):
             self._travel.append(float(rec["travel_mm"]))
 
     def _untested(self) -> bool:

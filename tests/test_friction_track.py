@@ -206,19 +206,23 @@ def test_frames_without_a_robust_grasp_are_infeasible_without_contacts(run, tmp_
     """Friction too low for a grasp that survives the tolerances: the proof finds none, and
     the records, the summary and the annotation say so (no travel, no warm start)."""
     folder = image_folder(tmp_path / "seq", render_demo_frames(4, size=64))
-    rc, out, _, err = run(folder, extra=("--fingers", "2", "--friction", "0.01", "--solver", "exact",
+    rc, out, _, err = run(folder, extra=("--fingers", "2", "--friction", "0.05", "--solver", "exact",
                                          "--normal-tolerance", "3", "--slide-tolerance-mm", "0.5"))
     assert rc == cli.EXIT_FAILED, err
     recs = records(out)
     assert [r["status"] for r in recs] == ["infeasible"] * 4
     assert all(r["contacts_px"] is None and r["travel_mm"] is None and r["warm"] is False for r in recs)
-    assert recs[0]["reason"] == "no grasp in robust force closure with friction 0.01: none exists on this boundary " \
+    assert recs[0]["reason"] == "no grasp in robust force closure with friction 0.05: none exists on this boundary " \
                                 "(proven)"
     s = json.loads((out / "summary.json").read_text())
     assert s["infeasible"] == 4 and s["config"]["problem"]["normal_tolerance_deg"] == 3.0
     assert "friction_ga" in s["config"] and "ga" not in s["config"]
     png = A.annotate_frame(np.full((64, 64), 255, np.uint8), recs[0])
     assert png.shape == A.annotated_shape((64, 64))
+    # the tolerance is what rules the grasps out: in exact force closure every frame has one
+    rc, out, _, err = run(folder, out="exact_out", extra=("--fingers", "2", "--friction", "0.05", "--solver", "exact"))
+    assert rc == 0, err
+    assert [r["status"] for r in records(out)] == ["ok"] * 4
 
 
 @pytest.mark.slow
@@ -252,6 +256,7 @@ def test_hold_keeps_the_previous_grasp_while_it_is_good_enough():
     robust = TWO.replace(normal_tolerance_deg=2.0, slide_tolerance_mm=0.2)
     best = track_friction(seq, robust, jax.random.key(0), solver="exact")
     held = track_friction(seq, robust, jax.random.key(0), solver="exact", hold=0.1)
+    assert any(g.held for g in held.grasps[1:]) and not held.grasps[0].held
     for b, g, o in zip(seq, held.grasps, best.grasps):
         if g.held:
             idx = jnp.asarray(g.indices)

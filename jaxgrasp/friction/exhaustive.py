@@ -21,6 +21,10 @@ far below it) and a box is skipped only when the padded bound is *below* the bes
 that may hold an equal value is evaluated, for the ties) or at most FRICTION_CLOSURE_TOL
 (nothing in it can be in force closure).
 
+Robust problems (tolerances set: ``problem``): a slot is feasible only when its eps_1 also
+exceeds its contacts' largest wrench reach (``PointTable.reach``: ``friction_margin`` > 0);
+the bound is the same (it bounds eps_1 of every grasp in the box, feasible or not).
+
 Ties: among grasps of equal eps_1 the lexicographically smallest index tuple wins (a box's
 slots are in lexicographic order, so its first maximum is its smallest; boxes are merged
 by (eps_1, then indices)).

@@ -284,7 +284,8 @@ def track_friction(boundaries: Sequence[Boundary], problem: GraspProblem, key, *
     grasps, travel, warms, seconds = [], [], [], []
     prev: tuple[Boundary, FrictionGrasp] | None = None
     for t, b in enumerate(boundaries):
-        mapped = None if prev is None else np.asarray(mapped_grasp(prev[0], prev[1].indices, b, mapping))
+        needed = prev is not None and ((warm and solver == "ga") or hold is not None)
+        mapped = np.asarray(mapped_grasp(prev[0], prev[1].indices, b, mapping)) if needed else None
         start = mapped if warm and solver == "ga" else None
         g, s = plan_frame(b, problem, jax.random.fold_in(key, t), solver=solver, config=config, warm_start=start)
         if hold is not None and mapped is not None:

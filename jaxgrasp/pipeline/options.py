@@ -6,6 +6,7 @@ import dataclasses
 from ..boundary import DEFAULT_WINDOW
 from ..choices import AUTO_MAX_POINTS, FRICTION_AUTO_MAX_POINTS
 from ..ga.config import GAConfig
+from ..friction.track import check_hold
 from ..problem import GraspProblem
 from ..refine import RefineConfig
 from ..regrasp import TrackConfig
@@ -87,6 +88,13 @@ class TrackOptions:
     solver: str = "ga"
     problem: GraspProblem | None = None
     hold: float | None = None
+
+    def __post_init__(self):
+        if self.hold is not None:
+            if not self.frictional:
+                raise ValueError("TrackOptions: hold keeps a frictional grasp (a problem of two or three fingers "
+                                 "with friction)")
+            check_hold("TrackOptions", self.hold)
 
     @property
     def grasp_problem(self) -> GraspProblem:

@@ -245,14 +245,14 @@ class ChunkTracker:
                 warm[si, t] = start is not None
                 g, seconds[si, t] = plan_frame(b, problem, jax.random.fold_in(self.key, int(numbers[si, t])),
                                                solver=solver, warm_start=start)
+                if certs is not None:  # the proof's (of the optimum, a held grasp or not): every k-tuple covered
+                    certs[si][t] = Certificate(g.epsilon, -1, math.comb(int(b.count), k), float("nan"), float("nan"),
+                                               g.boxes_evaluated, g.boxes, float(seconds[si, t]))
                 if self.opts.hold is not None and have[si]:
                     t0 = time.perf_counter()
                     g = hold_or_move(b, problem, g, mapped[si, t], self.opts.hold)
                     seconds[si, t] += time.perf_counter() - t0
                 grid[si][t] = g
-                if certs is not None:  # the proof covers every k-tuple of the boundary's points
-                    certs[si][t] = Certificate(g.epsilon, -1, math.comb(int(b.count), k), float("nan"), float("nan"),
-                                               g.boxes_evaluated, g.boxes, float(seconds[si, t]))
                 if g.indices.min() < 0:
                     continue  # nothing feasible (proven): the next frame starts from the grasp before
                 if have[si]:
@@ -272,9 +272,14 @@ class ChunkTracker:
         b = Boundary(**{name: np.asarray(v)[0, 0] for name, v in frames._asdict().items()})
         b = b._replace(graspable=np.ones_like(b.graspable))  # (a frame without k graspable points solves nothing)
         start = np.arange(self.opts.problem.fingers, dtype=np.int32) if solver == "ga" else None
-        return lambda: (mapped_grasp(b, start if start is not None else np.zeros(self.opts.problem.fingers, np.int32),
-                                     b, self.tracking.mapping),
-                        plan_frame(b, self.opts.problem, self.key, solver=solver, warm_start=start))
+        first = np.arange(self.opts.problem.fingers, dtype=np.int32)
+
+        def run():
+            mapped_grasp(b, first, b, self.tracking.mapping)
+            planned, _ = plan_frame(b, self.opts.problem, self.key, solver=solver, warm_start=start)
+            if self.opts.hold is not None:  # (its feasibility test compiles too)
+                hold_or_move(b, self.opts.problem, planned, first, self.opts.hold)
+        return run
 
     def _fit_bucket(self, si: int, need: int) -> None:
         """Recording ``si``'s bucket for ``need`` points: with room for the object to grow (a
@@ -315,7 +320,7 @@ class ChunkTracker:
                 continue
             record, gray = run.last_ok_record, run.last_ok_gray
             run.last_ok_gray = None
-            if have[si] or not self.opts.warm:
+            if have[si] or not (self.opts.warm or self.opts.frictional):  # (frictional: travel and --hold read it)
                 continue
             fb = segment_gray(gray, self.opts, self.params, index=int(record["frame"]))
             count = int(fb.boundary.count) if fb.ok else None
