@@ -301,3 +301,22 @@ def test_plot_grasp_draws_a_frictional_grasp_and_its_cones():
     plt.close(fig)
     none = g._replace(points=np.full((2, 2), np.nan), indices=np.full(2, -1))
     assert grasp_arrays(none) is None
+
+
+@pytest.mark.slow
+def test_a_resumed_cold_run_with_hold_writes_the_records_of_a_whole_run(run, tmp_path):
+    """--cold --hold: the frames after a resume still hold and travel from the grasp before."""
+    imgs = render_demo_frames(8, size=64)
+    common = ("--fingers", "2", "--friction", "0.5", "--solver", "exact", "--hold", "0.2", "--cold")
+    rc, out, _, err = run(image_folder(tmp_path / "whole", imgs), out="whole_out", extra=common)
+    assert rc == 0, err
+    whole = records(out)
+    part = image_folder(tmp_path / "part", imgs[:4])
+    assert run(part, out="part_out", extra=common)[0] == 0
+    image_folder(part, imgs[4:], start=4)
+    rc, out2, _, err = run(part, out="part_out", extra=(*common, "--resume"))
+    assert rc == 0, err
+    drop = ("seconds", "seconds_vision", "seconds_ga")
+    assert [{k: v for k, v in r.items() if k not in drop} for r in records(out2)] == \
+        [{k: v for k, v in r.items() if k not in drop} for r in whole]
+    assert whole[4]["travel_mm"] is not None and any(r["held"] for r in whole[4:])
