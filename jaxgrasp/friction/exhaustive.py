@@ -44,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..boundary import Boundary
-from .problem import point_table, problem_arguments, separated
+from .problem import point_table, problem_arguments, separated, traced_tolerances
 from .quality import FRICTION_CLOSURE_TOL, l1_of_edges
 from .wrenches import edges_of_contacts
 
@@ -253,7 +253,5 @@ def friction_optimum(boundary: Boundary, k, mu: float | None = None,
     [0, 4]
     """
     args = problem_arguments("friction_optimum", boundary, k, mu, min_separation_mm)
-    tolerances = ((np.float32(args.normal_tolerance_deg), np.float32(args.slide_tolerance_mm)) if args.robust
-                  else None)
     return optimum_program(boundary, np.float32(args.mu), np.float32(args.min_separation_mm), args.k,
-                           tolerances=tolerances)
+                           tolerances=traced_tolerances(args))

@@ -44,7 +44,7 @@ from ..objective import PAPER_PENALTY
 from .completion import completion_sweeps as completion_polish
 from .exhaustive import sphere_directions, support_table
 from ..problem import GraspProblem
-from .problem import point_table, problem_arguments, separated
+from .problem import point_table, problem_arguments, separated, traced_tolerances
 from .quality import l1_of_edges
 from .wrenches import edges_of_fields, gather_fields
 
@@ -421,4 +421,4 @@ def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConf
                       config.polish_window, config.polish_sweeps, config.completion_sweeps,
                       config.completion_window, config.completion_starts, config.completion_boxes,
                       np.asarray(warm_start if warm else np.zeros(k), np.int32), np.bool_(warm),
-                      (f32(args.normal_tolerance_deg), f32(args.slide_tolerance_mm)) if args.robust else None)
+                      traced_tolerances(args))

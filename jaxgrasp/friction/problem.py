@@ -50,6 +50,15 @@ class FrictionArguments(NamedTuple):
         return self.normal_tolerance_deg > 0 or self.slide_tolerance_mm > 0
 
 
+def traced_tolerances(problem) -> tuple | None:
+    """A problem's (or ``FrictionArguments``') tolerances as the solvers' programs take them:
+    (normal_tolerance_deg, slide_tolerance_mm) float32 for a robust problem, else None
+    (exact closure: a program of its own)."""
+    if not problem.robust:
+        return None
+    return np.float32(problem.normal_tolerance_deg), np.float32(problem.slide_tolerance_mm)
+
+
 def check_problem(where: str, boundary: Boundary, k, mu, min_separation_mm) -> tuple[int, float, float]:
     """Validate a frictional problem on the host; return (k, mu, min_separation_mm).
 

@@ -39,7 +39,7 @@ from ..regrasp import MAPPINGS, map_contacts
 from .exhaustive import friction_optimum
 from .ga import Feasibility, FrictionGAConfig, friction_ga, grasp_fitness
 from .margin import friction_margin
-from .problem import point_table
+from .problem import point_table, traced_tolerances
 from .quality import force_closure
 
 #: The solvers of a frictional frame.
@@ -215,10 +215,8 @@ def hold_or_move(boundary: Boundary, problem: GraspProblem, planned: FrictionGra
     idx = np.sort(np.asarray(mapped, np.int32))
     if len(set(idx.tolist())) < len(idx):
         return planned  # two fingers mapped onto one point: not a grasp
-    tolerances = ((np.float32(problem.normal_tolerance_deg), np.float32(problem.slide_tolerance_mm))
-                  if problem.robust else None)
     eps, fit = _fitness_of(boundary, idx, np.float32(problem.friction), np.float32(problem.min_separation_mm),
-                           tolerances)
+                           traced_tolerances(problem))
     eps, fit = float(eps), float(fit)
     if not (fit > 0 and (not planned.feasible or eps >= (1.0 - hold) * planned.epsilon)):
         return planned
@@ -231,6 +229,57 @@ def hold_or_move(boundary: Boundary, problem: GraspProblem, planned: FrictionGra
 def mapped_grasp(prev: Boundary, indices, new: Boundary, mapping: str = "position") -> jax.Array:
     """``regrasp.map_contacts`` as one program (the warm start of a frame)."""
     return map_contacts(prev, indices, new, mapping)
+
+
+class FrameStep(NamedTuple):
+    """One frame of a frictional track (``frame_step``).
+
+    Fields:
+      grasp: the frame's grasp: the planned one, or the previous one kept (``held``).
+      planned: the solver's grasp (a proof's optimum, whatever ``hold`` kept).
+      seconds: the frame's wall seconds (the solve and the hold test); solve_seconds: the
+        solve's alone (``plan_frame``).
+      mapped: the previous grasp's indices on this frame (None when not mapped).
+      warm: whether the GA started from ``mapped``.
+    """
+
+    grasp: FrictionGrasp
+    planned: FrictionGrasp
+    seconds: float
+    solve_seconds: float
+    mapped: np.ndarray | None
+    warm: bool
+
+
+def frame_step(boundary: Boundary, problem: GraspProblem, key, previous, *, solver: str = "ga",
+               config: FrictionGAConfig = FrictionGAConfig(), warm: bool = True, hold: float | None = None,
+               mapping: str = "position", map_always: bool = False) -> FrameStep:
+    """One frame after the one before: the previous grasp mapped onto the frame (where a
+    warm start, ``hold`` or ``map_always`` reads it), the frame planned (``plan_frame``,
+    the GA warm-started with ``warm``), then ``hold_or_move`` with ``hold``.
+
+    Args:
+      boundary: the frame's boundary.
+      problem, key, solver, config: as ``plan_frame``.
+      previous: (the previous grasp's boundary, its (k,) indices), or None (none yet).
+      warm, hold, mapping: as ``track_friction``.
+      map_always: map the previous grasp also when nothing here reads it (the pipeline
+        records it).
+
+    Returns:
+      ``FrameStep``.
+    """
+    mapped = None
+    if previous is not None and (map_always or (warm and solver == "ga") or hold is not None):
+        mapped = np.asarray(mapped_grasp(previous[0], previous[1], boundary, mapping))
+    start = mapped if warm and solver == "ga" else None
+    planned, solve_seconds = plan_frame(boundary, problem, key, solver=solver, config=config, warm_start=start)
+    grasp, seconds = planned, solve_seconds
+    if hold is not None and mapped is not None:
+        t0 = time.perf_counter()
+        grasp = hold_or_move(boundary, problem, planned, mapped, hold)
+        seconds += time.perf_counter() - t0
+    return FrameStep(grasp, planned, seconds, solve_seconds, mapped, start is not None)
 
 
 class FrictionTrack(NamedTuple):
@@ -284,18 +333,13 @@ def track_friction(boundaries: Sequence[Boundary], problem: GraspProblem, key, *
     grasps, travel, warms, seconds = [], [], [], []
     prev: tuple[Boundary, FrictionGrasp] | None = None
     for t, b in enumerate(boundaries):
-        needed = prev is not None and ((warm and solver == "ga") or hold is not None)
-        mapped = np.asarray(mapped_grasp(prev[0], prev[1].indices, b, mapping)) if needed else None
-        start = mapped if warm and solver == "ga" else None
-        g, s = plan_frame(b, problem, jax.random.fold_in(key, t), solver=solver, config=config, warm_start=start)
-        if hold is not None and mapped is not None:
-            t0 = time.perf_counter()
-            g = hold_or_move(b, problem, g, mapped, hold)
-            s += time.perf_counter() - t0
+        step = frame_step(b, problem, jax.random.fold_in(key, t), None if prev is None else (prev[0], prev[1].indices),
+                          solver=solver, config=config, warm=warm, hold=hold, mapping=mapping)
+        g = step.grasp
         travel.append(None if prev is None or g.indices.min() < 0 else travel_of(g, prev[1]))
         grasps.append(g)
-        warms.append(start is not None)
-        seconds.append(s)
+        warms.append(step.warm)
+        seconds.append(step.seconds)
         if g.indices.min() >= 0:  # (as the run of jaxgrasp track: a frame without contacts keeps the grasp before)
             prev = (b, g)
     return FrictionTrack(grasps, travel, warms, seconds)

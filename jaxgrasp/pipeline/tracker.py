@@ -17,7 +17,8 @@ import numpy as np
 
 from ..boundary import MAX_BUCKET, Boundary, bucket_for, pad_boundaries
 from ..certified import Certificate, solver_for, track_exact
-from ..friction.track import FrictionGrasp, grasp_stack, hold_or_move, mapped_grasp, plan_frame, travel_between
+from ..friction.track import FrictionGrasp, frame_step, grasp_stack, hold_or_move, mapped_grasp, plan_frame, \
+    travel_between
 from ..regrasp import TrackCarry, TrackConfig, TrackResult, initial_carry, track
 from ..vision import SegmentParams
 from .options import PipelineWarning, TrackOptions
@@ -236,22 +237,18 @@ class ChunkTracker:
         for si in range(n_seq):
             for t in range(int(lengths[si])):
                 b = Boundary(**{name: v[si, t] for name, v in host._asdict().items()})
-                start = None
                 previous[si, t] = have[si]
-                if have[si]:
-                    prev = Boundary(**{name: v[si] for name, v in boundary.items()})
-                    mapped[si, t] = np.asarray(mapped_grasp(prev, indices[si], b, self.tracking.mapping))
-                    start = mapped[si, t] if self.opts.warm and solver == "ga" else None
-                warm[si, t] = start is not None
-                g, seconds[si, t] = plan_frame(b, problem, jax.random.fold_in(self.key, int(numbers[si, t])),
-                                               solver=solver, warm_start=start)
+                prev = (Boundary(**{name: v[si] for name, v in boundary.items()}), indices[si]) if have[si] else None
+                step = frame_step(b, problem, jax.random.fold_in(self.key, int(numbers[si, t])), prev, solver=solver,
+                                  warm=self.opts.warm, hold=self.opts.hold, mapping=self.tracking.mapping,
+                                  map_always=True)
+                if step.mapped is not None:
+                    mapped[si, t] = step.mapped
+                warm[si, t], seconds[si, t], g = step.warm, step.seconds, step.grasp
                 if certs is not None:  # the proof's (of the optimum, a held grasp or not): every k-tuple covered
-                    certs[si][t] = Certificate(g.epsilon, -1, math.comb(int(b.count), k), float("nan"), float("nan"),
-                                               g.boxes_evaluated, g.boxes, float(seconds[si, t]))
-                if self.opts.hold is not None and have[si]:
-                    t0 = time.perf_counter()
-                    g = hold_or_move(b, problem, g, mapped[si, t], self.opts.hold)
-                    seconds[si, t] += time.perf_counter() - t0
+                    p = step.planned
+                    certs[si][t] = Certificate(p.epsilon, -1, math.comb(int(b.count), k), float("nan"), float("nan"),
+                                               p.boxes_evaluated, p.boxes, step.solve_seconds)
                 grid[si][t] = g
                 if g.indices.min() < 0:
                     continue  # nothing feasible (proven): the next frame starts from the grasp before
@@ -271,8 +268,8 @@ class ChunkTracker:
         bucket's program: warm and cold frames share it)."""
         b = Boundary(**{name: np.asarray(v)[0, 0] for name, v in frames._asdict().items()})
         b = b._replace(graspable=np.ones_like(b.graspable))  # (a frame without k graspable points solves nothing)
-        start = np.arange(self.opts.problem.fingers, dtype=np.int32) if solver == "ga" else None
         first = np.arange(self.opts.problem.fingers, dtype=np.int32)
+        start = first if solver == "ga" else None
 
         def run():
             mapped_grasp(b, first, b, self.tracking.mapping)
