@@ -186,17 +186,9 @@ class ChunkTracker:
         warm-started from the previous frame's (``certified.track_exact``); a frame's time
         is its own proof's. A bucket's programs are compiled first, on a cold and a warm proof
         of the first recording's first frame, timed as compile (not as a frame's)."""
-        key = ("exact", bucket)
-        if key not in self.compiled:
-            notice = f"compiling the proofs of a {bucket}-point bucket ({COMPILE_HINT})"
-            with self.compile_timer(f"exact bucket {bucket}"), \
-                    late_notice(None if self.opts.quiet or self.noticed else notice) as said:
-                if self.ahead.wait(key):
-                    self.from_ahead.append(f"exact bucket {bucket}")
-                else:
-                    self._proof_warmup(frames)()
-            self.noticed = self.noticed or said.is_set()
-            self.compiled.add(key)
+        self._compile_once(("exact", bucket), f"exact bucket {bucket}",
+                           f"compiling the proofs of a {bucket}-point bucket ({COMPILE_HINT})",
+                           self._proof_warmup(frames))
         t0 = time.perf_counter()
         tracked, certs = track_exact(frames, self.opts.config, warm=self.opts.warm, lengths=lengths, carry=carry,
                                      mapping=self.tracking.mapping)
@@ -214,18 +206,9 @@ class ChunkTracker:
         timed as compile."""
         problem, solver = self.opts.problem, solver_for(self.opts.solver, bucket, self.opts.auto_max_points)
         host = jax.tree_util.tree_map(np.asarray, frames)
-        key = ("friction", solver, bucket)
-        if key not in self.compiled:
-            notice = (f"compiling the frictional {'proof' if solver == 'exact' else 'GA'} of {problem.fingers} "
-                      f"fingers for a {bucket}-point bucket ({COMPILE_HINT})")
-            with self.compile_timer(f"friction {solver} bucket {bucket}"), \
-                    late_notice(None if self.opts.quiet or self.noticed else notice) as said:
-                if self.ahead.wait(key):
-                    self.from_ahead.append(f"friction {solver} bucket {bucket}")
-                else:
-                    self._friction_warmup(host, solver)()
-            self.noticed = self.noticed or said.is_set()
-            self.compiled.add(key)
+        self._compile_once(("friction", solver, bucket), f"friction {solver} bucket {bucket}",
+                           f"compiling the frictional {'proof' if solver == 'exact' else 'GA'} of {problem.fingers} "
+                           f"fingers for a {bucket}-point bucket ({COMPILE_HINT})", self._friction_warmup(host, solver))
         n_seq, n_frames, k = len(lengths), self.shape[1], problem.fingers
         boundary = {name: np.array(v) for name, v in carry.boundary._asdict().items()}
         indices, points, have = np.array(carry.indices), np.array(carry.points), np.array(carry.have_prev)
@@ -344,21 +327,24 @@ class ChunkTracker:
         """Compile a new shape on a one-generation run, so that its time is not the GA's
         (or wait for the compile ahead of it to finish)."""
         n_seq, n_frames, bucket = frames.points.shape[:3]
-        shape_key = ("ga", n_seq, n_frames, bucket)
-        if shape_key in self.compiled:
+        self._compile_once(("ga", n_seq, n_frames, bucket), f"ga bucket {bucket}",
+                           f"compiling the GA for chunks of {n_frames} frame{'s' * (n_frames > 1)}"
+                           f"{f' x {n_seq} recordings' if n_seq > 1 else ''} of a {bucket}-point bucket "
+                           f"({COMPILE_HINT})", self._ga_warmup(frames, numbers, lengths, carry))
+
+    def _compile_once(self, key: tuple, program: str, notice: str, warmup) -> None:
+        """Compile the programs of ``key`` once a run: wait for the compile ahead of it, or
+        run ``warmup``; booked as ``program``'s compile time, with ``notice`` said once a
+        run, and only when a compile takes long enough to be noticed (not a cached one)."""
+        if key in self.compiled:
             return
-        notice = (f"compiling the GA for chunks of {n_frames} frame{'s' * (n_frames > 1)}"
-                  f"{f' x {n_seq} recordings' if n_seq > 1 else ''} of a {bucket}-point bucket "
-                  f"({COMPILE_HINT})")
-        # said once a run, and only when a compile takes long enough to be noticed (not a cached one)
-        with self.compile_timer(f"ga bucket {bucket}"), \
-                late_notice(None if self.opts.quiet or self.noticed else notice) as said:
-            if self.ahead.wait(shape_key):
-                self.from_ahead.append(f"ga bucket {bucket}")
+        with self.compile_timer(program), late_notice(None if self.opts.quiet or self.noticed else notice) as said:
+            if self.ahead.wait(key):
+                self.from_ahead.append(program)
             else:
-                self._ga_warmup(frames, numbers, lengths, carry)()
+                warmup()
         self.noticed = self.noticed or said.is_set()
-        self.compiled.add(shape_key)
+        self.compiled.add(key)
 
     def _ga_warmup(self, frames: Boundary, numbers: np.ndarray, lengths: np.ndarray, carry: TrackCarry):
         """A one-generation track call of this shape (what compiles its program)."""
