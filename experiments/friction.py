@@ -4,14 +4,14 @@ k = 2, 3 and 4 fingers and mu in {0, 0.1, 0.2, 0.3, 0.5, 1.0} (issue 27, item 4)
 Each frame's best grasp is a proven optimum (``jg.GraspProblem`` of the k and mu, the
 Ferrari-Canny L1 quality eps_1, graspable points, no separation, the exact closure test):
 
-* k = 2, 3, mu > 0: ``jg.friction_optimum`` (branch and bound over every pair or triple);
+* k = 2, 3, 4, mu > 0: ``jg.friction_optimum`` (branch and bound over every pair, triple or
+  quadruple);
 * k = 4, mu = 0: ``jg.exhaustive`` with ``objective="epsilon"`` (every quadruple);
-* k = 4, mu > 0: no solver plans it yet. The row is a **lower bound**: the better of the
-  frictionless optimum's grasp with its eps_1 under friction (``jg.ferrari_canny_l1``:
-  friction only adds wrenches, so a grasp in form closure stays in closure and its eps_1
-  does not shrink) and the three-finger optimum at the same mu (a fourth contact only adds
-  wrenches too: it may push with zero force); the frame's grasp survives when either does;
 * k = 2, 3, mu = 0: no planar grasp exists (form closure needs four frictionless contacts).
+
+(``--four-bound``: the k = 4, mu > 0 cells as the lower bound they were before the
+four-finger proof: the better of the frictionless optimum's grasp with its eps_1 under
+friction and the three-finger optimum at the same mu.)
 
 Beside feasibility, whether each frame's best grasp survives the camera's error: its
 ``jg.friction_margin`` at the default tolerances of four frictionless fingers (normals off
@@ -79,9 +79,9 @@ def real_boundaries(per_source: int) -> tuple[list[tuple[str, jg.Boundary]], dic
 ANGLE_DEG, SLIDE_MM = jg.GraspProblem().normal_tolerance_deg, jg.GraspProblem().slide_tolerance_mm
 
 
-def best_grasps(b: jg.Boundary) -> dict:
+def best_grasps(b: jg.Boundary, four_bound: bool = False) -> dict:
     """(k, mu) -> (feasible, eps_1, exact, survives): each frame's proven best (exact False:
-    the k = 4, mu > 0 lower bound) and whether its robust margin is positive."""
+    the k = 4, mu > 0 lower bound of ``four_bound``) and whether its robust margin is positive."""
     out = {}
 
     def survives(feasible, indices, mu) -> bool:
@@ -96,9 +96,11 @@ def best_grasps(b: jg.Boundary) -> dict:
             for k in (2, 3):
                 out[(k, mu)] = (False, 0.0, True, False)  # no planar grasp: form closure needs four
             continue
-        for k in (2, 3):
+        for k in (2, 3) if four_bound else (2, 3, 4):
             r = jg.friction_optimum(b, jg.GraspProblem(fingers=k, friction=mu))
             out[(k, mu)] = (bool(r.feasible), float(r.epsilon), True, survives(bool(r.feasible), r.indices, mu))
+        if not four_bound:
+            continue
         three = out[(3, mu)]
         four = ((True, float(jg.ferrari_canny_l1(b, idx, mu)), False, survives(True, idx, mu))
                 if frictionless.feasible else (False, 0.0, False, False))
@@ -176,6 +178,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="20 synthetic shapes, 3 frames of each real source")
     ap.add_argument("--real", type=int, default=12, help="frames of each real source (default 12)")
     ap.add_argument("--no-figure", action="store_true")
+    ap.add_argument("--four-bound", action="store_true",
+                    help="k = 4, mu > 0 as the lower bound of before the four-finger proof (faster)")
     args = ap.parse_args(argv)
     load_before = uptime()
     sets = {"synthetic": synthetic_boundaries(args.quick)}
@@ -187,7 +191,7 @@ def main(argv=None):
         t0 = time.perf_counter()
         per_frame = []
         for name, b in items:
-            per_frame.append(best_grasps(b))
+            per_frame.append(best_grasps(b, args.four_bound))
         seconds[source] = time.perf_counter() - t0
         rows += rows_of(per_frame, source)
         per_frame_out[source] = [{"name": name, "points": int(b.count),
@@ -198,7 +202,8 @@ def main(argv=None):
     _common.print_table([{k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()} for r in rows])
     path = None if args.no_figure else figure(rows, FIGURE)
     out = _common.write_json("friction_quick.json" if args.quick else "friction.json",
-                             {"command": "python experiments/friction.py" + (" --quick" if args.quick else ""),
+                             {"command": " ".join(["python experiments/friction.py",
+                                                   *(sys.argv[1:] if argv is None else argv)]),
                               "load_before": load_before, "load_after": uptime(), "real_counts": counts,
                               "seconds": seconds, "rows": rows, "per_frame": per_frame_out,
                               "figure": None if path is None else str(path.relative_to(REPO))})

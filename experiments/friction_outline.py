@@ -19,8 +19,10 @@ between a planned and its true normal.
     python experiments/friction_outline.py            # 25 cases a source: ~45 s (2 cores)
     python experiments/friction_outline.py --quick    # 6 cases a source, mu = 0.5
     python experiments/friction_outline.py --cases 0  # every case of every source
+    python experiments/friction_outline.py --fingers 4   # four frictional fingers (~5 min)
 
-Writes results/friction_outline.json (``_quick`` with --quick) and prints the table.
+Writes results/friction_outline.json (``_quick`` with --quick, ``_k4`` with --fingers 4)
+and prints the table.
 """
 from __future__ import annotations
 
@@ -81,7 +83,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="6 cases a source, mu = 0.5")
     ap.add_argument("--cases", type=int, default=25, help="cases a source (0: all; default 25)")
+    ap.add_argument("--fingers", type=int, nargs="+", choices=(2, 3, 4), default=list(FINGERS), metavar="K",
+                    help="the fingers (default 2 3; 4 is slower: a proof of 0.1-2 s a frame)")
     args = ap.parse_args(argv)
+    fingers = tuple(args.fingers)
     n = 6 if args.quick else (args.cases or None)
     mus = (0.5,) if args.quick else MUS
     t0 = time.perf_counter()
@@ -97,7 +102,7 @@ def main(argv=None) -> int:
             if not fb.ok:
                 continue
             b = fb.boundary
-            for k in FINGERS:
+            for k in fingers:
                 for mu in mus:
                     for plan, (angle, slide) in PLANS.items():
                         problem = jg.GraspProblem(fingers=k, friction=mu, normal_tolerance_deg=angle,
@@ -110,7 +115,7 @@ def main(argv=None) -> int:
                         per_case.append(item)
         print(f"{source}: {len(cases)} cases, {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
     for source in [*dict.fromkeys(i["source"] for i in per_case), "all"]:
-        for k in FINGERS:
+        for k in fingers:
             for mu in mus:
                 for plan in PLANS:
                     its = [i for i in per_case if (source == "all" or i["source"] == source) and i["k"] == k
@@ -126,7 +131,8 @@ def main(argv=None) -> int:
                                  if got else None})
     _common.print_table([{c: (round(v, 4) if isinstance(v, float) else v) for c, v in r.items()
                           if c != "fails_normal_error_deg"} for r in rows])
-    out = _common.write_json("friction_outline_quick.json" if args.quick else "friction_outline.json",
+    chosen = "" if fingers == FINGERS else f"_k{''.join(map(str, fingers))}"
+    out = _common.write_json(f"friction_outline{chosen}{'_quick' if args.quick else ''}.json",
                              {"rows": rows, "cases": per_case, "seconds": time.perf_counter() - t0,
                               "machine": _common.machine(), "cases_per_source": n})
     print(f"wrote {out}", file=sys.stderr)

@@ -1,7 +1,8 @@
-"""The frictional two- and three-finger solvers on the paper's 200 synthetic shapes: the
-proven optimum (``friction.friction_optimum``) against the GA (``friction.friction_ga``).
+"""The frictional two-, three- and four-finger solvers on the paper's 200 synthetic shapes:
+the proven optimum (``friction.friction_optimum``) against the GA (``friction.friction_ga``).
 
-For k in {2, 3} and mu in {0.1, 0.3, 0.5, 1.0}, at the shapes' own sampling (1 mm: 144-298
+For k in {2, 3} (``--fingers``: any of 2, 3, 4) and mu in {0.1, 0.3, 0.5, 1.0} (``--mu``),
+at the shapes' own sampling (1 mm: 144-298
 points, buckets 192-320) and resampled to exactly 256 points (uniform in arc length): the
 share of shapes with a feasible grasp, the GA's share at the proven optimum (eps_1 within
 1e-6 relative, or the same indices; both infeasible counts as at it) and within 0.1%, its
@@ -10,9 +11,10 @@ wall time per frame of each solver, one frame a call, after compilation: every (
 k, bucket) program is compiled by a first call before the timed calls, and those first
 calls are reported apart as compile seconds (first call minus a second one). Prints a
 table and writes results/friction_solvers.json (--quick: 20 shapes,
-results/friction_solvers_quick.json).
+results/friction_solvers_quick.json; other fingers or mu: their values in the name).
 
     python experiments/friction_solvers.py [--quick] [--seed 0]
+    python experiments/friction_solvers.py --fingers 4 --mu 0.5      # results/friction_solvers_k4_mu0.5.json
 """
 from __future__ import annotations
 
@@ -65,7 +67,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="20 shapes (every tenth)")
     ap.add_argument("--seed", type=int, default=0, help="the GA's key (shape i uses fold_in(key(seed), i))")
+    ap.add_argument("--fingers", type=int, nargs="+", choices=(2, 3, 4), default=list(KS), metavar="K")
+    ap.add_argument("--mu", type=float, nargs="+", default=list(MUS), metavar="MU")
     args = ap.parse_args(argv)
+    ks, mus = tuple(args.fingers), tuple(args.mu)
 
     shapes = jg.synthetic_suite(0).shapes()
     ids = list(range(0, len(shapes), 10)) if args.quick else list(range(len(shapes)))
@@ -84,7 +89,7 @@ def main(argv=None):
         for j, b in enumerate(bs):
             seen.setdefault(b.bucket, j)
         for bucket, j in sorted(seen.items()):
-            for k in KS:
+            for k in ks:
                 b = bs[j]
                 _, first = timed(lambda: friction_optimum(b, k, 0.5))
                 _, second = timed(lambda: friction_optimum(b, k, 0.5))
@@ -97,8 +102,8 @@ def main(argv=None):
     rows, per_shape = [], {}
     for name, bs in sets.items():
         counts = [int(b.count) for b in bs]
-        for k in KS:
-            for mu in MUS:
+        for k in ks:
+            for mu in mus:
                 proof_ms, ga_ms, feas, hit, above, boxes, near, gap = [], [], [], [], [], [], [], []
                 cell = []
                 for j, b in enumerate(bs):
@@ -140,10 +145,12 @@ def main(argv=None):
     print(f"\nload after: {load_after}\n(times: wall ms per frame, one frame a call, after compilation; "
           "compile seconds reported apart above)")
     _common.print_table(rows)
-    out = _common.write_json("friction_solvers_quick.json" if args.quick else "friction_solvers.json",
-                             {"command": "python experiments/friction_solvers.py" + (" --quick" if args.quick else ""),
+    chosen = "" if (ks, mus) == (KS, MUS) else f"_k{''.join(map(str, ks))}_mu{'_'.join(f'{m:g}' for m in mus)}"
+    argv_text = " ".join(sys.argv[1:] if argv is None else argv)
+    out = _common.write_json(f"friction_solvers{chosen}{'_quick' if args.quick else ''}.json",
+                             {"command": f"python experiments/friction_solvers.py {argv_text}".strip(),
                               "shapes": ids, "load_before": load_before, "load_after": load_after,
-                              "ga_config": {k: dataclasses.asdict(config.for_fingers(k)) for k in KS},
+                              "ga_config": {k: dataclasses.asdict(config.for_fingers(k)) for k in ks},
                               "compile": compile_rows, "rows": rows, "per_shape": per_shape})
     print(f"wrote {out}")
 

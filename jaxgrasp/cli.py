@@ -147,7 +147,7 @@ def _check_track(args) -> None:
     if args.hold is not None and not 0 <= args.hold < 1:
         raise CLIError(f"--hold must be a fraction in [0, 1), got {args.hold:g}")
     if args.hold is not None and (args.fingers, args.friction) == (4, 0.0):
-        raise CLIError("--hold keeps a frictional grasp (--fingers 2 or 3 with --friction); the four-finger GA's "
+        raise CLIError("--hold keeps a frictional grasp (--fingers K with --friction); the frictionless GA's "
                        "travel_weight is its way to keep the fingers near the previous grasp")
     if (args.fingers, args.friction) != (4, 0.0):
         asked = [flag for flag, given in (("--objective paper", args.objective == "paper"),
@@ -235,7 +235,7 @@ def _problem(config: GAConfig, args):
                                min_separation_mm=config.min_separation_mm,
                                normal_tolerance_deg=config.normal_tolerance_deg,
                                slide_tolerance_mm=config.slide_tolerance_mm)
-        problem.require("jaxgrasp track", (2, 3), frictional=True)
+        problem.require("jaxgrasp track", (2, 3, 4), frictional=True)
     except ValueError as err:
         raise CLIError(f"--fingers {args.fingers} --friction {args.friction:g}: {err}") from None
     return problem
@@ -356,8 +356,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     t = sub.add_parser("track", help="track grasps through videos, image folders or globs",
-                       description="Segment every frame, find four contacts in form closure (or two or three "
-                                   "with friction: --fingers, --friction) with the GA "
+                       description="Segment every frame, find four contacts in form closure (or two, three or "
+                                   "four with friction: --fingers, --friction) with the GA "
                                    "(warm-started from the previous frame), and write grasps.jsonl, grasps.csv, "
                                    "annotated/NNNNN.png, annotated.mp4 and summary.json.")
     t.add_argument("inputs", nargs="+", metavar="INPUT",
@@ -418,8 +418,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ga (default); exact: every frame's proven optimum (warm-started proofs); auto: exact where "
                         f"a frame's bucket holds at most {AUTO_MAX_POINTS} points, the GA beyond")
     t.add_argument("--fingers", type=int, choices=(2, 3, 4), default=4, metavar="K",
-                   help="fingertips of a grasp: 2 or 3 with --friction (planned by the frictional GA or, with "
-                        "--solver exact, proven), or 4 (default: the paper's frictionless problem)")
+                   help="fingertips of a grasp: 2, 3 or 4 with --friction (planned by the frictional GA or, with "
+                        "--solver exact, proven), or 4 without (default: the paper's frictionless problem)")
     t.add_argument("--friction", type=_nonnegative_float, default=0.0, metavar="MU",
                    help="Coulomb friction coefficient of every contact (default 0: frictionless, four fingers); "
                         "a frictional grasp is in robust force closure under the tolerances (--normal-tolerance, "

@@ -9,7 +9,7 @@ camera's frame), so it travels with the boundary, not with the problem.
 
 The solvers take the problem and keep their own parameters apart: ``GAConfig`` (the
 four-finger GA: ``solve``, ``solve_batch``, ``track``), ``exhaustive`` and certified
-tracking for k = 4 and mu = 0; ``friction_optimum`` and ``friction_ga`` for k = 2, 3 with
+tracking for k = 4 and mu = 0; ``friction_optimum`` and ``friction_ga`` for k = 2, 3, 4 with
 mu > 0. A ``GAConfig`` still carries the fields of a frictionless four-finger problem (its
 ``problem``), so that every config file, sweep and call written before the problem type
 means what it meant; a ``problem=`` given to a solver replaces them.
@@ -211,15 +211,12 @@ class GraspProblem:
     def solvers(self) -> str:
         """Which solvers take this problem, in words (for messages).
 
-        >>> GraspProblem(fingers=4, friction=0.5).solvers().split(" (")[0]
-        'no solver plans four fingers with friction yet'
+        >>> GraspProblem(fingers=4, friction=0.5).solvers().split(",")[0]
+        'jaxgrasp.friction_ga(boundary'
         """
         if self.frictionless:
             return ("jaxgrasp.solve, solve_batch and track plan it (the GA), jaxgrasp.exhaustive and track_exact "
                     "prove it")
-        if self.fingers == FRICTIONLESS_FINGERS:
-            return ("no solver plans four fingers with friction yet (the kernels evaluate them: "
-                    "jaxgrasp.force_closure, jaxgrasp.ferrari_canny_l1)")
         return ("jaxgrasp.friction_ga(boundary, problem, key) plans it, jaxgrasp.friction_optimum(boundary, problem) "
                 "proves it")
 
@@ -231,7 +228,9 @@ class GraspProblem:
           ValueError: naming the problem and what solves it (``solvers``).
         """
         if self.fingers not in fingers or self.frictionless == frictional:
-            raise ValueError(f"{where} solves {' or '.join(map(str, fingers))} "
+            counts = " or ".join(map(str, fingers)) if len(fingers) < 3 else \
+                f"{', '.join(map(str, fingers[:-1]))} or {fingers[-1]}"
+            raise ValueError(f"{where} solves {counts} "
                              f"{'frictional' if frictional else 'frictionless'} fingers, not "
                              f"{self.fingers} with friction {self.friction:g}: {self.solvers()}")
 

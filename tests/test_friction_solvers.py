@@ -1,4 +1,4 @@
-"""The frictional two- and three-finger solvers (jaxgrasp.friction.exhaustive, .ga,
+"""The frictional two-, three- and four-finger solvers (jaxgrasp.friction.exhaustive, .ga,
 .completion) against a float64 numpy brute force with its own wrenches and scipy hulls."""
 from __future__ import annotations
 
@@ -113,6 +113,17 @@ def test_proof_covers_k_and_mu_grid():
     assert all(c > 0 for c in counts)
 
 
+def test_four_finger_proof_matches_numpy_brute_force():
+    """k = 4 with friction: two random boundaries (one partly graspable, one with a
+    separation), low and high friction; the proof is the oracle's optimum."""
+    counts = []
+    for seed, share, sep in ((400, 1.0, 0.0), (401, 0.7, 8.0)):
+        rng = np.random.default_rng(seed)
+        b = tiny_boundary(rng, 13, graspable_share=share)
+        counts += [check_against_oracle(b, 4, mu, sep) for mu in (0.1, 1.0)]
+    assert all(c > 0 for c in counts)
+
+
 def test_proof_ties_go_to_the_smallest_indices():
     # the square's corner diagonals: (0, 4) and (2, 6) are the same grasp turned by 90 degrees
     sq = Boundary.from_points([[0, 0], [2, 0], [4, 0], [4, 2], [4, 4], [2, 4], [0, 4], [0, 2]], window=1)
@@ -187,10 +198,10 @@ def test_ga_reaches_the_proof_on_shapes():
         assert hits >= 8, (k, hits)
 
 
-@pytest.mark.slow  # (two GA programs compile: ~15 s)
+@pytest.mark.slow  # (three GA programs compile: ~25 s)
 def test_ga_on_a_tiny_boundary_is_the_optimum_and_deterministic():
     b = tiny_boundary(np.random.default_rng(11), 18)
-    for k in (2, 3):
+    for k in (2, 3, 4):
         r = friction_optimum(b, k, 0.5)
         g1 = friction_ga(b, k, 0.5, jax.random.key(0))
         g2 = friction_ga(b, k, 0.5, jax.random.key(0))
@@ -219,8 +230,8 @@ SQUARE = [[0, 0], [2, 0], [4, 0], [4, 2], [4, 4], [2, 4], [0, 4], [0, 2]]
                                    lambda b, k, mu, **kw: friction_ga(b, k, mu, jax.random.key(0), **kw)],
                          ids=["proof", "ga"])
 @pytest.mark.parametrize("k, mu, match", [
-    (4, 0.5, "k must be 2 or 3"), (1, 0.5, "k must be 2 or 3"), (2.0, 0.5, "k must be 2 or 3"),
-    (True, 0.5, "k must be 2 or 3"), (2, 0.0, "mu must be a finite number > 0"),
+    (5, 0.5, "k must be 2, 3 or 4"), (1, 0.5, "k must be 2, 3 or 4"), (2.0, 0.5, "k must be 2, 3 or 4"),
+    (True, 0.5, "k must be 2, 3 or 4"), (2, 0.0, "mu must be a finite number > 0"), (4, 0.0, "four are the"),
     (3, -0.2, "mu must be a finite number > 0"), (2, float("nan"), "mu must be a finite number > 0"),
     (3, float("inf"), "mu must be a finite number > 0"), (2, "x", "mu must be a finite number > 0")])
 def test_bad_k_and_mu(solve, k, mu, match):

@@ -92,8 +92,8 @@ def test_too_few_graspable_points_is_an_infeasible_frame_without_contacts():
 
 
 def test_problem_is_checked():
-    with pytest.raises(ValueError, match="no solver plans four fingers with friction"):
-        plan_frame(shapes(1)[0], jg.GraspProblem(fingers=4, friction=0.5), jax.random.key(0))
+    with pytest.raises(ValueError, match="solves 2, 3 or 4 frictional fingers, not 4 with friction 0"):
+        plan_frame(shapes(1)[0], jg.GraspProblem(), jax.random.key(0))
     with pytest.raises(ValueError, match="unknown solver"):
         plan_frame(shapes(1)[0], TWO, jax.random.key(0), solver="best")
 
@@ -133,8 +133,6 @@ def test_annotation_draws_the_friction_cones():
 # ============================================================================= the command
 def test_refused_combinations_say_why(run, tmp_path):
     folder = image_folder(tmp_path / "seq", render_demo_frames(1, size=64))
-    rc, _, _, err = run(folder, extra=("--fingers", "4", "--friction", "0.3"))
-    assert rc == 2 and "no solver plans four fingers with friction" in err
     rc, _, _, err = run(folder, extra=("--fingers", "2"))
     assert rc == 2 and "--fingers 2 --friction 0" in err and "give friction > 0" in err
     rc, _, _, err = run(folder, extra=("--fingers", "3", "--friction", "0.3", "--refine", "--objective", "paper"))
@@ -192,13 +190,31 @@ def test_three_fingers_proven_frame_by_frame(run, tmp_path):
     assert all(r["n_quadruples"] == math.comb(r["points"], 3) and r["incumbent"] is None for r in recs)
 
 
+@pytest.mark.slow  # (a four-finger proof compiles: ~5 s; the GA's k = 4 program, ~27 s, is
+# test_friction_solvers.py's, and its path through the command is k = 2's above)
+def test_four_fingers_with_friction_proven_by_auto(run, tmp_path):
+    """--fingers 4 --friction --solver auto: the 128-point bucket is proved, every frame
+    with four contacts, each proven (the frame's optimum)."""
+    folder = image_folder(tmp_path / "seq", render_demo_frames(3, size=64))
+    rc, out, _, err = run(folder, extra=("--fingers", "4", "--friction", "0.3", "--solver", "auto",
+                                         "--normal-tolerance", "0", "--slide-tolerance-mm", "0"))
+    assert rc == 0, err
+    recs = records(out)
+    assert all(r["fingers"] == 4 and len(r["contacts_px"]) == 4 and r["status"] == "ok" for r in recs)
+    assert all(r["solver"] == "exact" and r["stop_reason"] == "proven" for r in recs)
+    assert all(r["n_quadruples"] == math.comb(r["points"], 4) for r in recs)
+    csv = R.read_csv(recording_dir(out) / "grasps.csv")
+    assert csv[0]["x4"] != "" and csv[0]["fingers"] == "4"
+
+
 def test_auto_proves_every_two_finger_bucket_and_small_three_finger_ones():
     from jaxgrasp.certified import solver_for
     from jaxgrasp.pipeline import TrackOptions
 
-    two, three = (TrackOptions(problem=jg.GraspProblem(fingers=k, friction=0.5)) for k in (2, 3))
-    solvers = [[solver_for("auto", b, o.auto_max_points) for b in (320, 384, 4096)] for o in (two, three, TrackOptions())]
-    assert solvers == [["exact"] * 3, ["exact", "ga", "ga"], ["exact", "ga", "ga"]]
+    two, three, four = (TrackOptions(problem=jg.GraspProblem(fingers=k, friction=0.5)) for k in (2, 3, 4))
+    solvers = [[solver_for("auto", b, o.auto_max_points) for b in (320, 384, 4096)]
+               for o in (two, three, four, TrackOptions())]
+    assert solvers == [["exact"] * 3, ["exact", "ga", "ga"], ["exact", "ga", "ga"], ["exact", "ga", "ga"]]
 
 
 @pytest.mark.slow

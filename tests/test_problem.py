@@ -110,7 +110,7 @@ def test_the_proofs_take_the_problem_and_give_the_old_answer():
         jg.exhaustive(b, GraspProblem(), min_separation_mm=1.0)
     with pytest.raises(ValueError, match=r"friction_optimum\(boundary, problem\) proves it"):
         jg.exhaustive(b, GraspProblem(fingers=2, friction=0.5))
-    with pytest.raises(ValueError, match="no solver plans four fingers with friction yet"):
+    with pytest.raises(ValueError, match=r"not 4 with friction 0.5: jaxgrasp.friction_ga\(boundary"):
         jg.exhaustive(b, GraspProblem(friction=0.5))
     with pytest.raises(TypeError, match="exact_frame: expected a GraspProblem"):
         certified.exact_frame(b, "paper")
@@ -128,7 +128,7 @@ def test_the_frictional_solvers_take_the_problem():
     assert new.indices.tolist() == old.indices.tolist() and float(new.epsilon) == float(old.epsilon)
     with pytest.raises(TypeError, match="mu given beside a GraspProblem"):
         jg.friction_optimum(b, p, 0.5)
-    with pytest.raises(ValueError, match="friction_optimum solves 2 or 3 frictional fingers, not 4 with friction 0: "
+    with pytest.raises(ValueError, match="friction_optimum solves 2, 3 or 4 frictional fingers, not 4 with friction 0: "
                                          "jaxgrasp.solve, solve_batch and track plan it"):
         jg.friction_optimum(b, GraspProblem())
     robust = jg.friction_optimum(b, p.replace(normal_tolerance_deg=2.0))  # robust force closure: its margin > 0

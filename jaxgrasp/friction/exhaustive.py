@@ -1,9 +1,10 @@
-"""The proven optimum of the frictional two- and three-finger problem (``problem``): every
-pair or triple of graspable points, by branch and bound over tiles, in one compiled program.
+"""The proven optimum of the frictional two-, three- and four-finger problem (``problem``):
+every pair, triple or quadruple of graspable points, by branch and bound over tiles, in one
+compiled program.
 
 Method. The bucket is cut into tiles of T consecutive points (``tile_size``: 32 for k = 2,
-8 for k = 3, bucket / 64 in buckets beyond 2048 or 512 points); a *box* is a multiset of k
-tiles A <= B (<= C) and holds the T^k index tuples drawn one from each tile. Boxes are
+8 for k = 3 and 4, bucket / 64 in buckets beyond 2048 or 512 points); a *box* is a multiset
+of k tiles A <= B (<= C <= D) and holds the T^k index tuples drawn one from each tile. Boxes are
 evaluated exactly (T^k grasps at once, broadcast from the per-point tables: no gathers)
 in decreasing order of an upper bound on eps_1 of anything inside, and the search stops
 at the first box whose bound is below the best feasible eps_1 found so far.
@@ -48,9 +49,11 @@ from .problem import point_table, problem_arguments, separated, traced_tolerance
 from .quality import FRICTION_CLOSURE_TOL, l1_of_edges
 from .wrenches import edges_of_contacts
 
-#: Points a tile holds, by k: a box is 32^2 = 1024 pairs or 8^3 = 512 triples (measured: 8 evaluates
-#: half the triples of 16 and runs in 60% of its time at 268 points; docs/performance.md).
-TILE = {2: 32, 3: 8}
+#: Points a tile holds, by k: a box is 32^2 = 1024 pairs, 8^3 = 512 triples or 8^4 = 4096
+#: quadruples (measured: for k = 3, 8 evaluates half the triples of 16 and runs in 60% of its
+#: time at 268 points; for k = 4, 8 runs 1.5-3x faster than 4 and 4-5x faster than 16 at
+#: 241-281 points; docs/performance.md).
+TILE = {2: 32, 3: 8, 4: 8}
 #: The most tiles a bucket is cut into: larger buckets get larger tiles (bucket / 64 points), so
 #: that the boxes (C(65, 2) or C(66, 3) at most) and their bounds stay small.
 MAX_TILES = 64
@@ -218,7 +221,7 @@ def optimum_program(boundary: Boundary, mu, min_separation_mm, k: int, tile: int
 
 def friction_optimum(boundary: Boundary, k, mu: float | None = None,
                      min_separation_mm: float | None = None) -> FrictionOptimum:
-    """The proven optimum of k = 2 or 3 contacts with Coulomb friction mu on one boundary:
+    """The proven optimum of k = 2, 3 or 4 contacts with Coulomb friction mu on one boundary:
     the feasible grasp (``problem``: graspable points, pairwise at least
     ``min_separation_mm`` apart, force closure, robust under a problem's tolerances) of the
     largest Ferrari-Canny L1 quality,
@@ -227,8 +230,8 @@ def friction_optimum(boundary: Boundary, k, mu: float | None = None,
 
     Args:
       boundary: one ``Boundary``.
-      k: 2 or 3 fingers (static: one compile per k and bucket), or a ``GraspProblem`` of
-        two or three frictional fingers (mu and the separation then unset; its tolerances
+      k: 2, 3 or 4 fingers (static: one compile per k and bucket), or a ``GraspProblem`` of
+        two, three or four frictional fingers (mu and the separation then unset; its tolerances
         ask robust force closure: ``friction_margin`` > 0; a robust problem's bound is the
         same, its boxes test the margin too).
       mu: the friction coefficient, a finite number > 0 (traced).
@@ -240,7 +243,7 @@ def friction_optimum(boundary: Boundary, k, mu: float | None = None,
 
     Raises:
       TypeError: ``boundary`` is not one ``Boundary``.
-      ValueError: k not in {2, 3}, mu not finite or <= 0, a bad separation, or fewer than
+      ValueError: k not in {2, 3, 4}, mu not finite or <= 0, a bad separation, or fewer than
         k graspable points.
 
     >>> from jaxgrasp.boundary import Boundary

@@ -1,4 +1,4 @@
-"""A genetic algorithm for the frictional two- and three-finger problem (``problem``), with
+"""A genetic algorithm for the frictional two-, three- and four-finger problem (``problem``), with
 a coordinate-wise polish; one compiled program per (k, bucket, static config).
 
 The GA is the project's GA (``jaxgrasp.ga``) on a genome of k sorted point indices: the same
@@ -52,9 +52,11 @@ from .wrenches import edges_of_fields, gather_fields
 
 #: The defaults that depend on the fingers (measured on the 200 shapes at mu = 0.5:
 #: docs/performance.md): two fingers have a rugged landscape of thin closure bands, where
-#: diversity and a wide completion window pay and cost little (one free finger a move).
+#: diversity and a wide completion window pay and cost little (one free finger a move); four
+#: fingers take three's (19 of 20 shapes at the proven optimum at mu = 0.5).
 PER_FINGERS = {2: {"islands": 4, "completion_window": 64, "completion_boxes": 0},
-               3: {"islands": 1, "completion_window": 16, "completion_boxes": 16}}
+               3: {"islands": 1, "completion_window": 16, "completion_boxes": 16},
+               4: {"islands": 1, "completion_window": 16, "completion_boxes": 16}}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -369,7 +371,7 @@ def ga_program(boundary: Boundary, key, mu, min_separation_mm, rates, k: int, ge
 
 def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConfig = FrictionGAConfig(),
                 min_separation_mm: float | None = None, warm_start=None) -> FrictionGAResult:
-    """The GA's best grasp of k = 2 or 3 contacts with Coulomb friction mu on one boundary
+    """The GA's best grasp of k = 2, 3 or 4 contacts with Coulomb friction mu on one boundary
     (feasibility and value as ``exhaustive.friction_optimum``; method: module docstring).
 
     Called as ``friction_ga(boundary, problem, key[, config])`` with a ``GraspProblem``, or
@@ -377,7 +379,7 @@ def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConf
 
     Args:
       boundary: one ``Boundary``.
-      k: 2 or 3 fingers (static), or a ``GraspProblem`` of two or three frictional
+      k: 2, 3 or 4 fingers (static), or a ``GraspProblem`` of two, three or four frictional
         fingers (which says mu and the separation).
       mu: the friction coefficient, a finite number > 0 (traced).
       key: a ``jax.random.key``: the same key gives the same answer bit for bit.
@@ -393,7 +395,7 @@ def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConf
 
     Raises:
       TypeError: ``boundary`` is not one ``Boundary``.
-      ValueError: k not in {2, 3}, mu not finite or <= 0, a bad separation or key, a
+      ValueError: k not in {2, 3, 4}, mu not finite or <= 0, a bad separation or key, a
         warm start that is not k indices in [0, count), or fewer than k graspable points.
     """
     real = isinstance(mu, (int, float, np.integer, np.floating)) and not isinstance(mu, bool)

@@ -1,4 +1,4 @@
-"""The frictional grasp problem of ``exhaustive`` and ``ga``: k in {2, 3} contacts with
+"""The frictional grasp problem of ``exhaustive`` and ``ga``: k in {2, 3, 4} contacts with
 Coulomb friction mu > 0 on one padded ``Boundary``.
 
 A grasp is k point indices i_1 < .. < i_k below ``boundary.count``; it is *feasible* when
@@ -30,9 +30,9 @@ from ..problem import GraspProblem
 from .margin import friction_reach
 from .wrenches import gather_fields
 
-#: The numbers of fingers the frictional solvers take (k = 4 is the frictionless GA's and
-#: ``exhaustive``'s).
-FINGERS = (2, 3)
+#: The numbers of fingers the frictional solvers take (four frictionless fingers are the
+#: paper's GA's and ``exhaustive``'s).
+FINGERS = (2, 3, 4)
 
 
 class FrictionArguments(NamedTuple):
@@ -64,12 +64,12 @@ def check_problem(where: str, boundary: Boundary, k, mu, min_separation_mm) -> t
 
     Raises:
       TypeError: ``boundary`` is not one ``Boundary``.
-      ValueError: k not in {2, 3}; mu not a finite number > 0; a negative or non-finite
+      ValueError: k not in {2, 3, 4}; mu not a finite number > 0; a negative or non-finite
         separation; fewer than k graspable points (the message says how many there are).
     """
     check_boundary(where, boundary, (2,), hint="call it once per frame")
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or int(k) not in FINGERS:
-        raise ValueError(f"{where}: k must be 2 or 3 fingers (the frictionless four-finger problem is "
+        raise ValueError(f"{where}: k must be 2, 3 or 4 fingers (the frictionless four-finger problem is "
                          f"jaxgrasp.exhaustive / jaxgrasp.solve), got {k!r}")
     try:
         mu_f = float(mu)
@@ -77,7 +77,8 @@ def check_problem(where: str, boundary: Boundary, k, mu, min_separation_mm) -> t
         raise ValueError(f"{where}: mu must be a finite number > 0, got {mu!r}") from None
     if not math.isfinite(mu_f) or mu_f <= 0:
         raise ValueError(f"{where}: mu must be a finite number > 0 (with mu = 0 two or three point contacts "
-                         f"never reach force closure in the plane), got {mu!r}")
+                         f"never reach force closure in the plane, and four are the frictionless problem of "
+                         f"jaxgrasp.exhaustive / jaxgrasp.solve), got {mu!r}")
     try:
         sep = float(min_separation_mm)
     except (TypeError, ValueError):

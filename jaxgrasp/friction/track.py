@@ -1,4 +1,4 @@
-"""Frame-to-frame planning of a frictional grasp of two or three fingers: each frame's grasp
+"""Frame-to-frame planning of a frictional grasp of two, three or four fingers: each frame's grasp
 by the frictional GA warm-started from the previous frame's (mapped onto the new boundary),
 or by the proof (``friction_optimum``), with what a frame's record reads.
 
@@ -39,6 +39,7 @@ from ..regrasp import MAPPINGS, map_contacts
 from .exhaustive import friction_optimum
 from .ga import Feasibility, FrictionGAConfig, friction_ga, grasp_fitness
 from .margin import friction_margin
+from .problem import FINGERS as FRICTION_FINGERS
 from .problem import point_table, traced_tolerances
 from .quality import force_closure
 
@@ -89,11 +90,10 @@ class FrictionGrasp(NamedTuple):
 
 
 def check_friction_problem(where: str, problem: GraspProblem) -> GraspProblem:
-    """The problem, refused unless two or three frictional fingers without robust
-    tolerances (what ``plan_frame`` solves)."""
+    """The problem, refused unless frictional fingers (what ``plan_frame`` solves)."""
     if not isinstance(problem, GraspProblem):
         raise TypeError(f"{where}: problem must be a GraspProblem, got {type(problem).__name__}")
-    problem.require(where, (2, 3), frictional=True)
+    problem.require(where, FRICTION_FINGERS, frictional=True)
     return problem
 
 
@@ -103,7 +103,7 @@ def plan_frame(boundary: Boundary, problem: GraspProblem, key, *, solver: str = 
 
     Args:
       boundary: one ``Boundary``.
-      problem: two or three frictional fingers (``GraspProblem``).
+      problem: two, three or four frictional fingers (``GraspProblem``).
       key: a ``jax.random.key`` (the GA's; the proof takes none).
       solver: ``"ga"`` (``friction_ga``) or ``"exact"`` (``friction_optimum``, the proven optimum).
       config: the GA's parameters.
@@ -308,7 +308,7 @@ def track_friction(boundaries: Sequence[Boundary], problem: GraspProblem, key, *
 
     Args:
       boundaries: the frames' boundaries, in order (any buckets).
-      problem: two or three frictional fingers.
+      problem: two, three or four frictional fingers.
       key: a ``jax.random.key``; frame t uses ``jax.random.fold_in(key, t)``.
       solver: ``"ga"`` or ``"exact"`` (every frame's proven optimum: no warm start needed).
       config: the GA's parameters.

@@ -54,7 +54,7 @@ class TrackOptions:
         ``"auto"``, exact where the bucket holds at most ``certified.AUTO_MAX_POINTS``
         points, the GA beyond.
       problem: the grasp problem when it is not the config's four frictionless fingers:
-        two or three fingers with friction (``GraspProblem``), planned frame by frame by
+        two, three or four fingers with friction (``GraspProblem``), planned frame by frame by
         ``friction.track.plan_frame`` (the frictional GA, warm-started, or its proof).
         None: ``config.problem``.
       hold: with a frictional problem, keep the previous grasp while it is feasible and
@@ -92,8 +92,8 @@ class TrackOptions:
     def __post_init__(self):
         if self.hold is not None:
             if not self.frictional:
-                raise ValueError("TrackOptions: hold keeps a frictional grasp (a problem of two or three fingers "
-                                 "with friction)")
+                raise ValueError("TrackOptions: hold keeps a frictional grasp (a problem of fingers with "
+                                 "friction)")
             check_hold("TrackOptions", self.hold)
 
     @property
