@@ -76,7 +76,8 @@ def row_keys(sweep_seed: int, seeds, shape_ids) -> jax.Array:
 
 def execute_chunk(task: ChunkTask, shapes: ShapeSet) -> ChunkResult:
     """Run one chunk: its rows as the frames of one ``solve_batch`` call, or, for
-    ``task.solver == "exact"``, its shapes proved (``prove.prove_chunk``).
+    ``task.solver == "exact"``, its shapes proved (``prove.prove_chunk``); a frictional
+    task's rows frame by frame (``friction_rows.friction_chunk``).
 
     Args:
       task: the chunk (``plan.ChunkTask``).
@@ -85,6 +86,11 @@ def execute_chunk(task: ChunkTask, shapes: ShapeSet) -> ChunkResult:
     Returns:
       A :class:`ChunkResult`.
     """
+    if task.problems is not None:
+        # friction_rows imports ChunkResult from here: imported on use
+        from .friction_rows import friction_chunk
+
+        return friction_chunk(task, shapes)
     if task.solver == "exact":
         # prove imports ChunkResult from here: imported on use
         from .prove import prove_chunk
@@ -144,16 +150,23 @@ def execute_chunk(task: ChunkTask, shapes: ShapeSet) -> ChunkResult:
 
 
 def answer_row(config: int, shape: str, seed: int, cfg: GAConfig, solver: str, shapes: ShapeSet, bucket: int,
-               out, j: int) -> dict:
+               out, j: int, problem=None) -> dict:
     """The columns a row shares whatever planned it: its key, its configuration's fields,
     its shape, and the answer ``j`` of ``out`` (a batch ``SolveResult`` or
-    ``ExhaustiveResult``): the score is its ``value``, the configured objective's (eq. 2's value,
-    or epsilon for the epsilon objective), as the optimum's is (``OptimumCache``)."""
+    ``ExhaustiveResult``, or a frictional frame's arrays): the score is its ``value``, the
+    configured objective's (eq. 2's value, or epsilon for the epsilon objective), as the
+    optimum's is (``OptimumCache``). ``problem``: a frictional row's ``GraspProblem`` (its
+    fingers, friction, objective, tolerances and separation are the row's), else None (four
+    frictionless fingers, the config's)."""
     score = out.value[j]
     row = {"config": config, "shape": shape, "seed": seed}
     row.update((name, getattr(cfg, name)) for name in GA_FIELDS)
+    fingers, friction = (4, 0.0) if problem is None else (problem.fingers, problem.friction)
+    if problem is not None:
+        row.update(objective=problem.objective, normal_tolerance_deg=problem.normal_tolerance_deg,
+                   slide_tolerance_mm=problem.slide_tolerance_mm, min_separation_mm=problem.min_separation_mm)
     row.update(
-        solver=solver, points=shapes.points(shape), bucket=bucket, score=json_number(score),
+        solver=solver, fingers=fingers, friction=friction, points=shapes.points(shape), bucket=bucket, score=json_number(score),
         value=json_number(out.value[j]), penalized=json_number(out.objective[j]), feasible=bool(out.feasible[j]),
         violations=int(out.violations[j]), epsilon=json_number(out.epsilon[j]),
         robust_margin=json_number(out.robust_margin[j]), form_closure=bool(out.form_closure[j]))

@@ -52,7 +52,7 @@ SHORT_NAMES = {
     "generation_size": "m", "crossover_rate": "pc", "mutation_rate": "pm", "max_generations": "gens",
     "stall_generations": "stall", "gain_tol": "tol", "elitism": "elit", "encoding": "enc", "selection": "sel",
     "min_separation_mm": "sep", "travel_weight": "travel", "polish": "polish", "gene_sampling": "genes",
-    "objective": "obj", "normal_tolerance_deg": "ntol", "slide_tolerance_mm": "stol",
+    "objective": "obj", "normal_tolerance_deg": "ntol", "slide_tolerance_mm": "stol", "fingers": "k", "friction": "mu",
 }
 
 

@@ -16,12 +16,12 @@ import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 
-from ..problem import GraspProblem, problem_of
+from ..problem import FRICTIONLESS_FINGERS, GraspProblem, problem_of
 from ..results import JsonlWriter
 from .shapes import ShapeSet, SweepWarning
 from .table import iter_lines
 
-__all__ = ["OptimumCache", "feasibility_key", "gap_of", "optima_one_by_one", "optimum_records"]
+__all__ = ["OptimumCache", "feasibility_key", "friction_score", "gap_of", "optima_one_by_one", "optimum_records"]
 
 #: The GA fields that change what is feasible or what is maximised.
 FEASIBILITY_FIELDS = ("objective", "min_separation_mm", "normal_tolerance_deg", "slide_tolerance_mm")
@@ -137,17 +137,49 @@ def optimum_records(items: Iterable[tuple[str, tuple]], shapes: ShapeSet) -> lis
     """The exhaustive optimum of each (shape id, :func:`feasibility_key`), as the lines of
     ``optima.jsonl``: ``shape``, ``key``, ``optimum`` (the configured objective's score, as
     a row's; None when nothing is feasible), ``feasible``, ``indices``, ``n_within_1pct``,
-    ``seconds``. Runs wherever it is called (the driver, or a Ray worker)."""
+    ``seconds``. Runs wherever it is called (the driver, or a Ray worker). A frictional key's
+    optimum is ``friction.friction_optimum``'s (its epsilon, a frictional row's score;
+    ``n_within_1pct`` null: that proof does not count)."""
     from ..exact import exhaustive
 
     out = []
     for sid, key in items:
-        r = exhaustive(shapes.boundary(sid), problem_of_key(key))
+        problem = problem_of_key(key)
+        if problem.fingers != FRICTIONLESS_FINGERS or not problem.frictionless:
+            out.append(_friction_record(sid, key, shapes, problem))
+            continue
+        r = exhaustive(shapes.boundary(sid), problem)
         score = r.value  # the configured objective's, as a row's score (execute.answer_row)
         out.append({"shape": sid, "key": list(key), "optimum": float(score) if r.feasible else None,
                     "feasible": bool(r.feasible), "indices": [int(i) for i in r.indices],
                     "n_within_1pct": int(r.n_within_1pct), "seconds": round(r.seconds, 4)})
     return out
+
+
+def _friction_record(sid: str, key, shapes: ShapeSet, problem: GraspProblem) -> dict:
+    import jax
+
+    from ..friction import friction_optimum
+
+    t0 = time.perf_counter()
+    boundary = shapes.boundary(sid)
+    r = jax.block_until_ready(friction_optimum(boundary, problem))
+    feasible = bool(r.feasible)
+    optimum = friction_score(boundary, r.indices, problem.friction) if feasible else None
+    return {"shape": sid, "key": list(key), "optimum": optimum, "feasible": feasible,
+            "indices": [int(i) for i in r.indices], "n_within_1pct": None,
+            "seconds": round(time.perf_counter() - t0, 4)}
+
+
+def friction_score(boundary, indices, mu: float) -> float:
+    """A frictional grasp's score: its eps_1 by one kernel call (``friction.ferrari_canny_l1``)
+    for every row and optimum, so that the GA's grasp and the proof's, when the same, score
+    the same (their own programs round eps_1 apart by up to ~1e-7)."""
+    import numpy as np
+
+    from ..friction import ferrari_canny_l1
+
+    return float(ferrari_canny_l1(boundary, np.asarray(indices, np.int32), np.float32(mu)))
 
 
 def optima_one_by_one(todo: Iterable[tuple[str, tuple]], shapes: ShapeSet) -> Iterator[list[dict]]:

@@ -16,6 +16,12 @@ the proof compiles). The answer does not depend on the seed nor on the GA's para
 only on the shape and the feasibility (``optimum.feasibility_key``), so an exact chunk
 holds the rows of up to ``frames`` shapes of one feasibility, every seed and every
 configuration of it, and proves each shape once.
+
+A configuration with friction (``SweepSpec.problems``: ``fingers`` or ``friction`` set) runs
+frame by frame (``friction_rows``): its groups are by (solver, fingers, robust or not) and
+bucket, what the frictional GA and proof compile; its tasks carry each configuration's
+problem (``ChunkTask.problems``); ``"auto"`` proves the buckets
+``choices.FRICTION_AUTO_MAX_POINTS`` gives for its fingers.
 """
 from __future__ import annotations
 
@@ -23,13 +29,15 @@ import dataclasses
 from typing import NamedTuple
 
 from ..certified import AUTO_MAX_POINTS, solver_for
+from ..choices import FRICTION_AUTO_MAX_POINTS
 from ..exact import MAX_EXHAUSTIVE_BUCKET
 from ..ga.config import GAConfig
-from ..problem import problem_of
+from ..problem import FRICTIONLESS_FINGERS, GraspProblem, problem_of
 from .shapes import ShapeSet
 from .spec import SOLVER_KEY, SweepSpec, SweepSpecError
 
-__all__ = ["ChunkTask", "Group", "Plan", "check_solvers", "exact_structure", "make_plan", "row_key"]
+__all__ = ["ChunkTask", "Group", "Plan", "check_solvers", "exact_structure", "friction_structure", "is_frictional",
+           "make_plan", "row_key"]
 
 
 class ChunkTask(NamedTuple):
@@ -48,6 +56,9 @@ class ChunkTask(NamedTuple):
       slots: work-pool slots per device.
       solver: ``"ga"`` (one ``solve_batch`` call) or ``"exact"`` (one
         ``exhaustive_batch`` call over its shapes, all of one feasibility).
+      problems: None (four frictionless fingers: each configuration's own problem), or,
+        for a frictional group, each configuration's ``GraspProblem`` fields by number:
+        its rows run frame by frame (``friction_rows.friction_chunk``).
     """
 
     chunk: int
@@ -59,6 +70,7 @@ class ChunkTask(NamedTuple):
     sweep_seed: int
     slots: int
     solver: str = "ga"
+    problems: dict | None = None
 
 
 class Group(NamedTuple):
@@ -99,6 +111,7 @@ class Plan:
       done_rows: rows already in the table.
       seeds: the GA seeds.
       solvers: each configuration's solver as given (``"ga"``, ``"exact"``, ``"auto"``).
+      problems: each configuration's grasp problem (``SweepSpec.problems``).
     """
 
     configs: list[GAConfig]
@@ -109,6 +122,7 @@ class Plan:
     done_rows: int
     seeds: tuple
     solvers: list = dataclasses.field(default_factory=list)
+    problems: list = dataclasses.field(default_factory=list)
 
     @property
     def remaining_rows(self) -> int:
@@ -127,6 +141,17 @@ def exact_structure(config) -> tuple:
     return (problem.objective, bool(problem.robust))
 
 
+def is_frictional(problem: GraspProblem) -> bool:
+    """Whether a problem is planned frame by frame by the frictional solvers (not the
+    paper's four frictionless fingers)."""
+    return not (problem.fingers == FRICTIONLESS_FINGERS and problem.frictionless)
+
+
+def friction_structure(problem: GraspProblem) -> tuple:
+    """What a frictional problem's GA or proof compiles: ("friction", fingers, robust or not)."""
+    return ("friction", problem.fingers, bool(problem.robust))
+
+
 def check_solvers(spec: SweepSpec, shapes: ShapeSet) -> None:
     """Refuse, before anything runs, an exact configuration on a bucket the exact solver
     does not take.
@@ -135,7 +160,8 @@ def check_solvers(spec: SweepSpec, shapes: ShapeSet) -> None:
       SweepSpecError: naming the solver's key and the buckets.
     """
     too_large = sorted({b for b in map(shapes.bucket, shapes.ids) if b > MAX_EXHAUSTIVE_BUCKET})
-    if too_large and "exact" in spec.solvers():
+    frictionless = [s for s, p in zip(spec.solvers(), spec.problems()) if not is_frictional(p)]
+    if too_large and "exact" in frictionless:  # (the frictional proofs take any bucket)
         table = spec.mode if SOLVER_KEY in spec.axes else "ga" if SOLVER_KEY in spec.data.get("ga", {}) else "sweep"
         raise SweepSpecError(spec.source, f"[{table}] {SOLVER_KEY}",
                              f"'exact' proves buckets of up to {MAX_EXHAUSTIVE_BUCKET} points, but shapes lie on "
@@ -158,15 +184,21 @@ def make_plan(spec: SweepSpec, shapes: ShapeSet, done: set = frozenset(), *, chu
     configs = spec.configurations()
     changes = spec.changes()
     solvers = spec.solvers()
+    problems = spec.problems()
     by_bucket: dict = {}
     for sid in shapes.ids:
         by_bucket.setdefault(shapes.bucket(sid), []).append(sid)
     # (solver, compiled structure) -> bucket -> configurations; "auto" resolves per bucket
     by_program: dict = {}
     for i, cfg in enumerate(configs):
+        frictional = is_frictional(problems[i])
         for bucket in sorted(by_bucket):
-            solver = solver_for(solvers[i], bucket)
-            structure = tuple(cfg.structure()) if solver == "ga" else exact_structure(cfg)
+            if frictional:
+                solver = solver_for(solvers[i], bucket, FRICTION_AUTO_MAX_POINTS[problems[i].fingers])
+                structure = friction_structure(problems[i])
+            else:
+                solver = solver_for(solvers[i], bucket)
+                structure = tuple(cfg.structure()) if solver == "ga" else exact_structure(cfg)
             by_program.setdefault((solver, structure), {}).setdefault(bucket, []).append(i)
     groups, tasks = [], []
     total = n_done = 0
@@ -179,17 +211,19 @@ def make_plan(spec: SweepSpec, shapes: ShapeSet, done: set = frozenset(), *, chu
                 group = Group(number, structure, bucket, tuple(members), tuple(sids), min(chunk, len(rows)))
                 parts = _ga_parts([r for r in rows if r not in done], group.frames)
             else:
-                group, rows, parts = _exact_group(number, structure, bucket, members, sids, configs, spec.seeds,
+                group, rows, parts = _exact_group(number, structure, bucket, members, sids, problems, spec.seeds,
                                                   chunk, done)
             groups.append(group)
             total += len(rows)
             n_done += len(rows) - sum(len(p) for p in parts)
+            frictional = structure[0] == "friction"
             for part in parts:
                 used = sorted({c for c, _, _ in part})
                 tasks.append(ChunkTask(len(tasks), number, bucket, group.frames,
                                        {c: dataclasses.asdict(configs[c]) for c in used}, part, spec.seed,
-                                       spec.slots, solver))
-    return Plan(configs, changes, groups, tasks, total, n_done, spec.seeds, solvers)
+                                       spec.slots, solver,
+                                       {c: problems[c].fields() for c in used} if frictional else None))
+    return Plan(configs, changes, groups, tasks, total, n_done, spec.seeds, solvers, problems)
 
 
 def _ga_parts(todo: list, frames: int) -> list[tuple]:
@@ -197,7 +231,7 @@ def _ga_parts(todo: list, frames: int) -> list[tuple]:
     return [tuple(todo[start: start + frames]) for start in range(0, len(todo), frames)]
 
 
-def _exact_group(number, structure, bucket, members, sids, configs, seeds, chunk, done):
+def _exact_group(number, structure, bucket, members, sids, problems, seeds, chunk, done):
     """An exact group, its rows, and its missing rows as chunks: per feasibility, up to
     ``frames`` shapes a chunk, each with all its rows (every configuration of that
     feasibility x every seed), so that each shape is proved once a chunk."""
@@ -206,7 +240,7 @@ def _exact_group(number, structure, bucket, members, sids, configs, seeds, chunk
 
     by_key: dict = {}
     for c in members:
-        by_key.setdefault(feasibility_key(configs[c]), []).append(c)
+        by_key.setdefault(feasibility_key(problems[c]), []).append(c)
     per_shape = max(len(cs) for cs in by_key.values()) * len(seeds)
     frames = min(len(sids), max(1, chunk // per_shape))
     group = Group(number, structure, bucket, tuple(members), tuple(sids), frames, "exact")

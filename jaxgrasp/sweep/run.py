@@ -78,7 +78,7 @@ def run_sweep(spec: SweepSpec, out, *, resume: bool = False, overwrite: bool = F
         with stop_on_signals() as stop:
             stop.abandon_with(lambda _: _finish(folder, spec, plan, rows, run, engine, time.perf_counter() - t_start))
             if cache is not None:
-                needs = {(s, feasibility_key(plan.configs[c])) for t in plan.tasks for c, s, _ in t.rows}
+                needs = {(s, feasibility_key(plan.problems[c])) for t in plan.tasks for c, s, _ in t.rows}
                 with stop.abandonable():  # (optima.jsonl gets a flushed line at a time, as a kill would leave it)
                     cache.compute(shapes, needs, spec.gap_max_points, check=stop.check, quiet=quiet,
                                   map_optima=backend.map_optima)  # where the chunks run: Ray tasks too
@@ -117,6 +117,8 @@ def _with_gap(row: dict, cache: OptimumCache | None) -> dict:
     optimum = None if cache is None else cache.optimum(row["shape"], feasibility_key(row))
     row = dict(row, optimum=optimum, gap=gap_of(row["score"], row["feasible"], optimum))
     row.setdefault("solver", "ga")  # a row of a sweep before the solver key: the GA's
+    row.setdefault("fingers", 4)  # (and before the problem's keys: the paper's contacts)
+    row.setdefault("friction", 0.0)
     return {k: row.get(k) for k in ROW_COLUMNS}  # the table's column order
 
 

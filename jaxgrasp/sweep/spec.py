@@ -5,7 +5,12 @@ A sweep file is TOML (docs/sweeps.md): ``[sweep]`` (mode, seeds, base config, ch
 field: the cartesian product) or ``[random]`` (a list to choose from, or a
 ``{min, max}`` range, per field: ``samples`` seeded draws), and ``[[shapes]]`` (the shape
 sources). Besides the GA fields, a configuration has a ``solver`` (:data:`SOLVERS`:
-``"ga"`` by default), fixed in ``[sweep]`` or ``[ga]`` or varied like a field. Every key
+``"ga"`` by default), fixed in ``[sweep]`` or ``[ga]`` or varied like a field, and the grasp
+problem's ``fingers`` (k: 2, 3 or 4) and ``friction`` (mu >= 0), fixed in ``[ga]`` or varied
+(:data:`PROBLEM_KEYS`; 4 and 0 by default: the paper's problem). A configuration with friction
+is planned by the frictional GA (its own defaults: the GA fields are the four frictionless
+fingers') or proved, maximises epsilon (eq. 2 is for four frictionless fingers) and keeps the
+configuration's separation and robust tolerances (:meth:`SweepSpec.problems`). Every key
 is checked before anything runs: an unknown key, a value of the wrong type, an empty grid
 or list, or a value out of range raises a :class:`SweepSpecError` that names the key and
 the reason. The ranges are ``GAConfig``'s own: every configuration
@@ -31,10 +36,12 @@ from ..configs import names as config_names
 from ..configs.sweeps import names as shipped_names
 from ..configs.sweeps import path as shipped_path
 from ..ga.config import GAConfig, read_toml
+from ..problem import FINGERS, GraspProblem
 
 __all__ = [
     "CONFIG_FIELDS",
     "GA_FIELDS",
+    "PROBLEM_KEYS",
     "SHAPE_SOURCES",
     "SOLVERS",
     "SOLVER_KEY",
@@ -52,8 +59,13 @@ GA_FIELDS = {f.name: f.default for f in dataclasses.fields(GAConfig)}
 #: The key that picks how a configuration's grasps are planned, and its choices:
 #: ``certified.SOLVERS`` (repeated so that this module needs no JAX; a test checks they agree).
 SOLVER_KEY, SOLVERS = "solver", ("ga", "exact", "auto")
-#: What a configuration fixes or varies: the GA fields, then the solver.
-CONFIG_FIELDS = (*GA_FIELDS, SOLVER_KEY)
+#: The grasp problem's keys a configuration fixes or varies besides the GA's (which carry the
+#: objective, the separation and the tolerances), and their defaults: the paper's contacts.
+PROBLEM_KEYS = {"fingers": 4, "friction": 0.0}
+#: What a configuration fixes or varies: the GA fields, then the solver and the problem's keys.
+CONFIG_FIELDS = (*GA_FIELDS, SOLVER_KEY, *PROBLEM_KEYS)
+#: Every field's default (its type), the problem's keys included.
+_FIELD_DEFAULTS = {**GA_FIELDS, **PROBLEM_KEYS}
 #: The shape sources and the keys each takes besides ``source``, ``name``, ``count``,
 #: ``bucket`` and ``window``.
 SHAPE_SOURCES = {
@@ -157,6 +169,7 @@ class SweepSpec:
       base_sha256: a SHA-256 of the base config file's text when the sweep was read
         (``configs.file_digest``; None for ``default``): with the package version, part
         of the sweep's identity.
+      problem_fields: ``fingers`` and ``friction`` where ``[ga]`` fixes them.
     """
 
     source: str
@@ -176,6 +189,7 @@ class SweepSpec:
     data: dict
     solver: str = "ga"
     base_sha256: str | None = None
+    problem_fields: dict = dataclasses.field(default_factory=dict)
 
     def configurations(self) -> list[GAConfig]:
         """The sweep's configurations in a fixed order: the grid's cartesian product (the
@@ -187,12 +201,44 @@ class SweepSpec:
         table = "[grid]" if self.mode == "grid" else "[random]"
         out = []
         for changes in self.changes():
-            fields = {k: v for k, v in changes.items() if k != SOLVER_KEY}  # the solver is not a GA field
+            fields = {k: v for k, v in changes.items() if k in GA_FIELDS}  # (the solver, fingers, friction: not)
             try:
                 out.append(self.base_config.replace(**fields))
             except ValueError as err:
                 keys = ", ".join(f"{k} = {v!r}" for k, v in changes.items())
                 raise SweepSpecError(self.source, f"{table} {keys}", str(err)) from None
+        return out
+
+    def problems(self) -> list[GraspProblem]:
+        """Each configuration's grasp problem, in order: the config's own (``GAConfig.problem``)
+        for four frictionless fingers; with ``fingers`` or ``friction`` changed, that many
+        frictional fingers maximising epsilon, with the config's separation and robust
+        tolerances (robust force closure under them).
+
+        Raises:
+          SweepSpecError: a combination no problem has (two frictionless fingers), or the
+            paper's objective named beside friction (naming the keys).
+        """
+        table = "[grid]" if self.mode == "grid" else "[random]"
+        named_objective = "objective" in self.data.get("ga", {})
+        out = []
+        for changes, cfg in zip(self.changes(), self.configurations()):
+            fields = {**PROBLEM_KEYS, **self.problem_fields,
+                      **{k: v for k, v in changes.items() if k in PROBLEM_KEYS}}
+            if (fields["fingers"], float(fields["friction"])) == (4, 0.0):
+                out.append(cfg.problem)
+                continue
+            where = f"{table} " + ", ".join(f"{k} = {v!r}" for k, v in changes.items()) if changes else "[ga]"
+            if cfg.objective == "paper" and ("objective" in changes or named_objective):
+                raise SweepSpecError(self.source, where, "the paper's objective (eq. 2) is for four frictionless "
+                                                         "fingers: a configuration with friction maximises epsilon")
+            try:
+                out.append(GraspProblem(fingers=fields["fingers"], friction=float(fields["friction"]),
+                                        objective="epsilon", normal_tolerance_deg=cfg.normal_tolerance_deg,
+                                        slide_tolerance_mm=cfg.slide_tolerance_mm,
+                                        min_separation_mm=cfg.min_separation_mm))
+            except ValueError as err:
+                raise SweepSpecError(self.source, where, str(err)) from None
         return out
 
     def solvers(self) -> list[str]:
@@ -299,6 +345,7 @@ def parse_spec(data: dict, *, source: str = "sweep", folder: Path | None = None)
         raise err("[sweep] base", f"{e} (a GA config: {', '.join(config_names())} or a TOML file)") from None
     fixed = _ga_table(data.get("ga", {}), "[ga]", loaded, err)
     solver = _fixed_solver(sweep, fixed, err)
+    problem_fields = {k: fixed.pop(k) for k in PROBLEM_KEYS if k in fixed}
     try:
         base_config = loaded.replace(**fixed)
     except ValueError as e:
@@ -325,8 +372,8 @@ def parse_spec(data: dict, *, source: str = "sweep", folder: Path | None = None)
         chunk=get("chunk", "int>=1", DEFAULT_CHUNK), slots=get("slots", "int>=1", DEFAULT_SLOTS), gap=gap,
         gap_max_points=get("gap_max_points", "int>=4", DEFAULT_GAP_MAX_POINTS),
         data={**_plain(data), "base_config": dataclasses.asdict(loaded)}, solver=solver,
-        base_sha256=file_digest(base))
-    spec.configurations()  # every configuration constructed before anything runs
+        base_sha256=file_digest(base), problem_fields=problem_fields)
+    spec.problems()  # every configuration and its problem constructed before anything runs
     return spec
 
 
@@ -370,13 +417,23 @@ def _fixed_solver(sweep: dict, fixed: dict, err) -> str:
 
 
 def _ga_value(value, key: str, where: str, base: GAConfig | None, err) -> None:
-    """One GA value (or solver): of the field's type, and accepted by ``GAConfig`` on the
-    base (a solver: one of :data:`SOLVERS`)."""
+    """One GA value (or solver, or problem key): of the field's type, and accepted by
+    ``GAConfig`` on the base (a solver: one of :data:`SOLVERS`; fingers: one of
+    ``problem.FINGERS``; friction: a finite number >= 0; their combination is checked by
+    ``SweepSpec.problems``)."""
     if key == SOLVER_KEY:
         if not isinstance(value, str):
             raise err(where, f"wrong type: expected a str, got {_kind(value)} {value!r}")
         if value not in SOLVERS:
             raise err(where, f"out of range: {value!r} is not one of {list(SOLVERS)}")
+        return
+    if key == "fingers":
+        if not _is_int(value) or value not in FINGERS:
+            raise err(where, f"out of range: fingers must be one of {list(FINGERS)}, got {value!r}")
+        return
+    if key == "friction":
+        if not _is_number(value) or not math.isfinite(value) or value < 0:
+            raise err(where, f"out of range: friction must be a finite number >= 0, got {value!r}")
         return
     default = GA_FIELDS[key]
     if isinstance(default, (bool, str)):
@@ -428,7 +485,7 @@ def _random_axis(value, key: str, where: str, base: GAConfig, err):
         raise err(where, "a range needs numbers; draw strings from a list")
     if lo > hi:
         raise err(where, f"empty range: min {lo!r} > max {hi!r}")
-    integer = isinstance(GA_FIELDS[key], int) and not isinstance(GA_FIELDS[key], bool)
+    integer = isinstance(_FIELD_DEFAULTS[key], int) and not isinstance(_FIELD_DEFAULTS[key], bool)
     log = value.get("log", False)
     if not isinstance(log, bool):
         raise err(f"{where}.log", f"wrong type: expected a bool, got {_kind(log)} {log!r}")
