@@ -26,6 +26,16 @@ def test_problem_keys_are_checked_by_name():
         assert info.value.key == key and reason in str(info.value), (key, str(info.value))
 
 
+def test_the_shipped_friction_sweep():
+    from jaxgrasp.sweep import load_spec
+
+    spec = load_spec("friction")
+    assert [(p.fingers, p.friction, p.robust) for p in spec.problems()] == \
+        [(k, mu, False) for k in (2, 3, 4) for mu in (0.3, 0.5, 1.0)]
+    plan = make_plan(spec, load_shapes(spec.shapes, "s"))
+    assert {g.solver for g in plan.groups} == {"exact"} and plan.total_rows == 9 * 20
+
+
 def test_problems_follow_the_keys_and_the_config():
     spec = parse_spec({"ga": {"min_separation_mm": 4.0, "friction": 0.5},
                        "grid": {"fingers": [2, 3, 4]}, "shapes": SHAPES})
