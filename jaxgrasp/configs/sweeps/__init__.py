@@ -3,10 +3,11 @@
 ``paper`` is a grid around the paper's GA over its 200 synthetic shapes; ``quick`` a
 minute-long grid for trying the command; ``realtime`` the sweep that chose
 ``configs/realtime.toml``; ``solvers`` the GA against the exact solver, with and without
-robust closure. The format is docs/sweeps.md.
+robust closure; ``friction`` the proven best grasp of 2, 3 and 4 fingers at three
+frictions. The format is docs/sweeps.md.
 
 >>> names()
-['paper', 'quick', 'realtime', 'solvers']
+['friction', 'paper', 'quick', 'realtime', 'solvers']
 """
 from __future__ import annotations
 
