@@ -99,6 +99,7 @@ def _same_proofs(b, problem):
         np.testing.assert_array_equal(getattr(new, f), getattr(old, f), err_msg=f)
 
 
+@pytest.mark.slow  # (12 s in the dev loop: the plain proofs of two structures compile)
 def test_the_proofs_take_the_problem_and_give_the_old_answer():
     b = rectangle()
     for problem in (GraspProblem.paper(), GraspProblem.paper().replace(min_separation_mm=6.0)):  # one program
