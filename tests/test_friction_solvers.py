@@ -210,6 +210,16 @@ def test_ga_on_a_tiny_boundary_is_the_optimum_and_deterministic():
         assert abs(float(g1.epsilon) - float(r.epsilon)) <= 1e-6 * float(r.epsilon)
 
 
+def test_rows_of_two_three_and_four_are_sorted():
+    from jaxgrasp.friction.ga import sort_rows
+
+    rows = np.array(list(itertools.permutations(range(4))), np.int32)
+    assert np.asarray(sort_rows(jnp.asarray(rows))).tolist() == [[0, 1, 2, 3]] * 24
+    for k in (2, 3):
+        rows = np.array(list(itertools.permutations(range(k))), np.int32)
+        assert np.asarray(sort_rows(jnp.asarray(rows))).tolist() == [list(range(k))] * len(rows)
+
+
 @pytest.mark.slow  # (a GA program compiles: ~9 s)
 def test_ga_respects_the_mask_and_separation():
     rng = np.random.default_rng(5)

@@ -170,7 +170,8 @@ def test_a_config_file_states_the_problem_in_its_own_table(tmp_path):
         load_config(str(f))
     f.write_text('[problem]\nfingers = 3\nfriction = 0.5\n')
     with pytest.raises(ValueError, match=r"c.toml: \[problem\] asks for 3 fingers with friction 0.5; a config "
-                                         r"file's GA \(and the command line\) plans four frictionless fingers"):
+                                         r"file's GA plans four frictionless fingers \(on the command line: "
+                                         r"--fingers, --friction; in a sweep: fingers, friction"):
         load_config(str(f))
     f.write_text('[problem]\nmu = 0.5\n')
     with pytest.raises(ValueError, match=r"c.toml: unknown problem key\(s\) \['mu'\]"):

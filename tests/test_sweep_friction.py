@@ -3,6 +3,8 @@ frictional groups, and a sweep end to end whose proven rows are ``friction_optim
 whose GA rows are never above them, with their gaps to the cached optima."""
 from __future__ import annotations
 
+import json
+
 import pytest
 
 import jaxgrasp as jg
@@ -19,7 +21,11 @@ def test_problem_keys_are_checked_by_name():
            ({"ga": {"friction": -0.1}}, "[ga] friction", "friction must be a finite number >= 0"),
            ({"grid": {"fingers": [2, 4]}}, "[grid] fingers = 2", "2 frictionless fingers never hold"),
            ({"ga": {"objective": "paper"}, "grid": {"friction": [0.0, 0.5]}}, "[grid] friction = 0.5",
-            "eq. 2) is for four frictionless fingers")]
+            "eq. 2) is for four frictionless fingers"),
+           ({"ga": {"fingers": 2}, "grid": {"mutation_rate": [0.1, 0.2]}}, "[grid] mutation_rate = 0.1",
+            "runs the frictional GA's own parameters"),
+           ({"ga": {"fingers": 2}, "grid": {"solver": ["ga", "exact"]}}, "[ga] fingers",
+            "2 frictionless fingers never hold")]
     for data, key, reason in bad:
         with pytest.raises(SweepSpecError) as info:
             parse_spec({**data, "shapes": SHAPES}, source="s.toml")
@@ -48,9 +54,19 @@ def test_problems_follow_the_keys_and_the_config():
     assert [g.structure for g in plan.groups] == [("friction", k, True) for k in (2, 3, 4)]
     assert all(t.problems and t.problems[t.rows[0][0]]["fingers"] == problems[t.rows[0][0]].fingers
                for t in plan.tasks)
-    auto = parse_spec({"sweep": {"solver": "auto"}, "ga": {"friction": 0.5}, "grid": {"fingers": [2, 3]},
+    auto = parse_spec({"sweep": {"solver": "auto"}, "ga": {"friction": 0.5}, "grid": {"fingers": [2, 3, 4]},
+                       "shapes": [{"source": "synthetic", "n_sequences": 1, "frames": 2, "spacing_mm": 6.0},
+                                  {"source": "synthetic", "name": "fine", "n_sequences": 1, "frames": 2,
+                                   "spacing_mm": 0.5}]})  # buckets 64 and over 320
+    groups = make_plan(auto, load_shapes(auto.shapes, "s")).groups
+    assert {(g.structure[1], g.solver) for g in groups if g.bucket > 320} == {(2, "exact"), (3, "ga"), (4, "ga")}
+    assert {g.solver for g in groups if g.bucket <= 320} == {"exact"}  # choices.FRICTION_AUTO_MAX_POINTS
+    rand = parse_spec({"sweep": {"mode": "random", "samples": 12},
+                       "random": {"fingers": {"min": 2, "max": 4}, "friction": {"min": 0.2, "max": 1.0}},
                        "shapes": SHAPES})
-    assert {g.solver for g in make_plan(auto, load_shapes(auto.shapes, "s")).groups} == {"exact"}
+    drawn = [(p.fingers, p.friction) for p in rand.problems()]
+    assert {k for k, _ in drawn} <= {2, 3, 4} and len({k for k, _ in drawn}) > 1
+    assert all(0.2 <= mu <= 1.0 for _, mu in drawn) and drawn == [(p.fingers, p.friction) for p in rand.problems()]
 
 
 @pytest.mark.slow  # (the frictional GA and proofs of k = 2, 3 compile: ~20 s)
@@ -66,7 +82,8 @@ def test_a_sweep_over_fingers_friction_and_solver(tmp_path):
     shapes = load_shapes(spec.shapes, "s")
     by = {(r["fingers"], r["friction"], r["solver"], r["shape"]): r for r in rows}
     for (k, mu, solver, sid), r in by.items():
-        assert r["objective"] == "epsilon" and len(r["indices"]) == k and r["generation_size"] == 60
+        assert r["objective"] == "epsilon" and len(r["indices"]) == k
+        assert r["max_generations"] == 60 and r["elitism"] is None  # the frictional GA's, not GAConfig's 5000
         if solver != "exact":
             continue
         best = jg.friction_optimum(shapes.boundary(sid), jg.GraspProblem(fingers=k, friction=mu))
@@ -79,6 +96,10 @@ def test_a_sweep_over_fingers_friction_and_solver(tmp_path):
     higher = [by[(k, 0.5, "exact", s)]["score"] > by[(k, 0.3, "exact", s)]["score"] for k in (2, 3)
               for s in shapes.ids]
     assert all(higher)  # more friction, a better best grasp (what the sweep is for)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert {(g["solver"], g["structure"]["fingers"]) for g in summary["groups"]} == \
+        {(s, k) for s in ("ga", "exact") for k in (2, 3)}
+    assert all(g["structure"]["robust"] is False for g in summary["groups"])
     header = (tmp_path / "out" / "rows.csv").read_text().splitlines()[0].split(",")
     at = header.index("solver")
     assert header[at: at + 3] == ["solver", "fingers", "friction"]

@@ -8,7 +8,7 @@ Each kernel on a boundary takes ``(boundary, indices (..., k), mu, ...)``; each 
 from raw points and normals). With k = 4 and mu = 0, ``force_closure`` and
 ``ferrari_canny_l1`` are ``closure.form_closure`` and ``closure.epsilon_quality``.
 
-Solvers of two and three frictional fingers (``problem``: graspable, separated, in force
+Solvers of two, three and four frictional fingers (``problem``: graspable, separated, in force
 closure; by eps_1): ``friction_optimum`` (the proven optimum, ``exhaustive``) and
 ``friction_ga`` (the GA with a coordinate polish and ``completion`` moves, ``ga``).
 """

@@ -2,8 +2,8 @@
 
 Hold finger 0 in a window of WINDOW consecutive points and let the other k - 1 fingers go
 anywhere: the best feasible grasp of that neighbourhood (WINDOW x C(N, k - 1) grasps) is
-found by the proof's branch and bound (``exhaustive``): boxes (window, A (, B)) of the
-window and k - 1 tiles A <= B, bounded by min_u max(H_window(u), H_A(u), H_B(u)), visited in
+found by the proof's branch and bound (``exhaustive``): boxes (window, A (, B (, C))) of
+the window and k - 1 tiles A <= B <= C, bounded by min_u max(H_window(u), H_A(u), ..), visited in
 decreasing bound order, stopping below the incumbent. With the GA's grasp as incumbent,
 almost every box is below it and few are evaluated; a grasp that is best against every
 such move of each of its fingers is best against every move of k - 1 fingers and every

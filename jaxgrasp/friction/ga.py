@@ -187,13 +187,16 @@ def grasp_fitness(boundary: Boundary, genomes, mu, feas: Feasibility) -> tuple[j
     return eps, jnp.where(violations == 0, eps, PAPER_PENALTY * violations.astype(jnp.float32))
 
 
+#: The compare-exchange networks that sort k = 2, 3, 4 columns (4: the optimal five).
+SORTING_NETWORKS = {2: ((0, 1),), 3: ((0, 1), (1, 2), (0, 1)), 4: ((0, 1), (2, 3), (0, 2), (1, 3), (1, 2))}
+
+
 def sort_rows(rows) -> jax.Array:
-    """Rows (..., k), k <= 3, sorted by a compare-exchange network (XLA's sort is a
+    """Rows (..., k), k in {2, 3, 4}, sorted by a compare-exchange network (XLA's sort is a
     comparator loop on the CPU, several times slower for rows this short)."""
     cols = [rows[..., c] for c in range(rows.shape[-1])]
-    for a, b in ((0, 1), (1, 2), (0, 1))[: 3 if len(cols) == 3 else 1]:
-        if b < len(cols):
-            cols[a], cols[b] = jnp.minimum(cols[a], cols[b]), jnp.maximum(cols[a], cols[b])
+    for a, b in SORTING_NETWORKS[len(cols)]:
+        cols[a], cols[b] = jnp.minimum(cols[a], cols[b]), jnp.maximum(cols[a], cols[b])
     return jnp.stack(cols, -1)
 
 

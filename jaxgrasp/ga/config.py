@@ -211,8 +211,9 @@ class GAConfig:
             raise ValueError(f"{source}: {err}") from None
         if problem.fingers != FRICTIONLESS_FINGERS or not problem.frictionless:
             raise ValueError(f"{source}: [problem] asks for {problem.fingers} fingers with friction "
-                             f"{problem.friction:g}; a config file's GA (and the command line) plans four "
-                             f"frictionless fingers (in Python: {problem.solvers()})")
+                             f"{problem.friction:g}; a config file's GA plans four frictionless fingers (on "
+                             f"the command line: --fingers, --friction; in a sweep: fingers, friction; in "
+                             f"Python: {problem.solvers()})")
         return self.with_problem(problem)
 
     def replace(self, **changes) -> "GAConfig":

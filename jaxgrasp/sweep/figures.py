@@ -27,7 +27,7 @@ import numpy as np
 
 from ..atomic import write_bytes
 from ..results import writing
-from .spec import CONFIG_FIELDS
+from .spec import CONFIG_FIELDS, FEASIBILITY_FIELDS, GA_FIELDS
 from .summary import summarize
 
 __all__ = [
@@ -83,8 +83,10 @@ def swept_params(rows: Iterable[Mapping]) -> list[str]:
     """
     seen: dict[str, set] = {}
     for r in rows:
+        # a frictional row's GA columns are the frictional GA's own: not what the sweep varied
+        frictional = r.get("fingers", 4) != 4 or r.get("friction", 0.0) != 0
         for name in CONFIG_FIELDS:
-            if name in r:
+            if name in r and not (frictional and name in GA_FIELDS and name not in FEASIBILITY_FIELDS):
                 seen.setdefault(name, set()).add(repr(r[name]))  # repr: 1 and True stay apart
     return [name for name in CONFIG_FIELDS if len(seen.get(name, ())) > 1]
 

@@ -19,12 +19,11 @@ from collections.abc import Callable, Iterable, Iterator
 from ..problem import FRICTIONLESS_FINGERS, GraspProblem, problem_of
 from ..results import JsonlWriter
 from .shapes import ShapeSet, SweepWarning
+from .spec import FEASIBILITY_FIELDS
 from .table import iter_lines
 
 __all__ = ["OptimumCache", "feasibility_key", "friction_score", "gap_of", "optima_one_by_one", "optimum_records"]
 
-#: The GA fields that change what is feasible or what is maximised.
-FEASIBILITY_FIELDS = ("objective", "min_separation_mm", "normal_tolerance_deg", "slide_tolerance_mm")
 
 
 def feasibility_key(config) -> tuple:

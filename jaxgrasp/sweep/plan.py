@@ -160,11 +160,12 @@ def check_solvers(spec: SweepSpec, shapes: ShapeSet) -> None:
       SweepSpecError: naming the solver's key and the buckets.
     """
     too_large = sorted({b for b in map(shapes.bucket, shapes.ids) if b > MAX_EXHAUSTIVE_BUCKET})
-    frictionless = [s for s, p in zip(spec.solvers(), spec.problems()) if not is_frictional(p)]
-    if too_large and "exact" in frictionless:  # (the frictional proofs take any bucket)
+    four = [s for s, p in zip(spec.solvers(), spec.problems()) if p.fingers == FRICTIONLESS_FINGERS]
+    if too_large and "exact" in four:  # (the two- and three-finger frictional proofs take any bucket)
         table = spec.mode if SOLVER_KEY in spec.axes else "ga" if SOLVER_KEY in spec.data.get("ga", {}) else "sweep"
         raise SweepSpecError(spec.source, f"[{table}] {SOLVER_KEY}",
-                             f"'exact' proves buckets of up to {MAX_EXHAUSTIVE_BUCKET} points, but shapes lie on "
+                             f"'exact' proves four fingers on buckets of up to {MAX_EXHAUSTIVE_BUCKET} points, but "
+                             f"shapes lie on "
                              f"{too_large} (use 'auto': proofs up to {AUTO_MAX_POINTS}, the GA beyond)")
 
 

@@ -135,7 +135,7 @@ def _finish(folder: SweepFolder, spec: SweepSpec, plan: Plan, rows: list, run: d
         complete=len(rows) == plan.total_rows and not run["stopped"], total_rows=plan.total_rows,
         configs_count=len(plan.configs), shapes_count=len({s for g in plan.groups for s in g.shapes}),
         seeds=list(plan.seeds), groups=[{"group": g.number, "solver": g.solver,
-                                         "structure": dict(zip(_STRUCTURE if g.solver == "ga" else _EXACT, g.structure)),
+                                         "structure": dict(zip(_labels(g), g.structure)),
                                          "bucket": g.bucket, "configs": len(g.configs), "frames": g.frames}
                                         for g in plan.groups],
         resumed_rows=plan.done_rows, wall_seconds=round(wall, 3),
@@ -151,6 +151,14 @@ def _finish(folder: SweepFolder, spec: SweepSpec, plan: Plan, rows: list, run: d
 _STRUCTURE = ("generation_size", "encoding", "selection", "elitism", "polish", "gene_sampling", "objective", "robust",
               "masked")
 _EXACT = ("objective", "robust")  # plan.exact_structure
+_FRICTION = ("kind", "fingers", "robust")  # plan.friction_structure
+
+
+def _labels(group) -> tuple:
+    """The names of a group's structure's fields (summary.json's ``groups``)."""
+    if group.structure and group.structure[0] == "friction":
+        return _FRICTION
+    return _STRUCTURE if group.solver == "ga" else _EXACT
 
 
 def _plan_line(spec: SweepSpec, plan: Plan, shapes: ShapeSet) -> str:

@@ -40,6 +40,7 @@ from ..problem import FINGERS, GraspProblem
 
 __all__ = [
     "CONFIG_FIELDS",
+    "FEASIBILITY_FIELDS",
     "GA_FIELDS",
     "PROBLEM_KEYS",
     "SHAPE_SOURCES",
@@ -64,6 +65,8 @@ SOLVER_KEY, SOLVERS = "solver", ("ga", "exact", "auto")
 PROBLEM_KEYS = {"fingers": 4, "friction": 0.0}
 #: What a configuration fixes or varies: the GA fields, then the solver and the problem's keys.
 CONFIG_FIELDS = (*GA_FIELDS, SOLVER_KEY, *PROBLEM_KEYS)
+#: The GA fields that change what is feasible or what is maximised: the problem's.
+FEASIBILITY_FIELDS = ("objective", "min_separation_mm", "normal_tolerance_deg", "slide_tolerance_mm")
 #: Every field's default (its type), the problem's keys included.
 _FIELD_DEFAULTS = {**GA_FIELDS, **PROBLEM_KEYS}
 #: The shape sources and the keys each takes besides ``source``, ``name``, ``count``,
@@ -216,8 +219,9 @@ class SweepSpec:
         tolerances (robust force closure under them).
 
         Raises:
-          SweepSpecError: a combination no problem has (two frictionless fingers), or the
-            paper's objective named beside friction (naming the keys).
+          SweepSpecError: a combination no problem has (two frictionless fingers), the
+            paper's objective named beside friction, or a GA field varied beside friction
+            (the frictional GA runs its own parameters), naming the keys.
         """
         table = "[grid]" if self.mode == "grid" else "[random]"
         named_objective = "objective" in self.data.get("ga", {})
@@ -228,17 +232,27 @@ class SweepSpec:
             if (fields["fingers"], float(fields["friction"])) == (4, 0.0):
                 out.append(cfg.problem)
                 continue
-            where = f"{table} " + ", ".join(f"{k} = {v!r}" for k, v in changes.items()) if changes else "[ga]"
+            def where(*names):  # the keys at fault: the varied ones, else the fixed ones
+                varied = [k for k in names if k in changes]
+                if varied:
+                    return f"{table} " + ", ".join(f"{k} = {changes[k]!r}" for k in varied)
+                return "[ga] " + ", ".join(k for k in names if k in self.data.get("ga", {}))
             if cfg.objective == "paper" and ("objective" in changes or named_objective):
-                raise SweepSpecError(self.source, where, "the paper's objective (eq. 2) is for four frictionless "
-                                                         "fingers: a configuration with friction maximises epsilon")
+                raise SweepSpecError(self.source, where("objective", *PROBLEM_KEYS),
+                                     "the paper's objective (eq. 2) is for four frictionless fingers: a "
+                                     "configuration with friction maximises epsilon")
+            ga_varied = [k for k in changes if k in GA_FIELDS and k not in FEASIBILITY_FIELDS]
+            if ga_varied:  # its rows would repeat each other: the frictional GA runs its own defaults
+                raise SweepSpecError(self.source, where(*ga_varied, *PROBLEM_KEYS),
+                                     "a configuration with friction runs the frictional GA's own parameters (the "
+                                     "GA fields are the four frictionless fingers'): vary them in a sweep of its own")
             try:
                 out.append(GraspProblem(fingers=fields["fingers"], friction=float(fields["friction"]),
                                         objective="epsilon", normal_tolerance_deg=cfg.normal_tolerance_deg,
                                         slide_tolerance_mm=cfg.slide_tolerance_mm,
                                         min_separation_mm=cfg.min_separation_mm))
             except ValueError as err:
-                raise SweepSpecError(self.source, where, str(err)) from None
+                raise SweepSpecError(self.source, where(*PROBLEM_KEYS), str(err)) from None
         return out
 
     def solvers(self) -> list[str]:
