@@ -6,7 +6,12 @@ default without polish and with Gordy's elitism, and 40 of them with the bit str
 optimum of every shape (``exhaustive``), ``jaxgrasp demo`` and ``jaxgrasp track`` of the
 demo's video with the default and the paper config (the CLI end to end), it records per
 frame the indices, the bits of the objective and of epsilon, the generations and the stop
-reason, and a SHA-256 of each section. ``--cpu-devices 2`` runs the batches split over two
+reason, and a SHA-256 of each section. The frictional solvers (``friction/ga-kK``,
+``friction/proof-kK``; ``--skip-friction`` leaves them out): ``friction_ga`` at mu = 0.5 and
+``friction_optimum`` at mu = 0.1 and 0.5 of k = 2, 3, 4 fingers on 12 of the shapes (every
+17th, repadded to one bucket of 320: one program a k), their indices, eps_1 bits,
+generations and polish sweeps, or boxes evaluated; a k an older commit's solvers refuse
+is left out (printed). ``--cpu-devices 2`` runs the batches split over two
 CPU devices (the answers must not change).
 
     python experiments/fingerprints.py --out results/fingerprints.json
@@ -48,7 +53,7 @@ def _flat(tree):
     return jax.tree_util.tree_map(lambda x: np.asarray(x).reshape((-1,) + np.shape(x)[2:]), tree)
 
 
-def compute(skip_cli: bool = False) -> dict:
+def compute(skip_cli: bool = False, skip_friction: bool = False) -> dict:
     import jax
 
     import jaxgrasp as jg
@@ -80,9 +85,38 @@ def compute(skip_cli: bool = False) -> dict:
                    int(r.n_within_1pct)])
     sections["exhaustive"] = ex
     print(f"exhaustive: {time.perf_counter() - t0:.1f} s", flush=True)
+    if not skip_friction:
+        sections.update(friction_runs(suite))
     if not skip_cli:
         sections.update(cli_runs())
     return {"sections": sections, "sha256": {k: _digest(v) for k, v in sections.items()}}
+
+
+def friction_runs(suite) -> dict:
+    """The frictional GA's and proof's answers (module docstring), by section."""
+    import jax
+
+    import jaxgrasp as jg
+
+    shapes = [jg.Boundary.from_points(s).repad(320) for s in suite.shapes()[:200:17]]
+    sections = {}
+    for k in (2, 3, 4):
+        t0 = time.perf_counter()
+        try:
+            ga, proof = [], []
+            for i, b in enumerate(shapes):
+                r = jg.friction_ga(b, k, 0.5, jax.random.key(i))
+                ga.append([np.asarray(r.indices).tolist(), _bits(r.epsilon)[0], int(r.generations),
+                           int(r.polish_sweeps)])
+                for mu in (0.1, 0.5):
+                    p = jg.friction_optimum(b, k, mu)
+                    proof.append([np.asarray(p.indices).tolist(), _bits(p.epsilon)[0], int(p.boxes_evaluated)])
+        except ValueError as err:  # (an older commit's solvers: not this k)
+            print(f"friction k = {k}: left out ({err})", flush=True)
+            continue
+        sections[f"friction/ga-k{k}"], sections[f"friction/proof-k{k}"] = ga, proof
+        print(f"friction k = {k}: {time.perf_counter() - t0:.1f} s", flush=True)
+    return sections
 
 
 def cli_runs() -> dict:
@@ -143,6 +177,7 @@ def main() -> int:
     ap.add_argument("--out", default=None, help="write the fingerprints here (JSON)")
     ap.add_argument("--compare", nargs=2, metavar=("OLD", "NEW"), help="compare two fingerprint files")
     ap.add_argument("--skip-cli", action="store_true", help="leave out the CLI runs")
+    ap.add_argument("--skip-friction", action="store_true", help="leave out the frictional solvers")
     ap.add_argument("--cpu-devices", type=int, default=0, help="show JAX this many CPU devices (0: its default)")
     args = ap.parse_args()
     if args.cpu_devices:
@@ -151,7 +186,7 @@ def main() -> int:
         jg.use_cpu_cores(args.cpu_devices)
     if args.compare:
         return compare(*args.compare)
-    fp = compute(args.skip_cli)
+    fp = compute(args.skip_cli, args.skip_friction)
     for name, digest in fp["sha256"].items():
         print(f"{name:<22} {len(fp['sections'][name]):>4} rows  {digest[:16]}")
     out = Path(args.out or Path(__file__).resolve().parents[1] / "results" / "fingerprints.json")
