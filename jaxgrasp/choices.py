@@ -8,7 +8,8 @@ tolerances), ``certified`` (solvers), ``vision.subpixel`` (boundary models).
 from __future__ import annotations
 
 __all__ = ["AUTO_MAX_POINTS", "BOUNDARY_MODELS", "BUCKET_MULTIPLE", "DEFAULT_SLIDE_TOLERANCE_PX", "DEFAULT_WINDOW",
-           "FRICTION_AUTO_MAX_POINTS", "MAX_BUCKET", "MAX_SLIDE_TOLERANCE_MM", "OBJECTIVES", "SOLVERS"]
+           "FRICTION_AUTO_MAX_POINTS", "MAX_BUCKET", "MAX_EXHAUSTIVE_BUCKET", "MAX_SLIDE_TOLERANCE_MM", "OBJECTIVES",
+           "SOLVERS"]
 
 #: Boundaries are padded to a multiple of this many points (a bucket: one compiled program each).
 BUCKET_MULTIPLE = 64
@@ -31,6 +32,10 @@ SOLVERS = ("ga", "exact", "auto")
 #: ``auto`` proves frames whose bucket holds at most this many points (a proof's time grows
 #: about as N^4 / tile^4 boxes: docs/performance.md, "Exhaustive"), and runs the GA beyond.
 AUTO_MAX_POINTS = 320
+#: The largest bucket a four-finger proof takes, frictionless (``exact.exhaustive``: its
+#: triple cache is ~330 MB at tile 16) or with friction (``friction_optimum``: a box of
+#: tiles of bucket / 64 points holds tile^4 quadruples).
+MAX_EXHAUSTIVE_BUCKET = 1024
 #: ``auto`` with friction, by the number of fingers: a two-finger proof takes 1-2 ms up to
 #: 1000 points, every bucket is proved; a three-finger proof grows as the triples (16 ms at
 #: 256 points, 240 ms at 510), the four-finger limit holds; a four-finger proof (0.1-0.4 s

@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING
 # (the parser needs only these: ``--help``, ``--version`` and usage errors start neither NumPy,
 # JAX nor OpenCV; a command imports what it runs)
 from .choices import (AUTO_MAX_POINTS, BOUNDARY_MODELS, BUCKET_MULTIPLE, DEFAULT_SLIDE_TOLERANCE_PX, DEFAULT_WINDOW,
-                      MAX_BUCKET, MAX_SLIDE_TOLERANCE_MM, OBJECTIVES, SOLVERS)
+                      MAX_BUCKET, MAX_EXHAUSTIVE_BUCKET, MAX_SLIDE_TOLERANCE_MM, OBJECTIVES, SOLVERS)
 from .compile_cache import ENV_VAR as COMPILE_CACHE_ENV
 from .compile_cache import cache_dir_from_env, enable_compile_cache
 from .pipeline.interrupts import Interrupted, active_guard, exit_guard, exit_status_of_signal
@@ -144,6 +144,10 @@ def _check_track(args) -> None:
         raise CLIError(f"--bucket must be a multiple of {BUCKET_MULTIPLE} up to {MAX_BUCKET}, got {args.bucket}")
     if args.min_points < 4:
         raise CLIError(f"--min-points must be >= 4, got {args.min_points}")
+    if args.solver == "exact" and args.fingers == 4 and (args.bucket or 0) > MAX_EXHAUSTIVE_BUCKET:
+        raise CLIError(f"--solver exact proves four fingers on buckets of up to {MAX_EXHAUSTIVE_BUCKET} points, got "
+                       f"--bucket {args.bucket} (--solver auto proves the buckets it can and plans the others with "
+                       f"the GA)")
     if args.hold is not None and not 0 <= args.hold < 1:
         raise CLIError(f"--hold must be a fraction in [0, 1), got {args.hold:g}")
     if args.hold is not None and (args.fingers, args.friction) == (4, 0.0):

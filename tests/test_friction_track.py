@@ -143,6 +143,9 @@ def test_refused_combinations_say_why(run, tmp_path):
     assert rc == 2 and "--hold keeps a frictional grasp" in err
     rc, _, _, err = run(folder, extra=("--fingers", "2", "--friction", "0.3", "--hold", "1"))
     assert rc == 2 and "--hold must be a fraction in [0, 1)" in err
+    for problem in (("--fingers", "4", "--friction", "0.3"), ()):  # (a traceback from the proof before)
+        rc, _, _, err = run(folder, extra=(*problem, "--solver", "exact", "--bucket", "1088"))
+        assert rc == 2 and "--solver exact proves four fingers on buckets of up to 1024 points" in err
 
 
 @pytest.mark.slow

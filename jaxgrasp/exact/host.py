@@ -9,6 +9,7 @@ import numpy as np
 
 from ..boundary import TURN_REACH_MM, Boundary
 from ..checks import check_boundary
+from ..choices import MAX_EXHAUSTIVE_BUCKET  # the largest bucket exhaustive accepts (re-exported by exact)
 from ..closure import tolerance
 from ..problem import FRICTIONLESS_FINGERS, GraspProblem, problem_of
 from .result import ExhaustiveResult, result_fields, unpack_outputs
@@ -20,8 +21,6 @@ OBJECTIVES = ("paper", "epsilon")
 DEFAULT_TILE = 16
 #: The largest tile: the bits of a tile are packed into a uint32 word.
 MAX_TILE = 32
-#: The largest bucket :func:`exhaustive` accepts (its triple cache is ~330 MB at T = 16).
-MAX_EXHAUSTIVE_BUCKET = 1024
 #: The most memory the tables may take (a smaller tile means more boxes).
 MAX_TABLE_BYTES = 768 * 2**20
 

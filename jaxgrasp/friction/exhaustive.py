@@ -45,6 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..boundary import Boundary
+from ..choices import MAX_EXHAUSTIVE_BUCKET
 from .problem import point_table, problem_arguments, separated, traced_tolerances
 from .quality import FRICTION_CLOSURE_TOL, l1_of_edges
 from .wrenches import edges_of_contacts
@@ -57,9 +58,6 @@ TILE = {2: 32, 3: 8, 4: 8}
 #: The most tiles a bucket is cut into: larger buckets get larger tiles (bucket / 64 points), so
 #: that the boxes (C(65, 2), C(66, 3) or C(67, 4) at most) and their bounds stay small.
 MAX_TILES = 64
-#: The largest bucket of a four-finger proof: beyond it a box (tile^4 quadruples, tiles of
-#: bucket / 64 points) would hold millions of slots (as ``exact.MAX_EXHAUSTIVE_BUCKET``).
-MAX_FOUR_FINGER_BUCKET = 1024
 #: The directions of the bound (module docstring).
 DIRECTIONS = 128
 #: The bound's padding: bound + BOUND_SLACK * (|bound| + 1).
@@ -247,7 +245,7 @@ def friction_optimum(boundary: Boundary, k, mu: float | None = None,
     Raises:
       TypeError: ``boundary`` is not one ``Boundary``.
       ValueError: k not in {2, 3, 4}, mu not finite or <= 0, a bad separation, fewer than
-        k graspable points, or four fingers on a bucket over MAX_FOUR_FINGER_BUCKET.
+        k graspable points, or four fingers on a bucket over ``choices.MAX_EXHAUSTIVE_BUCKET``.
 
     >>> from jaxgrasp.boundary import Boundary
     >>> sq = Boundary.from_points([[0, 0], [2, 0], [4, 0], [4, 2], [4, 4], [2, 4], [0, 4], [0, 2]], window=1)
@@ -260,8 +258,8 @@ def friction_optimum(boundary: Boundary, k, mu: float | None = None,
     """
     args = problem_arguments("friction_optimum", boundary, k, mu, min_separation_mm)
     bucket = boundary.points.shape[-2]
-    if args.k == 4 and bucket > MAX_FOUR_FINGER_BUCKET:
-        raise ValueError(f"friction_optimum: four fingers are proved on buckets of up to {MAX_FOUR_FINGER_BUCKET} "
+    if args.k == 4 and bucket > MAX_EXHAUSTIVE_BUCKET:
+        raise ValueError(f"friction_optimum: four fingers are proved on buckets of up to {MAX_EXHAUSTIVE_BUCKET} "
                          f"points (a box of tiles of {tile_size(4, bucket)} points would hold "
                          f"{tile_size(4, bucket) ** 4:,} quadruples), got {bucket}: plan it with friction_ga")
     return optimum_program(boundary, np.float32(args.mu), np.float32(args.min_separation_mm), args.k,
