@@ -19,7 +19,7 @@ between a planned and its true normal.
     python experiments/friction_outline.py            # 25 cases a source: ~45 s (2 cores)
     python experiments/friction_outline.py --quick    # 6 cases a source, mu = 0.5
     python experiments/friction_outline.py --cases 0  # every case of every source
-    python experiments/friction_outline.py --fingers 4   # four frictional fingers (~5 min)
+    python experiments/friction_outline.py --fingers 4   # four frictional fingers (~3.5 min)
 
 Writes results/friction_outline.json (``_quick`` with --quick, ``_k4`` with --fingers 4)
 and prints the table.
