@@ -232,14 +232,14 @@ def _problem(config: GAConfig, args):
     half a pixel), refused where no solver of ``track`` plans it."""
     if (args.fingers, args.friction) == (4, 0.0):
         return None
-    from .problem import GraspProblem
+    from .problem import FINGERS, GraspProblem
 
     try:
         problem = GraspProblem(fingers=args.fingers, friction=args.friction,
                                min_separation_mm=config.min_separation_mm,
                                normal_tolerance_deg=config.normal_tolerance_deg,
                                slide_tolerance_mm=config.slide_tolerance_mm)
-        problem.require("jaxgrasp track", (2, 3, 4), frictional=True)
+        problem.require("jaxgrasp track", FINGERS, frictional=True)
     except ValueError as err:
         raise CLIError(f"--fingers {args.fingers} --friction {args.friction:g}: {err}") from None
     return problem

@@ -84,7 +84,7 @@ def swept_params(rows: Iterable[Mapping]) -> list[str]:
     seen: dict[str, set] = {}
     for r in rows:
         # a frictional row's GA columns are the frictional GA's own: not what the sweep varied
-        frictional = r.get("fingers", 4) != 4 or r.get("friction", 0.0) != 0
+        frictional = r.get("friction", 0.0) != 0
         for name in CONFIG_FIELDS:
             if name in r and not (frictional and name in GA_FIELDS and name not in FEASIBILITY_FIELDS):
                 seen.setdefault(name, set()).add(repr(r[name]))  # repr: 1 and True stay apart

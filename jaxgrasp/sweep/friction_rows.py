@@ -24,10 +24,10 @@ from ..ga import GAConfig
 from ..ga.config import STOP_REASONS
 from ..problem import GraspProblem
 from .execute import ChunkResult, answer_row, row_keys
-from .optimum import FEASIBILITY_FIELDS, feasibility_key, friction_score
+from .optimum import feasibility_key, friction_score
 from .plan import ChunkTask
 from .shapes import ShapeSet
-from .spec import GA_FIELDS
+from .spec import FEASIBILITY_FIELDS, GA_FIELDS
 
 __all__ = ["friction_chunk"]
 

@@ -16,7 +16,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 
-from ..problem import FRICTIONLESS_FINGERS, GraspProblem, problem_of
+from ..problem import GraspProblem, problem_of
 from ..results import JsonlWriter
 from .shapes import ShapeSet, SweepWarning
 from .spec import FEASIBILITY_FIELDS
@@ -144,7 +144,7 @@ def optimum_records(items: Iterable[tuple[str, tuple]], shapes: ShapeSet) -> lis
     out = []
     for sid, key in items:
         problem = problem_of_key(key)
-        if problem.fingers != FRICTIONLESS_FINGERS or not problem.frictionless:
+        if not problem.frictionless:  # (a problem without friction has four fingers)
             out.append(_friction_record(sid, key, shapes, problem))
             continue
         r = exhaustive(shapes.boundary(sid), problem)

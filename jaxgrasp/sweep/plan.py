@@ -36,8 +36,8 @@ from ..problem import FRICTIONLESS_FINGERS, GraspProblem, problem_of
 from .shapes import ShapeSet
 from .spec import SOLVER_KEY, SweepSpec, SweepSpecError
 
-__all__ = ["ChunkTask", "Group", "Plan", "check_solvers", "exact_structure", "friction_structure", "is_frictional",
-           "make_plan", "row_key"]
+__all__ = ["ChunkTask", "Group", "Plan", "check_solvers", "exact_structure", "friction_structure", "make_plan",
+           "row_key"]
 
 
 class ChunkTask(NamedTuple):
@@ -141,12 +141,6 @@ def exact_structure(config) -> tuple:
     return (problem.objective, bool(problem.robust))
 
 
-def is_frictional(problem: GraspProblem) -> bool:
-    """Whether a problem is planned frame by frame by the frictional solvers (not the
-    paper's four frictionless fingers)."""
-    return not (problem.fingers == FRICTIONLESS_FINGERS and problem.frictionless)
-
-
 def friction_structure(problem: GraspProblem) -> tuple:
     """What a frictional problem's GA or proof compiles: ("friction", fingers, robust or not)."""
     return ("friction", problem.fingers, bool(problem.robust))
@@ -192,7 +186,7 @@ def make_plan(spec: SweepSpec, shapes: ShapeSet, done: set = frozenset(), *, chu
     # (solver, compiled structure) -> bucket -> configurations; "auto" resolves per bucket
     by_program: dict = {}
     for i, cfg in enumerate(configs):
-        frictional = is_frictional(problems[i])
+        frictional = not problems[i].frictionless  # (a problem without friction has four fingers)
         for bucket in sorted(by_bucket):
             if frictional:
                 solver = solver_for(solvers[i], bucket, FRICTION_AUTO_MAX_POINTS[problems[i].fingers])

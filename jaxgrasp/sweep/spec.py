@@ -232,11 +232,7 @@ class SweepSpec:
             if (fields["fingers"], float(fields["friction"])) == (4, 0.0):
                 out.append(cfg.problem)
                 continue
-            def where(*names):  # the keys at fault: the varied ones, else the fixed ones
-                varied = [k for k in names if k in changes]
-                if varied:
-                    return f"{table} " + ", ".join(f"{k} = {changes[k]!r}" for k in varied)
-                return "[ga] " + ", ".join(k for k in names if k in self.data.get("ga", {}))
+            where = lambda *names: _keys_at_fault(names, changes, table, self.data.get("ga", {}))
             if cfg.objective == "paper" and ("objective" in changes or named_objective):
                 raise SweepSpecError(self.source, where("objective", *PROBLEM_KEYS),
                                      "the paper's objective (eq. 2) is for four frictionless fingers: a "
@@ -273,6 +269,15 @@ class SweepSpec:
     def digest(self) -> str:
         """A SHA-256 of :attr:`data` (what ``--resume`` compares)."""
         return hashlib.sha256(json.dumps(self.data, sort_keys=True).encode()).hexdigest()
+
+
+def _keys_at_fault(names, changes: dict, table: str, fixed: dict) -> str:
+    """Where a configuration's error lies: those of ``names`` it varies (``[grid] k = v``),
+    else those the ``[ga]`` table fixes."""
+    varied = [k for k in names if k in changes]
+    if varied:
+        return f"{table} " + ", ".join(f"{k} = {changes[k]!r}" for k in varied)
+    return "[ga] " + ", ".join(k for k in names if k in fixed)
 
 
 def _draw(rng: np.random.Generator, axis) -> Any:
