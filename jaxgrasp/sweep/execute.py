@@ -166,7 +166,8 @@ def answer_row(config: int, shape: str, seed: int, cfg: GAConfig, solver: str, s
         row.update(objective=problem.objective, normal_tolerance_deg=problem.normal_tolerance_deg,
                    slide_tolerance_mm=problem.slide_tolerance_mm, min_separation_mm=problem.min_separation_mm)
     row.update(
-        solver=solver, fingers=fingers, friction=friction, points=shapes.points(shape), bucket=bucket, score=json_number(score),
+        solver=solver, fingers=fingers, friction=friction, points=shapes.points(shape), bucket=bucket,
+        score=json_number(score),
         value=json_number(out.value[j]), penalized=json_number(out.objective[j]), feasible=bool(out.feasible[j]),
         violations=int(out.violations[j]), epsilon=json_number(out.epsilon[j]),
         robust_margin=json_number(out.robust_margin[j]), form_closure=bool(out.form_closure[j]))

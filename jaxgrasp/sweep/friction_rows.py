@@ -8,8 +8,9 @@ row is: ``execute.row_keys``; the row's GA columns are its parameters, null wher
 such field) or the proof, whose answer depends on the shape and the
 feasibility alone (``optimum.feasibility_key``: each shape of an exact chunk is proved once
 and its rows written from that proof, as ``prove`` does). A row's ``seconds`` is its frame's
-wall time, its ``score`` the grasp's eps_1 (``optimum.friction_score``); the first frame of each compiled program in this process (fingers, bucket,
-robust or not, solver) is run once before it, timed apart (``compile_seconds``).
+wall time, its ``score`` the grasp's eps_1 (``optimum.friction_score``); the first frame of
+each compiled program in this process (fingers, bucket, robust or not, solver) is run once
+before it, timed apart (``compile_seconds``: the compile and that frame's solve).
 """
 from __future__ import annotations
 

@@ -31,8 +31,8 @@ __all__ = ["ROW_COLUMNS", "SWEEP_FILES", "SweepFolder", "iter_lines", "write_row
 
 #: The columns of a row, in file order (docs/sweeps.md gives their meaning and units).
 ROW_COLUMNS = (("config", "shape", "seed") + tuple(GA_FIELDS)
-               + ("solver", "fingers", "friction", "points", "bucket", "score", "optimum", "gap", "value", "penalized", "feasible",
-                  "violations", "epsilon", "robust_margin", "form_closure", "generations", "stop_reason",
+               + ("solver", "fingers", "friction", "points", "bucket", "score", "optimum", "gap", "value", "penalized",
+                  "feasible", "violations", "epsilon", "robust_margin", "form_closure", "generations", "stop_reason",
                   "evaluations", "seconds", "indices", "n_feasible", "closing_bound", "boxes_opened"))
 IDENTITY = "sweep.json"
 ROWS, CSV_FILE, CHUNKS, OPTIMA, SUMMARY = "rows.jsonl", "rows.csv", "chunks.jsonl", "optima.jsonl", "summary.json"
