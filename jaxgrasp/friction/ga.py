@@ -361,9 +361,11 @@ def ga_program(boundary: Boundary, key, mu, min_separation_mm, rates, k: int, ge
             taken = taken | jnp.all(grasps == row, axis=-1)
             picks.append(j)
         picks = jnp.stack(picks)
-        more_g, more_f, more = jax.vmap(lambda g, f: completion_polish(
-            table, support, sep, mu, g, f, k, completion_sweeps, completion_window,
-            completion_boxes or None))(grasps[picks], fits[picks])
+        # lax.map, not vmap: a vmapped box search runs every branch of its conds and every
+        # start to the longest one's stop (k = 4: 3.7x the time a frame, the same answers)
+        more_g, more_f, more = jax.lax.map(lambda gf: completion_polish(
+            table, support, sep, mu, gf[0], gf[1], k, completion_sweeps, completion_window,
+            completion_boxes or None), (grasps[picks], fits[picks]))
         grasps, fits, sweeps = more_g, more_f, sweeps[picks] + more
     top, answer = _best_of(fits, grasps)
     sweeps = sweeps[_first((fits == top) & jnp.all(grasps == answer, axis=-1))]
