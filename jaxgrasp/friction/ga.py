@@ -52,17 +52,22 @@ from .wrenches import edges_of_fields, gather_fields
 
 #: The defaults that depend on the fingers (measured on the 200 shapes at mu = 0.5:
 #: docs/performance.md): two fingers have a rugged landscape of thin closure bands, where
-#: diversity and a wide completion window pay and cost little (one free finger a move); four
-#: fingers take three's (19 of 20 shapes at the proven optimum at mu = 0.5).
-PER_FINGERS = {2: {"islands": 4, "completion_window": 64, "completion_boxes": 0},
-               3: {"islands": 1, "completion_window": 16, "completion_boxes": 16},
-               4: {"islands": 1, "completion_window": 16, "completion_boxes": 16}}
+#: diversity, many polish starts and a wide exact completion pay and cost little (one free
+#: finger a move); three fingers miss in other basins, which four islands and a second,
+#: wider completion reach; four fingers keep the three-finger values of before (39 of 40
+#: shapes at the proven optimum; three's new ones cost 3x the time a frame).
+PER_FINGERS = {2: {"islands": 4, "polish_starts": 16, "completion_window": 64, "completion_starts": 12,
+                   "completion_boxes": 0},
+               3: {"islands": 4, "polish_starts": 1, "completion_window": 32, "completion_starts": 2,
+                   "completion_boxes": 48},
+               4: {"islands": 1, "polish_starts": 4, "completion_window": 16, "completion_starts": 1,
+                   "completion_boxes": 16}}
 
 
 @dataclasses.dataclass(frozen=True)
 class FrictionGAConfig:
     """The frictional GA's parameters (the measured defaults: docs/performance.md,
-    "Frictional solvers for two and three fingers").
+    "The frictional GA at the proof").
 
     Attributes:
       generation_size: m, even, >= 4 (static).
@@ -72,7 +77,7 @@ class FrictionGAConfig:
       islands: independent populations run side by side (vmapped; static, > 0): the
         answer is the best of their polished grasps. None: PER_FINGERS[k]'s.
       polish_starts: how many of the final generation's best distinct genomes are polished,
-        besides the best so far (static, >= 0).
+        besides the best so far (static, >= 0). None: PER_FINGERS[k]'s.
       polish_window: a polish move places a finger within this many boundary points of
         its place (static; 0: anywhere on the boundary).
       polish_sweeps: the most polish sweeps (static, > 0).
@@ -84,7 +89,7 @@ class FrictionGAConfig:
         bounds first (static, >= 0; 0: all the bound leaves, the exact best of the move).
         None: PER_FINGERS[k]'s.
       completion_starts: the completion polishes this many of the best distinct polished
-        grasps (static, > 0).
+        grasps (static, > 0). None: PER_FINGERS[k]'s.
     """
 
     generation_size: int = 60
@@ -94,12 +99,12 @@ class FrictionGAConfig:
     stall_generations: int = 60
     gain_tol: float = 1e-6
     islands: int | None = None
-    polish_starts: int = 4
+    polish_starts: int | None = None
     polish_window: int = 0
     polish_sweeps: int = 32
     completion_sweeps: int = 3
     completion_window: int | None = None
-    completion_starts: int = 1
+    completion_starts: int | None = None
     completion_boxes: int | None = None
 
     def __post_init__(self):
