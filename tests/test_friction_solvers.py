@@ -210,6 +210,35 @@ def test_ga_on_a_tiny_boundary_is_the_optimum_and_deterministic():
         assert abs(float(g1.epsilon) - float(r.epsilon)) <= 1e-6 * float(r.epsilon)
 
 
+@pytest.mark.slow  # (two GA programs with a travel cost compile: ~10 s)
+def test_ga_with_a_travel_weight_is_the_best_of_quality_minus_travel():
+    """The GA's fitness with a travel weight against a float64 brute force of eps_1 (scipy
+    hulls) minus the weight x the matched travel (every assignment) from the reference."""
+    b = tiny_boundary(np.random.default_rng(5), 16)
+    pts = np.asarray(b.points, np.float64)
+    for k, w in ((2, 0.02), (3, 0.01)):
+        eps = brute_force(b, k, 0.5)
+        plain = max(eps, key=eps.get)
+        ref = pts[list(min(eps, key=eps.get))][::-1]  # the weakest feasible grasp: travel pulls away from the best
+        def value(t):
+            travel = min(sum(np.linalg.norm(pts[t[c]] - ref[p[c]]) for c in range(k))
+                         for p in itertools.permutations(range(k)))
+            return eps[t] - w * travel
+        best = max(eps, key=value)
+        cfg = FrictionGAConfig(travel_weight=w)
+        g = friction_ga(b, k, 0.5, jax.random.key(0), cfg, reference=ref)
+        assert bool(g.feasible) and tuple(g.indices.tolist()) in eps
+        assert float(g.fitness) == pytest.approx(value(best), rel=RTOL, abs=1e-5), (k, g.indices, best)
+        assert float(g.fitness) == pytest.approx(value(tuple(g.indices.tolist())), rel=RTOL, abs=1e-5)
+        assert float(g.epsilon) == pytest.approx(eps[tuple(g.indices.tolist())], rel=RTOL, abs=ATOL)
+        assert best != plain, "the reference must move the optimum for the test to tell"
+        # without a reference the same config plans eps_1 alone, in the same program
+        free = friction_ga(b, k, 0.5, jax.random.key(0), cfg)
+        assert float(free.epsilon) == pytest.approx(eps[plain], rel=RTOL, abs=ATOL)
+        # (the completion's box and the final gather round one grasp's eps_1 apart by an ulp)
+        assert float(free.fitness) == pytest.approx(float(free.epsilon), rel=1e-6)
+
+
 def test_rows_of_two_three_and_four_are_sorted():
     from jaxgrasp.friction.ga import sort_rows
 

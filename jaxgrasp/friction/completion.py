@@ -22,7 +22,7 @@ WINDOW = 16
 
 
 def best_completion(table, support, sep, mu, center, incumbent, k: int, window: int = WINDOW,
-                    budget: int | None = None):
+                    budget: int | None = None, travel=None):
     """The best feasible grasp with one finger within ``window`` points of ``center`` whose
     eps_1 may reach ``incumbent`` (module docstring).
 
@@ -34,6 +34,8 @@ def best_completion(table, support, sep, mu, center, incumbent, k: int, window: 
       k: the fingers (static); window: the held finger's window (static, <= bucket).
       budget: at most this many boxes, the highest bounds first (static; None: every box
         the bound does not rule out, an exact search).
+      travel: None, or the (bucket, k) travel costs (``exhaustive.evaluate_box``): the
+        move's best is then of eps_1 minus the travel cost, the GA's fitness.
 
     Returns:
       (eps_1 or -inf when nothing at or above the incumbent was found, (k,) sorted
@@ -67,7 +69,7 @@ def best_completion(table, support, sep, mu, center, incumbent, k: int, window: 
 
     def body(s):
         pos, best, best_idx, n = s
-        v, idx = evaluate_box(table, sep, mu, box_starts[pos], sizes, held=True)
+        v, idx = evaluate_box(table, sep, mu, box_starts[pos], sizes, held=True, travel=travel)
         take = v > best
         return pos + 1, jnp.where(take, v, best), jnp.where(take, idx, best_idx), n + 1
 
@@ -77,13 +79,13 @@ def best_completion(table, support, sep, mu, center, incumbent, k: int, window: 
 
 
 def completion_sweeps(table, support, sep, mu, grasp, fitness, k: int, sweeps: int, window: int = WINDOW,
-                      budget: int | None = None):
+                      budget: int | None = None, travel=None):
     """Polish by ``best_completion`` of each finger in turn (0, 1, .., k - 1, 0, ..) until k
     moves in a row find nothing better (the move that raised the fitness counts as one of
     them: its grasp is the best with a finger in that window) or ``sweeps`` x k moves ran.
 
     Args:
-      budget: each move's box budget (``best_completion``).
+      budget, travel: each move's box budget and travel costs (``best_completion``).
 
     Returns:
       ((k,) sorted grasp, fitness, moves run).
@@ -93,7 +95,7 @@ def completion_sweeps(table, support, sep, mu, grasp, fitness, k: int, sweeps: i
 
     def body(s):
         g, f, n, fails = s
-        v, idx, _ = best_completion(table, support, sep, mu, g[jnp.mod(n, k)], f, k, window, budget)
+        v, idx, _ = best_completion(table, support, sep, mu, g[jnp.mod(n, k)], f, k, window, budget, travel)
         better = v > f
         return (jnp.where(better, idx, g), jnp.where(better, v, f), n + 1, jnp.where(better, 1, fails + 1))
 

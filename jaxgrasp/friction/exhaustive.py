@@ -46,7 +46,7 @@ import numpy as np
 
 from ..boundary import Boundary
 from ..choices import MAX_EXHAUSTIVE_BUCKET
-from .problem import point_table, problem_arguments, separated, traced_tolerances
+from .problem import matched_cost, point_table, problem_arguments, separated, traced_tolerances
 from .quality import FRICTION_CLOSURE_TOL, l1_of_edges
 from .wrenches import edges_of_contacts
 
@@ -122,8 +122,9 @@ def box_bounds(support, boxes: np.ndarray, tile: int) -> jax.Array:
     return bound + BOUND_SLACK * (jnp.abs(bound) + 1.0)
 
 
-def evaluate_box(table, sep, mu, starts, tile, held: bool = False):
-    """The best feasible grasp of one box: (eps_1 or -inf, (k,) indices).
+def evaluate_box(table, sep, mu, starts, tile, held: bool = False, travel=None):
+    """The best feasible grasp of one box: (eps_1 or -inf, (k,) indices); with ``travel``,
+    (eps_1 minus the grasp's matched travel cost, indices).
 
     Args:
       table: ``problem.PointTable``; sep: the (bucket, bucket) separation table.
@@ -133,6 +134,9 @@ def evaluate_box(table, sep, mu, starts, tile, held: bool = False):
         GA's completion, ``completion``): axis 0 is a window of one finger, the others
         increasing and every index distinct from axis 0's (the indices come back in axis
         order, not sorted).
+      travel: None, or (bucket, k) per-contact travel costs (``problem.travel_table``):
+        a grasp's value is then eps_1 - ``problem.matched_cost`` of its contacts (the GA's
+        fitness with a travel weight; below eps_1, so every eps_1 bound still holds).
     """
     k = starts.shape[0]
     shape = tuple(tile) if isinstance(tile, tuple) else (tile,) * k
@@ -159,20 +163,23 @@ def evaluate_box(table, sep, mu, starts, tile, held: bool = False):
             shape_ab[a], shape_ab[b] = shape[a], shape[b]
             order = (idx[a] != idx[b]) if (held and a == 0) else (idx[a] < idx[b])
             ok = ok & order & block.reshape(shape_ab)
+        cost = None
+        if travel is not None:
+            cost = matched_cost([[axis(c, travel[:, j]) for j in range(k)] for c in range(k)]).reshape(-1)
         flat = (jnp.stack(fields).reshape(4 * k, -1), jnp.stack(idx).reshape(k, -1), ok.reshape(-1))
-        return flat if reach is None else flat + (reach.reshape(-1),)
+        return flat + (None if reach is None else reach.reshape(-1), cost)
 
     # materialised before the maths reads them, on flat arrays: a conditional is never fused,
     # and fused into the maths' loop (or reduced over a box-shaped array) it is ~5x slower
-    empty = (jnp.zeros((4 * k, size), jnp.float32), jnp.zeros((k, size), jnp.int32), jnp.zeros((size,), bool))
-    if table.reach is not None:
-        empty = empty + (jnp.zeros((size,), jnp.float32),)
-    rows, idx, ok, *reach = jax.lax.cond(starts[0] >= 0, build, lambda: empty)
+    zeros = jnp.zeros((size,), jnp.float32)
+    empty = (jnp.zeros((4 * k, size), jnp.float32), jnp.zeros((k, size), jnp.int32), jnp.zeros((size,), bool),
+             None if table.reach is None else zeros, None if travel is None else zeros)
+    rows, idx, ok, reach, cost = jax.lax.cond(starts[0] >= 0, build, lambda: empty)
     fields = [tuple(rows[f * k + c] for c in range(k)) for f in range(4)]
     closed, eps = l1_of_edges(edges_of_contacts(*fields, mu, False))
-    if reach:  # robust force closure: friction_margin = eps_1 - the largest reach > 0
-        closed = closed & (eps > reach[0])
-    value = jnp.where(ok & closed, eps, -jnp.inf)
+    if reach is not None:  # robust force closure: friction_margin = eps_1 - the largest reach > 0
+        closed = closed & (eps > reach)
+    value = jnp.where(ok & closed, eps if cost is None else eps - cost, -jnp.inf)
     best = jnp.argmax(value)  # the first maximum: the lexicographically smallest tuple
     return value[best], idx[:, best]
 

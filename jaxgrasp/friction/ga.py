@@ -40,11 +40,12 @@ from ..boundary import Boundary
 from ..ga.operators import roulette, selection_weights
 from ..ga.config import GAStructure
 from ..ga.rng import check_keys, fold_seed, seed_words, uniform_stream
-from ..objective import PAPER_PENALTY
+from ..objective import PAPER_PENALTY, is_feasible_fitness
 from .completion import completion_sweeps as completion_polish
 from .exhaustive import sphere_directions, support_table
 from ..problem import GraspProblem
-from .problem import point_table, problem_arguments, separated, traced_tolerances
+from .problem import (matched_cost, point_table, problem_arguments, separated, traced_tolerances,
+                      travel_table)
 from .quality import l1_of_edges
 from .wrenches import edges_of_fields, gather_fields
 
@@ -90,6 +91,10 @@ class FrictionGAConfig:
         None: PER_FINGERS[k]'s.
       completion_starts: the completion polishes this many of the best distinct polished
         grasps (static, > 0). None: PER_FINGERS[k]'s.
+      travel_weight: when tracking (``friction_ga``'s ``reference``), a feasible grasp's
+        fitness is its eps_1 minus travel_weight x the fingers' matched travel (mm) from
+        the previous grasp, as the four-finger GA's ``GAConfig.travel_weight`` (traced,
+        finite, >= 0; 0, the default: eps_1 alone, and no reference is read).
     """
 
     generation_size: int = 60
@@ -106,6 +111,7 @@ class FrictionGAConfig:
     completion_window: int | None = None
     completion_starts: int | None = None
     completion_boxes: int | None = None
+    travel_weight: float = 0.0
 
     def __post_init__(self):
         m = self.generation_size
@@ -132,6 +138,9 @@ class FrictionGAConfig:
                 raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
         if not isinstance(self.gain_tol, (int, float)) or not self.gain_tol >= 0:
             raise ValueError(f"gain_tol must be >= 0, got {self.gain_tol!r}")
+        w = self.travel_weight
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not (np.isfinite(w) and w >= 0):
+            raise ValueError(f"travel_weight must be a finite number >= 0, got {w!r}")
 
     def replace(self, **changes) -> "FrictionGAConfig":
         """A copy with some fields changed (validated like a new config)."""
@@ -172,9 +181,10 @@ class Feasibility(NamedTuple):
     reach: jax.Array | None = None
 
 
-def grasp_fitness(boundary: Boundary, genomes, mu, feas: Feasibility) -> tuple[jax.Array, jax.Array]:
+def grasp_fitness(boundary: Boundary, genomes, mu, feas: Feasibility, travel=None) -> tuple[jax.Array, jax.Array]:
     """(eps_1, fitness) of genomes (..., k) of indices in [0, count): the fitness is eps_1
-    when feasible, else PAPER_PENALTY x the violations (not in force closure, robust force
+    when feasible (minus ``problem.matched_cost`` of the (bucket, k) ``travel`` costs when
+    given), else PAPER_PENALTY x the violations (not in force closure, robust force
     closure with ``feas.reach``; two contacts on one point or closer than the separation; a
     contact on a point not graspable)."""
     closed, eps = l1_of_edges(edges_of_fields(gather_fields(boundary, genomes), mu))
@@ -189,7 +199,9 @@ def grasp_fitness(boundary: Boundary, genomes, mu, feas: Feasibility) -> tuple[j
     for c in range(1, k):
         on_object = on_object & g[..., c]
     violations = (~closed).astype(jnp.int32) + (~apart).astype(jnp.int32) + (~on_object).astype(jnp.int32)
-    return eps, jnp.where(violations == 0, eps, PAPER_PENALTY * violations.astype(jnp.float32))
+    value = eps if travel is None else eps - matched_cost([[travel[genomes[..., c], j] for j in range(k)]
+                                                           for c in range(k)])
+    return eps, jnp.where(violations == 0, value, PAPER_PENALTY * violations.astype(jnp.float32))
 
 
 #: The compare-exchange networks that sort k = 2, 3, 4 columns (4: the optimal five).
@@ -234,7 +246,7 @@ def crossover_k(u, genomes, rate) -> jax.Array:
     return jnp.concatenate([jnp.where(swap, b, a), jnp.where(swap, a, b)])
 
 
-def polish_moves(boundary: Boundary, grasp, fit, mu, feas, window: int, sweeps: int):
+def polish_moves(boundary: Boundary, grasp, fit, mu, feas, window: int, sweeps: int, travel=None):
     """Coordinate-wise local search from one grasp (module docstring): returns (sorted
     grasp, fitness, sweeps run)."""
     k = grasp.shape[0]
@@ -260,7 +272,7 @@ def polish_moves(boundary: Boundary, grasp, fit, mu, feas, window: int, sweeps: 
     def body(s):
         g, f, n, _ = s
         t, valid = trials(g)
-        _, tf = grasp_fitness(boundary, jnp.where(valid[:, None], t, 0), mu, feas)
+        _, tf = grasp_fitness(boundary, jnp.where(valid[:, None], t, 0), mu, feas, travel)
         tf = jnp.where(valid, tf, -jnp.inf)
         top, row = _best_of(tf, t)
         moved = top > f
@@ -270,7 +282,8 @@ def polish_moves(boundary: Boundary, grasp, fit, mu, feas, window: int, sweeps: 
     return g, f, n
 
 
-def run_island(boundary: Boundary, seed, mu, feas, rates, k: int, m: int, ok_list, n_ok, warm_start, warm):
+def run_island(boundary: Boundary, seed, mu, feas, rates, k: int, m: int, ok_list, n_ok, warm_start, warm,
+               travel=None):
     """One GA population run to its stop (module docstring): (its last generation (m, k),
     the best genome so far (k,), its fitness, generations run). With ``warm`` (traced),
     genome 0 of the first generation is ``warm_start`` (k,)."""
@@ -284,7 +297,7 @@ def run_island(boundary: Boundary, seed, mu, feas, rates, k: int, m: int, ok_lis
     def body(s):
         genomes, best_g, best_f, t, stall, _ = s
         t = t + 1
-        _, fit = grasp_fitness(boundary, genomes, mu, feas)
+        _, fit = grasp_fitness(boundary, genomes, mu, feas, travel)
         put = (slots == _first(fit == jnp.min(fit))) & (t > 1)  # elitism: the worst <- the best so far
         genomes = jnp.where(put[:, None], best_g[None], genomes)
         fit = jnp.where(put, best_f, fit)
@@ -303,15 +316,15 @@ def run_island(boundary: Boundary, seed, mu, feas, rates, k: int, m: int, ok_lis
     return last, best_g, best_f, t
 
 
-def polish_starts_of(boundary: Boundary, last, best_g, best_f, mu, feas, n: int, warm_start, warm):
+def polish_starts_of(boundary: Boundary, last, best_g, best_f, mu, feas, n: int, warm_start, warm, travel=None):
     """The polish starts of one population: its best so far, the n best distinct genomes of
     its last generation (the children, unevaluated when the loop stopped), and with ``warm``
     the warm start itself (else the best so far again: one program for warm and cold, the
     same answer as without the slot)."""
     m = last.shape[0]
-    _, fit = grasp_fitness(boundary, last, mu, feas)
+    _, fit = grasp_fitness(boundary, last, mu, feas, travel)
     seeded = sort_rows(warm_start)
-    _, seed_fit = grasp_fitness(boundary, seeded[None], mu, feas)
+    _, seed_fit = grasp_fitness(boundary, seeded[None], mu, feas, travel)
     starts, start_fit = [best_g], [best_f]
     taken = jnp.zeros((m,), bool)
     for _ in range(n):
@@ -331,29 +344,34 @@ def polish_starts_of(boundary: Boundary, last, best_g, best_f, mu, feas, n: int,
 def ga_program(boundary: Boundary, key, mu, min_separation_mm, rates, k: int, generation_size: int, islands: int,
                polish_starts: int, polish_window: int, polish_sweeps: int, completion_sweeps: int,
                completion_window: int, completion_starts: int, completion_boxes: int = 0, warm_start=None,
-               warm=None, tolerances=None) -> FrictionGAResult:
+               warm=None, tolerances=None, travel=None) -> FrictionGAResult:
     """``friction_ga`` as one compiled program (no checks). ``rates``: (crossover, mutation,
     gain_tol) float32 and (max_generations, stall_generations) int32, a tuple. ``warm_start``
     (k,) int32 and ``warm`` () bool are data: warm and cold frames share the program.
     ``tolerances``: None (exact closure) or (normal_tolerance_deg, slide_tolerance_mm), traced
-    (robust force closure: a program of its own)."""
+    (robust force closure: a program of its own). ``travel``: None, or (weight () float32,
+    reference (k, 2) float32): a feasible grasp's fitness is then eps_1 minus weight x its
+    matched travel (mm) from the reference (a program of its own; weight 0: no reference)."""
     warm_start = jnp.zeros((k,), jnp.int32) if warm_start is None else jnp.asarray(warm_start, jnp.int32)
     warm = jnp.bool_(False) if warm is None else jnp.asarray(warm, bool)
     seeds = jax.vmap(lambda r: fold_seed(seed_words(key), r))(jnp.arange(islands, dtype=jnp.int32))
     bucket = boundary.points.shape[-2]
     reach = None if tolerances is None else point_table(boundary, mu, tolerances).reach
     feas = Feasibility(jnp.square(jnp.asarray(min_separation_mm, jnp.float32)), reach)
+    if travel is not None:
+        travel = travel_table(boundary.points, jnp.asarray(travel[1], jnp.float32), jnp.asarray(travel[0], jnp.float32))
     ok = (jnp.arange(bucket) < boundary.count) & boundary.graspable
     n_ok = jnp.sum(ok.astype(jnp.int32))
     ok_list = jnp.nonzero(ok, size=bucket, fill_value=0)[0].astype(jnp.int32)
     last, best_g, best_f, t = jax.vmap(
-        lambda s: run_island(boundary, s, mu, feas, rates, k, generation_size, ok_list, n_ok, warm_start, warm)
+        lambda s: run_island(boundary, s, mu, feas, rates, k, generation_size, ok_list, n_ok, warm_start, warm,
+                             travel)
     )(seeds)
     starts, start_fit = jax.vmap(lambda a, b, c: polish_starts_of(
-        boundary, a, b, c, mu, feas, polish_starts, warm_start, warm))(last, best_g, best_f)
+        boundary, a, b, c, mu, feas, polish_starts, warm_start, warm, travel))(last, best_g, best_f)
     starts, start_fit = starts.reshape(-1, k), start_fit.reshape(-1)
     grasps, fits, sweeps = jax.vmap(
-        lambda g, f: polish_moves(boundary, g, f, mu, feas, polish_window, polish_sweeps))(starts, start_fit)
+        lambda g, f: polish_moves(boundary, g, f, mu, feas, polish_window, polish_sweeps, travel))(starts, start_fit)
     if completion_sweeps:  # from the best completion_starts distinct polished grasps
         table = point_table(boundary, mu, tolerances)
         support = support_table(table, mu, sphere_directions())
@@ -370,17 +388,17 @@ def ga_program(boundary: Boundary, key, mu, min_separation_mm, rates, k: int, ge
         # start to the longest one's stop (k = 4: 3.7x the time a frame, the same answers)
         more_g, more_f, more = jax.lax.map(lambda gf: completion_polish(
             table, support, sep, mu, gf[0], gf[1], k, completion_sweeps, completion_window,
-            completion_boxes or None), (grasps[picks], fits[picks]))
+            completion_boxes or None, travel), (grasps[picks], fits[picks]))
         grasps, fits, sweeps = more_g, more_f, sweeps[picks] + more
     top, answer = _best_of(fits, grasps)
     sweeps = sweeps[_first((fits == top) & jnp.all(grasps == answer, axis=-1))]
     eps, _ = grasp_fitness(boundary, answer[None], mu, feas)
-    feasible = top > 0
+    feasible = is_feasible_fitness(top)  # (with a travel weight a feasible fitness may be <= 0)
     return FrictionGAResult(answer, jnp.where(feasible, eps[0], 0.0), feasible, top, jnp.max(t), sweeps)
 
 
 def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConfig = FrictionGAConfig(),
-                min_separation_mm: float | None = None, warm_start=None) -> FrictionGAResult:
+                min_separation_mm: float | None = None, warm_start=None, reference=None) -> FrictionGAResult:
     """The GA's best grasp of k = 2, 3 or 4 contacts with Coulomb friction mu on one boundary
     (feasibility and value as ``exhaustive.friction_optimum``; method: module docstring).
 
@@ -399,6 +417,9 @@ def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConf
         mapped: ``regrasp.map_contacts``), or None. It is genome 0 of every population's
         first generation and a polish start of its own, so the answer is at least as good
         as the polished warm start; warm and cold calls share one compiled program.
+      reference: (k, 2) contact points (mm) of the previous grasp, from which a config
+        with a ``travel_weight`` counts the fingers' travel, or None (no travel cost). With
+        a travel weight, calls with and without a reference share one compiled program.
 
     Returns:
       ``FrictionGAResult`` of device arrays.
@@ -406,7 +427,8 @@ def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConf
     Raises:
       TypeError: ``boundary`` is not one ``Boundary``.
       ValueError: k not in {2, 3, 4}, mu not finite or <= 0, a bad separation or key, a
-        warm start that is not k indices in [0, count), or fewer than k graspable points.
+        warm start that is not k indices in [0, count), a reference that is not (k, 2)
+        finite points, or fewer than k graspable points.
     """
     real = isinstance(mu, (int, float, np.integer, np.floating)) and not isinstance(mu, bool)
     if isinstance(k, GraspProblem) and mu is not None and not real and (key is None or isinstance(key, FrictionGAConfig)):
@@ -424,8 +446,17 @@ def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConf
                 or warm_start.min() < 0 or warm_start.max() >= count):
             raise ValueError(f"friction_ga: warm_start must be {k} integer point indices in [0, {count}), "
                              f"got {warm_start.tolist()!r}")
+    if reference is not None:
+        reference = np.asarray(reference, np.float64)
+        if reference.shape != (k, 2) or not np.all(np.isfinite(reference)):
+            raise ValueError(f"friction_ga: reference must be the {k} contact points (k, 2) of the previous grasp, "
+                             f"finite, got an array of shape {reference.shape}")
     config = config.for_fingers(k)
     f32, i32 = np.float32, np.int32
+    travel = None
+    if config.travel_weight > 0:  # (no reference: weight 0 in the same program)
+        travel = (f32(config.travel_weight if reference is not None else 0.0),
+                  np.zeros((k, 2), f32) if reference is None else reference.astype(f32))
     rates = ((f32(config.crossover_rate), f32(config.mutation_rate), f32(config.gain_tol)),
              (i32(config.max_generations), i32(config.stall_generations)))
     return ga_program(boundary, key, f32(mu), f32(sep), rates, k, config.generation_size, config.islands,
@@ -433,4 +464,4 @@ def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConf
                       config.polish_window, config.polish_sweeps, config.completion_sweeps,
                       config.completion_window, config.completion_starts, config.completion_boxes,
                       np.asarray(warm_start if warm else np.zeros(k), np.int32), np.bool_(warm),
-                      traced_tolerances(args))
+                      traced_tolerances(args), travel)

@@ -17,6 +17,8 @@ read (the points' contact fields, which points may be contacts, the separation t
 """
 from __future__ import annotations
 
+import itertools
+
 import math
 from typing import NamedTuple
 
@@ -151,3 +153,25 @@ def separated(boundary: Boundary, min_separation_mm) -> jax.Array:
     p = boundary.points
     d2 = jnp.square(p[:, None, 0] - p[None, :, 0]) + jnp.square(p[:, None, 1] - p[None, :, 1])
     return d2 >= jnp.square(jnp.asarray(min_separation_mm, p.dtype))
+
+
+def travel_table(points, reference, weight) -> jax.Array:
+    """(bucket, k): ``weight`` x the distance (mm) from each point (bucket, 2) to each
+    finger of the reference grasp (k, 2): the per-contact terms of ``matched_cost``."""
+    d = points[:, None, :] - reference[None, :, :]
+    return weight * jnp.sqrt(jnp.square(d[..., 0]) + jnp.square(d[..., 1]))
+
+
+def matched_cost(cols) -> jax.Array:
+    """The smallest total over the k! assignments of contacts to reference fingers:
+    min over permutations p of sum_c cols[c][p[c]], ``cols[c][j]`` the (weighted) travel of
+    contact c to finger j (arrays of one shape), summed in contact order, so every caller
+    gets the same float32 bits for the same grasp."""
+    k = len(cols)
+    best = None
+    for perm in itertools.permutations(range(k)):
+        total = cols[0][perm[0]]
+        for c in range(1, k):
+            total = total + cols[c][perm[c]]
+        best = total if best is None else jnp.minimum(best, total)
+    return best

@@ -98,7 +98,8 @@ def check_friction_problem(where: str, problem: GraspProblem) -> GraspProblem:
 
 
 def plan_frame(boundary: Boundary, problem: GraspProblem, key, *, solver: str = "ga",
-               config: FrictionGAConfig = FrictionGAConfig(), warm_start=None) -> tuple[FrictionGrasp, float]:
+               config: FrictionGAConfig = FrictionGAConfig(), warm_start=None, reference=None
+               ) -> tuple[FrictionGrasp, float]:
     """One frame's frictional grasp.
 
     Args:
@@ -108,6 +109,8 @@ def plan_frame(boundary: Boundary, problem: GraspProblem, key, *, solver: str = 
       solver: ``"ga"`` (``friction_ga``) or ``"exact"`` (``friction_optimum``, the proven optimum).
       config: the GA's parameters.
       warm_start: (k,) point indices to start the GA from (the previous grasp, mapped), or None.
+      reference: (k, 2) contact points (mm) of the previous grasp, from which the GA counts
+        the fingers' travel (``FrictionGAConfig.travel_weight``), or None.
 
     Returns:
       (``FrictionGrasp``, the frame's wall seconds: the solver's and its grasp's closure
@@ -135,7 +138,8 @@ def plan_frame(boundary: Boundary, problem: GraspProblem, key, *, solver: str = 
         generations, stop = 0, STOP_PROVEN
         boxes = (int(proof.boxes_evaluated), int(proof.boxes))
     else:
-        res = jax.block_until_ready(friction_ga(boundary, problem, key, config, warm_start=warm_start))
+        res = jax.block_until_ready(friction_ga(boundary, problem, key, config, warm_start=warm_start,
+                                                reference=reference))
         indices = np.asarray(res.indices, np.int32)
         feasible, fitness, eps = bool(res.feasible), float(res.fitness), float(res.epsilon)
         generations = int(res.generations)
@@ -273,7 +277,11 @@ def frame_step(boundary: Boundary, problem: GraspProblem, key, previous, *, solv
     if previous is not None and (map_always or (warm and solver == "ga") or hold is not None):
         mapped = np.asarray(mapped_grasp(previous[0], previous[1], boundary, mapping))
     start = mapped if warm and solver == "ga" else None
-    planned, solve_seconds = plan_frame(boundary, problem, key, solver=solver, config=config, warm_start=start)
+    reference = None  # the fingers' travel is counted from where they are: the previous grasp's contacts
+    if previous is not None and solver == "ga" and config.travel_weight > 0:
+        reference = np.asarray(previous[0].points)[np.asarray(previous[1])]
+    planned, solve_seconds = plan_frame(boundary, problem, key, solver=solver, config=config, warm_start=start,
+                                        reference=reference)
     grasp, seconds = planned, solve_seconds
     if hold is not None and mapped is not None:
         t0 = time.perf_counter()

@@ -6,6 +6,7 @@ import dataclasses
 from ..boundary import DEFAULT_WINDOW
 from ..choices import AUTO_MAX_POINTS, FRICTION_AUTO_MAX_POINTS
 from ..ga.config import GAConfig
+from ..friction.ga import FrictionGAConfig
 from ..friction.track import check_hold
 from ..problem import GraspProblem
 from ..refine import RefineConfig
@@ -111,3 +112,10 @@ class TrackOptions:
     def frictional(self) -> bool:
         """Whether the run plans a frictional problem (``friction.track``), not the paper's."""
         return self.problem is not None and not self.problem.frictionless
+
+    @property
+    def friction_config(self) -> FrictionGAConfig:
+        """The frictional GA's parameters for this run: its defaults, with the config's
+        ``travel_weight`` (as the config's separation and tolerances, it says what the
+        frictional run plans)."""
+        return FrictionGAConfig(travel_weight=self.config.travel_weight)

@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from ..certified import auto_note, solver_for
-from ..friction.ga import FrictionGAConfig
 from ..progress import ProgressBar
 from ..regrasp import TrackConfig
 from ..results import OutputError, write_summary
@@ -268,7 +267,7 @@ def summary_over(per: list[dict], opts: TrackOptions, tracking: TrackConfig, sta
               "warm_ga": dataclasses.asdict(tracking.warm_config(cfg)), "track": dataclasses.asdict(tracking)}
     if opts.frictional:  # the frictional GA plans (or the proof): the config's GA is not used
         config = {"source": opts.config_source, "problem": problem,
-                  "friction_ga": dataclasses.asdict(FrictionGAConfig().for_fingers(opts.problem.fingers)),
+                  "friction_ga": dataclasses.asdict(opts.friction_config.for_fingers(opts.problem.fingers)),
                   "track": dataclasses.asdict(tracking)}
     summary = {
         "command": "jaxgrasp track",

@@ -223,8 +223,8 @@ class ChunkTracker:
                 previous[si, t] = have[si]
                 prev = (Boundary(**{name: v[si] for name, v in boundary.items()}), indices[si]) if have[si] else None
                 step = frame_step(b, problem, jax.random.fold_in(self.key, int(numbers[si, t])), prev, solver=solver,
-                                  warm=self.opts.warm, hold=self.opts.hold, mapping=self.tracking.mapping,
-                                  map_always=True)
+                                  config=self.opts.friction_config, warm=self.opts.warm, hold=self.opts.hold,
+                                  mapping=self.tracking.mapping, map_always=True)
                 if step.mapped is not None:
                     mapped[si, t] = step.mapped
                 warm[si, t], seconds[si, t], g = step.warm, step.seconds, step.grasp
@@ -256,7 +256,8 @@ class ChunkTracker:
 
         def run():
             mapped_grasp(b, first, b, self.tracking.mapping)
-            planned, _ = plan_frame(b, self.opts.problem, self.key, solver=solver, warm_start=start)
+            planned, _ = plan_frame(b, self.opts.problem, self.key, solver=solver, config=self.opts.friction_config,
+                                    warm_start=start)
             if self.opts.hold is not None:  # (its feasibility test compiles too)
                 hold_or_move(b, self.opts.problem, planned, first, self.opts.hold)
         return run
