@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .boundary import BUCKET_MULTIPLE, Boundary
-from .choices import AUTO_MAX_POINTS, SOLVERS  # (defined where the command line reads them without JAX)
+from .choices import AUTO_MAX_POINTS, MAX_EXHAUSTIVE_BUCKET, SOLVERS  # (defined where the command line reads them without JAX)
 from .closure import accessibility_closure
 from .exact import DEFAULT_TILE, WARM_REACH, exhaustive, warm_incumbents
 from .ga import SolveResult
@@ -73,6 +73,29 @@ def solver_for(solver: str, bucket: int, max_points: int = AUTO_MAX_POINTS) -> s
     if solver == "auto":
         return "exact" if bucket <= max_points else "ga"
     return solver
+
+
+class ProofTooLarge(ValueError):
+    """A frame for the proof on a bucket the four-finger proof does not take (over
+    ``choices.MAX_EXHAUSTIVE_BUCKET`` points: a box would hold millions of quadruples)."""
+
+
+def check_provable(solver: str, bucket: int, fingers: int) -> None:
+    """ProofTooLarge when ``solver`` (as ``solver_for`` resolved it) is the proof of four
+    fingers and ``bucket`` is over the limit; a bucket the data chose (``--bucket`` is
+    refused up front).
+
+    >>> check_provable("exact", 1024, 4); check_provable("ga", 1088, 4); check_provable("exact", 1088, 2)
+    >>> check_provable("exact", 1088, 4)
+    Traceback (most recent call last):
+    ...
+    jaxgrasp.certified.ProofTooLarge: a boundary needs a 1088-point bucket, and the proof of four fingers takes buckets of up to 1024 points; the frames before it are recorded. Plan with solver "auto" (--solver auto: the GA plans the frames the proof cannot take), or with fewer boundary points (a larger --resample-mm)
+    """
+    if solver == "exact" and fingers == 4 and bucket > MAX_EXHAUSTIVE_BUCKET:
+        raise ProofTooLarge(f"a boundary needs a {bucket}-point bucket, and the proof of four fingers takes buckets "
+                            f"of up to {MAX_EXHAUSTIVE_BUCKET} points; the frames before it are recorded. Plan with "
+                            'solver "auto" (--solver auto: the GA plans the frames the proof cannot take), or with '
+                            "fewer boundary points (a larger --resample-mm)")
 
 
 def auto_note(bucket: int, longest: int, spacing_mm: float) -> str:

@@ -84,12 +84,13 @@ def _own_warnings() -> tuple[type, ...]:
 
 def _expected_errors() -> tuple[type, ...]:
     """The errors reported as ``jaxgrasp: error: ...`` with exit 2 (imported when one is raised)."""
+    from .certified import ProofTooLarge
     from .pipeline.identity import ResumeError
     from .ray_engine import RayUnavailable
     from .sweep.spec import SweepSpecError
     from .vision import VisionError
 
-    return CLIError, VisionError, ResumeError, SweepSpecError, RayUnavailable, OSError
+    return CLIError, VisionError, ResumeError, SweepSpecError, RayUnavailable, ProofTooLarge, OSError
 
 
 def _output_error() -> type:

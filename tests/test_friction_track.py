@@ -339,3 +339,17 @@ def test_a_resumed_cold_run_with_hold_writes_the_records_of_a_whole_run(run, tmp
     assert [{k: v for k, v in r.items() if k not in drop} for r in records(out2)] == \
         [{k: v for k, v in r.items() if k not in drop} for r in whole]
     assert whole[4]["travel_mm"] is not None and any(r["held"] for r in whole[4:])
+
+
+@pytest.mark.parametrize("problem", [("--fingers", "4", "--friction", "0.3"), ()])
+def test_a_bucket_the_data_chooses_over_the_proofs_limit_is_refused(problem, tmp_path, capsys):
+    """Four fingers and --solver exact on a boundary of over 1024 points, without --bucket:
+    exit 2 with what to do, before anything compiles (a traceback from the proof before)."""
+    from jaxgrasp import cli
+
+    folder = image_folder(tmp_path / "seq", render_demo_frames(1, size=64))
+    rc = cli.main(["track", str(folder), "--out", str(tmp_path / "out"), "--solver", "exact", "--resample-mm",
+                   "0.12", *problem])
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err, err
+    assert "proof of four fingers takes buckets of up to 1024 points" in err and "--solver auto" in err

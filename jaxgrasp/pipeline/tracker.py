@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..boundary import MAX_BUCKET, Boundary, bucket_for, pad_boundaries
-from ..certified import Certificate, solver_for, track_exact
+from ..certified import Certificate, ProofTooLarge, check_provable, solver_for, track_exact
 from ..friction.track import FrictionGrasp, frame_step, grasp_stack, hold_or_move, mapped_grasp, plan_frame, \
     travel_between
 from ..regrasp import TrackCarry, TrackConfig, TrackResult, initial_carry, track
@@ -118,6 +118,8 @@ class ChunkTracker:
         lengths = np.asarray([len(ok) for ok in oks], np.int32)
         had_grasp = np.asarray(carry.have_prev).copy()
         self.padded_slots += len(members) * n_frames - int(lengths.sum())
+        check_provable(solver_for(self.opts.solver, bucket, self.opts.auto_max_points), bucket,
+                       self.opts.grasp_problem.fingers)
         if self.opts.frictional:
             part, carry = self._friction(bucket, frames, numbers, lengths, carry, had_grasp)
         elif solver_for(self.opts.solver, bucket) == "exact":
@@ -143,6 +145,11 @@ class ChunkTracker:
         background (``ahead.AheadCompiler``), on arguments made as a chunk's are (arrays of
         another kind would miss the compiled program)."""
         nxt = next_bucket(bucket)
+        try:
+            check_provable(solver_for(self.opts.solver, nxt, self.opts.auto_max_points), nxt,
+                           self.opts.grasp_problem.fingers)
+        except ProofTooLarge:
+            return  # no program to compile: a chunk that needs that bucket is refused
         rows = np.asarray(near)
         grown = self._stack(oks, nxt)
         grown_carry = jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], carry)
