@@ -80,19 +80,20 @@ class ProofTooLarge(ValueError):
     ``choices.MAX_EXHAUSTIVE_BUCKET`` points: a box would hold millions of quadruples)."""
 
 
-def check_provable(solver: str, bucket: int, fingers: int) -> None:
+def check_provable(solver: str, bucket: int, fingers: int, points: int | None = None) -> None:
     """ProofTooLarge when ``solver`` (as ``solver_for`` resolved it) is the proof of four
     fingers and ``bucket`` is over the limit; a bucket the data chose (``--bucket`` is
-    refused up front).
+    refused up front). ``points``: the largest boundary's, for the message.
 
     >>> check_provable("exact", 1024, 4); check_provable("ga", 1088, 4); check_provable("exact", 1088, 2)
-    >>> check_provable("exact", 1088, 4)
+    >>> check_provable("exact", 1088, 4, 1030)
     Traceback (most recent call last):
     ...
-    jaxgrasp.certified.ProofTooLarge: a boundary needs a 1088-point bucket, and the proof of four fingers takes buckets of up to 1024 points; the frames before it are recorded. Plan with solver "auto" (--solver auto: the GA plans the frames the proof cannot take), or with fewer boundary points (a larger --resample-mm)
+    jaxgrasp.certified.ProofTooLarge: a boundary of 1030 points needs a 1088-point bucket, and the proof of four fingers takes buckets of up to 1024 points; the frames before it are recorded. Plan with solver "auto" (--solver auto: the GA plans the frames the proof cannot take), or with fewer boundary points (a larger --resample-mm)
     """
     if solver == "exact" and fingers == 4 and bucket > MAX_EXHAUSTIVE_BUCKET:
-        raise ProofTooLarge(f"a boundary needs a {bucket}-point bucket, and the proof of four fingers takes buckets "
+        of = "" if points is None else f" of {points} points"
+        raise ProofTooLarge(f"a boundary{of} needs a {bucket}-point bucket, and the proof of four fingers takes buckets "
                             f"of up to {MAX_EXHAUSTIVE_BUCKET} points; the frames before it are recorded. Plan with "
                             'solver "auto" (--solver auto: the GA plans the frames the proof cannot take), or with '
                             "fewer boundary points (a larger --resample-mm)")

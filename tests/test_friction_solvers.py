@@ -232,6 +232,11 @@ def test_ga_with_a_travel_weight_is_the_best_of_quality_minus_travel():
         assert float(g.fitness) == pytest.approx(value(tuple(g.indices.tolist())), rel=RTOL, abs=1e-5)
         assert float(g.epsilon) == pytest.approx(eps[tuple(g.indices.tolist())], rel=RTOL, abs=ATOL)
         assert best != plain, "the reference must move the optimum for the test to tell"
+        # a weight so large that every feasible grasp's fitness is below 0: still feasible
+        far = ref + 60.0  # (every contact tens of mm from it)
+        heavy = friction_ga(b, k, 0.5, jax.random.key(0), FrictionGAConfig(travel_weight=1.0), reference=far)
+        assert bool(heavy.feasible) and float(heavy.fitness) < 0 and float(heavy.epsilon) > 0
+        assert tuple(heavy.indices.tolist()) in eps
         # without a reference the same config plans eps_1 alone, in the same program
         free = friction_ga(b, k, 0.5, jax.random.key(0), cfg)
         assert float(free.epsilon) == pytest.approx(eps[plain], rel=RTOL, abs=ATOL)
@@ -303,6 +308,12 @@ def test_bad_separation_boundary_and_config():
         friction_ga(b, 2, 0.5, jax.random.key(0), config={"islands": 2})
     with pytest.raises(ValueError, match="keys must be jax.random.key"):
         friction_ga(b, 2, 0.5, 0)
+    for bad in (-0.1, float("nan"), float("inf"), True, "0.1"):
+        with pytest.raises(ValueError, match="travel_weight must be a finite number >= 0"):
+            FrictionGAConfig(travel_weight=bad)
+    for bad in (np.zeros((3, 2)), np.zeros(4), np.array([[0.0, 1.0], [np.nan, 0.0]])):
+        with pytest.raises(ValueError, match="reference must be the 2 contact points"):
+            friction_ga(b, 2, 0.5, jax.random.key(0), FrictionGAConfig(travel_weight=0.1), reference=bad)
 
 
 # ---------------------------------------------------------------- robust force closure

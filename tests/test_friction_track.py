@@ -349,7 +349,33 @@ def test_a_bucket_the_data_chooses_over_the_proofs_limit_is_refused(problem, tmp
 
     folder = image_folder(tmp_path / "seq", render_demo_frames(1, size=64))
     rc = cli.main(["track", str(folder), "--out", str(tmp_path / "out"), "--solver", "exact", "--resample-mm",
-                   "0.12", *problem])
+                   "0.08", *problem])  # (1367 points; at 0.12 mm, 912 points: a 1024-point bucket, proved)
     err = capsys.readouterr().err
     assert rc == 2 and "Traceback" not in err, err
     assert "proof of four fingers takes buckets of up to 1024 points" in err and "--solver auto" in err
+    assert "a boundary of 1367 points" in err
+
+
+@pytest.mark.slow  # (a frictional GA program with a travel cost compiles: ~4 s)
+def test_a_configs_travel_weight_reaches_the_frictional_gas_plans(tmp_path, capsys):
+    import json
+
+    from jaxgrasp import cli
+
+    folder = image_folder(tmp_path / "seq", render_demo_frames(6, size=64))
+    cfg = tmp_path / "travel.toml"
+    cfg.write_text("[ga]\ntravel_weight = 0.5\n")
+    problem = ("--fingers", "2", "--friction", "0.5", "--config", str(cfg), "--chunk", "3")
+    assert cli.main(["track", str(folder), "--out", str(tmp_path / "ga"), *problem]) == 0
+    summary = json.loads((tmp_path / "ga" / "summary.json").read_text())
+    assert summary["config"]["friction_ga"]["travel_weight"] == 0.5
+    recs = records(tmp_path / "ga")
+    assert [r["status"] for r in recs] == ["ok"] * 6
+    capsys.readouterr()
+    assert cli.main(["track", str(folder), "--out", str(tmp_path / "exact"), *problem, "--solver", "exact"]) == 0
+    assert "travel_weight 0.5 weighs the frictional GA's plans only" in capsys.readouterr().err
+    # 0.5 a mm against a quality of about 0.3: the GA's fingers stay nearly put, the proof's move
+    proof = records(tmp_path / "exact")
+    ga_travel, proof_travel = (sum(r["travel_mm"] for r in rs[1:]) for rs in (recs, proof))
+    assert proof_travel > 1.0 and ga_travel < 0.25 * proof_travel, (ga_travel, proof_travel)
+

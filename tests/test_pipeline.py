@@ -139,6 +139,18 @@ def test_summary_records_the_policy_used(config, tmp_path):
     assert sum(s["compile_seconds_by_program"].values()) == pytest.approx(s["compile_seconds"])
 
 
+def test_the_room_to_grow_stays_within_what_the_proof_takes(config):
+    # a four-finger --solver exact run on a boundary the proof can take gets a bucket it
+    # can take: the 25% room to grow stops at 1024 points (it gave 1088-1280 before, refused)
+    for solver, need, first, grown in (("exact", 900, 1024, 1024), ("exact", 700, 896, 1024),
+                                       ("ga", 900, 1152, 1472), ("exact", 1030, 1344, 1344)):
+        tracker = P.ChunkTracker(1, 4, options(config, solver=solver), TrackConfig(), SegmentParams())
+        tracker._fit_bucket(0, need)
+        assert tracker.buckets[0] == first, (solver, need)
+        tracker._fit_bucket(0, first + 1 if first < 1024 else need)
+        assert tracker.buckets[0] == grown if first < 1024 else first, (solver, need)
+
+
 def test_a_summary_written_during_a_compile_counts_its_seconds(config):
     # a signal may end the run while a compile is under way: its seconds so far are the
     # summary's, and an interrupted compile is booked too

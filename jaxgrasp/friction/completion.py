@@ -38,8 +38,8 @@ def best_completion(table, support, sep, mu, center, incumbent, k: int, window: 
         move's best is then of eps_1 minus the travel cost, the GA's fitness.
 
     Returns:
-      (eps_1 or -inf when nothing at or above the incumbent was found, (k,) sorted
-      indices, boxes evaluated).
+      (eps_1 (minus the travel cost with ``travel``) or -inf when nothing at or above the
+      incumbent was found, (k,) sorted indices, boxes evaluated).
     """
     bucket = support.shape[0]
     tile = tile_size(k, bucket)

@@ -4,8 +4,9 @@ a coordinate-wise polish; one compiled program per (k, bucket, static config).
 The GA is the project's GA (``jaxgrasp.ga``) on a genome of k sorted point indices: the same
 counter-based uniforms (``ga.rng.uniform_stream``, stream t for generation t), the same
 ``feasible`` roulette (``ga.operators.selection_weights`` and ``roulette``) on a fitness of
-the same order (``objective``'s: a feasible grasp's eps_1, else PAPER_PENALTY times its
-number of violated constraints), the paper's elitism (the worst of a generation <- the best
+the same order (``objective``'s: a feasible grasp's eps_1, minus travel_weight x its
+matched travel from a reference grasp when tracking, else PAPER_PENALTY times its number of
+violated constraints), the paper's elitism (the worst of a generation <- the best
 so far), single-point crossover of genome i with i + m/2, and every gene redrawn with the
 mutation rate; it stops after ``stall_generations`` without a gain above ``gain_tol`` or at
 ``max_generations``. Two differences, both for k genes on a frictional problem: genes are
@@ -158,7 +159,8 @@ class FrictionGAResult(NamedTuple):
       indices: (k,) int32 sorted point indices of the best grasp found.
       epsilon: () float32 its Ferrari-Canny L1 quality (0 when not feasible).
       feasible: () bool.
-      fitness: () float32 (``objective.fitness``' order: eps_1, or the penalty).
+      fitness: () float32 (``objective.fitness``' order: eps_1, minus the travel cost with
+        a ``travel_weight`` and a reference, or the penalty).
       generations: () int32 generations run (the most of the islands).
       polish_sweeps: () int32 coordinate sweeps plus completion moves of the polish start
         that gave the answer.

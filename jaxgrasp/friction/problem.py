@@ -165,8 +165,9 @@ def travel_table(points, reference, weight) -> jax.Array:
 def matched_cost(cols) -> jax.Array:
     """The smallest total over the k! assignments of contacts to reference fingers:
     min over permutations p of sum_c cols[c][p[c]], ``cols[c][j]`` the (weighted) travel of
-    contact c to finger j (arrays of one shape), summed in contact order, so every caller
-    gets the same float32 bits for the same grasp."""
+    contact c to finger j (arrays of one shape), summed in the order the contacts come (the
+    GA's sorted genome, or a completion box's held finger first: for three or four fingers
+    the two may round one grasp's cost an ulp apart, as they do its eps_1)."""
     k = len(cols)
     best = None
     for perm in itertools.permutations(range(k)):

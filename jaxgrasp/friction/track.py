@@ -54,7 +54,8 @@ class FrictionGrasp(NamedTuple):
     Fields:
       indices: (k,) int32 point indices, sorted; all -1 when the proof found nothing feasible.
       points: (k, 2) float32 mm (nan without a grasp); normals: (k, 2) inward unit normals.
-      objective: its fitness: eps_1 when feasible, else PAPER_PENALTY x its violations.
+      objective: its fitness: eps_1 when feasible (minus the travel cost of a GA with a
+        ``travel_weight``), else PAPER_PENALTY x its violations.
       value, epsilon: its Ferrari-Canny L1 quality under mu (0 when not feasible).
       violations: the constraints it breaks (closure, separation, graspable points).
       form_closure: whether the k contacts are in force closure under mu (the records'
@@ -202,7 +203,8 @@ def hold_or_move(boundary: Boundary, problem: GraspProblem, planned: FrictionGra
                  ) -> FrictionGrasp:
     """The frame's grasp under the hold policy: the previous grasp mapped onto this frame
     (``mapped``, (k,) indices) when it is feasible here and its eps_1 is at least
-    (1 - ``hold``) x the planned grasp's, else the planned grasp.
+    (1 - ``hold``) x the planned grasp's (with a travel weight, the plan of quality minus
+    travel: not the frame's best quality), else the planned grasp.
 
     Args:
       boundary: the frame's boundary.

@@ -142,6 +142,10 @@ def run_tracking(recordings: Sequence[Recording], out_dir, opts: TrackOptions, *
     chunk_frames, total = _chunk_frames(recordings, runs, opts.chunk)
     progress = ProgressBar(total, tty=opts.progress, quiet=opts.quiet)
     tracker = ChunkTracker(len(runs), chunk_frames, opts, tracking, params)
+    if opts.frictional and opts.config.travel_weight > 0 and opts.solver != "ga" and not opts.quiet:
+        warnings.warn(f"travel_weight {opts.config.travel_weight:g} weighs the frictional GA's plans only: the frames "
+                      f"the proof plans (--solver {opts.solver}) maximise epsilon alone (--hold F keeps a proven grasp "
+                      "near the previous one)", PipelineWarning, stacklevel=2)
     t_start = time.perf_counter()
     stopped: KeyboardInterrupt | None = None
     failed = False

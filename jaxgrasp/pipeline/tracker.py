@@ -17,6 +17,7 @@ import numpy as np
 
 from ..boundary import MAX_BUCKET, Boundary, bucket_for, pad_boundaries
 from ..certified import Certificate, ProofTooLarge, check_provable, solver_for, track_exact
+from ..choices import MAX_EXHAUSTIVE_BUCKET
 from ..friction.track import FrictionGrasp, frame_step, grasp_stack, hold_or_move, mapped_grasp, plan_frame, \
     travel_between
 from ..regrasp import TrackCarry, TrackConfig, TrackResult, initial_carry, track
@@ -119,7 +120,7 @@ class ChunkTracker:
         had_grasp = np.asarray(carry.have_prev).copy()
         self.padded_slots += len(members) * n_frames - int(lengths.sum())
         check_provable(solver_for(self.opts.solver, bucket, self.opts.auto_max_points), bucket,
-                       self.opts.grasp_problem.fingers)
+                       self.opts.grasp_problem.fingers, max(needs))
         if self.opts.frictional:
             part, carry = self._friction(bucket, frames, numbers, lengths, carry, had_grasp)
         elif solver_for(self.opts.solver, bucket) == "exact":
@@ -273,12 +274,15 @@ class ChunkTracker:
         """Recording ``si``'s bucket for ``need`` points: with room for the object to grow (a
         new bucket recompiles), within MAX_BUCKET; a grown bucket is the one compiled ahead
         (``ahead.next_bucket``) when that holds ``need``, and the carried boundary follows it."""
-        roomy = max(bucket_for(need), min(bucket_for(int(math.ceil(need * 1.25))), MAX_BUCKET))
+        largest = MAX_BUCKET
+        if self.opts.solver == "exact" and self.opts.grasp_problem.fingers == 4 and need <= MAX_EXHAUSTIVE_BUCKET:
+            largest = MAX_EXHAUSTIVE_BUCKET  # (the room to grow must not take it past what the proof takes)
+        roomy = max(bucket_for(need), min(bucket_for(int(math.ceil(need * 1.25))), largest))
         old = self.buckets[si]
         if old is None:
             self.buckets[si] = roomy
         elif need > old:
-            roomy = next_bucket(old) if need <= next_bucket(old) else roomy
+            roomy = min(next_bucket(old), largest) if need <= min(next_bucket(old), largest) else roomy
             self.buckets[si] = roomy
             if not self.opts.quiet:
                 warnings.warn(f"a boundary of {need} points exceeds the bucket {old}: re-padding to {roomy} "
