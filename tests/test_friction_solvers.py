@@ -181,9 +181,8 @@ def test_completion_is_the_best_with_one_finger_in_the_window():
 @pytest.mark.slow
 def test_ga_reaches_the_proof_on_shapes():
     """On ten synthetic shapes, both k at mu = 0.5: the GA is never above the proof (the
-    proof bounds every feasible grasp) and is at it on at least 8 of 10 each (its measured
-    rate on the 200 shapes is 85-93%, short of the issue's 99%: docs/performance.md,
-    "Frictional solvers for two and three fingers")."""
+    proof bounds every feasible grasp) and is at it on at least 9 of 10 each (its measured
+    rate on the 200 shapes is 99-100%: docs/performance.md, "The frictional GA at the proof")."""
     suite = jg.synthetic_suite(0)
     shapes = [suite.shapes()[i] for i in range(3, 200, 20)]
     for k in (2, 3):
@@ -195,7 +194,7 @@ def test_ga_reaches_the_proof_on_shapes():
             assert bool(g.feasible)
             assert float(g.epsilon) <= float(r.epsilon) * (1 + 1e-6) + ATOL
             hits += abs(float(g.epsilon) - float(r.epsilon)) <= 1e-6 * float(r.epsilon)
-        assert hits >= 8, (k, hits)
+        assert hits >= 9, (k, hits)
 
 
 @pytest.mark.slow  # (three GA programs compile: ~25 s)
