@@ -38,9 +38,11 @@ AUTO_MAX_POINTS = 320
 MAX_EXHAUSTIVE_BUCKET = 1024
 #: ``auto`` with friction, by the number of fingers: a two-finger proof takes 1-2 ms up to
 #: 1000 points, every bucket is proved; a three-finger proof grows as the triples (16 ms at
-#: 256 points, 240 ms at 510), the four-finger limit holds; a four-finger proof (0.1-0.4 s
-#: at 128-256 points) is faster than the frictional GA up to 256 points and as fast at 320
-#: (docs/performance.md, "Frictional tracking on recorded sequences", "Four fingers with friction").
+#: 256 points, 240 ms at 510), the four-finger limit holds; four fingers are proved up to 320
+#: points for the certificate: a four-finger proof takes 0.1-0.4 s at 128-256 points, and
+#: since the GA's completion by ``lax.map`` the GA is about 3x faster there (72 against
+#: 229 ms median; docs/performance.md, "Four fingers with friction", "The frictional GA at
+#: the proof").
 FRICTION_AUTO_MAX_POINTS = {2: MAX_BUCKET, 3: AUTO_MAX_POINTS, 4: AUTO_MAX_POINTS}
 #: How ``vision`` turns a traced contour into a Boundary: ``subpixel`` (the threshold
 #: crossing of the grey image, a smooth curve and its normals: the default) or ``pixels``

@@ -177,18 +177,20 @@ class FrictionGAResult(NamedTuple):
 class Feasibility(NamedTuple):
     """What a feasible grasp must meet besides closure: ``min_sep2``, the squared separation
     (mm^2), and ``reach`` (bucket,), the points' ``problem.PointTable.reach`` of a robust
-    problem (None: exact closure, a static choice)."""
+    problem (None: exact closure, a static choice); and what its fitness pays: ``travel``
+    (bucket, k), the weighted travel costs of ``problem.travel_table`` (None: eps_1 alone)."""
 
     min_sep2: jax.Array
     reach: jax.Array | None = None
+    travel: jax.Array | None = None
 
 
-def grasp_fitness(boundary: Boundary, genomes, mu, feas: Feasibility, travel=None) -> tuple[jax.Array, jax.Array]:
+def grasp_fitness(boundary: Boundary, genomes, mu, feas: Feasibility) -> tuple[jax.Array, jax.Array]:
     """(eps_1, fitness) of genomes (..., k) of indices in [0, count): the fitness is eps_1
-    when feasible (minus ``problem.matched_cost`` of the (bucket, k) ``travel`` costs when
-    given), else PAPER_PENALTY x the violations (not in force closure, robust force
-    closure with ``feas.reach``; two contacts on one point or closer than the separation; a
-    contact on a point not graspable)."""
+    when feasible (minus ``problem.matched_cost`` of ``feas.travel`` when given), else
+    PAPER_PENALTY x the violations (not in force closure, robust force closure with
+    ``feas.reach``; two contacts on one point or closer than the separation; a contact on a
+    point not graspable)."""
     closed, eps = l1_of_edges(edges_of_fields(gather_fields(boundary, genomes), mu))
     if feas.reach is not None:  # robust: friction_margin = eps_1 - the contacts' largest reach > 0
         closed = closed & (eps > jnp.max(feas.reach[genomes], axis=-1))
@@ -201,8 +203,8 @@ def grasp_fitness(boundary: Boundary, genomes, mu, feas: Feasibility, travel=Non
     for c in range(1, k):
         on_object = on_object & g[..., c]
     violations = (~closed).astype(jnp.int32) + (~apart).astype(jnp.int32) + (~on_object).astype(jnp.int32)
-    value = eps if travel is None else eps - matched_cost([[travel[genomes[..., c], j] for j in range(k)]
-                                                           for c in range(k)])
+    value = eps if feas.travel is None else eps - matched_cost([[feas.travel[genomes[..., c], j] for j in range(k)]
+                                                                for c in range(k)])
     return eps, jnp.where(violations == 0, value, PAPER_PENALTY * violations.astype(jnp.float32))
 
 
@@ -248,7 +250,7 @@ def crossover_k(u, genomes, rate) -> jax.Array:
     return jnp.concatenate([jnp.where(swap, b, a), jnp.where(swap, a, b)])
 
 
-def polish_moves(boundary: Boundary, grasp, fit, mu, feas, window: int, sweeps: int, travel=None):
+def polish_moves(boundary: Boundary, grasp, fit, mu, feas, window: int, sweeps: int):
     """Coordinate-wise local search from one grasp (module docstring): returns (sorted
     grasp, fitness, sweeps run)."""
     k = grasp.shape[0]
@@ -274,7 +276,7 @@ def polish_moves(boundary: Boundary, grasp, fit, mu, feas, window: int, sweeps: 
     def body(s):
         g, f, n, _ = s
         t, valid = trials(g)
-        _, tf = grasp_fitness(boundary, jnp.where(valid[:, None], t, 0), mu, feas, travel)
+        _, tf = grasp_fitness(boundary, jnp.where(valid[:, None], t, 0), mu, feas)
         tf = jnp.where(valid, tf, -jnp.inf)
         top, row = _best_of(tf, t)
         moved = top > f
@@ -284,8 +286,7 @@ def polish_moves(boundary: Boundary, grasp, fit, mu, feas, window: int, sweeps: 
     return g, f, n
 
 
-def run_island(boundary: Boundary, seed, mu, feas, rates, k: int, m: int, ok_list, n_ok, warm_start, warm,
-               travel=None):
+def run_island(boundary: Boundary, seed, mu, feas, rates, k: int, m: int, ok_list, n_ok, warm_start, warm):
     """One GA population run to its stop (module docstring): (its last generation (m, k),
     the best genome so far (k,), its fitness, generations run). With ``warm`` (traced),
     genome 0 of the first generation is ``warm_start`` (k,)."""
@@ -299,7 +300,7 @@ def run_island(boundary: Boundary, seed, mu, feas, rates, k: int, m: int, ok_lis
     def body(s):
         genomes, best_g, best_f, t, stall, _ = s
         t = t + 1
-        _, fit = grasp_fitness(boundary, genomes, mu, feas, travel)
+        _, fit = grasp_fitness(boundary, genomes, mu, feas)
         put = (slots == _first(fit == jnp.min(fit))) & (t > 1)  # elitism: the worst <- the best so far
         genomes = jnp.where(put[:, None], best_g[None], genomes)
         fit = jnp.where(put, best_f, fit)
@@ -318,15 +319,15 @@ def run_island(boundary: Boundary, seed, mu, feas, rates, k: int, m: int, ok_lis
     return last, best_g, best_f, t
 
 
-def polish_starts_of(boundary: Boundary, last, best_g, best_f, mu, feas, n: int, warm_start, warm, travel=None):
+def polish_starts_of(boundary: Boundary, last, best_g, best_f, mu, feas, n: int, warm_start, warm):
     """The polish starts of one population: its best so far, the n best distinct genomes of
     its last generation (the children, unevaluated when the loop stopped), and with ``warm``
     the warm start itself (else the best so far again: one program for warm and cold, the
     same answer as without the slot)."""
     m = last.shape[0]
-    _, fit = grasp_fitness(boundary, last, mu, feas, travel)
+    _, fit = grasp_fitness(boundary, last, mu, feas)
     seeded = sort_rows(warm_start)
-    _, seed_fit = grasp_fitness(boundary, seeded[None], mu, feas, travel)
+    _, seed_fit = grasp_fitness(boundary, seeded[None], mu, feas)
     starts, start_fit = [best_g], [best_f]
     taken = jnp.zeros((m,), bool)
     for _ in range(n):
@@ -359,21 +360,20 @@ def ga_program(boundary: Boundary, key, mu, min_separation_mm, rates, k: int, ge
     seeds = jax.vmap(lambda r: fold_seed(seed_words(key), r))(jnp.arange(islands, dtype=jnp.int32))
     bucket = boundary.points.shape[-2]
     reach = None if tolerances is None else point_table(boundary, mu, tolerances).reach
-    feas = Feasibility(jnp.square(jnp.asarray(min_separation_mm, jnp.float32)), reach)
     if travel is not None:
         travel = travel_table(boundary.points, jnp.asarray(travel[1], jnp.float32), jnp.asarray(travel[0], jnp.float32))
+    feas = Feasibility(jnp.square(jnp.asarray(min_separation_mm, jnp.float32)), reach, travel)
     ok = (jnp.arange(bucket) < boundary.count) & boundary.graspable
     n_ok = jnp.sum(ok.astype(jnp.int32))
     ok_list = jnp.nonzero(ok, size=bucket, fill_value=0)[0].astype(jnp.int32)
     last, best_g, best_f, t = jax.vmap(
-        lambda s: run_island(boundary, s, mu, feas, rates, k, generation_size, ok_list, n_ok, warm_start, warm,
-                             travel)
+        lambda s: run_island(boundary, s, mu, feas, rates, k, generation_size, ok_list, n_ok, warm_start, warm)
     )(seeds)
     starts, start_fit = jax.vmap(lambda a, b, c: polish_starts_of(
-        boundary, a, b, c, mu, feas, polish_starts, warm_start, warm, travel))(last, best_g, best_f)
+        boundary, a, b, c, mu, feas, polish_starts, warm_start, warm))(last, best_g, best_f)
     starts, start_fit = starts.reshape(-1, k), start_fit.reshape(-1)
     grasps, fits, sweeps = jax.vmap(
-        lambda g, f: polish_moves(boundary, g, f, mu, feas, polish_window, polish_sweeps, travel))(starts, start_fit)
+        lambda g, f: polish_moves(boundary, g, f, mu, feas, polish_window, polish_sweeps))(starts, start_fit)
     if completion_sweeps:  # from the best completion_starts distinct polished grasps
         table = point_table(boundary, mu, tolerances)
         support = support_table(table, mu, sphere_directions())
@@ -390,7 +390,7 @@ def ga_program(boundary: Boundary, key, mu, min_separation_mm, rates, k: int, ge
         # start to the longest one's stop (k = 4: 3.7x the time a frame, the same answers)
         more_g, more_f, more = jax.lax.map(lambda gf: completion_polish(
             table, support, sep, mu, gf[0], gf[1], k, completion_sweeps, completion_window,
-            completion_boxes or None, travel), (grasps[picks], fits[picks]))
+            completion_boxes or None, feas.travel), (grasps[picks], fits[picks]))
         grasps, fits, sweeps = more_g, more_f, sweeps[picks] + more
     top, answer = _best_of(fits, grasps)
     sweeps = sweeps[_first((fits == top) & jnp.all(grasps == answer, axis=-1))]

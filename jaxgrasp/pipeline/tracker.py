@@ -282,7 +282,8 @@ class ChunkTracker:
         if old is None:
             self.buckets[si] = roomy
         elif need > old:
-            roomy = min(next_bucket(old), largest) if need <= min(next_bucket(old), largest) else roomy
+            grown = min(next_bucket(old), largest)
+            roomy = grown if need <= grown else roomy
             self.buckets[si] = roomy
             if not self.opts.quiet:
                 warnings.warn(f"a boundary of {need} points exceeds the bucket {old}: re-padding to {roomy} "
