@@ -14,6 +14,7 @@ import pytest
 
 from jaxgrasp import pipeline as P
 from jaxgrasp import results as R
+from jaxgrasp.boundary import bucket_for
 from jaxgrasp.configs import load_config
 from jaxgrasp.ga.config import GAConfig
 from jaxgrasp.regrasp import TrackConfig
@@ -170,26 +171,41 @@ def test_a_summary_written_during_a_compile_counts_its_seconds(config):
     assert after["compile_seconds"] >= during["compile_seconds"]
 
 
-@pytest.mark.slow
-def test_a_growing_object_finds_its_next_bucket_compiled_ahead(config, tmp_path, monkeypatch):
-    # the boundary grows from 105 to 256 points over 16 frames: a chunk nearing the bucket of
-    # 192 has the 256-point program compiled in the background, and the chunk that outgrows
-    # 192 runs on it; compiling ahead changes no record
+def test_a_growing_object_is_padded_for_its_growth(config):
+    # a bucket chosen for a boundary growing half a point a frame holds what it grows to by
+    # the recording's end (no compile mid-stream), or over AHEAD_FRAMES for a camera; a
+    # still one gets the 25% room it always got
     from jaxgrasp.pipeline import ahead
+
+    for rate, left, bucket in ((0.5, 352, 320), (0.5, None, bucket_for(127 + 0.5 * ahead.AHEAD_FRAMES)),
+                               (0.0, 352, 192), (0.5, 8, 192)):
+        tracker = P.ChunkTracker(1, 32, dataclasses.replace(options(config), bucket=None), TrackConfig(), SegmentParams())
+        tracker._fit_bucket(0, 127, rate, left)
+        assert tracker.buckets[0] == bucket, (rate, left)
+
+
+@pytest.mark.slow
+def test_a_growing_object_is_padded_ahead_or_finds_its_next_bucket_compiled_ahead(config, tmp_path, monkeypatch):
+    # the boundary grows from 105 to 256 points over 16 frames: its first chunk's growth pads
+    # it to a bucket that holds it to the last frame (one program, nothing compiled ahead);
+    # without that padding, a chunk nearing the bucket of 192 has the 256-point program
+    # compiled in the background, and the chunk that outgrows 192 runs on it; neither
+    # changes a record
+    import jaxgrasp.pipeline.tracker as tracker_module
     from jaxgrasp.render import render_growing_frames
 
     folder = image_folder(tmp_path / "seq", render_growing_frames(16, size=128, scale=(0.55, 1.25)))
     opts = lambda: dataclasses.replace(options(config), bucket=None, annotate=False)  # noqa: E731
+    padded = P.run_tracking(resolve_inputs([str(folder)]), tmp_path / "padded", opts())
+    assert len(padded["buckets"]) == 1 and padded["buckets"][0] >= 256
+    assert list(padded["compile_seconds_by_program"]) == [f"ga bucket {padded['buckets'][0]}"]
+    assert padded["programs_from_ahead"] == [] and padded["compiled_ahead_seconds"] == {}
+    monkeypatch.setattr(tracker_module, "growth_horizon", lambda *args: 0)  # no padding for growth
     s = P.run_tracking(resolve_inputs([str(folder)]), tmp_path / "ahead", opts())
     assert s["buckets"] == [256]
     assert s["programs_from_ahead"] == ["ga bucket 256"]
     assert "ga bucket 256" in s["compiled_ahead_seconds"]
-    monkeypatch.setattr(ahead, "AHEAD_SHARE", 2.0)  # never near: every bucket compiled when needed
-    monkeypatch.setattr(ahead, "AHEAD_SECONDS", 0.0)
-    off = P.run_tracking(resolve_inputs([str(folder)]), tmp_path / "off", opts())
-    assert off["programs_from_ahead"] == [] and off["compiled_ahead_seconds"] == {}
-    assert off["buckets"] == [256]
 
     def untimed(out):
         return [{k: v for k, v in r.items() if not k.startswith("seconds")} for r in records(out)]
-    assert untimed(tmp_path / "ahead") == untimed(tmp_path / "off")
+    assert untimed(tmp_path / "ahead") == untimed(tmp_path / "padded")

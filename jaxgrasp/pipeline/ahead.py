@@ -6,7 +6,9 @@ from __future__ import annotations
 import math
 import threading
 import time
-from typing import Callable, Hashable
+from typing import Callable, Hashable, Sequence
+
+import numpy as np
 
 from ..boundary import MAX_BUCKET, bucket_for
 
@@ -45,6 +47,64 @@ def nears(need: int, bucket: int, growth: float = 0.0, chunk_seconds: float = 0.
         return False
     soon = growth > 0 and (bucket - need) / growth * chunk_seconds < AHEAD_SECONDS
     return need > AHEAD_SHARE * bucket or soon
+
+
+def growth_rate(frames: Sequence[int], counts: Sequence[int], z: float = 2.0) -> float:
+    """A lower bound on the points a frame a boundary grows by: the least-squares slope of
+    ``counts`` over the frame numbers ``frames``, less ``z`` standard errors (0 when that is
+    not positive, or from fewer than 4 frames), so that a still object's noise pads nothing.
+
+    >>> growth_rate(range(8), [100, 102, 104, 106, 108, 110, 112, 114])
+    2.0
+    >>> growth_rate(range(8), [100, 103, 99, 101, 102, 98, 101, 100]), growth_rate([0, 1], [100, 140])
+    (0.0, 0.0)
+    """
+    t, n = np.asarray(frames, float), np.asarray(counts, float)
+    if len(t) < 4 or np.ptp(t) == 0:
+        return 0.0
+    tc = t - t.mean()
+    sxx = float(tc @ tc)
+    slope = float(tc @ (n - n.mean())) / sxx
+    resid = n - n.mean() - slope * tc
+    se = math.sqrt(float(resid @ resid) / (len(t) - 2) / sxx)
+    return max(0.0, slope - z * se)
+
+
+#: The frames ahead a growing object of a recording of unknown length (a camera) is padded
+#: for, before the run has timed a compile and a frame (two compiles of the default GA's
+#: tracking on a 2-core CPU: 2 x ~9 s at ~15 ms a frame).
+AHEAD_FRAMES = 1024
+#: ... and once it has: this many of its own compiles' worth of frames (a compile in the
+#: background, beside the frames, takes longer than one that stops them).
+AHEAD_COMPILES = 2.0
+
+
+def growth_horizon(frames_left: int | None, compile_seconds: float | None = None,
+                   frame_seconds: float | None = None) -> float:
+    """The frames a new bucket must hold a growing object for: the rest of its recording
+    when that is known (a compile ahead, in the background, slows the frames beside it 5-10x
+    on a 2-core CPU, while a larger bucket costs a GA frame 1.0-1.25x: docs/performance.md,
+    "Padding a growing object ahead"); else AHEAD_COMPILES compiles' worth of frames at the
+    run's measured ``compile_seconds`` and ``frame_seconds`` (AHEAD_FRAMES before it has
+    them), so that the next bucket's compile can finish in the background in time.
+
+    >>> growth_horizon(None), growth_horizon(3000), growth_horizon(None, 9.0, 0.015)
+    (1024, 3000, 1200.0)
+    """
+    if frames_left is not None:
+        return frames_left
+    measured = compile_seconds is not None and frame_seconds is not None and frame_seconds > 0
+    return AHEAD_COMPILES * compile_seconds / frame_seconds if measured else AHEAD_FRAMES
+
+
+def padded_need(need: int, rate: float, horizon: float) -> int:
+    """The points a bucket needs to hold a boundary of ``need`` points growing ``rate``
+    points a frame for ``horizon`` frames.
+
+    >>> padded_need(127, 0.5, 352), padded_need(127, 0.0, 1024)
+    (303, 127)
+    """
+    return int(need + math.ceil(max(rate, 0.0) * max(horizon, 0.0)))
 
 
 class AheadCompiler:

@@ -23,9 +23,12 @@ from ..friction.track import FrictionGrasp, frame_step, grasp_stack, hold_or_mov
 from ..regrasp import TrackCarry, TrackConfig, TrackResult, initial_carry, track
 from ..vision import SegmentParams
 from .options import PipelineWarning, TrackOptions
-from .ahead import AheadCompiler, nears, next_bucket
+from .ahead import AheadCompiler, growth_horizon, growth_rate, nears, next_bucket, padded_need
 from .chunk import ChunkFrame, ChunkResult
 from .recording import RecordingRun, segment_gray
+
+#: The recent frames a recording's growth rate is fitted to (``ahead.growth_rate``).
+GROWTH_WINDOW = 256
 
 #: What the compile line says it takes (measured: docs/performance.md, "Compilation").
 COMPILE_HINT = "about 5-15 s on a 2-core CPU"
@@ -64,7 +67,10 @@ class ChunkTracker:
         self.chunks = self.padded_slots = 0
         self.ahead = AheadCompiler()  # the next bucket's programs, while the chunks go on
         self.from_ahead: list[str] = []  # the programs a chunk found compiled ahead
-        self.needs: list[int | None] = [None] * n_recordings  # each recording's points in its last chunk
+        # each recording's (frame number, points) of its last GROWTH_WINDOW ok frames: its growth rate
+        self.counts: list[list[tuple[int, int]]] = [[] for _ in range(n_recordings)]
+        self.ahead_buckets: list[int | None] = [None] * n_recordings  # the bucket compiled ahead for each
+        self.frame_seconds: float | None = None  # the last call's seconds a frame (the growth horizon's)
 
     @property
     def bucket(self) -> int | None:
@@ -91,22 +97,25 @@ class ChunkTracker:
             return None
         numbers = [[item.number for item in chunk if item.kind == "ok"] for chunk in chunks]
         needs = [max((int(b.count) for b in ok), default=0) for ok in oks]
+        left = list(frames_left) if frames_left is not None else [None] * len(chunks)
+        for si, ok in enumerate(oks):
+            self.counts[si] = (self.counts[si] + [(n, int(b.count)) for n, b in zip(numbers[si], ok)])[-GROWTH_WINDOW:]
+        rates = [growth_rate(*zip(*c)) if c else 0.0 for c in self.counts]
         groups: dict[int, list[int]] = {}  # bucket -> the recordings tracked at it, in order
         for si, ok in enumerate(oks):
             if ok:
-                self._fit_bucket(si, needs[si])
+                self._fit_bucket(si, needs[si], rates[si], left[si])
                 groups.setdefault(self.buckets[si], []).append(si)
-        left = list(frames_left) if frames_left is not None else [None] * len(chunks)
         parts = [(members, self._track_group(bucket, [oks[si] for si in members], [numbers[si] for si in members],
                                              [runs[si] for si in members], members, [left[si] for si in members],
-                                             [needs[si] for si in members]))
+                                             [needs[si] for si in members], [rates[si] for si in members]))
                  for bucket, members in sorted(groups.items())]
         self.chunks += 1
         return _merge(parts, self.shape)
 
     def _track_group(self, bucket: int, oks: list[list[Boundary]], numbers: list[list[int]],
-                     runs: list[RecordingRun], members: list[int], left: list[int | None], needs: list[int]
-                     ) -> ChunkResult:
+                     runs: list[RecordingRun], members: list[int], left: list[int | None], needs: list[int],
+                     rates: list[float]) -> ChunkResult:
         """One call for the recordings ``members`` of one bucket (their ok boundaries and
         those frames' numbers); their carries move on. A frame's key is folded with its
         number in its recording: the same in a resumed run, or after a failed frame."""
@@ -128,24 +137,26 @@ class ChunkTracker:
         else:
             part, carry = self._ga(bucket, frames, numbers, lengths, carry, had_grasp)
         wall = float(part.frame_seconds.sum())  # the frames' time, without a compile
+        self.frame_seconds = wall / max(int(lengths.sum()), 1)
         for j, si in enumerate(members):
             self.carries[si] = _select(carry, j)
-        growth = [0 if self.needs[si] is None else need - self.needs[si] for si, need in zip(members, needs)]
-        for si, need in zip(members, needs):
-            self.needs[si] = need
+        growth = [rate * n_frames for rate in rates]  # points a chunk, a lower bound
         near = [j for j, need in enumerate(needs) if nears(need, bucket, growth[j], wall)
-                and _may_outgrow(bucket - need, growth[j], left[j], n_frames)]
+                and _may_outgrow(bucket - need, growth[j], left[j], n_frames)
+                and (self.ahead_buckets[members[j]] or 0) <= bucket]  # (one compile ahead a bucket)
         if near:
-            self._compile_ahead(bucket, near, [oks[j] for j in near], numbers, lengths, carry)
+            nxt = max([next_bucket(bucket)] + [self._padded_bucket(needs[j], rates[j], left[j]) for j in near])
+            self._compile_ahead(bucket, nxt, near, [oks[j] for j in near], numbers, lengths, carry)
+            for j in near:
+                self.ahead_buckets[members[j]] = nxt
         return part
 
-    def _compile_ahead(self, bucket: int, near: list[int], oks: list[list[Boundary]], numbers: np.ndarray,
+    def _compile_ahead(self, bucket: int, nxt: int, near: list[int], oks: list[list[Boundary]], numbers: np.ndarray,
                        lengths: np.ndarray, carry: TrackCarry) -> None:
         """The recordings ``near`` of this call (their ok boundaries ``oks``), whose boundaries
-        near the bucket's size: compile the program of the next bucket for them in the
+        near the bucket's size: compile the program of the bucket ``nxt`` for them in the
         background (``ahead.AheadCompiler``), on arguments made as a chunk's are (arrays of
         another kind would miss the compiled program)."""
-        nxt = next_bucket(bucket)
         try:
             check_provable(solver_for(self.opts.solver, nxt, self.opts.auto_max_points), nxt,
                            self.opts.grasp_problem.fingers)
@@ -270,19 +281,35 @@ class ChunkTracker:
                 hold_or_move(b, self.opts.problem, planned, first, self.opts.hold)
         return run
 
-    def _fit_bucket(self, si: int, need: int) -> None:
-        """Recording ``si``'s bucket for ``need`` points: with room for the object to grow (a
-        new bucket recompiles), within MAX_BUCKET; a grown bucket is the one compiled ahead
-        (``ahead.next_bucket``) when that holds ``need``, and the carried boundary follows it."""
-        largest = MAX_BUCKET
+    def _largest(self, need: int) -> int:
+        """The largest bucket the room to grow may take a boundary of ``need`` points to."""
         if self.opts.solver == "exact" and self.opts.grasp_problem.fingers == 4 and need <= MAX_EXHAUSTIVE_BUCKET:
-            largest = MAX_EXHAUSTIVE_BUCKET  # (the room to grow must not take it past what the proof takes)
-        roomy = max(bucket_for(need), min(bucket_for(int(math.ceil(need * 1.25))), largest))
+            return MAX_EXHAUSTIVE_BUCKET  # (not past what the proof takes)
+        return MAX_BUCKET
+
+    def _padded_bucket(self, need: int, rate: float, frames_left: int | None) -> int:
+        """The bucket for ``need`` points growing ``rate`` points a frame: room for 25% more,
+        or for what it grows to over ``ahead.growth_horizon`` when that is more (a bucket it
+        outgrows sooner than its successor can be compiled in the background would stop the
+        stream for that compile), within ``_largest``."""
+        compiles = [v for k, v in self.compile_by_program.items() if k != "ahead, waited for at the end"]
+        compiles += list(self.ahead.seconds.values())
+        horizon = growth_horizon(frames_left, max(compiles) if compiles else None, self.frame_seconds)
+        want = max(int(math.ceil(need * 1.25)), padded_need(need, rate, horizon))
+        return max(bucket_for(need), min(bucket_for(want), self._largest(need)))
+
+    def _fit_bucket(self, si: int, need: int, rate: float = 0.0, frames_left: int | None = None) -> None:
+        """Recording ``si``'s bucket for ``need`` points growing ``rate`` points a frame, with
+        ``frames_left`` frames after this chunk (None: not known): ``_padded_bucket``; a grown
+        bucket is the one compiled ahead for it (or ``ahead.next_bucket``) when that holds
+        ``need``, and the carried boundary follows it."""
+        roomy = self._padded_bucket(need, rate, frames_left)
         old = self.buckets[si]
         if old is None:
             self.buckets[si] = roomy
         elif need > old:
-            grown = min(next_bucket(old), largest)
+            ahead = self.ahead_buckets[si]
+            grown = min(ahead if ahead is not None and ahead > old else next_bucket(old), self._largest(need))
             roomy = grown if need <= grown else roomy
             self.buckets[si] = roomy
             if not self.opts.quiet:
@@ -445,7 +472,7 @@ def _to_host(carry: TrackCarry) -> TrackCarry:
     return jax.tree_util.tree_map(np.asarray, carry)
 
 
-def _may_outgrow(room: int, growth: int, frames_left: int | None, chunk_frames: int) -> bool:
+def _may_outgrow(room: int, growth: float, frames_left: int | None, chunk_frames: int) -> bool:
     """Whether a recording with ``room`` points to spare in its bucket, growing ``growth``
     points a chunk, may outgrow it before its last frame (``frames_left``; None: unknown).
 
