@@ -6,7 +6,8 @@
 
 Each process (pytest, or each xdist worker) appends one JSON line a test to
 ``<folder>/<worker>.jsonl``: its wall and CPU seconds (this process's and its finished
-children's: the commands a test starts), and from JAX's public monitoring events the
+children's: the commands a test starts), the process's peak resident memory after it
+(``rss_mb``; ``children_rss_mb`` for its largest finished child), and from JAX's public monitoring events the
 seconds it spent tracing, lowering and compiling, its compile count and how many of
 those programs came from the session's persistent compilation cache (with the compile
 seconds that saved). The summary sums them by file and lists the longest tests.
@@ -34,6 +35,11 @@ def add_option(parser):
     """``--suite-profile FOLDER`` (tests/conftest.py's ``pytest_addoption``)."""
     parser.addoption("--suite-profile", metavar="FOLDER", default=None,
                      help="write each test's wall, CPU and compile seconds into FOLDER (tests/suite_profile.py)")
+
+
+def _peak_mb(who: int) -> float:
+    """The peak resident memory of this process (RUSAGE_SELF) or its largest finished child, MB."""
+    return resource.getrusage(who).ru_maxrss / 1024.0  # (Linux: KiB)
 
 
 def _cpu() -> float:
@@ -68,7 +74,8 @@ class _Recorder:
         wall, cpu = time.perf_counter(), _cpu()
         yield
         row = dict(id=item.nodeid, slow=item.get_closest_marker("slow") is not None,
-                   wall=time.perf_counter() - wall, cpu=_cpu() - cpu, **self.now)
+                   wall=time.perf_counter() - wall, cpu=_cpu() - cpu, rss_mb=_peak_mb(resource.RUSAGE_SELF),
+                   children_rss_mb=_peak_mb(resource.RUSAGE_CHILDREN), **self.now)
         with open(self.path, "a") as f:
             f.write(json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in row.items()}) + "\n")
 
@@ -81,8 +88,12 @@ def configure(config):
 
 
 def summary(folder: Path, longest: int = 25) -> str:
-    """Markdown tables of a profile folder: per file, then the ``longest`` tests by CPU."""
-    rows = [json.loads(line) for p in sorted(folder.glob("*.jsonl")) for line in p.read_text().splitlines()]
+    """Markdown tables of a profile folder: per file, then the ``longest`` tests by CPU, then
+    the tests after which a process's peak memory rose the most."""
+    per_worker = [[json.loads(line) for line in p.read_text().splitlines()] for p in sorted(folder.glob("*.jsonl"))]
+    rows = [r for worker in per_worker for r in worker]
+    rises = [(r["rss_mb"] - before, r) for worker in per_worker if "rss_mb" in worker[0]
+             for before, r in zip([0.0] + [w["rss_mb"] for w in worker[:-1]], worker)]
     files = defaultdict(lambda: defaultdict(float))
     for r in rows:
         f = files[r["id"].split("::")[0]]
@@ -103,6 +114,10 @@ def summary(folder: Path, longest: int = 25) -> str:
     for r in sorted(rows, key=lambda r: -r["cpu"])[:longest]:
         out.append(f"| {r['id']} | {'yes' if r['slow'] else ''} | {r['cpu']:.1f} | {r['wall']:.1f} | "
                    f"{r['compile']:.1f} | {r['compiles']:.0f} | {r['hits']:.0f} |")
+    if rises:
+        out += ["", "| test | peak memory rose by (MB) | to (MB) | its children's peak (MB) |", "|---|---|---|---|"]
+        for rise, r in sorted(rises, key=lambda x: -x[0])[:longest]:
+            out.append(f"| {r['id']} | {rise:.0f} | {r['rss_mb']:.0f} | {r['children_rss_mb']:.0f} |")
     return "\n".join(out)
 
 

@@ -173,15 +173,35 @@ def test_a_summary_written_during_a_compile_counts_its_seconds(config):
 
 def test_a_growing_object_is_padded_for_its_growth(config):
     # a bucket chosen for a boundary growing half a point a frame holds what it grows to by
-    # the recording's end (no compile mid-stream), or over AHEAD_FRAMES for a camera; a
-    # still one gets the 25% room it always got
+    # the recording's end (no compile mid-stream), or over AHEAD_FRAMES for a camera (at
+    # most 4x its points); a still one gets the 25% room it always got
     from jaxgrasp.pipeline import ahead
 
-    for rate, left, bucket in ((0.5, 352, 320), (0.5, None, bucket_for(127 + 0.5 * ahead.AHEAD_FRAMES)),
+    for rate, left, bucket in ((0.5, 352, 320), (0.5, None, bucket_for(min(127 + 0.5 * ahead.AHEAD_FRAMES, 127 * ahead.AHEAD_MAX_GROWTH))),
                                (0.0, 352, 192), (0.5, 8, 192)):
         tracker = P.ChunkTracker(1, 32, dataclasses.replace(options(config), bucket=None), TrackConfig(), SegmentParams())
         tracker._fit_bucket(0, 127, rate, left)
         assert tracker.buckets[0] == bucket, (rate, left)
+    tracker = P.ChunkTracker(1, 32, dataclasses.replace(options(config), bucket=None), TrackConfig(), SegmentParams())
+    tracker._fit_bucket(0, 50, 30.0, 5000)  # entering the frame: padded to 4x its points, not to MAX_BUCKET
+    assert tracker.buckets[0] == bucket_for(50 * ahead.AHEAD_MAX_GROWTH)
+    tracker._fit_bucket(0, 260, 0.5, 400)  # outgrowing a bucket with nothing compiled ahead: padded again
+    assert tracker.buckets[0] == bucket_for(260 + 0.5 * 400)
+
+
+def test_padding_for_growth_keeps_the_solver_and_the_proofs_limit(config):
+    # --solver auto: the growth's padding does not take a provable bucket past the limit
+    # (the frames would move from the proof to the GA); four-finger --solver exact: the
+    # bucket compiled ahead is one the proof takes
+    from jaxgrasp.certified import solver_for
+
+    auto = P.ChunkTracker(1, 32, dataclasses.replace(options(config, solver="auto"), bucket=None), TrackConfig(),
+                          SegmentParams())
+    auto._fit_bucket(0, 150, 0.2, 1000)  # 350 points by its end: a 384-point bucket is the GA's
+    assert auto.buckets[0] == 320 and solver_for("auto", 320) == "exact"
+    exact = P.ChunkTracker(1, 32, dataclasses.replace(options(config, solver="exact"), bucket=None), TrackConfig(),
+                           SegmentParams())
+    assert exact._ahead_target(896, [850], [1.0], [1000]) == 1024
 
 
 @pytest.mark.slow

@@ -85,26 +85,33 @@ def growth_horizon(frames_left: int | None, compile_seconds: float | None = None
     when that is known (a compile ahead, in the background, slows the frames beside it 5-10x
     on a 2-core CPU, while a larger bucket costs a GA frame 1.0-1.25x: docs/performance.md,
     "Padding a growing object ahead"); else AHEAD_COMPILES compiles' worth of frames at the
-    run's measured ``compile_seconds`` and ``frame_seconds`` (AHEAD_FRAMES before it has
-    them), so that the next bucket's compile can finish in the background in time.
+    run's measured ``compile_seconds`` and ``frame_seconds``, so that the next bucket's
+    compile can finish in the background in time; never fewer than AHEAD_FRAMES (a run's
+    compiles may have been cache loads, and the next bucket's program a full compile).
 
-    >>> growth_horizon(None), growth_horizon(3000), growth_horizon(None, 9.0, 0.015)
-    (1024, 3000, 1200.0)
+    >>> growth_horizon(None), growth_horizon(3000), growth_horizon(None, 9.0, 0.015), growth_horizon(None, 1.0, 0.015)
+    (1024, 3000, 1200.0, 1024)
     """
     if frames_left is not None:
         return frames_left
     measured = compile_seconds is not None and frame_seconds is not None and frame_seconds > 0
-    return AHEAD_COMPILES * compile_seconds / frame_seconds if measured else AHEAD_FRAMES
+    return max(AHEAD_FRAMES, AHEAD_COMPILES * compile_seconds / frame_seconds) if measured else AHEAD_FRAMES
+
+
+#: A boundary is padded for its growth to at most this many times its points (an object
+#: entering the frame grows fast at first: its linear growth is not its future).
+AHEAD_MAX_GROWTH = 4.0
 
 
 def padded_need(need: int, rate: float, horizon: float) -> int:
     """The points a bucket needs to hold a boundary of ``need`` points growing ``rate``
-    points a frame for ``horizon`` frames.
+    points a frame for ``horizon`` frames, at most AHEAD_MAX_GROWTH times ``need``.
 
-    >>> padded_need(127, 0.5, 352), padded_need(127, 0.0, 1024)
-    (303, 127)
+    >>> padded_need(127, 0.5, 352), padded_need(127, 0.0, 1024), padded_need(50, 30.0, 1000)
+    (303, 127, 200)
     """
-    return int(need + math.ceil(max(rate, 0.0) * max(horizon, 0.0)))
+    grown = need + math.ceil(max(rate, 0.0) * max(horizon, 0.0))
+    return int(min(grown, math.ceil(need * AHEAD_MAX_GROWTH)))
 
 
 class AheadCompiler:

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..boundary import MAX_BUCKET, Boundary, bucket_for, pad_boundaries
+from ..boundary import BUCKET_MULTIPLE, MAX_BUCKET, Boundary, bucket_for, pad_boundaries
 from ..certified import Certificate, ProofTooLarge, check_provable, solver_for, track_exact
 from ..choices import MAX_EXHAUSTIVE_BUCKET
 from ..friction.track import FrictionGrasp, frame_step, grasp_stack, hold_or_move, mapped_grasp, plan_frame, \
@@ -70,7 +70,8 @@ class ChunkTracker:
         # each recording's (frame number, points) of its last GROWTH_WINDOW ok frames: its growth rate
         self.counts: list[list[tuple[int, int]]] = [[] for _ in range(n_recordings)]
         self.ahead_buckets: list[int | None] = [None] * n_recordings  # the bucket compiled ahead for each
-        self.frame_seconds: float | None = None  # the last call's seconds a frame (the growth horizon's)
+        self.frame_seconds: float | None = None  # the last chunk's seconds a recording's frame (the growth horizon's)
+        self.frame_walls = 0.0  # the seconds of this chunk's calls so far
 
     @property
     def bucket(self) -> int | None:
@@ -106,10 +107,13 @@ class ChunkTracker:
             if ok:
                 self._fit_bucket(si, needs[si], rates[si], left[si])
                 groups.setdefault(self.buckets[si], []).append(si)
+        self.frame_walls = 0.0
         parts = [(members, self._track_group(bucket, [oks[si] for si in members], [numbers[si] for si in members],
                                              [runs[si] for si in members], members, [left[si] for si in members],
                                              [needs[si] for si in members], [rates[si] for si in members]))
                  for bucket, members in sorted(groups.items())]
+        # a recording's frame takes the chunk's calls' time over its frames (all groups run in turn)
+        self.frame_seconds = self.frame_walls / max(len(ok) for ok in oks)
         self.chunks += 1
         return _merge(parts, self.shape)
 
@@ -137,7 +141,7 @@ class ChunkTracker:
         else:
             part, carry = self._ga(bucket, frames, numbers, lengths, carry, had_grasp)
         wall = float(part.frame_seconds.sum())  # the frames' time, without a compile
-        self.frame_seconds = wall / max(int(lengths.sum()), 1)
+        self.frame_walls += wall
         for j, si in enumerate(members):
             self.carries[si] = _select(carry, j)
         growth = [rate * n_frames for rate in rates]  # points a chunk, a lower bound
@@ -145,23 +149,33 @@ class ChunkTracker:
                 and _may_outgrow(bucket - need, growth[j], left[j], n_frames)
                 and (self.ahead_buckets[members[j]] or 0) <= bucket]  # (one compile ahead a bucket)
         if near:
-            nxt = max([next_bucket(bucket)] + [self._padded_bucket(needs[j], rates[j], left[j]) for j in near])
-            self._compile_ahead(bucket, nxt, near, [oks[j] for j in near], numbers, lengths, carry)
-            for j in near:
-                self.ahead_buckets[members[j]] = nxt
+            nxt = self._ahead_target(bucket, [needs[j] for j in near], [rates[j] for j in near], [left[j] for j in near])
+            if self._compile_ahead(bucket, nxt, near, [oks[j] for j in near], numbers, lengths, carry):
+                for j in near:
+                    self.ahead_buckets[members[j]] = nxt
         return part
 
+    def _ahead_target(self, bucket: int, needs: list[int], rates: list[float], left: list[int | None]) -> int:
+        """The bucket compiled ahead for recordings of ``bucket`` nearing its size: the one
+        each would be padded to on outgrowing it (at least ``ahead.next_bucket``), within
+        what the room to grow may take them to."""
+        padded = [self._padded_bucket(need, rate, frames) for need, rate, frames in zip(needs, rates, left)]
+        return min(max([next_bucket(bucket)] + padded), self._largest(max(needs)))
+
     def _compile_ahead(self, bucket: int, nxt: int, near: list[int], oks: list[list[Boundary]], numbers: np.ndarray,
-                       lengths: np.ndarray, carry: TrackCarry) -> None:
+                       lengths: np.ndarray, carry: TrackCarry) -> bool:
         """The recordings ``near`` of this call (their ok boundaries ``oks``), whose boundaries
         near the bucket's size: compile the program of the bucket ``nxt`` for them in the
         background (``ahead.AheadCompiler``), on arguments made as a chunk's are (arrays of
-        another kind would miss the compiled program)."""
+        another kind would miss the compiled program). True when that program is compiled
+        or compiling."""
+        if nxt <= bucket:
+            return False  # (at the largest bucket already)
         try:
             check_provable(solver_for(self.opts.solver, nxt, self.opts.auto_max_points), nxt,
                            self.opts.grasp_problem.fingers)
         except ProofTooLarge:
-            return  # no program to compile: a chunk that needs that bucket is refused
+            return False  # no program to compile: a chunk that needs that bucket is refused
         rows = np.asarray(near)
         grown = self._stack(oks, nxt)
         grown_carry = jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], carry)
@@ -174,7 +188,9 @@ class ChunkTracker:
         else:
             key = ("ga", len(near), self.shape[1], nxt)
             compile_fn = self._ga_warmup(grown, numbers[rows], lengths[rows], grown_carry)
-        self.ahead.start(key, f"{key[0]} bucket {nxt}", compile_fn)
+        if key not in self.compiled:  # (else another recording's program already)
+            self.ahead.start(key, f"{key[0]} bucket {nxt}", compile_fn)
+        return True
 
     def _stack(self, oks: list[list[Boundary]], bucket: int) -> Boundary:
         """The (len(oks), T) batch at ``bucket``: each recording's ok boundaries, filled up
@@ -291,26 +307,32 @@ class ChunkTracker:
         """The bucket for ``need`` points growing ``rate`` points a frame: room for 25% more,
         or for what it grows to over ``ahead.growth_horizon`` when that is more (a bucket it
         outgrows sooner than its successor can be compiled in the background would stop the
-        stream for that compile), within ``_largest``."""
+        stream for that compile), within ``_largest``; the growth's share never moves a
+        recording of ``--solver auto`` from the proof to the GA."""
         compiles = [v for k, v in self.compile_by_program.items() if k != "ahead, waited for at the end"]
         compiles += list(self.ahead.seconds.values())
         horizon = growth_horizon(frames_left, max(compiles) if compiles else None, self.frame_seconds)
-        want = max(int(math.ceil(need * 1.25)), padded_need(need, rate, horizon))
-        return max(bucket_for(need), min(bucket_for(want), self._largest(need)))
+        largest = self._largest(need)
+        roomy = max(bucket_for(need), min(bucket_for(int(math.ceil(need * 1.25))), largest))
+        padded = max(roomy, min(bucket_for(padded_need(need, rate, horizon)), largest))
+        solver = solver_for(self.opts.solver, roomy, self.opts.auto_max_points)
+        while padded > roomy and solver_for(self.opts.solver, padded, self.opts.auto_max_points) != solver:
+            padded -= BUCKET_MULTIPLE
+        return padded
 
     def _fit_bucket(self, si: int, need: int, rate: float = 0.0, frames_left: int | None = None) -> None:
         """Recording ``si``'s bucket for ``need`` points growing ``rate`` points a frame, with
-        ``frames_left`` frames after this chunk (None: not known): ``_padded_bucket``; a grown
-        bucket is the one compiled ahead for it (or ``ahead.next_bucket``) when that holds
-        ``need``, and the carried boundary follows it."""
+        ``frames_left`` frames after this chunk (None: not known): ``_padded_bucket``, or on
+        outgrowing its bucket the one compiled ahead for it when that holds ``need``; the
+        carried boundary follows it."""
         roomy = self._padded_bucket(need, rate, frames_left)
         old = self.buckets[si]
         if old is None:
             self.buckets[si] = roomy
         elif need > old:
             ahead = self.ahead_buckets[si]
-            grown = min(ahead if ahead is not None and ahead > old else next_bucket(old), self._largest(need))
-            roomy = grown if need <= grown else roomy
+            if ahead is not None and old < ahead <= self._largest(need) and need <= ahead:
+                roomy = ahead  # (its program was compiled ahead)
             self.buckets[si] = roomy
             if not self.opts.quiet:
                 warnings.warn(f"a boundary of {need} points exceeds the bucket {old}: re-padding to {roomy} "
