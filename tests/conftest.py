@@ -12,6 +12,8 @@ keeps a block off any persistent cache (a no-op while the workers have none).
 """
 import atexit
 import contextlib
+import ctypes
+import gc
 import os
 import shutil
 import tempfile
@@ -154,3 +156,37 @@ def pytest_collection_modifyitems(session, config, items):
             SLOW_TEST_SECONDS if item.get_closest_marker("slow") else OTHER_TEST_SECONDS)
     rank = {g: i for i, g in enumerate(sorted(cost, key=lambda g: (-cost[g], g)))}
     items.sort(key=lambda item: (rank[group[path(item)]], path(item)))  # stable: a file's own order kept
+
+
+def _work_unit(item) -> str | None:
+    marker = item.get_closest_marker("xdist_group")
+    return marker.args[0] if marker else None
+
+
+#: ``JAXGRASP_TESTS_RELEASE_MB=N``: a worker whose memory passes N MB at the end of a work
+#: unit drops its compiled programs (off by default: docs/performance.md, "The test suite's memory").
+RELEASE_ENV = "JAXGRASP_TESTS_RELEASE_MB"
+
+
+def _resident_mb() -> float | None:
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return None  # (not Linux: nothing is released)
+
+
+def pytest_runtest_teardown(item, nextitem):
+    """With ``JAXGRASP_TESTS_RELEASE_MB`` set, after a work unit's last test a worker past
+    it drops the programs it compiled and hands the memory back. A worker keeps every
+    program it compiles (5.6 GB by the suite's end); released, a worker stays near 2.3 GB,
+    but the units share programs: ~16-23% more compiles (measured with --suite-profile)."""
+    limit = os.environ.get(RELEASE_ENV)
+    if not limit or (nextitem is not None and _work_unit(nextitem) == _work_unit(item)):
+        return
+    resident = _resident_mb()
+    if resident is not None and resident > float(limit):
+        jax.clear_caches()
+        gc.collect()
+        with contextlib.suppress(OSError, AttributeError):  # glibc keeps freed memory until trimmed
+            ctypes.CDLL("libc.so.6").malloc_trim(0)
