@@ -71,7 +71,6 @@ class ChunkTracker:
         self.counts: list[list[tuple[int, int]]] = [[] for _ in range(n_recordings)]
         self.ahead_buckets: list[int | None] = [None] * n_recordings  # the bucket compiled ahead for each
         self.frame_seconds: float | None = None  # the last chunk's seconds a recording's frame (the growth horizon's)
-        self.frame_walls = 0.0  # the seconds of this chunk's calls so far
 
     @property
     def bucket(self) -> int | None:
@@ -107,13 +106,12 @@ class ChunkTracker:
             if ok:
                 self._fit_bucket(si, needs[si], rates[si], left[si])
                 groups.setdefault(self.buckets[si], []).append(si)
-        self.frame_walls = 0.0
         parts = [(members, self._track_group(bucket, [oks[si] for si in members], [numbers[si] for si in members],
                                              [runs[si] for si in members], members, [left[si] for si in members],
                                              [needs[si] for si in members], [rates[si] for si in members]))
                  for bucket, members in sorted(groups.items())]
         # a recording's frame takes the chunk's calls' time over its frames (all groups run in turn)
-        self.frame_seconds = self.frame_walls / max(len(ok) for ok in oks)
+        self.frame_seconds = sum(float(part.frame_seconds.sum()) for _, part in parts) / max(len(ok) for ok in oks)
         self.chunks += 1
         return _merge(parts, self.shape)
 
@@ -141,7 +139,6 @@ class ChunkTracker:
         else:
             part, carry = self._ga(bucket, frames, numbers, lengths, carry, had_grasp)
         wall = float(part.frame_seconds.sum())  # the frames' time, without a compile
-        self.frame_walls += wall
         for j, si in enumerate(members):
             self.carries[si] = _select(carry, j)
         growth = [rate * n_frames for rate in rates]  # points a chunk, a lower bound
@@ -325,14 +322,15 @@ class ChunkTracker:
         ``frames_left`` frames after this chunk (None: not known): ``_padded_bucket``, or on
         outgrowing its bucket the one compiled ahead for it when that holds ``need``; the
         carried boundary follows it."""
-        roomy = self._padded_bucket(need, rate, frames_left)
         old = self.buckets[si]
         if old is None:
-            self.buckets[si] = roomy
+            self.buckets[si] = self._padded_bucket(need, rate, frames_left)
         elif need > old:
             ahead = self.ahead_buckets[si]
             if ahead is not None and old < ahead <= self._largest(need) and need <= ahead:
                 roomy = ahead  # (its program was compiled ahead)
+            else:
+                roomy = self._padded_bucket(need, rate, frames_left)
             self.buckets[si] = roomy
             if not self.opts.quiet:
                 warnings.warn(f"a boundary of {need} points exceeds the bucket {old}: re-padding to {roomy} "
