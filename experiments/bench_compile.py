@@ -11,6 +11,7 @@ process's start to its first record in grasps.jsonl (the first frame a user sees
     python experiments/bench_compile.py                       # every scenario
     python experiments/bench_compile.py --only track-default track-exact
     python experiments/bench_compile.py --frames 90 --chunk 64
+    JAXGRASP_CHECKOUT=DIR python experiments/bench_compile.py   # another checkout's package
 
 Writes results/bench_compile.json.
 """
@@ -97,6 +98,10 @@ def _library(name: str) -> None:
 
 def child(name: str, video: str | None, chunk: int, out_json: str) -> None:
     """One scenario in this (fresh) process; writes its table to ``out_json``."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import _common
+
+    _common.use_checkout()  # JAXGRASP_CHECKOUT=DIR: another checkout's package, timed by this script
     table = collections.defaultdict(lambda: collections.defaultdict(float))
     _record_events(table)
     found: dict = {}
@@ -139,6 +144,7 @@ def main() -> None:
     ap.add_argument("--child")
     ap.add_argument("--video")
     ap.add_argument("--child-out")
+    ap.add_argument("--out", default="bench_compile.json", help="the JSON's name under results/")
     args = ap.parse_args()
     if args.child:
         return child(args.child, args.video, args.chunk, args.child_out)
@@ -171,8 +177,8 @@ def main() -> None:
                       "lower_s": v.get("lower", 0), "compile_s": v.get("compile", 0)} for k, v in top[:args.top]])
     print()
     print_table(rows)
-    path = write_json("bench_compile.json", {"machine": machine(), "frames": args.frames, "chunk": args.chunk,
-                                             "rows": rows, "raw": results})
+    path = write_json(args.out, {"machine": machine(), "checkout": os.environ.get("JAXGRASP_CHECKOUT"),
+                                 "frames": args.frames, "chunk": args.chunk, "rows": rows, "raw": results})
     print(f"wrote {path}")
 
 

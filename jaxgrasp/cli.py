@@ -343,8 +343,8 @@ class _Parser(argparse.ArgumentParser):
 
 def _cache_option(sub: argparse.ArgumentParser) -> None:
     sub.add_argument("--no-compile-cache", action="store_true",
-                     help="do not keep compiled programs between runs (default: kept in the user's cache folder, "
-                          f"or in ${COMPILE_CACHE_ENV}; {COMPILE_CACHE_ENV}=off turns it off too)")
+                     help="do not keep compiled and traced programs between runs (default: kept in the user's "
+                          f"cache folder, or in ${COMPILE_CACHE_ENV}; {COMPILE_CACHE_ENV}=off turns it off too)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -529,8 +529,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.check is not None:  # option errors, before JAX is imported
             args.check(args)
-        args.compile_cache = None if args.no_compile_cache else enable_compile_cache(cache_dir_from_env())
-        with _warnings_as_lines():
+        own_cache = None if args.no_compile_cache else cache_dir_from_env()
+        args.compile_cache = None if args.no_compile_cache else enable_compile_cache(own_cache)
+        with _warnings_as_lines(), _traces_kept(own_cache if args.compile_cache is not None else None):
             return args.func(args)
     except KeyboardInterrupt as err:
         signum = err.signum if isinstance(err, Interrupted) else signal.SIGINT
@@ -545,6 +546,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     except _expected_errors() as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return EXIT_ERROR
+
+
+@contextlib.contextmanager
+def _traces_kept(folder: Path | None) -> Iterator[None]:
+    """Inside the block, traced programs are kept in ``folder`` (beside the compiled ones,
+    ``trace_cache``); None: not kept. Off again after the command (``main`` may run in a
+    process that goes on)."""
+    if folder is None:
+        yield
+        return
+    from . import trace_cache  # imports JAX: only after the options were checked
+
+    trace_cache.enable(folder)
+    try:
+        yield
+    finally:
+        trace_cache.enable(None)
 
 
 def _say_stopped(args, signum: int) -> None:

@@ -40,6 +40,7 @@ from .ga.rng import check_keys, fold_seed, frame_seeds, seed_words, uniform_stre
 from .ga.batch import COMPILER_OPTIONS, SolveResult, finalize_frames
 from .refine import RefineConfig, refine_results
 from .problem import GraspProblem
+from . import trace_cache
 
 MAPPINGS = ("position", "arclength")
 
@@ -348,14 +349,17 @@ def _track_jit(frames, lengths, keys, carry, numbers, cold_params, warm_params, 
 
 def initial_carry(frames: Boundary, fingers: int = 4) -> TrackCarry:
     """The carry before any frame: no previous grasp of ``fingers`` contacts (frames has
-    leading axes (S, T))."""
+    leading axes (S, T)): host arrays, unless ``frames`` are traced."""
     n_seq = frames.points.shape[0]
-    b0 = jax.tree_util.tree_map(lambda x: x[:, 0], frames)
+    # numpy outside a trace: eager slices of device arrays would compile a program each
+    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(frames))
+    xp = jnp if traced else np
+    b0 = jax.tree_util.tree_map(lambda x: xp.asarray(x)[:, 0], frames)
     return TrackCarry(
         b0,
-        jnp.zeros((n_seq, fingers), jnp.int32),
-        jnp.zeros((n_seq, fingers, 2), frames.points.dtype),
-        jnp.zeros((n_seq,), bool),
+        xp.zeros((n_seq, fingers), np.int32),
+        xp.zeros((n_seq, fingers, 2), frames.points.dtype),
+        xp.zeros((n_seq,), bool),
     )
 
 
@@ -454,7 +458,10 @@ def track(
         if frame_offset:
             raise ValueError("pass frame_numbers or frame_offset, not both")
         numbers = jnp.asarray(numbers, jnp.int32)
-    return _track_jit(frames, lengths, keys, carry, numbers, config.params(), warm_config.params(),
-                      jnp.float32(tracking.mutant_radius), config.structure()._replace(masked=masked),
-                      warm_config.structure()._replace(masked=masked) if warm else None, tracking.mapping,
-                      n_mutants, use_travel, refine, tracking.cold_retry, streams)
+    static = dict(cold=config.structure()._replace(masked=masked),
+                  warm=warm_config.structure()._replace(masked=masked) if warm else None, mapping=tracking.mapping,
+                  n_mutants=n_mutants, use_travel=use_travel, refine=refine, cold_retry=tracking.cold_retry)
+    args = (frames, lengths, keys, carry, numbers, config.params(), warm_config.params(),
+            np.float32(tracking.mutant_radius))
+    return trace_cache.call(_track_jit, "regrasp.track", static, args, dict(streams=streams),
+                            compiler_options=COMPILER_OPTIONS)

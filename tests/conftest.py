@@ -41,16 +41,29 @@ os.environ["JAX_COMPILATION_CACHE_DIR"] = os.environ[SESSION_CACHE_ENV]
 jax.config.update("jax_compilation_cache_dir", None)
 
 _BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
+_TRACE = "/jax/core/compile/jaxpr_trace_duration"
 
 
-@contextlib.contextmanager
 def count_compiles():
     """A list that grows by one entry, its duration in seconds, for every XLA compilation
     inside the block."""
+    return count_events(_BACKEND_COMPILE)
+
+
+def count_traces(fun_name: str):
+    """A list that grows by one entry, its duration in seconds, for every trace of a
+    function named ``fun_name`` inside the block."""
+    return count_events(_TRACE, fun_name)
+
+
+@contextlib.contextmanager
+def count_events(event: str, fun_name: str | None = None):
+    """A list that grows by one entry, its duration in seconds, for every JAX duration
+    ``event`` inside the block (of a function named ``fun_name``, when given)."""
     events = []
 
     def listener(name, duration, **kwargs):
-        if name == _BACKEND_COMPILE:
+        if name == event and (fun_name is None or kwargs.get("fun_name") == fun_name):
             events.append(duration)
 
     jax.monitoring.register_event_duration_secs_listener(listener)

@@ -1,5 +1,6 @@
-"""The command's persistent compilation cache (jaxgrasp.compile_cache): where it goes, how
-it is turned off, and that a run from the cache gives the same records."""
+"""The command's persistent compilation cache (jaxgrasp.compile_cache) and its traced
+programs (jaxgrasp.trace_cache): where they go, how they are turned off, and that a run
+from them gives the same records as one without."""
 from __future__ import annotations
 
 import os
@@ -39,10 +40,13 @@ def test_a_second_run_loads_the_compiled_programs(config, tmp_path):
 
     first = track("a")
     kept = sorted(p.name for p in cache.iterdir())
-    assert kept, "the first run kept no compiled program"
+    traces = sorted(p.name for p in (cache / "traces").iterdir())
+    assert kept and traces, "the first run kept no compiled or traced program"
     second = track("b")
     assert sorted(p.name for p in cache.iterdir()) == kept  # loaded, nothing new compiled
+    assert sorted(p.name for p in (cache / "traces").iterdir()) == traces  # nor traced
     strip = lambda rs: [{k: v for k, v in r.items() if not k.startswith("seconds")} for r in rs]
     assert strip(second) == strip(first)
-    track("c", "--no-compile-cache", cache_env=str(tmp_path / "cache2"))
+    plain = track("c", "--no-compile-cache", cache_env=str(tmp_path / "cache2"))
     assert not (tmp_path / "cache2").exists() and not (tmp_path / "xdg").exists()
+    assert strip(plain) == strip(first)  # the kept programs answer as the traced ones

@@ -11,6 +11,7 @@ from ..boundary import TURN_REACH_MM, Boundary
 from ..checks import check_boundary
 from ..choices import MAX_EXHAUSTIVE_BUCKET  # the largest bucket exhaustive accepts (re-exported by exact)
 from ..closure import tolerance
+from .. import trace_cache
 from ..problem import FRICTIONLESS_FINGERS, GraspProblem, problem_of
 from .result import ExhaustiveResult, result_fields, unpack_outputs
 from .search import INCUMBENT_ROWS, exhaustive_packed_program
@@ -199,8 +200,9 @@ def exhaustive(
     inc = check_incumbent(incumbent)
     t0 = time.perf_counter()
     tol = tolerance(normal_tolerance_deg, slide_tolerance_mm)  # (the GA's conversion, bit for bit)
-    packed = exhaustive_packed_program(boundary, np.float32(ms), int(tile), objective, int(top_k), robust, tol, inc,
-                                       bool(count))
+    static = dict(tile=int(tile), objective=objective, top_k=int(top_k), robust=robust, count=bool(count))
+    packed = trace_cache.call(exhaustive_packed_program, "exact.exhaustive", static, (boundary, np.float32(ms)),
+                              dict(tolerance=tol, incumbent=inc))
     out = unpack_outputs(*(np.asarray(v) for v in packed), int(top_k))
     seconds = time.perf_counter() - t0
     fields = result_fields(out, math.comb(int(boundary.count), 4), seconds, bool(count))

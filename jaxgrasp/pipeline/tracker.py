@@ -12,7 +12,6 @@ import warnings
 from typing import Iterator, Sequence
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ..boundary import BUCKET_MULTIPLE, MAX_BUCKET, Boundary, bucket_for, pad_boundaries
@@ -420,7 +419,7 @@ class ChunkTracker:
     def _proof_warmup(self, frames: Boundary):
         """A cold and a warm proof of the first recording's first frame (what compiles a
         bucket's proof programs)."""
-        twice = jax.tree_util.tree_map(lambda x: jnp.repeat(jnp.asarray(x)[:1, :1], 2, axis=1), frames)
+        twice = jax.tree_util.tree_map(lambda x: np.repeat(np.asarray(x)[:1, :1], 2, axis=1), frames)
         return lambda: track_exact(twice, self.opts.config, warm=self.opts.warm, mapping=self.tracking.mapping)
 
     @contextlib.contextmanager

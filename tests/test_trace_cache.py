@@ -1,0 +1,85 @@
+"""Traced programs kept on disk (jaxgrasp.trace_cache): kept, loaded without tracing, told
+apart by what their trace depends on, and never in the way of a plain call."""
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import count_traces  # tests/conftest.py
+
+from jaxgrasp import trace_cache
+
+
+@partial(jax.jit, static_argnames=("power",))
+def _scaled(x, key, offset=None, *, power):
+    y = x ** power + jax.random.uniform(key, x.shape)
+    return {"y": y if offset is None else y + offset, "total": y.sum()}
+
+
+@pytest.fixture
+def kept(tmp_path):
+    """Traced programs kept in tmp_path for the test, off again after it."""
+    yield trace_cache.enable(tmp_path)
+    trace_cache.enable(None)
+
+
+def _call(x, power=2, offset=None):
+    return trace_cache.call(_scaled, "test._scaled", dict(power=power), (x, jax.random.key(3)),
+                            dict(offset=offset))
+
+
+def test_a_kept_program_is_loaded_without_tracing(kept):
+    x = jnp.arange(5.0)
+    plain = _scaled(x, jax.random.key(3), power=2)
+    with count_traces("_scaled") as first:
+        got = _call(x)
+    assert len(first) == 1 and len(list(kept.iterdir())) == 1
+    trace_cache.enable(kept.parent)  # as a new process: nothing loaded yet
+    with count_traces("_scaled") as again:
+        loaded = _call(x)
+        _call(x)
+    assert again == []  # loaded from the file, not traced
+    for out in (got, loaded):
+        assert jax.tree_util.tree_all(jax.tree_util.tree_map(lambda a, b: bool((a == b).all()), out, plain))
+
+
+def test_static_arguments_shapes_and_trees_are_programs_apart(kept):
+    x = jnp.arange(5.0)
+    _call(x)
+    _call(x, power=3)
+    _call(jnp.arange(6.0))
+    _call(x.astype(jnp.int32))
+    out = _call(x, offset=jnp.float32(1.0))
+    assert len(list(kept.iterdir())) == 5
+    np.testing.assert_array_equal(out["y"], _scaled(x, jax.random.key(3), jnp.float32(1.0), power=2)["y"])
+    assert _call(x, power=3)["total"] == _scaled(x, jax.random.key(3), power=3)["total"]
+
+
+def test_an_unreadable_file_is_traced_again(kept):
+    x = jnp.arange(4.0)
+    _call(x)
+    (path,) = kept.iterdir()
+    path.write_bytes(b"not a program")
+    trace_cache.enable(kept.parent)
+    out = _call(x)
+    assert path.read_bytes() != b"not a program"  # exported and kept again
+    np.testing.assert_array_equal(out["y"], _scaled(x, jax.random.key(3), power=2)["y"])
+
+
+def test_off_by_default_and_after_enable_none(tmp_path):
+    assert trace_cache.enabled_folder() is None  # the library keeps no file unless asked
+    trace_cache.enable(tmp_path)
+    trace_cache.enable(None)
+    assert trace_cache.enabled_folder() is None
+    with count_traces("_scaled") as seen:
+        _call(jnp.arange(7.0))
+    assert len(seen) == 1 and list((tmp_path / "traces").iterdir()) == []
+
+
+def test_a_folder_that_cannot_be_made_leaves_it_off(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert trace_cache.enable(blocker) is None and trace_cache.enabled_folder() is None
