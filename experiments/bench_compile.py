@@ -1,7 +1,8 @@
 """Where compile time goes: per program, the seconds of tracing, lowering and XLA compile of
 a fresh process, for ``jaxgrasp track`` (default, realtime, paper, ``--solver exact`` and
-``auto``) and the library calls (``solve``, ``solve_batch``, ``track``, ``exhaustive``, a
-sweep), each without the persistent cache and then with a cache the first run filled.
+``auto``, two fingers with friction) and the library calls (``solve``, ``solve_batch``,
+``track``, ``exhaustive``, a sweep), each without the persistent cache and then with a
+cache the first run filled.
 
 Every scenario runs in a new interpreter (``python bench_compile.py --child NAME``) that
 records JAX's public monitoring events by program (``fun_name``): trace, lower, backend
@@ -36,6 +37,7 @@ TRACK = {  # the command line after `jaxgrasp track VIDEO --out DIR`
     "track-paper": ["--config", "paper"],
     "track-exact": ["--solver", "exact"],
     "track-auto": ["--solver", "auto"],
+    "track-friction": ["--fingers", "2", "--friction", "0.5"],
 }
 LIBRARY = ("solve", "solve_batch", "track", "exhaustive", "sweep")
 EVENTS = {"jaxpr_trace_duration": "trace", "jaxpr_to_mlir_module_duration": "lower",

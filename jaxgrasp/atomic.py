@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import contextlib
 import os
+import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
@@ -19,23 +21,26 @@ __all__ = ["PARTIAL_SUFFIX", "atomic_open", "partial_path", "remove_partials", "
 PARTIAL_SUFFIX = ".part"
 
 
-def partial_path(path) -> Path:
-    """The temporary name of ``path`` while it is written: ``.NAME.part`` beside it.
+def partial_path(path, unique: bool = False) -> Path:
+    """The temporary name of ``path`` while it is written: ``.NAME.part`` beside it, or
+    ``.NAME.PID-THREAD.part`` when ``unique`` (several writers of the same file at once).
 
     >>> partial_path("out/summary.json").name
     '.summary.json.part'
     """
     p = Path(path)
-    return p.with_name(f".{p.name}{PARTIAL_SUFFIX}")
+    writer = f".{os.getpid()}-{threading.get_ident()}" if unique else ""
+    return p.with_name(f".{p.name}{writer}{PARTIAL_SUFFIX}")
 
 
 @contextlib.contextmanager
-def atomic_open(path, mode: str = "w", *, fsync: bool = False, **kwargs) -> Iterator[IO]:
+def atomic_open(path, mode: str = "w", *, fsync: bool = False, unique: bool = False, **kwargs) -> Iterator[IO]:
     """Open a temporary file beside ``path``; on a clean exit, flush it and rename it to
     ``path``; on an exception, remove it (``path`` keeps its old content).
 
     The rename makes the write whole under a killed process; ``fsync`` also makes it
-    durable under a power cut (slower: off by default).
+    durable under a power cut (slower: off by default); ``unique`` gives each writer its
+    own temporary file, for a file that several processes or threads may write at once.
 
     >>> import tempfile; d = Path(tempfile.mkdtemp())
     >>> with atomic_open(d / "a.txt") as fh:
@@ -44,7 +49,7 @@ def atomic_open(path, mode: str = "w", *, fsync: bool = False, **kwargs) -> Iter
     ('new', ['a.txt'])
     """
     path = Path(path)
-    tmp = partial_path(path)
+    tmp = partial_path(path, unique)
     fh = open(tmp, mode, **kwargs)
     try:
         yield fh
@@ -61,9 +66,9 @@ def atomic_open(path, mode: str = "w", *, fsync: bool = False, **kwargs) -> Iter
         raise
 
 
-def write_bytes(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically; returns ``path``."""
-    with atomic_open(path, "wb") as fh:
+def write_bytes(path, data: bytes, unique: bool = False) -> Path:
+    """Write ``data`` to ``path`` atomically (``unique``: as ``atomic_open``); returns ``path``."""
+    with atomic_open(path, "wb", unique=unique) as fh:
         fh.write(data)
     return Path(path)
 
@@ -75,8 +80,9 @@ def write_text(path, text: str) -> Path:
     return Path(path)
 
 
-def remove_partials(folder) -> int:
-    """Remove the temporary files a killed run left in ``folder`` (not recursive).
+def remove_partials(folder, older_than_s: float | None = None) -> int:
+    """Remove the temporary files a killed run left in ``folder`` (not recursive); with
+    ``older_than_s``, only those not written to for that long (another writer's are young).
 
     Returns:
       How many were removed.
@@ -85,9 +91,12 @@ def remove_partials(folder) -> int:
     folder = Path(folder)
     if not folder.is_dir():
         return 0
+    now = time.time()
     for p in folder.iterdir():
         if p.name.startswith(".") and PARTIAL_SUFFIX in p.name and p.is_file():
-            with contextlib.suppress(OSError):
+            with contextlib.suppress(OSError):  # (gone meanwhile: another writer renamed it)
+                if older_than_s is not None and now - p.stat().st_mtime < older_than_s:
+                    continue
                 p.unlink()
                 n += 1
     return n

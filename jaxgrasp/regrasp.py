@@ -347,13 +347,19 @@ def _track_jit(frames, lengths, keys, carry, numbers, cold_params, warm_params, 
     return TrackResult(res, per_finger, total, mapped, valid, carry, retried)
 
 
+def _on_host(x) -> bool:
+    if isinstance(x, jax.core.Tracer):
+        return False
+    return not isinstance(x, jax.Array) or all(d.platform == "cpu" for d in x.devices())
+
+
 def initial_carry(frames: Boundary, fingers: int = 4) -> TrackCarry:
     """The carry before any frame: no previous grasp of ``fingers`` contacts (frames has
-    leading axes (S, T)): host arrays, unless ``frames`` are traced."""
+    leading axes (S, T)): host arrays when ``frames`` are (numpy, or on the CPU), else as
+    ``frames`` (traced, or on an accelerator)."""
     n_seq = frames.points.shape[0]
-    # numpy outside a trace: eager slices of device arrays would compile a program each
-    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(frames))
-    xp = jnp if traced else np
+    # numpy on the host: eager slices of device arrays would compile a program each
+    xp = np if all(_on_host(x) for x in jax.tree_util.tree_leaves(frames)) else jnp
     b0 = jax.tree_util.tree_map(lambda x: xp.asarray(x)[:, 0], frames)
     return TrackCarry(
         b0,

@@ -1,59 +1,84 @@
 """Traced programs kept on disk beside the compiled ones: a later run skips tracing too.
 
 JAX's persistent compilation cache keeps compiled programs, but a process must still trace
-and lower a program before it can look it up: for the tracking program 1.3-2.4 s on a
-2-core CPU, the largest part of a cached run's first frame (docs/performance.md, "A cached
-run without tracing"). With a folder enabled, ``call`` keeps each program's lowered form
+and lower a program before it can look it up: for the tracking program 2-3 s on a 2-core
+CPU, the largest part of a cached run's first frame (docs/performance.md, "A cached run
+without tracing"). With a folder enabled, ``call`` keeps each program's lowered form
 (``jax.export``) there and a later process calls it without tracing it; the compiled
 program then comes from JAX's own cache as before.
 
-A program's file is named by a digest of everything its trace depends on: the function,
-its static arguments (by ``repr``), the shapes, dtypes and tree of its array arguments,
-the source of every module of this package, JAX's version and configuration and the
-backend. A changed package, JAX or setting is a new file, never a stale program. Only the
-command turns this on (``enable``, with the compile cache): a library leaves files to its
-user. Anything that fails (a program ``jax.export`` cannot take, an unreadable file) falls
-back to the plain call.
+A program's file is named by a digest of what its trace depends on: the function's name,
+its static arguments (by ``repr``), the tree, shapes, dtypes and weak types of its array
+arguments, the source of every module of this package, the versions of Python, NumPy, JAX
+and jaxlib, JAX's settings when the folder was enabled, the backend and its devices. A
+process whose package files changed after it started keeps and loads nothing (plain
+calls), and so does an install without the modules' source. The files are pickles: load
+them only from a folder only you can write (the user's cache folder).
+
+Only the command turns this on (``enable``, with its compile cache): a library leaves
+files to its user. Anything that fails (a program ``jax.export`` cannot take, an unreadable
+or unusable file) falls back to the plain call.
 """
 from __future__ import annotations
 
 import dataclasses
 import hashlib
 import pickle
+import platform
+import threading
+import time
 from pathlib import Path
 from typing import Any, Callable
 
 import jax
 import jaxlib
+import numpy as np
 from jax import export as jax_export
 
-from .atomic import write_bytes
+from .atomic import remove_partials, write_bytes
 
 __all__ = ["call", "enable", "enabled_folder"]
 
+#: Package files changed after this instant (this module's import, at the command's start)
+#: may differ from the code this process runs: nothing is kept or loaded then.
+_STARTED = time.time()
+
 _folder: Path | None = None
-_loaded: dict[str, Callable] = {}  # digest -> the jitted call of the loaded program
-_failed: set[str] = set()  # digests jax.export could not take: plain calls from then on
-_source_digest: str | None = None
+_environment: str | None = None  # the digest's part that does not depend on the call
+_loaded: dict[str, Callable] = {}  # digest -> the jitted call of the program
+_from_file: set[str] = set()  # digests loaded from a file and not yet called once
+_failed: set[str] = set()  # digests to call plainly from now on
+_lock = threading.Lock()  # (the compile-ahead thread calls too)
 
 
 def enable(folder: Path | None) -> Path | None:
     """Keep traced programs in ``folder``/traces (None: off, the default). Returns the folder
-    in use (None also when it cannot be created). The programs loaded before are let go."""
-    global _folder
-    _loaded.clear()
-    _failed.clear()
-    if folder is None:
-        _folder = None
-        return None
-    target = Path(folder) / "traces"
-    try:
-        target.mkdir(parents=True, exist_ok=True)
-    except OSError:
-        _folder = None
-        return None
-    _folder = target
-    return target
+    in use: None also when it cannot be created, or when this process cannot tell its
+    package's source (changed since it started, or not there). The programs loaded before
+    are let go."""
+    global _folder, _environment
+    with _lock:
+        _loaded.clear()
+        _from_file.clear()
+        _failed.clear()
+        _folder, _environment = None, None
+        if folder is None:
+            return None
+        target = Path(folder) / "traces"
+        try:
+            target.mkdir(parents=True, exist_ok=True)
+            remove_partials(target, older_than_s=3600)  # a killed writer's leftovers, not a live one's
+            source = _package_source()
+        except OSError:
+            return None
+        if source is None:
+            return None
+        settings = sorted((k, repr(v)) for k, v in jax.config.values.items())
+        devices = [(d.platform, d.device_kind) for d in jax.devices()]
+        _environment = repr((source, platform.python_version(), np.__version__, jax.__version__,
+                             jaxlib.__version__, jax.default_backend(), devices, settings))
+        _folder = target
+        return target
 
 
 def enabled_folder() -> Path | None:
@@ -61,17 +86,20 @@ def enabled_folder() -> Path | None:
     return _folder
 
 
-def _package_source() -> str:
-    """A digest of every module of this package (read once a process, ~100 files)."""
-    global _source_digest
-    if _source_digest is None:
-        h = hashlib.sha256()
-        root = Path(__file__).resolve().parent
-        for path in sorted(root.rglob("*.py")):
-            h.update(str(path.relative_to(root)).encode())
-            h.update(path.read_bytes())
-        _source_digest = h.hexdigest()
-    return _source_digest
+def _package_source() -> str | None:
+    """A digest of every module of this package, or None when some module is not there as
+    source or changed after this process started."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    paths = sorted(p for p in root.rglob("*.py") if not p.name.startswith(".") and p.is_file())
+    if not paths:
+        return None
+    for path in paths:
+        if path.stat().st_mtime > _STARTED:
+            return None
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
 
 
 def _keepable(leaves: list) -> bool:
@@ -82,12 +110,10 @@ def _keepable(leaves: list) -> bool:
                for x in leaves)
 
 
-def _digest(name: str, static: dict, leaves: list, tree) -> str:
+def _digest(environment: str, name: str, static: dict, leaves: list, tree) -> str:
     avals = [(tuple(a.shape), str(a.dtype), bool(getattr(a, "weak_type", False)))
              for a in map(jax.typeof, leaves)]
-    settings = sorted((k, repr(v)) for k, v in jax.config.values.items())
-    parts = (name, repr(sorted(static.items())), str(tree), repr(avals), _package_source(), jax.__version__,
-             jaxlib.__version__, jax.default_backend(), jax.device_count(), repr(settings))
+    parts = (name, repr(sorted(static.items())), str(tree), repr(avals), environment)
     return hashlib.sha256(repr(parts).encode()).hexdigest()
 
 
@@ -106,9 +132,25 @@ def _save(path: Path, exported) -> None:
     except Exception:  # a JAX whose Exported pickles otherwise: kept for this process only
         return
     try:
-        write_bytes(path, data)  # whole or not at all
+        write_bytes(path, data, unique=True)  # whole or not at all, whoever else writes it
     except OSError:  # a full disk, a folder gone: the next run traces again
         pass
+
+
+def _program(folder: Path, digest: str, fun: Callable, args: tuple, kwargs: dict, static: dict,
+             compiler_options: dict | None) -> Callable | None:
+    """The jitted call of the kept program (loaded, or exported now and kept), or None."""
+    path = folder / f"{digest}.pickle"
+    exported = _load(path)
+    if exported is not None:
+        _from_file.add(digest)
+    else:
+        try:
+            exported = jax_export.export(fun)(*args, **kwargs, **static)
+        except Exception:  # a program export cannot take: the plain call
+            return None
+        _save(path, exported)
+    return jax.jit(exported.call, compiler_options=compiler_options)
 
 
 def call(fun: Callable, name: str, static: dict[str, Any], args: tuple, kwargs: dict | None = None,
@@ -123,25 +165,30 @@ def call(fun: Callable, name: str, static: dict[str, Any], args: tuple, kwargs: 
       compiler_options: the options ``fun`` was jitted with (the loaded program gets them too).
     """
     kwargs = {} if kwargs is None else kwargs
-    if _folder is None:
+    folder, environment = _folder, _environment  # (enable may run meanwhile, from another thread)
+    if folder is None or environment is None:
         return fun(*args, **kwargs, **static)
     leaves, tree = jax.tree_util.tree_flatten((args, kwargs))
     if not _keepable(leaves):  # traced, or placed on another device: the plain call
         return fun(*args, **kwargs, **static)
-    digest = _digest(name, static, leaves, tree)
+    digest = _digest(environment, name, static, leaves, tree)
     program = _loaded.get(digest)
     if program is None:
         if digest in _failed:
             return fun(*args, **kwargs, **static)
-        path = _folder / f"{digest}.pickle"
-        exported = _load(path)
-        if exported is None:
-            try:
-                exported = jax_export.export(fun)(*args, **kwargs, **static)
-            except Exception:  # a program export cannot take: the plain call, traced each run
-                _failed.add(digest)
-                return fun(*args, **kwargs, **static)
-            _save(path, exported)
-        program = jax.jit(exported.call, compiler_options=compiler_options)
+        program = _program(folder, digest, fun, args, kwargs, static, compiler_options)
+        if program is None:
+            _failed.add(digest)
+            return fun(*args, **kwargs, **static)
         _loaded[digest] = program
-    return program(*args, **kwargs)
+    if digest not in _from_file:
+        return program(*args, **kwargs)
+    try:  # a file's program, called the first time: one that cannot run is dropped
+        out = program(*args, **kwargs)
+    except Exception:
+        _failed.add(digest)
+        _loaded.pop(digest, None)
+        (folder / f"{digest}.pickle").unlink(missing_ok=True)
+        return fun(*args, **kwargs, **static)
+    _from_file.discard(digest)
+    return out

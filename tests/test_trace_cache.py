@@ -11,6 +11,7 @@ import pytest
 from conftest import count_traces  # tests/conftest.py
 
 from jaxgrasp import trace_cache
+from jaxgrasp.atomic import partial_path, remove_partials, write_bytes
 
 
 @partial(jax.jit, static_argnames=("power",))
@@ -83,3 +84,34 @@ def test_a_folder_that_cannot_be_made_leaves_it_off(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     assert trace_cache.enable(blocker) is None and trace_cache.enabled_folder() is None
+
+
+def test_a_kept_program_that_cannot_run_is_dropped(kept):
+    _call(jnp.arange(5.0))
+    (five,) = kept.iterdir()
+    _call(jnp.arange(6.0))
+    (six,) = set(kept.iterdir()) - {five}
+    six.write_bytes(five.read_bytes())  # a program for other shapes under this call's name
+    trace_cache.enable(kept.parent)
+    out = _call(jnp.arange(6.0))  # the plain call answers, and the file is gone
+    np.testing.assert_array_equal(out["y"], _scaled(jnp.arange(6.0), jax.random.key(3), power=2)["y"])
+    assert not six.exists() and five.exists()
+
+
+def test_a_package_changed_since_the_start_keeps_nothing(tmp_path, monkeypatch):
+    monkeypatch.setattr(trace_cache, "_STARTED", 0.0)  # as if every module changed after the start
+    assert trace_cache.enable(tmp_path) is None and trace_cache.enabled_folder() is None
+    _call(jnp.arange(3.0))
+    assert list((tmp_path / "traces").iterdir()) == []
+
+
+def test_writers_of_one_file_have_their_own_partials(tmp_path):
+    target = tmp_path / "p.pickle"
+    assert partial_path(target, unique=True) != partial_path(target) and \
+        partial_path(target, unique=True).name.endswith(".part")
+    write_bytes(target, b"one", unique=True)
+    assert target.read_bytes() == b"one" and sorted(p.name for p in tmp_path.iterdir()) == ["p.pickle"]
+    young = partial_path(target, unique=True)
+    young.write_bytes(b"being written")
+    assert remove_partials(tmp_path, older_than_s=3600) == 0 and young.exists()  # another writer's
+    assert remove_partials(tmp_path) == 1 and not young.exists()

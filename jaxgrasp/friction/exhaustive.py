@@ -44,6 +44,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import trace_cache
 from ..boundary import Boundary
 from ..choices import MAX_EXHAUSTIVE_BUCKET
 from .problem import matched_cost, point_table, problem_arguments, separated, traced_tolerances
@@ -269,5 +270,6 @@ def friction_optimum(boundary: Boundary, k, mu: float | None = None,
         raise ValueError(f"friction_optimum: four fingers are proved on buckets of up to {MAX_EXHAUSTIVE_BUCKET} "
                          f"points (a box of tiles of {tile_size(4, bucket)} points would hold "
                          f"{tile_size(4, bucket) ** 4:,} quadruples), got {bucket}: plan it with friction_ga")
-    return optimum_program(boundary, np.float32(args.mu), np.float32(args.min_separation_mm), args.k,
-                           tolerances=traced_tolerances(args))
+    return trace_cache.call(optimum_program, "friction.optimum", dict(k=args.k),
+                            (boundary, np.float32(args.mu), np.float32(args.min_separation_mm)),
+                            dict(tolerances=traced_tolerances(args)))

@@ -37,6 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import trace_cache
 from ..boundary import Boundary
 from ..ga.operators import roulette, selection_weights
 from ..ga.config import GAStructure
@@ -461,9 +462,11 @@ def friction_ga(boundary: Boundary, k, mu=None, key=None, config: FrictionGAConf
                   np.zeros((k, 2), f32) if reference is None else reference.astype(f32))
     rates = ((f32(config.crossover_rate), f32(config.mutation_rate), f32(config.gain_tol)),
              (i32(config.max_generations), i32(config.stall_generations)))
-    return ga_program(boundary, key, f32(mu), f32(sep), rates, k, config.generation_size, config.islands,
-                      config.polish_starts,
-                      config.polish_window, config.polish_sweeps, config.completion_sweeps,
-                      config.completion_window, config.completion_starts, config.completion_boxes,
-                      np.asarray(warm_start if warm else np.zeros(k), np.int32), np.bool_(warm),
-                      traced_tolerances(args), travel)
+    static = dict(k=k, generation_size=config.generation_size, islands=config.islands,
+                  polish_starts=config.polish_starts, polish_window=config.polish_window,
+                  polish_sweeps=config.polish_sweeps, completion_sweeps=config.completion_sweeps,
+                  completion_window=config.completion_window, completion_starts=config.completion_starts,
+                  completion_boxes=config.completion_boxes)
+    data = dict(warm_start=np.asarray(warm_start if warm else np.zeros(k), np.int32), warm=np.bool_(warm),
+                tolerances=traced_tolerances(args), travel=travel)
+    return trace_cache.call(ga_program, "friction.ga", static, (boundary, key, f32(mu), f32(sep), rates), data)
