@@ -353,6 +353,10 @@ def _on_host(x) -> bool:
     return not isinstance(x, jax.Array) or all(d.platform == "cpu" for d in x.devices())
 
 
+#: The track program's name in the trace cache.
+TRACK_PROGRAM = "regrasp.track"
+
+
 def initial_carry(frames: Boundary, fingers: int = 4) -> TrackCarry:
     """The carry before any frame: no previous grasp of ``fingers`` contacts (frames has
     leading axes (S, T)): host arrays when ``frames`` are (numpy, or on the CPU), else as
@@ -420,6 +424,37 @@ def track(
     Returns:
       ``TrackResult`` with leading axes (S, T) (a single sequence keeps S = 1).
     """
+    return trace_cache.call(_track_jit, TRACK_PROGRAM, *_track_arguments(
+        frames, config, key, warm=warm, tracking=tracking, refine=refine, lengths=lengths, carry=carry,
+        frame_offset=frame_offset, frame_numbers=frame_numbers, streams=streams, graspable_mask=graspable_mask,
+        problem=problem), compiler_options=COMPILER_OPTIONS)
+
+
+def compile_track(*args, **kwargs) -> None:
+    """Compile the program ``track(*args, **kwargs)`` runs, without running it: a later
+    ``track`` call with arguments of the same shapes and settings starts at once (the
+    pipeline compiles a chunk's program this way, also ahead of need in the background)."""
+    trace_cache.precompile(_track_jit, TRACK_PROGRAM, *_track_arguments(*args, **kwargs),
+                           compiler_options=COMPILER_OPTIONS)
+
+
+def _track_arguments(
+    frames: Boundary,
+    config: GAConfig | None = None,
+    key=None,
+    *,
+    warm: bool = True,
+    tracking: TrackConfig | None = None,
+    refine: RefineConfig | None = None,
+    lengths=None,
+    carry: TrackCarry | None = None,
+    frame_offset: int = 0,
+    frame_numbers=None,
+    streams=None,
+    graspable_mask: bool | None = None,
+    problem: GraspProblem | None = None,
+):
+    """``track``'s checks, and the static arguments, arrays and keywords of its program."""
     check_boundary("track", frames, (3, 4), name="frames", hint="pad_boundaries(..., shape=(S, T)) builds one")
     config = GAConfig() if config is None else config
     tracking = TrackConfig() if tracking is None else tracking
@@ -469,5 +504,4 @@ def track(
                   n_mutants=n_mutants, use_travel=use_travel, refine=refine, cold_retry=tracking.cold_retry)
     args = (frames, lengths, keys, carry, numbers, config.params(), warm_config.params(),
             np.float32(tracking.mutant_radius))
-    return trace_cache.call(_track_jit, "regrasp.track", static, args, dict(streams=streams),
-                            compiler_options=COMPILER_OPTIONS)
+    return static, args, dict(streams=streams)

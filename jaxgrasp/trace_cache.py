@@ -37,7 +37,7 @@ from jax import export as jax_export
 
 from .atomic import remove_partials, write_bytes
 
-__all__ = ["call", "enable", "enabled_folder"]
+__all__ = ["call", "enable", "enabled_folder", "precompile"]
 
 #: Package files changed after this instant (this module's import, at the command's start)
 #: may differ from the code this process runs: nothing is kept or loaded then.
@@ -86,17 +86,29 @@ def enabled_folder() -> Path | None:
     return _folder
 
 
+def _package_files() -> list[Path]:
+    root = Path(__file__).resolve().parent
+    return sorted(p for p in root.rglob("*.py") if not p.name.startswith(".") and p.is_file())
+
+
+def _changed_since_start() -> bool:
+    """Whether a module of this package changed after this process started (a module
+    imported since may then differ from the source the digest read)."""
+    try:
+        return any(p.stat().st_mtime > _STARTED for p in _package_files())
+    except OSError:
+        return True
+
+
 def _package_source() -> str | None:
     """A digest of every module of this package, or None when some module is not there as
     source or changed after this process started."""
+    paths = _package_files()
+    if not paths or _changed_since_start():
+        return None
     root = Path(__file__).resolve().parent
     h = hashlib.sha256()
-    paths = sorted(p for p in root.rglob("*.py") if not p.name.startswith(".") and p.is_file())
-    if not paths:
-        return None
     for path in paths:
-        if path.stat().st_mtime > _STARTED:
-            return None
         h.update(str(path.relative_to(root)).encode())
         h.update(path.read_bytes())
     return h.hexdigest()
@@ -140,6 +152,8 @@ def _save(path: Path, exported) -> None:
 def _program(folder: Path, digest: str, fun: Callable, args: tuple, kwargs: dict, static: dict,
              compiler_options: dict | None) -> Callable | None:
     """The jitted call of the kept program (loaded, or exported now and kept), or None."""
+    if _changed_since_start():  # (checked again: modules are imported after enable)
+        return None
     path = folder / f"{digest}.pickle"
     exported = _load(path)
     if exported is not None:
@@ -151,6 +165,35 @@ def _program(folder: Path, digest: str, fun: Callable, args: tuple, kwargs: dict
             return None
         _save(path, exported)
     return jax.jit(exported.call, compiler_options=compiler_options)
+
+
+def _kept(fun: Callable, name: str, static: dict, args: tuple, kwargs: dict,
+          compiler_options: dict | None) -> tuple[str, Path, Callable] | None:
+    """(digest, folder, the kept program's jitted call) for these arguments, or None: the plain call."""
+    folder, environment = _folder, _environment  # (enable may run meanwhile, from another thread)
+    if folder is None or environment is None:
+        return None
+    leaves, tree = jax.tree_util.tree_flatten((args, kwargs))
+    if not _keepable(leaves):  # traced, or placed on another device: the plain call
+        return None
+    digest = _digest(environment, name, static, leaves, tree)
+    program = _loaded.get(digest)
+    if program is None:
+        if digest in _failed:
+            return None
+        program = _program(folder, digest, fun, args, kwargs, static, compiler_options)
+        if program is None:
+            _failed.add(digest)
+            return None
+        _loaded[digest] = program
+    return digest, folder, program
+
+
+def _drop(digest: str, folder: Path) -> None:
+    """A file's program that failed: deleted, and plain calls from now on."""
+    _failed.add(digest)
+    _loaded.pop(digest, None)
+    (folder / f"{digest}.pickle").unlink(missing_ok=True)
 
 
 def call(fun: Callable, name: str, static: dict[str, Any], args: tuple, kwargs: dict | None = None,
@@ -165,30 +208,34 @@ def call(fun: Callable, name: str, static: dict[str, Any], args: tuple, kwargs: 
       compiler_options: the options ``fun`` was jitted with (the loaded program gets them too).
     """
     kwargs = {} if kwargs is None else kwargs
-    folder, environment = _folder, _environment  # (enable may run meanwhile, from another thread)
-    if folder is None or environment is None:
+    kept = _kept(fun, name, static, args, kwargs, compiler_options)
+    if kept is None:
         return fun(*args, **kwargs, **static)
-    leaves, tree = jax.tree_util.tree_flatten((args, kwargs))
-    if not _keepable(leaves):  # traced, or placed on another device: the plain call
-        return fun(*args, **kwargs, **static)
-    digest = _digest(environment, name, static, leaves, tree)
-    program = _loaded.get(digest)
-    if program is None:
-        if digest in _failed:
-            return fun(*args, **kwargs, **static)
-        program = _program(folder, digest, fun, args, kwargs, static, compiler_options)
-        if program is None:
-            _failed.add(digest)
-            return fun(*args, **kwargs, **static)
-        _loaded[digest] = program
+    digest, folder, program = kept
     if digest not in _from_file:
         return program(*args, **kwargs)
     try:  # a file's program, called the first time: one that cannot run is dropped
         out = program(*args, **kwargs)
     except Exception:
-        _failed.add(digest)
-        _loaded.pop(digest, None)
-        (folder / f"{digest}.pickle").unlink(missing_ok=True)
+        _drop(digest, folder)
         return fun(*args, **kwargs, **static)
     _from_file.discard(digest)
     return out
+
+
+def precompile(fun: Callable, name: str, static: dict[str, Any], args: tuple, kwargs: dict | None = None,
+               compiler_options: dict | None = None) -> None:
+    """Compile what ``call`` with these arguments runs, without running it (JAX keeps the
+    executable: the call then starts at once). Arguments as ``call``'s."""
+    kwargs = {} if kwargs is None else kwargs
+    kept = _kept(fun, name, static, args, kwargs, compiler_options)
+    if kept is not None:
+        digest, folder, program = kept
+        try:
+            program.lower(*args, **kwargs).compile()
+            return
+        except Exception:
+            if digest not in _from_file:
+                raise
+            _drop(digest, folder)
+    fun.lower(*args, **kwargs, **static).compile()

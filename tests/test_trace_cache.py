@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import count_traces  # tests/conftest.py
+from conftest import count_compiles, count_traces  # tests/conftest.py
 
 from jaxgrasp import trace_cache
 from jaxgrasp.atomic import partial_path, remove_partials, write_bytes
@@ -115,3 +115,19 @@ def test_writers_of_one_file_have_their_own_partials(tmp_path):
     young.write_bytes(b"being written")
     assert remove_partials(tmp_path, older_than_s=3600) == 0 and young.exists()  # another writer's
     assert remove_partials(tmp_path) == 1 and not young.exists()
+
+
+@pytest.mark.parametrize("keep", [True, False])
+def test_precompile_compiles_what_the_call_runs(tmp_path, keep):
+    trace_cache.enable(tmp_path if keep else None)
+    try:
+        x = jnp.arange(9.0)
+        with count_compiles() as before:
+            trace_cache.precompile(_scaled, "test._scaled", dict(power=5), (x, jax.random.key(3)), dict(offset=None))
+        with count_compiles() as during:
+            out = trace_cache.call(_scaled, "test._scaled", dict(power=5), (x, jax.random.key(3)), dict(offset=None))
+        assert len(before) >= 1 and during == []  # compiled once, ahead of the call
+        assert len(list((tmp_path / "traces").glob("*.pickle"))) == (1 if keep else 0)
+        np.testing.assert_array_equal(out["y"], _scaled(x, jax.random.key(3), power=5)["y"])
+    finally:
+        trace_cache.enable(None)

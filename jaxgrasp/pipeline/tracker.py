@@ -19,7 +19,7 @@ from ..certified import Certificate, ProofTooLarge, check_provable, solver_for, 
 from ..choices import MAX_EXHAUSTIVE_BUCKET
 from ..friction.track import FrictionGrasp, frame_step, grasp_stack, hold_or_move, mapped_grasp, plan_frame, \
     travel_between
-from ..regrasp import TrackCarry, TrackConfig, TrackResult, initial_carry, track
+from ..regrasp import TrackCarry, TrackConfig, TrackResult, compile_track, initial_carry, track
 from ..vision import SegmentParams
 from .options import PipelineWarning, TrackOptions
 from .ahead import AheadCompiler, growth_horizon, growth_rate, nears, next_bucket, padded_need
@@ -383,8 +383,8 @@ class ChunkTracker:
                 self.ahead.wait_all()
 
     def _compile(self, frames: Boundary, numbers: np.ndarray, lengths: np.ndarray, carry: TrackCarry) -> None:
-        """Compile a new shape on a one-generation run, so that its time is not the GA's
-        (or wait for the compile ahead of it to finish)."""
+        """Compile a new shape's program without running it, so that its time is not the
+        GA's (or wait for the compile ahead of it to finish)."""
         n_seq, n_frames, bucket = frames.points.shape[:3]
         self._compile_once(("ga", n_seq, n_frames, bucket), f"ga bucket {bucket}",
                            f"compiling the GA for chunks of {n_frames} frame{'s' * (n_frames > 1)}"
@@ -406,14 +406,11 @@ class ChunkTracker:
         self.compiled.add(key)
 
     def _ga_warmup(self, frames: Boundary, numbers: np.ndarray, lengths: np.ndarray, carry: TrackCarry):
-        """A one-generation track call of this shape (what compiles its program)."""
-        one_generation = self.tracking.replace(warm_max_generations=1, warm_stall_generations=1)
-        config = self.opts.config.replace(max_generations=1, stall_generations=1)
-
+        """The compile of the track call of this shape, without running it (``compile_track``)."""
         def run():
-            jax.block_until_ready(track(frames, config, self.key, warm=self.opts.warm, tracking=one_generation,
-                                        refine=self.opts.refine, lengths=lengths, carry=carry, frame_numbers=numbers,
-                                        streams=np.zeros(len(lengths), np.int32), graspable_mask=True))
+            compile_track(frames, self.opts.config, self.key, warm=self.opts.warm, tracking=self.tracking,
+                          refine=self.opts.refine, lengths=lengths, carry=carry, frame_numbers=numbers,
+                          streams=np.zeros(len(lengths), np.int32), graspable_mask=True)
         return run
 
     def _proof_warmup(self, frames: Boundary):
