@@ -438,23 +438,11 @@ def compile_track(*args, **kwargs) -> None:
                            compiler_options=COMPILER_OPTIONS)
 
 
-def _track_arguments(
-    frames: Boundary,
-    config: GAConfig | None = None,
-    key=None,
-    *,
-    warm: bool = True,
-    tracking: TrackConfig | None = None,
-    refine: RefineConfig | None = None,
-    lengths=None,
-    carry: TrackCarry | None = None,
-    frame_offset: int = 0,
-    frame_numbers=None,
-    streams=None,
-    graspable_mask: bool | None = None,
-    problem: GraspProblem | None = None,
-):
-    """``track``'s checks, and the static arguments, arrays and keywords of its program."""
+def _track_arguments(frames, config=None, key=None, *, warm=True, tracking=None, refine=None, lengths=None,
+                     carry=None, frame_offset=0, frame_numbers=None, streams=None, graspable_mask=None,
+                     problem=None) -> tuple[dict, tuple, dict]:
+    """``track``'s checks (its arguments, its defaults), and the static arguments, arrays
+    and keywords of its program."""
     check_boundary("track", frames, (3, 4), name="frames", hint="pad_boundaries(..., shape=(S, T)) builds one")
     config = GAConfig() if config is None else config
     tracking = TrackConfig() if tracking is None else tracking
