@@ -461,9 +461,9 @@ def _track_arguments(frames, config=None, key=None, *, warm=True, tracking=None,
     if key is None:
         raise ValueError("track needs a key: pass jax.random.key(seed)")
     keys = check_keys(key, n_seq, "track")
-    if lengths is None:
-        lengths = jnp.full((n_seq,), n_frames, jnp.int32)
-    lengths = jnp.asarray(lengths, jnp.int32)
+    if lengths is None:  # (numpy: an eager jnp call would compile a program)
+        lengths = np.full((n_seq,), n_frames, np.int32)
+    lengths = np.asarray(lengths, np.int32)
     if lengths.shape != (n_seq,):
         raise ValueError(f"lengths must have shape ({n_seq},), got {lengths.shape}")
     n_mutants = tracking.mutants(config)
@@ -478,7 +478,7 @@ def _track_arguments(frames, config=None, key=None, *, warm=True, tracking=None,
             raise ValueError(f"streams must be {n_seq} integers >= 0 (one a sequence), got {streams!r}")
         streams = jnp.asarray(streams, jnp.int32)
     if frame_numbers is None:
-        numbers = jnp.broadcast_to(jnp.int32(frame_offset) + jnp.arange(n_frames, dtype=jnp.int32), (n_seq, n_frames))
+        numbers = np.broadcast_to(np.int32(frame_offset) + np.arange(n_frames, dtype=np.int32), (n_seq, n_frames))
     else:
         numbers = np.asarray(frame_numbers)
         if numbers.shape != (n_seq, n_frames) or not np.issubdtype(numbers.dtype, np.integer) or (numbers < 0).any():
@@ -486,7 +486,7 @@ def _track_arguments(frames, config=None, key=None, *, warm=True, tracking=None,
                              f"got shape {numbers.shape} of {numbers.dtype}")
         if frame_offset:
             raise ValueError("pass frame_numbers or frame_offset, not both")
-        numbers = jnp.asarray(numbers, jnp.int32)
+        numbers = numbers.astype(np.int32)
     static = dict(cold=config.structure()._replace(masked=masked),
                   warm=warm_config.structure()._replace(masked=masked) if warm else None, mapping=tracking.mapping,
                   n_mutants=n_mutants, use_travel=use_travel, refine=refine, cold_retry=tracking.cold_retry)

@@ -25,7 +25,6 @@ import dataclasses
 import hashlib
 import pickle
 import platform
-import threading
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -45,10 +44,10 @@ _STARTED = time.time()
 
 _folder: Path | None = None
 _environment: str | None = None  # the digest's part that does not depend on the call
+_sources: list[Path] = []  # the package's modules the digest read (their changes are checked)
 _loaded: dict[str, Callable] = {}  # digest -> the jitted call of the program
 _from_file: set[str] = set()  # digests loaded from a file and not yet called once
 _failed: set[str] = set()  # digests to call plainly from now on
-_lock = threading.Lock()  # (the compile-ahead thread calls too)
 
 
 def enable(folder: Path | None) -> Path | None:
@@ -56,29 +55,30 @@ def enable(folder: Path | None) -> Path | None:
     in use: None also when it cannot be created, or when this process cannot tell its
     package's source (changed since it started, or not there). The programs loaded before
     are let go."""
-    global _folder, _environment
-    with _lock:
-        _loaded.clear()
-        _from_file.clear()
-        _failed.clear()
-        _folder, _environment = None, None
-        if folder is None:
-            return None
-        target = Path(folder) / "traces"
-        try:
-            target.mkdir(parents=True, exist_ok=True)
-            remove_partials(target, older_than_s=3600)  # a killed writer's leftovers, not a live one's
-            source = _package_source()
-        except OSError:
-            return None
-        if source is None:
-            return None
-        settings = sorted((k, repr(v)) for k, v in jax.config.values.items())
-        devices = [(d.platform, d.device_kind) for d in jax.devices()]
-        _environment = repr((source, platform.python_version(), np.__version__, jax.__version__,
-                             jaxlib.__version__, jax.default_backend(), devices, settings))
-        _folder = target
-        return target
+    global _folder, _environment, _sources
+    _loaded.clear()
+    _from_file.clear()
+    _failed.clear()
+    _folder, _environment = None, None  # (a call meanwhile, from another thread, is a plain one)
+    if folder is None:
+        return None
+    target = Path(folder) / "traces"
+    root = Path(__file__).resolve().parent
+    paths = sorted(p for p in root.rglob("*.py") if not p.name.startswith(".") and p.is_file())
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+        remove_partials(target, older_than_s=3600)  # a killed writer's leftovers, not a live one's
+        source = _package_source(paths)
+    except OSError:
+        return None
+    if source is None:
+        return None
+    settings = sorted((k, repr(v)) for k, v in jax.config.values.items())
+    devices = [(d.platform, d.device_kind) for d in jax.devices()]
+    _environment = repr((source, platform.python_version(), np.__version__, jax.__version__,
+                         jaxlib.__version__, jax.default_backend(), devices, settings))
+    _sources, _folder = paths, target
+    return target
 
 
 def enabled_folder() -> Path | None:
@@ -86,25 +86,19 @@ def enabled_folder() -> Path | None:
     return _folder
 
 
-def _package_files() -> list[Path]:
-    root = Path(__file__).resolve().parent
-    return sorted(p for p in root.rglob("*.py") if not p.name.startswith(".") and p.is_file())
-
-
-def _changed_since_start() -> bool:
-    """Whether a module of this package changed after this process started (a module
-    imported since may then differ from the source the digest read)."""
+def _changed_since_start(paths: list[Path]) -> bool:
+    """Whether one of the package's modules ``paths`` changed after this process started (a
+    module imported since may then differ from the source the digest read)."""
     try:
-        return any(p.stat().st_mtime > _STARTED for p in _package_files())
+        return any(p.stat().st_mtime > _STARTED for p in paths)
     except OSError:
         return True
 
 
-def _package_source() -> str | None:
-    """A digest of every module of this package, or None when some module is not there as
-    source or changed after this process started."""
-    paths = _package_files()
-    if not paths or _changed_since_start():
+def _package_source(paths: list[Path]) -> str | None:
+    """A digest of the package's modules ``paths``, or None when there are none (no source
+    installed) or one changed after this process started."""
+    if not paths or _changed_since_start(paths):
         return None
     root = Path(__file__).resolve().parent
     h = hashlib.sha256()
@@ -152,7 +146,7 @@ def _save(path: Path, exported) -> None:
 def _program(folder: Path, digest: str, fun: Callable, args: tuple, kwargs: dict, static: dict,
              compiler_options: dict | None) -> Callable | None:
     """The jitted call of the kept program (loaded, or exported now and kept), or None."""
-    if _changed_since_start():  # (checked again: modules are imported after enable)
+    if _changed_since_start(_sources):  # (checked again: modules are imported after enable)
         return None
     path = folder / f"{digest}.pickle"
     exported = _load(path)
