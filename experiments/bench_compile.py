@@ -22,6 +22,7 @@ import argparse
 import collections
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -93,7 +94,7 @@ def _library(name: str) -> None:
     elif name == "sweep":
         from jaxgrasp.cli import main
 
-        out = Path(tempfile.mkdtemp(prefix="bench_compile_sweep_"))
+        out = Path(tempfile.mkdtemp(prefix="bench_compile_sweep_", dir=os.environ.get("BENCH_COMPILE_WORK")))
         if main(["sweep", "quick", "--out", str(out / "s"), "-q"]) not in (0, 3):
             raise SystemExit("the quick sweep failed")
 
@@ -111,7 +112,7 @@ def child(name: str, video: str | None, chunk: int, out_json: str) -> None:
     if name in TRACK:
         from jaxgrasp.cli import main
 
-        out = Path(tempfile.mkdtemp(prefix="bench_compile_"))
+        out = Path(tempfile.mkdtemp(prefix="track_", dir=os.environ.get("BENCH_COMPILE_WORK")))
         _first_record_watch(out / Path(video).stem / "grasps.jsonl", found)
         status = main(["track", video, "--out", str(out), "-q", "--no-annotated", "--chunk", str(chunk)]
                       + TRACK[name])
@@ -127,10 +128,11 @@ def child(name: str, video: str | None, chunk: int, out_json: str) -> None:
     Path(out_json).write_text(json.dumps({"programs": {k: dict(v) for k, v in table.items()}, **found}))
 
 
-def run_child(name: str, video: Path, chunk: int, cache: str) -> dict:
-    """Run one scenario in a fresh interpreter with the compile cache ``cache`` (or "off")."""
-    out = Path(tempfile.mkstemp(suffix=".json")[1])
-    env = dict(os.environ, JAXGRASP_COMPILE_CACHE=cache)
+def run_child(name: str, video: Path, chunk: int, cache: str, work: Path) -> dict:
+    """Run one scenario in a fresh interpreter with the compile cache ``cache`` (or "off"),
+    its outputs under ``work``."""
+    out = Path(tempfile.mkstemp(suffix=".json", dir=work)[1])
+    env = dict(os.environ, JAXGRASP_COMPILE_CACHE=cache, BENCH_COMPILE_WORK=str(work))
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
     subprocess.run([sys.executable, __file__, "--child", name, "--video", str(video), "--chunk", str(chunk),
                     "--child-out", str(out)], check=True, env=env)
@@ -150,17 +152,30 @@ def main() -> None:
     args = ap.parse_args()
     if args.child:
         return child(args.child, args.video, args.chunk, args.child_out)
-    from _common import machine, print_table, write_json
+    from _common import machine, write_json
+
+    work = Path(tempfile.mkdtemp(prefix="bench_compile_"))
+    try:
+        rows, raw = _scenarios(args, work)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)  # the video, the caches and every run's outputs
+    path = write_json(args.out, {"machine": machine(), "checkout": os.environ.get("JAXGRASP_CHECKOUT"),
+                                 "frames": args.frames, "chunk": args.chunk, "rows": rows, "raw": raw})
+    print(f"wrote {path}")
+
+
+def _scenarios(args, work: Path) -> tuple[list, dict]:
+    """Each scenario fresh, then cached, in ``work``: (the table's rows, the raw results)."""
+    from _common import print_table
     from jaxgrasp.annotate import write_video
     from jaxgrasp.render import render_demo_frames
 
-    work = Path(tempfile.mkdtemp(prefix="bench_compile_"))
     video = write_video(work / "demo.mp4", render_demo_frames(args.frames), fps=30.0)
     results, rows = {}, []
     for name in args.only or list(TRACK) + list(LIBRARY):
         cache = work / f"cache_{name}"
-        fresh = run_child(name, video, args.chunk, str(cache))
-        cached = run_child(name, video, args.chunk, str(cache))
+        fresh = run_child(name, video, args.chunk, str(cache), work)
+        cached = run_child(name, video, args.chunk, str(cache), work)
         results[name] = {"fresh": fresh, "cached": cached}
         for when, res in (("fresh", fresh), ("cached", cached)):
             progs = {k: v for k, v in res["programs"].items() if k != "(persistent cache)"}
@@ -179,9 +194,7 @@ def main() -> None:
                       "lower_s": v.get("lower", 0), "compile_s": v.get("compile", 0)} for k, v in top[:args.top]])
     print()
     print_table(rows)
-    path = write_json(args.out, {"machine": machine(), "checkout": os.environ.get("JAXGRASP_CHECKOUT"),
-                                 "frames": args.frames, "chunk": args.chunk, "rows": rows, "raw": results})
-    print(f"wrote {path}")
+    return rows, results
 
 
 if __name__ == "__main__":

@@ -193,7 +193,8 @@ class Harness:
         Returns:
           {"rc", "where": "run" (the run's handler got it), "main" (before or after the
           run's handlers, inside main), "after" (main had returned), "none" (not sent),
-          "seconds", "err", "escaped" (a KeyboardInterrupt that left main)}.
+          "seconds", "err", "escaped" (a KeyboardInterrupt that left main), "dropped" (the
+          objects in whose finalizer a KeyboardInterrupt was raised and dropped by CPython)}.
         """
         self.requests.clear()
         self.outside.clear()
@@ -203,6 +204,16 @@ class Harness:
         t0 = time.perf_counter()
         escaped = False
         self.in_main = True
+        dropped: list[str] = []
+        hook = sys.unraisablehook
+
+        def note_dropped(unraisable):  # a KeyboardInterrupt raised inside a finalizer: CPython drops it
+            if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+                dropped.append(repr(unraisable.object))  # (told by the result, not as pytest's warning)
+            else:
+                hook(unraisable)
+
+        sys.unraisablehook = note_dropped
         try:
             if timer is not None:
                 timer.start()
@@ -211,6 +222,7 @@ class Harness:
             rc, escaped = 130, True
         finally:
             self.in_main = False
+            sys.unraisablehook = hook
         seconds = time.perf_counter() - t0
         if timer is not None:
             timer.cancel()
@@ -222,7 +234,7 @@ class Harness:
             where = "main"
         else:
             where = "none" if sig is None and not self.outside else "after"
-        return dict(rc=rc, where=where, seconds=seconds, err=err, escaped=escaped)
+        return dict(rc=rc, where=where, seconds=seconds, err=err, escaped=escaped, dropped=dropped)
 
 
 @pytest.fixture(scope="module")
@@ -292,7 +304,8 @@ def _check_interrupted(result: dict, sig: int, out: Path) -> tuple[bool, str]:
     Where the run's handler got the signal: exit 128+sig after a finish step that wrote
     agreeing outputs and a summary that says so; or, when the signal came after the last
     safe point, a complete run (exit 0/3). Before the run's handlers (inside main):
-    SIGINT is Python's KeyboardInterrupt, which main turns into 130; SIGTERM is only
+    SIGINT is Python's KeyboardInterrupt, which main turns into 130 (unless it was raised
+    inside a finalizer, where CPython drops it: then a complete run); SIGTERM is only
     noted (see :class:`Harness`). After main: a complete run.
     """
     rc, where, err = result["rc"], result["where"], result["err"]
@@ -309,6 +322,13 @@ def _check_interrupted(result: dict, sig: int, out: Path) -> tuple[bool, str]:
         assert rc in (cli.EXIT_OK, cli.EXIT_FAILED), f"{name} in the run: exit {rc}\n{err}"
         check_outputs(out, N_FRAMES)  # it got past its last safe point: complete
         return False, "after the last safe point: complete"
+    if where == "main" and sig == signal.SIGINT and result["dropped"] and rc in (cli.EXIT_OK, cli.EXIT_FAILED):
+        # Python's default SIGINT outside the run's handlers raised KeyboardInterrupt inside a
+        # finalizer (a __del__ or weakref callback that the garbage collector ran), where
+        # CPython ignores it: the run went on, as it would in any Python program. (The
+        # command's own process has its exit guard's handler there, not Python's default.)
+        check_outputs(out, N_FRAMES)
+        return False, f"missed: the KeyboardInterrupt was raised in a finalizer of {result['dropped'][0]}"
     if where == "main" and sig == signal.SIGINT:
         assert rc == 130, f"SIGINT before the run's handlers: exit {rc}\n{err}"
         assert f"stopped by {name}" in err or result["escaped"], err
@@ -365,6 +385,40 @@ def _interrupt_and_resume(harness, sig: int, reference: dict, inputs, tmp_path):
     # most must land (a run trial tries up to three instants, each sooner; the others came
     # after the run finished or before its handlers: noted in the log)
     assert landed > TRIALS // 2, f"only {landed} of {TRIALS} {name}s interrupted a run:\n" + "\n".join(log)
+
+
+class _SignalsWhenCollected:
+    """An object whose finalizer sends this process SIGINT: Python's handler then raises
+    KeyboardInterrupt inside the finalizer, where CPython drops it."""
+
+    def __del__(self):
+        os.kill(os.getpid(), signal.SIGINT)
+        sum(range(1000))  # bytecodes inside the finalizer, where the handler runs
+
+
+@pytest.mark.slow  # (alone it compiles the tiny GA's track program, ~5 s; beside the tests it serves, none)
+def test_a_sigint_that_python_drops_in_a_finalizer_is_told_apart(harness, inputs, tmp_path, monkeypatch):
+    """The random-instant tests accept a complete run after a SIGINT outside the run's
+    handlers only when the harness saw CPython drop the KeyboardInterrupt in a finalizer:
+    here one is made to happen before the run's handlers are installed."""
+    video, _, cfg = inputs
+    real = _run_module.prepare_run
+
+    def prepare_and_collect(*args, **kwargs):
+        _SignalsWhenCollected()  # (collected at once: its finalizer runs here)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(_run_module, "prepare_run", prepare_and_collect)
+    out = tmp_path / "dropped"
+    result = harness.main(track_argv(video, cfg, out, "-q"))
+    assert result["where"] == "main" and result["rc"] in (cli.EXIT_OK, cli.EXIT_FAILED), result
+    assert result["dropped"] and "_SignalsWhenCollected" in result["dropped"][0]
+    hit, note = _check_interrupted(result, signal.SIGINT, out)
+    assert not hit and note.startswith("missed: the KeyboardInterrupt was raised in a finalizer"), note
+    monkeypatch.setattr(_run_module, "prepare_run", real)
+    result = harness.main(track_argv(video, cfg, tmp_path / "again", "-q"), signal.SIGINT, 0.0)
+    assert not result["dropped"]  # a SIGINT outside any finalizer: KeyboardInterrupt, 130
+    assert _check_interrupted(result, signal.SIGINT, tmp_path / "again")[0], result
 
 
 @pytest.mark.slow

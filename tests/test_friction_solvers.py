@@ -178,17 +178,23 @@ def test_completion_is_the_best_with_one_finger_in_the_window():
 
 
 # ---------------------------------------------------------------- the GA
+#: The bucket of the ten shapes of test_ga_reaches_the_proof_on_shapes (172-285 points).
+SHAPES_BUCKET = 320
+
+
 @pytest.mark.slow
 def test_ga_reaches_the_proof_on_shapes():
     """On ten synthetic shapes, both k at mu = 0.5: the GA is never above the proof (the
     proof bounds every feasible grasp) and is at it on at least 9 of 10 each (its measured
-    rate on the 200 shapes is 99-100%: docs/performance.md, "The frictional GA at the proof")."""
+    rate on the 200 shapes is 99-100%: docs/performance.md, "The frictional GA at the proof").
+    Every shape padded to the largest one's bucket (320): one program a solver and k instead
+    of three (the answers are those of each shape's own bucket, measured)."""
     suite = jg.synthetic_suite(0)
     shapes = [suite.shapes()[i] for i in range(3, 200, 20)]
     for k in (2, 3):
         hits = 0
         for i, pts in enumerate(shapes):
-            b = Boundary.from_points(pts)
+            b = Boundary.from_points(pts).repad(SHAPES_BUCKET)
             r = friction_optimum(b, k, 0.5)
             g = friction_ga(b, k, 0.5, jax.random.key(i))
             assert bool(g.feasible)

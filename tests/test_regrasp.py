@@ -114,8 +114,10 @@ def test_a_cold_first_frame_beside_carried_grasps_is_no_retry(frames):
     # one: its dropped warm attempt (one generation, often infeasible) is no cold retry, and
     # the others go on warm, as each does alone with its own carry
     robust = jg.GAConfig(stall_generations=60, max_generations=400, polish="none")
-    first, second = (jax.tree_util.tree_map(lambda x: x[:, s], frames) for s in (slice(0, 2), slice(2, 5)))
-    a = jg.track(first, robust, jax.random.key(7), streams=[0] * 4)
+    # the first chunk's two frames padded to the second's three (lengths 2: the carry and
+    # the grasps of tracking two, measured): one compiled program for both chunks
+    first, second = (jax.tree_util.tree_map(lambda x: x[:, s], frames) for s in ([0, 1, 1], slice(2, 5)))
+    a = jg.track(first, robust, jax.random.key(7), streams=[0] * 4, lengths=[2] * 4)
     carry = a.carry._replace(have_prev=a.carry.have_prev.at[1].set(False))
     b = jg.track(second, robust, jax.random.key(7), carry=carry, frame_offset=2, streams=[0] * 4)
     assert not np.asarray(b.retried[1, 0])
