@@ -430,6 +430,13 @@ def track(
         problem=problem), compiler_options=COMPILER_OPTIONS)
 
 
+def forget_compiled_track() -> None:
+    """Drop this process's compiled tracking programs: the next ``track`` traces and compiles
+    again, as a first run does (other programs stay compiled, unlike ``jax.clear_caches()``;
+    a persistent compilation cache, when on, still answers)."""
+    _track_jit.clear_cache()
+
+
 def compile_track(*args, **kwargs) -> None:
     """Compile the program ``track(*args, **kwargs)`` runs, without running it: a later
     ``track`` call with arguments of the same shapes and settings starts at once (the

@@ -3,12 +3,15 @@ JAX operation), so that every ``solve_batch`` of several frames runs its frames 
 two devices, the path ``use_cpu_cores`` users get; the tests that need one device say so
 (``devices=1``).
 
-The processes the tests start (commands, fresh interpreters, Ray workers) share one
-persistent compilation cache, new for each session (a clean clone compiles as CI does).
-The pytest workers themselves compile every program (no persistent cache), so that
-``compiles`` counts every compilation through JAX's public monitoring events: a test that
-a second call does not recompile asserts that the count stays at zero. ``uncached``
-keeps a block off any persistent cache (a no-op while the workers have none).
+One persistent compilation cache, new for each session (a clean clone compiles as CI
+does), serves every process of the session: the two pytest workers and the processes the
+tests start (commands, fresh interpreters, Ray workers). A program over a second that one
+of them compiled, the others load instead of compiling it again. ``compiles`` counts every
+compilation through JAX's public monitoring events, a program loaded from the cache
+included (JAX's backend-compile event wraps the cache lookup): a test that a second call
+does not recompile asserts that the count stays at zero. ``uncached`` keeps a block off
+the cache, for a test that needs a real compile (a notice that a compile is under way, a
+signal that must land in one).
 """
 import atexit
 import contextlib
@@ -36,9 +39,11 @@ if not os.environ.get(SESSION_CACHE_ENV):
     os.environ[SESSION_CACHE_ENV] = tempfile.mkdtemp(prefix="jaxgrasp-tests-jax-cache-")
     atexit.register(shutil.rmtree, os.environ[SESSION_CACHE_ENV], ignore_errors=True)
 os.environ["JAX_COMPILATION_CACHE_DIR"] = os.environ[SESSION_CACHE_ENV]
-# the workers compile for themselves: shared between them, the cache lost entries in a clean
-# clone's run (concurrent writes failed on its LRU files: FileNotFoundError) and saved little
-jax.config.update("jax_compilation_cache_dir", None)
+# the workers too (JAX read the variable at import): without a size limit, JAX keeps no LRU
+# files and takes no locks (with one, the two workers' evictions raced: FileNotFoundError);
+# an entry read while the other worker still writes it fails to decompress, and JAX then
+# warns and compiles (docs/performance.md, "The test suite's time")
+jax.config.update("jax_compilation_cache_dir", os.environ[SESSION_CACHE_ENV])
 
 _BACKEND_COMPILE = "/jax/core/compile/backend_compile_duration"
 _TRACE = "/jax/core/compile/jaxpr_trace_duration"
@@ -171,14 +176,10 @@ def pytest_collection_modifyitems(session, config, items):
     items.sort(key=lambda item: (rank[group[path(item)]], path(item)))  # stable: a file's own order kept
 
 
-def _work_unit(item) -> str | None:
-    marker = item.get_closest_marker("xdist_group")
-    return marker.args[0] if marker else None
-
-
-#: ``JAXGRASP_TESTS_RELEASE_MB=N``: a worker whose memory passes N MB at the end of a work
-#: unit drops its compiled programs (off by default: docs/performance.md, "The test suite's memory").
+#: ``JAXGRASP_TESTS_RELEASE_MB=N``: a worker whose memory passes N MB after a test drops its
+#: compiled programs; 0 keeps them all (docs/performance.md, "The test suite's memory").
 RELEASE_ENV = "JAXGRASP_TESTS_RELEASE_MB"
+RELEASE_DEFAULT_MB = 2048
 
 
 def _resident_mb() -> float | None:
@@ -190,15 +191,14 @@ def _resident_mb() -> float | None:
 
 
 def pytest_runtest_teardown(item, nextitem):
-    """With ``JAXGRASP_TESTS_RELEASE_MB`` set, after a work unit's last test a worker past
-    it drops the programs it compiled and hands the memory back. A worker keeps every
-    program it compiles (5.6 GB by the suite's end); released, a worker stays near 2.3 GB,
-    but the units share programs: ~16-23% more compiles (measured with --suite-profile)."""
-    limit = os.environ.get(RELEASE_ENV)
-    if not limit or (nextitem is not None and _work_unit(nextitem) == _work_unit(item)):
-        return
+    """After a test, a worker past ``JAXGRASP_TESTS_RELEASE_MB`` (RELEASE_DEFAULT_MB) drops
+    the programs it compiled and hands the memory back: a worker keeps every program it
+    compiles (5-5.6 GB by the suite's end, most of it executables). The programs later tests
+    need again come back from the session's persistent compilation cache (those that took
+    over a second to compile) or compile again (the small ones)."""
+    limit = float(os.environ.get(RELEASE_ENV, RELEASE_DEFAULT_MB))
     resident = _resident_mb()
-    if resident is not None and resident > float(limit):
+    if limit > 0 and resident is not None and resident > limit:
         jax.clear_caches()
         gc.collect()
         with contextlib.suppress(OSError, AttributeError):  # glibc keeps freed memory until trimmed

@@ -22,6 +22,7 @@ from jaxgrasp import results as R
 from jaxgrasp.configs import load_config
 from jaxgrasp.render import render_demo_frames
 
+from conftest import uncached  # tests/conftest.py
 from helpers import image_folder, recording_dir, records  # tests/helpers.py
 
 SIZE = 64
@@ -423,8 +424,9 @@ def test_a_faint_16_bit_object_is_reachable_with_min_contrast(run, tmp_path):
 @pytest.mark.slow
 def test_the_first_compile_is_announced_and_the_eta_leaves_it_out(config, tmp_path, capsys):
     video = A.write_video(tmp_path / "rec.mp4", frames(8))
-    rc = cli.main(["track", str(video), "--config", config, "--out", str(tmp_path / "o"), "--chunk", "4",
-                   "--bucket", "192", "--progress"])
+    with uncached():  # (a program the other worker wrote to the session's cache loads in under a second)
+        rc = cli.main(["track", str(video), "--config", config, "--out", str(tmp_path / "o"), "--chunk", "4",
+                       "--bucket", "192", "--progress"])
     err = capsys.readouterr().err
     assert rc == 0, err
     assert "compiling the GA for chunks of 4 frames of a 192-point bucket" in err

@@ -9,7 +9,8 @@ A fresh process compiles for 10-30 s, so the 20 + 20 interrupted runs are made i
 ``cli.main`` runs in pytest's main thread (where the run installs its signal handlers) and
 a ``threading.Timer`` sends ``os.kill(os.getpid(), sig)`` at an instant drawn from a seeded
 RNG, spread over the duration of an uninterrupted reference run (a few right at the
-start; a few after ``jax.clear_caches()``, so that they land during a real compile).
+start; a few after ``regrasp.forget_compiled_track()``, so that they land during a real
+compile of the tracking program, whose other programs the worker keeps).
 Each interrupted run is followed by ``--resume`` (itself interrupted half of the time),
 then a last ``--resume`` to completion, and the outputs are checked whole.
 
@@ -43,7 +44,7 @@ from conftest import count_compiles, uncached  # tests/conftest.py
 from helpers import TINY_TOML, recording_dir, video_frames  # tests/helpers.py
 
 from jaxgrasp import annotate as A
-from jaxgrasp import atomic, cli
+from jaxgrasp import atomic, cli, regrasp
 from jaxgrasp import results as R
 from jaxgrasp.render import render_demo_frames
 
@@ -240,7 +241,7 @@ class Harness:
 @pytest.fixture(scope="module")
 def in_process():
     """In-process runs keep the command's persistent compilation cache off, and the
-    session's (tests/conftest.py): a kill after ``jax.clear_caches()`` must land in a real
+    session's (tests/conftest.py): a kill after ``regrasp.forget_compiled_track()`` must land in a real
     compile, and tests write nothing into the user's cache folder."""
     old = os.environ.get("JAXGRASP_COMPILE_CACHE")
     os.environ["JAXGRASP_COMPILE_CACHE"] = "off"
@@ -278,7 +279,7 @@ def reference(in_process, inputs, tmp_path_factory):
 
     _run_module.stop_on_signals = watched
     try:
-        jax.clear_caches()
+        regrasp.forget_compiled_track()  # (only it: the worker's other programs serve later files)
         t0 = time.perf_counter()
         with count_compiles() as compiled:
             rc = cli.main(track_argv(video, cfg, d / "compiled", "-q"))
@@ -291,7 +292,7 @@ def reference(in_process, inputs, tmp_path_factory):
         _run_module.stop_on_signals = real
     # the GA's compile takes seconds; small helper programs milliseconds
     assert compiled and max(compiled) > 1.0, \
-        f"no compile of the GA after jax.clear_caches() ({compiled}): is a persistent compilation cache on?"
+        f"no compile of the GA after forget_compiled_track() ({compiled}): is a persistent compilation cache on?"
     assert rc == rc_warm and rc in (cli.EXIT_OK, cli.EXIT_FAILED)
     summary = check_outputs(d / "warm", N_FRAMES)
     assert rc == (cli.EXIT_FAILED if summary["failed"] else cli.EXIT_OK)
@@ -350,14 +351,14 @@ def _interrupt_and_resume(harness, sig: int, reference: dict, inputs, tmp_path):
         if kind == "start":
             delay = rng.uniform(0.0, reference["to_handler"])
         elif kind == "compile":
-            jax.clear_caches()
+            regrasp.forget_compiled_track()
             delay = rng.uniform(reference["to_handler"], reference["compiling"])
         else:
             delay = rng.uniform(0.0, reference["warm"])
         with count_compiles() as compiled:
             first = harness.main(track_argv(video, cfg, out), sig, delay)
         if kind == "compile":  # the kill had a real compile to land in
-            assert compiled and max(compiled) > 1.0, f"no compile of the GA after jax.clear_caches(): {compiled}"
+            assert compiled and max(compiled) > 1.0, f"no compile of the GA after forget_compiled_track(): {compiled}"
         hit, note = _check_interrupted(first, sig, out)
         steps = [f"{kind} {delay:.3f}s -> {first['rc']} ({first['where']}: {note})"]
         for retry in range(2 if kind == "run" else 0):  # a run faster than the reference's: sooner, in a new folder

@@ -1,0 +1,65 @@
+"""The suite's compile accounting (tests/conftest.py): ``count_compiles`` sees a program the
+session's persistent compilation cache supplies as a compilation too, so that the tests
+that count compilations assert the same whichever worker compiled a program first; and
+``uncached`` gives a real compile."""
+from __future__ import annotations
+
+import contextlib
+
+import jax
+import jax.numpy as jnp
+from conftest import count_compiles, uncached  # tests/conftest.py
+
+
+@contextlib.contextmanager
+def cache_hits():
+    """A list that grows by one for every persistent-cache hit inside the block."""
+    hits = []
+
+    def listener(name, **kwargs):
+        if name == "/jax/compilation_cache/cache_hits":
+            hits.append(name)
+
+    jax.monitoring.register_event_listener(listener)
+    try:
+        yield hits
+    finally:
+        jax.monitoring.unregister_event_listener(listener)
+
+
+@contextlib.contextmanager
+def cache_everything():
+    """Programs however fast to compile are written to the persistent cache in the block."""
+    old = jax.config.jax_persistent_cache_min_compile_time_secs
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    try:
+        yield
+    finally:
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", old)
+
+
+def test_a_program_from_the_persistent_cache_counts_as_a_compile():
+    x = jnp.arange(7.0)
+    # two function objects with one body: separate in-memory caches, one program
+    first = jax.jit(lambda v: jnp.cumsum(v * 3.0 + 0.8125))
+    second = jax.jit(lambda v: jnp.cumsum(v * 3.0 + 0.8125))
+    with cache_everything():
+        with count_compiles() as compiled, cache_hits() as hits:
+            a = first(x)
+        assert len(compiled) == 1 and not hits
+        with count_compiles() as again, cache_hits() as hits:
+            b = second(x)
+    assert len(again) == 1 and len(hits) == 1, (again, hits)  # loaded from the cache, and counted
+    assert jnp.array_equal(a, b)
+
+
+def test_uncached_compiles_for_real():
+    x = jnp.arange(5.0)
+    with cache_everything():
+        jax.jit(lambda v: jnp.cumprod(v + 0.40625))(x)  # now in the cache
+        with uncached(), count_compiles() as compiled, cache_hits() as hits:
+            jax.jit(lambda v: jnp.cumprod(v + 0.40625))(x)
+        assert len(compiled) == 1 and not hits
+        with count_compiles() as compiled, cache_hits() as hits:  # and on again after the block
+            jax.jit(lambda v: jnp.cumprod(v + 0.40625))(x)
+        assert len(compiled) == 1 and len(hits) == 1
