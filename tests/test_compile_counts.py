@@ -8,23 +8,13 @@ import contextlib
 
 import jax
 import jax.numpy as jnp
-from conftest import count_compiles, uncached  # tests/conftest.py
+from conftest import count_compiles, count_events, uncached  # tests/conftest.py
 
 
-@contextlib.contextmanager
 def cache_hits():
-    """A list that grows by one for every persistent-cache hit inside the block."""
-    hits = []
-
-    def listener(name, **kwargs):
-        if name == "/jax/compilation_cache/cache_hits":
-            hits.append(name)
-
-    jax.monitoring.register_event_listener(listener)
-    try:
-        yield hits
-    finally:
-        jax.monitoring.unregister_event_listener(listener)
+    """A list that grows by one for every persistent-cache hit inside the block (JAX times
+    each hit's retrieval)."""
+    return count_events("/jax/compilation_cache/cache_retrieval_time_sec")
 
 
 @contextlib.contextmanager
