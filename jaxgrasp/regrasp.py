@@ -433,7 +433,8 @@ def track(
 def forget_compiled_track() -> None:
     """Drop this process's compiled tracking programs: the next ``track`` traces and compiles
     again, as a first run does (other programs stay compiled, unlike ``jax.clear_caches()``;
-    a persistent compilation cache, when on, still answers)."""
+    a persistent compilation cache, when on, still answers, and so do the programs
+    ``trace_cache`` loaded, when it is enabled: the command's, not the library's default)."""
     _track_jit.clear_cache()
 
 

@@ -82,12 +82,13 @@ def count_events(event: str, fun_name: str | None = None):
 def uncached():
     """Inside the block this process neither reads nor writes the persistent compilation
     cache: after ``jax.clear_caches()`` a program is compiled for real."""
+    was = jax.config.jax_enable_compilation_cache  # (a block inside another stays uncached)
     jax.config.update("jax_enable_compilation_cache", False)
     _jax_cache.reset_cache()
     try:
         yield
     finally:
-        jax.config.update("jax_enable_compilation_cache", True)
+        jax.config.update("jax_enable_compilation_cache", was)
         _jax_cache.reset_cache()  # the next compile opens the session's cache again
 
 
@@ -146,6 +147,7 @@ def pytest_addoption(parser):
 
 def pytest_configure(config):
     suite_profile.configure(config)
+    _release["limit_mb"] = _release_limit(os.environ.get(RELEASE_ENV, ""))
     # xdist hands out whole files (--dist loadfile) in collection order: keep ours (below),
     # not xdist's default of the files with the most tests first
     if hasattr(config.option, "loadscopereorder"):
@@ -177,9 +179,26 @@ def pytest_collection_modifyitems(session, config, items):
 
 
 #: ``JAXGRASP_TESTS_RELEASE_MB=N``: a worker whose memory passes N MB after a test drops its
-#: compiled programs; 0 keeps them all (docs/performance.md, "The test suite's memory").
+#: compiled programs; 0 keeps them all (docs/performance.md, "The suite at stop 39").
 RELEASE_ENV = "JAXGRASP_TESTS_RELEASE_MB"
 RELEASE_DEFAULT_MB = 2048
+#: After a release, the next one waits until the worker holds this much more than it kept
+#: (fixtures, the heap glibc cannot trim): no release after every test of a worker that stays high.
+RELEASE_MARGIN_MB = 512
+_release = {"limit_mb": float(RELEASE_DEFAULT_MB), "kept_mb": 0.0}
+
+
+def _release_limit(text: str) -> float:
+    """The limit ``JAXGRASP_TESTS_RELEASE_MB`` sets (empty: RELEASE_DEFAULT_MB)."""
+    if not text.strip():
+        return float(RELEASE_DEFAULT_MB)
+    try:
+        limit = float(text)
+    except ValueError:
+        limit = -1.0
+    if not limit >= 0:
+        raise pytest.UsageError(f"{RELEASE_ENV} must be a number of MB >= 0 (0: keep every program), got {text!r}")
+    return limit
 
 
 def _resident_mb() -> float | None:
@@ -190,16 +209,18 @@ def _resident_mb() -> float | None:
         return None  # (not Linux: nothing is released)
 
 
+@pytest.hookimpl(trylast=True)  # after pytest's own teardown: the test's fixtures are gone
 def pytest_runtest_teardown(item, nextitem):
     """After a test, a worker past ``JAXGRASP_TESTS_RELEASE_MB`` (RELEASE_DEFAULT_MB) drops
     the programs it compiled and hands the memory back: a worker keeps every program it
     compiles (5-5.6 GB by the suite's end, most of it executables). The programs later tests
     need again come back from the session's persistent compilation cache (those that took
     over a second to compile) or compile again (the small ones)."""
-    limit = float(os.environ.get(RELEASE_ENV, RELEASE_DEFAULT_MB))
-    resident = _resident_mb()
-    if limit > 0 and resident is not None and resident > limit:
-        jax.clear_caches()
-        gc.collect()
-        with contextlib.suppress(OSError, AttributeError):  # glibc keeps freed memory until trimmed
-            ctypes.CDLL("libc.so.6").malloc_trim(0)
+    limit, resident = _release["limit_mb"], _resident_mb()
+    if limit <= 0 or resident is None or resident <= max(limit, _release["kept_mb"] + RELEASE_MARGIN_MB):
+        return
+    jax.clear_caches()
+    gc.collect()
+    with contextlib.suppress(OSError, AttributeError):  # glibc keeps freed memory until trimmed
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    _release["kept_mb"] = _resident_mb() or 0.0

@@ -5,6 +5,7 @@ that count compilations assert the same whichever worker compiled a program firs
 from __future__ import annotations
 
 import contextlib
+import uuid
 
 import jax
 import jax.numpy as jnp
@@ -28,11 +29,16 @@ def cache_everything():
         jax.config.update("jax_persistent_cache_min_compile_time_secs", old)
 
 
+#: A constant of this run in the programs below: a cache folder reused across sessions
+#: (JAXGRASP_TESTS_JAX_CACHE) cannot hold them already.
+RUN = float(uuid.uuid4().int % 4096) / 8192.0
+
+
 def test_a_program_from_the_persistent_cache_counts_as_a_compile():
     x = jnp.arange(7.0)
     # two function objects with one body: separate in-memory caches, one program
-    first = jax.jit(lambda v: jnp.cumsum(v * 3.0 + 0.8125))
-    second = jax.jit(lambda v: jnp.cumsum(v * 3.0 + 0.8125))
+    first = jax.jit(lambda v: jnp.cumsum(v * 3.0 + RUN))
+    second = jax.jit(lambda v: jnp.cumsum(v * 3.0 + RUN))
     with cache_everything():
         with count_compiles() as compiled, cache_hits() as hits:
             a = first(x)
@@ -46,10 +52,10 @@ def test_a_program_from_the_persistent_cache_counts_as_a_compile():
 def test_uncached_compiles_for_real():
     x = jnp.arange(5.0)
     with cache_everything():
-        jax.jit(lambda v: jnp.cumprod(v + 0.40625))(x)  # now in the cache
+        jax.jit(lambda v: jnp.cumprod(v + 0.40625 + RUN))(x)  # now in the cache
         with uncached(), count_compiles() as compiled, cache_hits() as hits:
-            jax.jit(lambda v: jnp.cumprod(v + 0.40625))(x)
+            jax.jit(lambda v: jnp.cumprod(v + 0.40625 + RUN))(x)
         assert len(compiled) == 1 and not hits
         with count_compiles() as compiled, cache_hits() as hits:  # and on again after the block
-            jax.jit(lambda v: jnp.cumprod(v + 0.40625))(x)
+            jax.jit(lambda v: jnp.cumprod(v + 0.40625 + RUN))(x)
         assert len(compiled) == 1 and len(hits) == 1
