@@ -131,7 +131,9 @@ def child(name: str, video: str | None, chunk: int, out_json: str) -> None:
 def run_child(name: str, video: Path, chunk: int, cache: str, work: Path) -> dict:
     """Run one scenario in a fresh interpreter with the compile cache ``cache`` (or "off"),
     its outputs under ``work``."""
-    out = Path(tempfile.mkstemp(suffix=".json", dir=work)[1])
+    fd, name = tempfile.mkstemp(suffix=".json", dir=work)
+    os.close(fd)  # (the child writes it by name)
+    out = Path(name)
     env = dict(os.environ, JAXGRASP_COMPILE_CACHE=cache, BENCH_COMPILE_WORK=str(work))
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
     subprocess.run([sys.executable, __file__, "--child", name, "--video", str(video), "--chunk", str(chunk),
