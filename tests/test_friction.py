@@ -171,6 +171,7 @@ def _frictionless_vs_today(suite, kernel):
     assert compared >= 7_500 and closed >= 200 and degenerate <= 0.01 * compared
 
 
+@pytest.mark.slow  # (its kernels compile: ~2.3 s of CPU in the dev loop)
 def test_frictionless_four_contacts_are_form_closure_and_epsilon(suite):
     """mu = 0 as a number: the frictionless variant (one wrench a contact)."""
     _frictionless_vs_today(suite, jax.jit(lambda b, q: (F.force_closure(b, q, 0.0), F.ferrari_canny_l1(b, q, 0.0))))

@@ -113,6 +113,7 @@ def test_proof_covers_k_and_mu_grid():
     assert all(c > 0 for c in counts)
 
 
+@pytest.mark.slow  # (the four-finger proof compiles: ~5 s of CPU in the dev loop)
 def test_four_finger_proof_matches_numpy_brute_force():
     """k = 4 with friction: two random boundaries (one partly graspable, one with a
     separation), low and high friction; the proof is the oracle's optimum."""

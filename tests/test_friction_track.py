@@ -29,6 +29,7 @@ def shapes(n=3):
     return [jg.Boundary.from_points(p) for p in jg.synthetic_suite(0).shapes()[:n]]
 
 
+@pytest.mark.slow  # (the frictional tracking proof compiles: ~2.8 s of CPU in the dev loop)
 def test_exact_track_is_each_frames_optimum_with_matched_travel():
     seq = shapes()
     out = track_friction(seq, TWO, jax.random.key(0), solver="exact")

@@ -61,6 +61,7 @@ def test_plot_grasp_accepts_records_points_and_none():
     assert len(ax3.collections) == 0
 
 
+@pytest.mark.slow  # a GA compiles for its fixture: ~4.7 s in the dev loop
 def test_plot_sequence_saves_png(tmp_path, solved):
     b, r = solved
     fig = plot.plot_sequence([b] * 5, [r] * 4 + [None], suptitle="test", path=tmp_path / "panel.png")

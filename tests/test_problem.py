@@ -122,6 +122,7 @@ def test_robust_proofs_take_the_problem_and_give_the_old_answer():
     _same_proofs(rectangle(), GraspProblem(min_separation_mm=6.0, slide_tolerance_mm=0.0))
 
 
+@pytest.mark.slow  # (the frictional GA and proof compile: ~2.9 s of CPU in the dev loop)
 def test_the_frictional_solvers_take_the_problem():
     b = rectangle()
     p = GraspProblem(fingers=2, friction=0.5, min_separation_mm=5.0)

@@ -47,6 +47,7 @@ def test_a_kept_program_is_loaded_without_tracing(kept):
         assert jax.tree_util.tree_all(jax.tree_util.tree_map(lambda a, b: bool((a == b).all()), out, plain))
 
 
+@pytest.mark.slow  # (nine programs compile, one a case: ~2.1 s of CPU in the dev loop)
 def test_static_arguments_shapes_and_trees_are_programs_apart(kept):
     x = jnp.arange(5.0)
     _call(x)
