@@ -12,6 +12,14 @@ order of a program's outputs.
     PYTHONPATH=<old checkout> python experiments/programs.py --dump /tmp/hlo_old
     python experiments/programs.py --compare /tmp/hlo_old /tmp/hlo_new
 
+``--proof-variants OUT.json`` hashes the proof's lowered programs (StableHLO without source
+locations, before XLA) over 43 of its static variants (bucket, objective, robust, count,
+top_k, incumbent rows, exact_only, tile): identical hashes before and after a restructuring
+of ``exact/`` mean the same programs, so the same answers to the bit.
+
+    python experiments/programs.py --proof-variants /tmp/proofs_new.json
+    python experiments/programs.py --compare-variants /tmp/proofs_old.json /tmp/proofs_new.json
+
 Only public names are used, so the script runs unchanged on older commits.
 """
 from __future__ import annotations
@@ -95,11 +103,68 @@ def compare(old: Path, new: Path) -> int:
     return 1 if bad else 0
 
 
+def proof_variants(path: Path) -> None:
+    """The hashes of the proof's lowered programs over its static variants, into ``path``."""
+    import hashlib
+    import itertools
+    import json
+
+    import numpy as np
+
+    import jaxgrasp as jg
+    from jaxgrasp.closure import tolerance
+    from jaxgrasp.exact import exhaustive_program
+    from jaxgrasp.exact.search import exhaustive_packed_program
+
+    def boundary(n, bucket):
+        t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+        return jg.Boundary.from_points(np.stack([40 * np.cos(t) * (1 + 0.3 * np.cos(3 * t)), 25 * np.sin(t)], -1),
+                                       window=1, bucket=bucket)
+
+    def digest(lowered):
+        text = re.sub(r"loc\([^)]*\)", "", lowered.as_text())
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    out = {}
+    for bucket, objective, robust, count, top_k, rows in itertools.product(
+            (64, 128), ("paper", "epsilon"), (False, True), (False, True), (1, 3), (8, 16)):
+        if bucket == 128 and (top_k == 3 or rows == 16):
+            continue
+        tol = tolerance(3.0, 0.5) if robust else tolerance(0.0, 0.0)
+        low = exhaustive_packed_program.lower(
+            boundary(50 if bucket == 64 else 100, bucket), np.float32(0.0), tile=16, objective=objective,
+            top_k=top_k, robust=robust, tolerance=tol, incumbent=np.full((rows, 4), -1, np.int32), count=count)
+        out[f"packed {bucket} {objective} robust={robust} count={count} top_k={top_k} rows={rows}"] = digest(low)
+    for robust in (False, True):
+        tol = tolerance(3.0, 0.5) if robust else tolerance(0.0, 0.0)
+        low = exhaustive_program.lower(boundary(50, 64), np.float32(0.0), tile=16, objective="paper", top_k=1,
+                                       exact_only=True, robust=robust, tolerance=tol, incumbent=None, count=True)
+        out[f"program exact_only robust={robust}"] = digest(low)
+    low = exhaustive_program.lower(boundary(50, 64), np.float32(2.0), tile=8, objective="epsilon", top_k=2)
+    out["program tile 8 epsilon top 2 no incumbent"] = digest(low)
+    path.write_text(json.dumps(out, indent=1))
+    print(f"{len(out)} programs -> {path}")
+
+
+def compare_variants(old: Path, new: Path) -> int:
+    import json
+    a, b = json.loads(old.read_text()), json.loads(new.read_text())
+    differ = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+    print(f"{len(a) - len(differ)}/{len(a)} identical" + "".join(f"\n  differs: {k}" for k in differ))
+    return 1 if differ else 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dump", type=Path, help="run the programs and dump their optimized HLO here")
     ap.add_argument("--compare", nargs=2, type=Path, metavar=("OLD", "NEW"))
+    ap.add_argument("--proof-variants", type=Path, metavar="OUT", help="hash the proof's lowered variants into OUT")
+    ap.add_argument("--compare-variants", nargs=2, type=Path, metavar=("OLD", "NEW"))
     args = ap.parse_args()
+    if args.proof_variants:
+        proof_variants(args.proof_variants)
+    if args.compare_variants:
+        return compare_variants(*args.compare_variants)
     if args.dump:
         dump(args.dump)
     if args.compare:

@@ -5,6 +5,8 @@
     boxes     one box of quadruples: counted, scanned for its best, or evaluated exactly
     robust    robust closure box by box: the face filter, and the bounds that rank a frame
               where nothing is feasible
+    box_search the traced branch and bound over one boundary's boxes (``BoxSearch``): its
+              tables and bounds, and the box visits of the three passes
     search    ``exhaustive``: the enumeration as one compiled program (``prove``), and its API
     result    ``ExhaustiveResult``, and the program's outputs packed for one host transfer
     batch     ``exhaustive_batch``: many frames in one program, over devices; ``warm_incumbents``
