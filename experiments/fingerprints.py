@@ -17,8 +17,10 @@ CPU devices (the answers must not change).
     python experiments/fingerprints.py --out results/fingerprints.json
     python experiments/fingerprints.py --compare OLD.json NEW.json
 
-Only public names are used, so the script runs unchanged on older commits
-(``PYTHONPATH=<checkout> python experiments/fingerprints.py ...``).
+Only public names are used, so the script runs unchanged on older commits:
+``JAXGRASP_CHECKOUT=<checkout> python experiments/fingerprints.py ...`` fingerprints that
+checkout's package, its CLI runs included (``PYTHONPATH`` does not: the editable install
+that ``make`` makes answers before it).
 """
 from __future__ import annotations
 
@@ -124,7 +126,8 @@ def cli_runs() -> dict:
     config, each in a subprocess: the records without their timings."""
     sections = {}
     with tempfile.TemporaryDirectory() as d:
-        cmd = [sys.executable, "-c", "import sys; from jaxgrasp.cli import main; sys.exit(main(sys.argv[1:]))"]
+        cmd = [sys.executable, "-c", f"import sys; sys.path.insert(0, {str(Path(__file__).resolve().parent)!r}); "
+               "import _common; _common.use_checkout(); from jaxgrasp.cli import main; sys.exit(main(sys.argv[1:]))"]
         runs = {"cli/demo": ["demo", "--out", f"{d}/demo"]}
         for config in ("default", "paper"):
             runs[f"cli/track-{config}"] = ["track", None, "--out", f"{d}/{config}", "--config", config, "-q"]
@@ -180,6 +183,10 @@ def main() -> int:
     ap.add_argument("--skip-friction", action="store_true", help="leave out the frictional solvers")
     ap.add_argument("--cpu-devices", type=int, default=0, help="show JAX this many CPU devices (0: its default)")
     args = ap.parse_args()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import _common
+
+    _common.use_checkout()  # JAXGRASP_CHECKOUT=DIR: that checkout's package, before the first import of it
     if args.cpu_devices:
         import jaxgrasp as jg
 

@@ -9,7 +9,7 @@ ignoring what carries no computation: source locations, the names of parameters 
 order of a program's outputs.
 
     python experiments/programs.py --dump /tmp/hlo_new
-    PYTHONPATH=<old checkout> python experiments/programs.py --dump /tmp/hlo_old
+    JAXGRASP_CHECKOUT=<old checkout> python experiments/programs.py --dump /tmp/hlo_old
     python experiments/programs.py --compare /tmp/hlo_old /tmp/hlo_new
 
 ``--proof-variants OUT.json`` hashes the proof's lowered programs (StableHLO without source
@@ -20,7 +20,9 @@ of ``exact/`` mean the same programs, so the same answers to the bit.
     python experiments/programs.py --proof-variants /tmp/proofs_new.json
     python experiments/programs.py --compare-variants /tmp/proofs_old.json /tmp/proofs_new.json
 
-Only public names are used, so the script runs unchanged on older commits.
+Only public names are used, so the script runs unchanged on older commits
+(``JAXGRASP_CHECKOUT=<checkout>``: that checkout's package; ``PYTHONPATH`` is not enough,
+the editable install that ``make`` makes answers before it).
 """
 from __future__ import annotations
 
@@ -33,6 +35,10 @@ import sys
 from pathlib import Path
 
 _CHILD = """
+import sys
+sys.path.insert(0, EXPERIMENTS)
+import _common
+_common.use_checkout()
 import jax, jax.numpy as jnp, numpy as np
 import jaxgrasp as jg
 suite = jg.synthetic_suite(0, n_sequences=4, frames=3)
@@ -53,7 +59,8 @@ RENAMED = {"jit__exhaustive_jit": "jit_exhaustive_program"}
 
 def dump(folder: Path) -> None:
     env = dict(os.environ, XLA_FLAGS=f"--xla_dump_to={folder} --xla_dump_hlo_as_text")
-    subprocess.run([sys.executable, "-c", _CHILD], check=True, env=env)
+    child = _CHILD.replace("EXPERIMENTS", repr(str(Path(__file__).resolve().parent)))
+    subprocess.run([sys.executable, "-c", child], check=True, env=env)
 
 
 def normalize(text: str) -> str:
@@ -161,6 +168,10 @@ def main() -> int:
     ap.add_argument("--proof-variants", type=Path, metavar="OUT", help="hash the proof's lowered variants into OUT")
     ap.add_argument("--compare-variants", nargs=2, type=Path, metavar=("OLD", "NEW"))
     args = ap.parse_args()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import _common
+
+    _common.use_checkout()  # JAXGRASP_CHECKOUT=DIR: that checkout's package (the proof variants)
     if args.proof_variants:
         proof_variants(args.proof_variants)
     if args.compare_variants:
