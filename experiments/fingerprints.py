@@ -158,8 +158,21 @@ def _digest(rows) -> str:
     return hashlib.sha256(json.dumps(rows, separators=(",", ":")).encode()).hexdigest()
 
 
+def _package_commit() -> dict:
+    """The package these fingerprints are of: its folder, and the commit of its checkout
+    (``+`` when its work tree differs from it)."""
+    import jaxgrasp
+
+    root = Path(jaxgrasp.__file__).resolve().parents[1]
+    git = lambda *a: subprocess.run(["git", "-C", str(root), *a], capture_output=True, text=True).stdout.strip()
+    commit = git("rev-parse", "--short", "HEAD")
+    return {"package": str(root), "commit": commit + ("+" if commit and git("status", "--porcelain", "jaxgrasp") else "")}
+
+
 def compare(old_path: str, new_path: str) -> int:
     old, new = (json.loads(Path(p).read_text()) for p in (old_path, new_path))
+    for label, fp in (("old", old), ("new", new)):  # what each file fingerprinted (older files do not say)
+        print(f"{label}: {fp.get('package', '(package not recorded)')} {fp.get('commit', '')}")
     bad = 0
     for name in sorted(set(old["sha256"]) | set(new["sha256"])):
         a, b = old["sha256"].get(name), new["sha256"].get(name)
@@ -194,6 +207,7 @@ def main() -> int:
     if args.compare:
         return compare(*args.compare)
     fp = compute(args.skip_cli, args.skip_friction)
+    fp.update(_package_commit())
     for name, digest in fp["sha256"].items():
         print(f"{name:<22} {len(fp['sections'][name]):>4} rows  {digest[:16]}")
     out = Path(args.out or Path(__file__).resolve().parents[1] / "results" / "fingerprints.json")
