@@ -97,6 +97,8 @@ def _library(name: str) -> None:
         out = Path(tempfile.mkdtemp(prefix="bench_compile_sweep_", dir=os.environ.get("BENCH_COMPILE_WORK")))
         if main(["sweep", "quick", "--out", str(out / "s"), "-q"]) not in (0, 3):
             raise SystemExit("the quick sweep failed")
+    else:  # a scenario that ran nothing would report a process's start-up as its cost
+        raise SystemExit(f"unknown scenario {name!r}")
 
 
 def child(name: str, video: str | None, chunk: int, out_json: str) -> None:
@@ -131,9 +133,9 @@ def child(name: str, video: str | None, chunk: int, out_json: str) -> None:
 def run_child(name: str, video: Path, chunk: int, cache: str, work: Path) -> dict:
     """Run one scenario in a fresh interpreter with the compile cache ``cache`` (or "off"),
     its outputs under ``work``."""
-    fd, name = tempfile.mkstemp(suffix=".json", dir=work)
+    fd, out_name = tempfile.mkstemp(suffix=".json", dir=work)
     os.close(fd)  # (the child writes it by name)
-    out = Path(name)
+    out = Path(out_name)
     env = dict(os.environ, JAXGRASP_COMPILE_CACHE=cache, BENCH_COMPILE_WORK=str(work))
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
     subprocess.run([sys.executable, __file__, "--child", name, "--video", str(video), "--chunk", str(chunk),
