@@ -15,14 +15,20 @@ process whose package files changed after it started keeps and loads nothing (pl
 calls), and so does an install without the modules' source. The files are pickles: load
 them only from a folder only you can write (the user's cache folder).
 
+Each change of the package, Python, NumPy or JAX leaves a new set of files and never reads
+the old ones again: a file not loaded or written for ``STALE_DAYS`` days is removed when a
+folder is enabled.
+
 Only the command turns this on (``enable``, with its compile cache): a library leaves
 files to its user. Anything that fails (a program ``jax.export`` cannot take, an unreadable
 or unusable file) falls back to the plain call.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
+import os
 import pickle
 import platform
 import time
@@ -36,7 +42,10 @@ from jax import export as jax_export
 
 from .atomic import remove_partials, write_bytes
 
-__all__ = ["call", "enable", "enabled_folder", "precompile"]
+__all__ = ["STALE_DAYS", "call", "enable", "enabled_folder", "precompile"]
+
+#: A kept program neither loaded nor written for this many days is removed (``enable``).
+STALE_DAYS = 30
 
 #: Package files changed after this instant (this module's import, at the command's start)
 #: may differ from the code this process runs: nothing is kept or loaded then.
@@ -68,6 +77,7 @@ def enable(folder: Path | None) -> Path | None:
     try:
         target.mkdir(parents=True, exist_ok=True)
         remove_partials(target, older_than_s=3600)  # a killed writer's leftovers, not a live one's
+        _remove_stale(target, STALE_DAYS * 86400.0)
         source = _package_source(paths)
     except OSError:
         return None
@@ -79,6 +89,18 @@ def enable(folder: Path | None) -> Path | None:
                          jaxlib.__version__, jax.default_backend(), devices, settings))
     _sources, _folder = paths, target
     return target
+
+
+def _remove_stale(folder: Path, older_than_s: float) -> int:
+    """Remove the kept programs in ``folder`` not loaded or written for ``older_than_s``
+    seconds (those of an older package or JAX, never to be read again). Returns how many."""
+    n, now = 0, time.time()
+    for path in folder.glob("*.pickle"):
+        with contextlib.suppress(OSError):  # (gone meanwhile: another process removed it)
+            if now - path.stat().st_mtime > older_than_s:
+                path.unlink()
+                n += 1
+    return n
 
 
 def enabled_folder() -> Path | None:
@@ -152,6 +174,8 @@ def _program(folder: Path, digest: str, fun: Callable, args: tuple, kwargs: dict
     exported = _load(path)
     if exported is not None:
         _from_file.add(digest)
+        with contextlib.suppress(OSError):  # used now: not stale (``_remove_stale``)
+            os.utime(path)
     else:
         try:
             exported = jax_export.export(fun)(*args, **kwargs, **static)

@@ -2,6 +2,8 @@
 apart by what their trace depends on, and never in the way of a plain call."""
 from __future__ import annotations
 
+import os
+import time
 from functools import partial
 
 import jax
@@ -132,3 +134,27 @@ def test_precompile_compiles_what_the_call_runs(tmp_path, keep):
         np.testing.assert_array_equal(out["y"], _scaled(x, jax.random.key(3), power=5)["y"])
     finally:
         trace_cache.enable(None)
+
+
+
+def test_programs_unused_for_stale_days_are_removed_when_a_folder_is_enabled(kept):
+    _call(jnp.arange(5.0))
+    (old,) = kept.glob("*.pickle")
+    _call(jnp.arange(6.0))
+    (fresh,) = set(kept.glob("*.pickle")) - {old}
+    long_ago = time.time() - (trace_cache.STALE_DAYS + 1) * 86400
+    os.utime(old, (long_ago, long_ago))
+    trace_cache.enable(kept.parent)  # (a later run's start)
+    assert not old.exists() and fresh.exists()
+
+
+def test_loading_a_program_marks_it_used(kept):
+    x = jnp.arange(5.0)
+    _call(x)
+    (path,) = kept.glob("*.pickle")
+    days_ago = time.time() - 10 * 86400
+    os.utime(path, (days_ago, days_ago))
+    trace_cache.enable(kept.parent)  # a later run: not stale yet, loaded without tracing
+    with count_traces("_scaled") as traces:
+        _call(x)
+    assert len(traces) == 0 and path.stat().st_mtime > days_ago + 9 * 86400
