@@ -19,10 +19,12 @@ def use_checkout() -> str | None:
     import sys
 
     root = os.environ.get("JAXGRASP_CHECKOUT")
-    if root and str(Path(root).resolve()) not in sys.path:
-        # an editable install's finder answers before sys.path: leave it out
+    if root:
+        # first, even when PYTHONPATH named it too: a `python -c` child run from this
+        # checkout's root has '' (this checkout) ahead of PYTHONPATH on sys.path
+        checkout = str(Path(root).resolve())
         sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in repr(f).lower()]
-        sys.path.insert(0, str(Path(root).resolve()))
+        sys.path[:] = [checkout] + [p for p in sys.path if p != checkout]
     return root
 
 

@@ -19,8 +19,9 @@ CPU devices (the answers must not change).
 
 Only public names are used, so the script runs unchanged on older commits:
 ``JAXGRASP_CHECKOUT=<checkout> python experiments/fingerprints.py ...`` fingerprints that
-checkout's package, its CLI runs included (``PYTHONPATH`` does not: the editable install
-that ``make`` makes answers before it).
+checkout's package, its CLI runs included (with ``PYTHONPATH`` alone, the CLI runs, ``python
+-c`` children started from this checkout's root, imported this checkout: their
+``sys.path`` starts with the current folder).
 """
 from __future__ import annotations
 
@@ -160,7 +161,7 @@ def _digest(rows) -> str:
 
 def _package_commit() -> dict:
     """The package these fingerprints are of: its folder, and the commit of its checkout
-    (``+`` when its work tree differs from it)."""
+    (``+`` when the checkout's ``jaxgrasp/`` differs from it, untracked files included)."""
     import jaxgrasp
 
     root = Path(jaxgrasp.__file__).resolve().parents[1]

@@ -20,9 +20,11 @@ of ``exact/`` mean the same programs, so the same answers to the bit.
     python experiments/programs.py --proof-variants /tmp/proofs_new.json
     python experiments/programs.py --compare-variants /tmp/proofs_old.json /tmp/proofs_new.json
 
-Only public names are used, so the script runs unchanged on older commits
-(``JAXGRASP_CHECKOUT=<checkout>``: that checkout's package; ``PYTHONPATH`` is not enough,
-the editable install that ``make`` makes answers before it).
+``--dump`` uses only public names, so it runs unchanged on older commits
+(``JAXGRASP_CHECKOUT=<checkout>``: that checkout's package, in the child process too; with
+``PYTHONPATH`` alone, a child started from this checkout's root imported this checkout:
+its ``sys.path`` starts with the current folder). ``--proof-variants`` needs
+``exact.search.exhaustive_packed_program`` (25245a8 on).
 """
 from __future__ import annotations
 

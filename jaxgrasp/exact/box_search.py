@@ -66,7 +66,8 @@ class BoxSearch:
     ``count``) are ``prove``'s; ``tolerance`` is the robust one (used only with
     ``robust``). Building it traces the setup: the tiles' points, the collinearity
     tolerance, each point's reach (robust), the triple cache (unless ``lazy``: without
-    counts the paper bound needs no triple) and every box's bound, best first.
+    counts the paper bound needs no triple), every box's bound and, with counts, the
+    boxes' order, best bound first.
     """
 
     def __init__(self, boundary: Boundary, min_separation_mm, tile: int, objective: str, top_k: int,
