@@ -26,8 +26,11 @@ $(VENV)/.bench: pyproject.toml $(VENV)/.test
 demo: $(VENV)/.demo
 	$(VENV)/bin/jaxgrasp demo --out demo_out
 
+# the compiled programs of the tests, kept for the next make test (empty: a fresh cache each run)
+JAXGRASP_TESTS_JAX_CACHE ?= $(CURDIR)/.cache/jax-tests
+
 test: $(VENV)/.test
-	$(PY) -m pytest
+	JAXGRASP_TESTS_JAX_CACHE="$(JAXGRASP_TESTS_JAX_CACHE)" $(PY) -m pytest
 
 bench: $(VENV)/.bench
 	$(PY) experiments/bench_kernels.py
@@ -43,4 +46,4 @@ experiments: $(VENV)/.bench
 	$(PY) experiments/table2.py
 
 clean:
-	rm -rf $(VENV) demo_out results .pytest_cache
+	rm -rf $(VENV) demo_out results .pytest_cache .cache

@@ -4,7 +4,10 @@ two devices, the path ``use_cpu_cores`` users get; the tests that need one devic
 (``devices=1``).
 
 One persistent compilation cache, new for each session (a clean clone compiles as CI
-does), serves every process of the session: the two pytest workers and the processes the
+does; ``JAXGRASP_TESTS_JAX_CACHE=DIR`` keeps it in DIR across sessions instead, as ``make
+test`` does in ``.cache/jax-tests``: the programs of an unchanged kernel load instead of
+compiling, and the session's first process removes what it holds past 30 days or 4 GB),
+serves every process of the session: the two pytest workers and the processes the
 tests start (commands, fresh interpreters, Ray workers). A program over a second that one
 of them compiled, the others load instead of compiling it again. ``compiles`` counts every
 compilation through JAX's public monitoring events, a program loaded from the cache
@@ -20,6 +23,8 @@ import gc
 import os
 import shutil
 import tempfile
+import time
+from pathlib import Path
 
 import jax
 import pytest
@@ -35,9 +40,42 @@ os.environ["JAXGRASP_COMPILE_CACHE"] = "off"
 #: The environment variable through which the session's first process (xdist's controller,
 #: or pytest itself with -n 0) hands the session's cache folder to its workers (for the processes they start).
 SESSION_CACHE_ENV = "JAXGRASP_TESTS_JAX_CACHE"
+#: A cache kept across sessions (``JAXGRASP_TESTS_JAX_CACHE``) drops entries older than this,
+#: then the oldest while it holds more than KEPT_CACHE_BYTES (each kernel change leaves
+#: programs no later session asks for).
+KEPT_CACHE_DAYS = 30
+KEPT_CACHE_BYTES = 4 * 2**30
+
+
+def prune_kept_cache(folder: Path, max_age_s: float = KEPT_CACHE_DAYS * 86400.0,
+                     max_bytes: int = KEPT_CACHE_BYTES) -> int:
+    """Remove the entries of a kept cache ``folder`` older than ``max_age_s`` (by the time
+    they were written), then the oldest until the rest holds at most ``max_bytes``. Returns
+    how many were removed."""
+    entries = []
+    for path in folder.iterdir():
+        with contextlib.suppress(OSError):  # (gone meanwhile)
+            if path.is_file():
+                st = path.stat()
+                entries.append((st.st_mtime, st.st_size, path))
+    entries.sort()
+    now, total, removed = time.time(), sum(size for _, size, _ in entries), 0
+    for mtime, size, path in entries:
+        if now - mtime <= max_age_s and total <= max_bytes:
+            break
+        with contextlib.suppress(OSError):
+            path.unlink()
+            removed += 1
+        total -= size
+    return removed
+
+
 if not os.environ.get(SESSION_CACHE_ENV):
     os.environ[SESSION_CACHE_ENV] = tempfile.mkdtemp(prefix="jaxgrasp-tests-jax-cache-")
     atexit.register(shutil.rmtree, os.environ[SESSION_CACHE_ENV], ignore_errors=True)
+elif "PYTEST_XDIST_WORKER" not in os.environ:  # a kept cache: its session's first process tidies it
+    Path(os.environ[SESSION_CACHE_ENV]).mkdir(parents=True, exist_ok=True)
+    prune_kept_cache(Path(os.environ[SESSION_CACHE_ENV]))
 os.environ["JAX_COMPILATION_CACHE_DIR"] = os.environ[SESSION_CACHE_ENV]
 # the workers too (JAX read the variable at import): without a size limit, JAX keeps no LRU
 # files and takes no locks (with one, the two workers' evictions raced: FileNotFoundError);

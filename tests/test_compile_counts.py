@@ -5,11 +5,13 @@ that count compilations assert the same whichever worker compiled a program firs
 from __future__ import annotations
 
 import contextlib
+import os
+import time
 import uuid
 
 import jax
 import jax.numpy as jnp
-from conftest import count_compiles, count_events, uncached  # tests/conftest.py
+from conftest import KEPT_CACHE_DAYS, count_compiles, count_events, prune_kept_cache, uncached  # tests/conftest.py
 
 
 def cache_hits():
@@ -59,3 +61,17 @@ def test_uncached_compiles_for_real():
         with count_compiles() as compiled, cache_hits() as hits:  # and on again after the block
             jax.jit(lambda v: jnp.cumprod(v + 0.40625 + RUN))(x)
         assert len(compiled) == 1 and len(hits) == 1
+
+
+def test_a_kept_cache_drops_old_entries_then_the_oldest_past_its_size(tmp_path):
+    now = time.time()
+    ages_days = {"ancient": KEPT_CACHE_DAYS + 5, "old": 20, "recent": 2, "new": 0}
+    for name, days in ages_days.items():
+        path = tmp_path / f"jit_{name}-cache"
+        path.write_bytes(b"x" * 1000)
+        os.utime(path, (now - days * 86400, now - days * 86400))
+    assert prune_kept_cache(tmp_path) == 1  # past the age only
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["jit_new-cache", "jit_old-cache", "jit_recent-cache"]
+    assert prune_kept_cache(tmp_path, max_bytes=2000) == 1  # then the oldest, down to the size
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["jit_new-cache", "jit_recent-cache"]
+    assert prune_kept_cache(tmp_path, max_bytes=2000) == 0
