@@ -26,11 +26,8 @@ $(VENV)/.bench: pyproject.toml $(VENV)/.test
 demo: $(VENV)/.demo
 	$(VENV)/bin/jaxgrasp demo --out demo_out
 
-# the compiled programs of the tests, kept for the next make test (empty: a fresh cache each run)
-JAXGRASP_TESTS_JAX_CACHE ?= $(CURDIR)/.cache/jax-tests
-
 test: $(VENV)/.test
-	JAXGRASP_TESTS_JAX_CACHE="$(JAXGRASP_TESTS_JAX_CACHE)" $(PY) -m pytest
+	$(PY) -m pytest
 
 bench: $(VENV)/.bench
 	$(PY) experiments/bench_kernels.py

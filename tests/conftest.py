@@ -3,13 +3,15 @@ JAX operation), so that every ``solve_batch`` of several frames runs its frames 
 two devices, the path ``use_cpu_cores`` users get; the tests that need one device say so
 (``devices=1``).
 
-One persistent compilation cache, new for each session (a clean clone compiles as CI
-does; ``JAXGRASP_TESTS_JAX_CACHE=DIR`` keeps it in DIR across sessions instead, as ``make
-test`` does in ``.cache/jax-tests``: the programs of an unchanged kernel load instead of
-compiling, and the session's first process removes what it holds past 30 days or 4 GB),
-serves every process of the session: the two pytest workers and the processes the
-tests start (commands, fresh interpreters, Ray workers). A program over a second that one
-of them compiled, the others load instead of compiling it again. ``compiles`` counts every
+One persistent compilation cache serves every process of the session: the two pytest
+workers and the processes the tests start (commands, fresh interpreters, Ray workers). A
+program one of them compiled, the others load instead of compiling it again. The cache is
+kept for the next session in the checkout's ``.cache/jax-tests``, every program in it, the
+small ones too: a clean clone starts empty and compiles everything, as CI does; a later
+session loads the programs of every kernel that did not change. The session's first
+process removes what it holds past 30 days or 4 GB. ``JAXGRASP_TESTS_JAX_CACHE``: another
+folder to keep it in, or ``fresh`` for a new one each session (removed at its end; programs
+under a second are then not kept). ``compiles`` counts every
 compilation through JAX's public monitoring events, a program loaded from the cache
 included (JAX's backend-compile event wraps the cache lookup): a test that a second call
 does not recompile asserts that the count stays at zero. ``uncached`` keeps a block off
@@ -37,12 +39,15 @@ jg.use_cpu_cores(2)
 # the command's own cache (JAXGRASP_COMPILE_CACHE) stays off in tests and in the commands
 # they start: a test must not write into the user's cache folder, nor depend on what is there
 os.environ["JAXGRASP_COMPILE_CACHE"] = "off"
-#: The environment variable through which the session's first process (xdist's controller,
-#: or pytest itself with -n 0) hands the session's cache folder to its workers (for the processes they start).
+#: The session's cache folder: unset, the checkout's KEPT_CACHE; a folder, that one (kept
+#: too); one of FRESH_CACHE, a new folder, removed at the session's end. The session's first
+#: process (xdist's controller, or pytest itself with -n 0) sets it to the folder for its
+#: workers (and the processes they start).
 SESSION_CACHE_ENV = "JAXGRASP_TESTS_JAX_CACHE"
-#: A cache kept across sessions (``JAXGRASP_TESTS_JAX_CACHE``) drops entries older than this,
-#: then the oldest while it holds more than KEPT_CACHE_BYTES (each kernel change leaves
-#: programs no later session asks for).
+KEPT_CACHE = Path(__file__).resolve().parents[1] / ".cache" / "jax-tests"
+FRESH_CACHE = {"fresh", "off", "0", "no"}
+#: A kept cache drops entries older than this, then the oldest while it holds more than
+#: KEPT_CACHE_BYTES (each kernel change leaves programs no later session asks for).
 KEPT_CACHE_DAYS = 30
 KEPT_CACHE_BYTES = 4 * 2**30
 
@@ -70,12 +75,19 @@ def prune_kept_cache(folder: Path, max_age_s: float = KEPT_CACHE_DAYS * 86400.0,
     return removed
 
 
-if not os.environ.get(SESSION_CACHE_ENV):
+_asked = os.environ.get(SESSION_CACHE_ENV, "").strip()
+if "PYTEST_XDIST_WORKER" in os.environ:
+    pass  # the session's first process chose the folder (and its settings) for this worker
+elif _asked.lower() in FRESH_CACHE:
     os.environ[SESSION_CACHE_ENV] = tempfile.mkdtemp(prefix="jaxgrasp-tests-jax-cache-")
     atexit.register(shutil.rmtree, os.environ[SESSION_CACHE_ENV], ignore_errors=True)
-elif "PYTEST_XDIST_WORKER" not in os.environ:  # a kept cache: its session's first process tidies it
-    Path(os.environ[SESSION_CACHE_ENV]).mkdir(parents=True, exist_ok=True)
-    prune_kept_cache(Path(os.environ[SESSION_CACHE_ENV]))
+else:  # kept for the next session: tidied first; every program kept, the small ones too
+    _kept = Path(_asked).expanduser().resolve() if _asked else KEPT_CACHE
+    _kept.mkdir(parents=True, exist_ok=True)
+    prune_kept_cache(_kept)
+    os.environ[SESSION_CACHE_ENV] = str(_kept)
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"  # (the workers read it when they import JAX)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 os.environ["JAX_COMPILATION_CACHE_DIR"] = os.environ[SESSION_CACHE_ENV]
 # the workers too (JAX read the variable at import): without a size limit, JAX keeps no LRU
 # files and takes no locks (with one, the two workers' evictions raced: FileNotFoundError);
