@@ -6,10 +6,9 @@ two devices, the path ``use_cpu_cores`` users get; the tests that need one devic
 One persistent compilation cache serves every process of the session: the two pytest
 workers and the processes the tests start (commands, fresh interpreters, Ray workers). A
 program one of them compiled, the others load instead of compiling it again. The cache is
-kept for the next session in the checkout's ``.cache/jax-tests``: a clean clone starts
-empty, compiles everything, as CI does, and keeps the programs over a second; a later
-session loads the programs of every kernel that did not change, and keeps the small ones
-too. The session's first
+kept for the next session in the checkout's ``.cache/jax-tests``, every program in it, the
+small ones too: a clean clone starts empty and compiles everything, as CI does; a later
+session loads the programs of every kernel that did not change. The session's first
 process removes what it holds past 30 days or 4 GB. ``JAXGRASP_TESTS_JAX_CACHE``: another
 folder to keep it in, or ``fresh`` for a new one each session (removed at its end; programs
 under a second are then not kept). ``compiles`` counts every
@@ -87,11 +86,9 @@ else:  # kept for the next session, tidied first
     _kept.mkdir(parents=True, exist_ok=True)
     prune_kept_cache(_kept)
     os.environ[SESSION_CACHE_ENV] = str(_kept)
-    if any(_kept.iterdir()):  # used before, so used again: the small programs kept too (a
-        # first session, a clean clone's, keeps only those over a second: writing the others
-        # costs it more than it saves)
-        os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"  # (the workers read it at JAX's import)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    # every program kept, the small ones too (the workers read the variable at JAX's import)
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 os.environ["JAX_COMPILATION_CACHE_DIR"] = os.environ[SESSION_CACHE_ENV]
 # the workers too (JAX read the variable at import): without a size limit, JAX keeps no LRU
 # files and takes no locks (with one, the two workers' evictions raced: FileNotFoundError);
