@@ -15,7 +15,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-__all__ = ["PARTIAL_SUFFIX", "atomic_open", "partial_path", "remove_partials", "write_bytes", "write_text"]
+__all__ = ["PARTIAL_SUFFIX", "atomic_open", "partial_path", "remove_older", "remove_partials", "write_bytes",
+           "write_text"]
 
 #: The ending of a file being written (``name.part``, ``annotated.mp4.part.mp4``).
 PARTIAL_SUFFIX = ".part"
@@ -87,16 +88,22 @@ def remove_partials(folder, older_than_s: float | None = None) -> int:
     Returns:
       How many were removed.
     """
-    n = 0
     folder = Path(folder)
     if not folder.is_dir():
         return 0
-    now = time.time()
-    for p in folder.iterdir():
-        if p.name.startswith(".") and PARTIAL_SUFFIX in p.name and p.is_file():
-            with contextlib.suppress(OSError):  # (gone meanwhile: another writer renamed it)
-                if older_than_s is not None and now - p.stat().st_mtime < older_than_s:
-                    continue
-                p.unlink()
-                n += 1
+    partials = (p for p in folder.iterdir() if p.name.startswith(".") and PARTIAL_SUFFIX in p.name and p.is_file())
+    return remove_older(partials, older_than_s)
+
+
+def remove_older(paths, older_than_s: float | None) -> int:
+    """Remove each of ``paths`` last written at least ``older_than_s`` seconds ago (None:
+    every one); one another process removed or renamed meanwhile is passed over. Returns
+    how many were removed."""
+    n, now = 0, time.time()
+    for p in paths:
+        with contextlib.suppress(OSError):  # (gone meanwhile)
+            if older_than_s is not None and now - p.stat().st_mtime < older_than_s:
+                continue
+            p.unlink()
+            n += 1
     return n

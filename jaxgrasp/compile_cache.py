@@ -15,10 +15,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["ENV_VAR", "cache_dir_from_env", "default_cache_dir", "enable_compile_cache"]
+__all__ = ["ENV_VAR", "OFF_VALUES", "cache_dir_from_env", "default_cache_dir", "enable_compile_cache"]
 
 ENV_VAR = "JAXGRASP_COMPILE_CACHE"
-_OFF = {"0", "off", "no", "false"}
+#: The values of ``JAXGRASP_COMPILE_CACHE`` that turn the cache off.
+OFF_VALUES = frozenset({"0", "off", "no", "false"})
 #: Programs that compile faster than this are not worth a file (seconds).
 _MIN_COMPILE_SECONDS = 0.5
 
@@ -44,7 +45,7 @@ def cache_dir_from_env(environ=os.environ) -> Path | None:
     value = environ.get(ENV_VAR)
     if value is None:
         return default_cache_dir()
-    if value.strip().lower() in _OFF or not value.strip():
+    if value.strip().lower() in OFF_VALUES or not value.strip():
         return None
     return Path(value).expanduser()
 

@@ -40,7 +40,7 @@ import jaxlib
 import numpy as np
 from jax import export as jax_export
 
-from .atomic import remove_partials, write_bytes
+from .atomic import remove_older, remove_partials, write_bytes
 
 __all__ = ["STALE_DAYS", "call", "enable", "enabled_folder", "precompile"]
 
@@ -77,7 +77,7 @@ def enable(folder: Path | None) -> Path | None:
     try:
         target.mkdir(parents=True, exist_ok=True)
         remove_partials(target, older_than_s=3600)  # a killed writer's leftovers, not a live one's
-        _remove_stale(target, STALE_DAYS * 86400.0)
+        remove_older(target.glob("*.pickle"), STALE_DAYS * 86400.0)  # an older package's or JAX's
         source = _package_source(paths)
     except OSError:
         return None
@@ -89,18 +89,6 @@ def enable(folder: Path | None) -> Path | None:
                          jaxlib.__version__, jax.default_backend(), devices, settings))
     _sources, _folder = paths, target
     return target
-
-
-def _remove_stale(folder: Path, older_than_s: float) -> int:
-    """Remove the kept programs in ``folder`` not loaded or written for ``older_than_s``
-    seconds (those of an older package or JAX, never to be read again). Returns how many."""
-    n, now = 0, time.time()
-    for path in folder.glob("*.pickle"):
-        with contextlib.suppress(OSError):  # (gone meanwhile: another process removed it)
-            if now - path.stat().st_mtime > older_than_s:
-                path.unlink()
-                n += 1
-    return n
 
 
 def enabled_folder() -> Path | None:
@@ -174,7 +162,7 @@ def _program(folder: Path, digest: str, fun: Callable, args: tuple, kwargs: dict
     exported = _load(path)
     if exported is not None:
         _from_file.add(digest)
-        with contextlib.suppress(OSError):  # used now: not stale (``_remove_stale``)
+        with contextlib.suppress(OSError):  # used now: not stale (``STALE_DAYS``)
             os.utime(path)
     else:
         try:

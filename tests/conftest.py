@@ -33,6 +33,7 @@ import pytest
 from jax.experimental.compilation_cache import compilation_cache as _jax_cache  # public API
 
 import jaxgrasp as jg
+from jaxgrasp.compile_cache import OFF_VALUES
 import suite_profile  # tests/suite_profile.py: --suite-profile FOLDER
 
 jg.use_cpu_cores(2)
@@ -45,7 +46,7 @@ os.environ["JAXGRASP_COMPILE_CACHE"] = "off"
 #: workers (and the processes they start).
 SESSION_CACHE_ENV = "JAXGRASP_TESTS_JAX_CACHE"
 KEPT_CACHE = Path(__file__).resolve().parents[1] / ".cache" / "jax-tests"
-FRESH_CACHE = {"fresh", "off", "0", "no"}
+FRESH_CACHE = {"fresh"} | OFF_VALUES  # (the command's words for no cache, too)
 #: A kept cache drops entries older than this, then the oldest while it holds more than
 #: KEPT_CACHE_BYTES (each kernel change leaves programs no later session asks for).
 KEPT_CACHE_DAYS = 30

@@ -136,7 +136,6 @@ def test_precompile_compiles_what_the_call_runs(tmp_path, keep):
         trace_cache.enable(None)
 
 
-
 def test_programs_unused_for_stale_days_are_removed_when_a_folder_is_enabled(kept):
     _call(jnp.arange(5.0))
     (old,) = kept.glob("*.pickle")
