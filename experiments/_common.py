@@ -55,9 +55,13 @@ def time_call(fn, *, repeats: int = 20, warmup: int = 2, min_seconds: float = 0.
     return times
 
 
-def write_json(name: str, payload: dict) -> Path:
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / name
+def write_json(name, payload: dict) -> Path:
+    """Write ``payload`` (with the machine) as JSON: a bare file name goes under results/, a
+    path with a folder (``results/x.json``, ``/tmp/x.json``) is used as given."""
+    path = Path(name)
+    if path.parent == Path("."):
+        path = RESULTS / path
+    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {"machine": machine(), **payload}
     path.write_text(json.dumps(payload, indent=2, default=_jsonable))
     return path

@@ -152,7 +152,7 @@ def main() -> None:
     ap.add_argument("--child")
     ap.add_argument("--video")
     ap.add_argument("--child-out")
-    ap.add_argument("--out", default="bench_compile.json", help="the JSON's name under results/")
+    ap.add_argument("--out", default="bench_compile.json", help="the JSON: a name (under results/) or a path")
     args = ap.parse_args()
     if args.child:
         return child(args.child, args.video, args.chunk, args.child_out)

@@ -252,6 +252,45 @@ class Truth:
                 dist[i] = np.inf
         return feet, nrm, dist
 
+    def fingertip(self, q, a, radius: float, lead: float = 2.0, samples: int = 400):
+        """Where round fingertips of ``radius`` (frame px = mm) touch the truth: each centre
+        starts ``radius + lead`` outside planned contact q (K, 2) and moves along its inward
+        normal a (K, 2) until the disc first meets the outline's arc within 2 radius + lead
+        + 3 px of q (other parts of the object are left out: whether the finger can reach
+        is accessibility's question). Returns (feet, normals: the centre-to-foot directions,
+        ok); ok is False where the disc already meets the arc at its start (a concavity
+        tighter than the disc) or never does. A disc on a smooth curve touches where the
+        curve's normal is the disc's: radius -> 0 is :meth:`facing` on the arc."""
+        q = np.atleast_2d(np.asarray(q, np.float64))
+        a = np.atleast_2d(np.asarray(a, np.float64))
+        m, span = len(self.points), 2 * radius + lead + 3.0
+        feet, nrm, ok = np.zeros_like(q), np.zeros_like(q), np.zeros(len(q), bool)
+        _, near = self.tree().query(q)
+        steps = np.linspace(0.0, 2 * (radius + lead), samples)
+        for i, j0 in enumerate(np.asarray(near)):
+            along = (self.arclength - self.arclength[j0] + 0.5 * self.perimeter) % self.perimeter - 0.5 * self.perimeter
+            lo = np.flatnonzero(np.abs(along) <= span)
+            lo = lo[np.isin((lo + 1) % m, lo)]
+            seg_a, seg_b = self.points[lo], self.points[(lo + 1) % m]
+            start = q[i] - a[i] * (radius + lead)
+            inside = _segment_distance(start + steps[:, None] * a[i], seg_a, seg_b)[0].min(axis=1) <= radius
+            if inside[0] or not inside.any():
+                continue
+            k = int(np.argmax(inside))
+            s_out, s_in = steps[k - 1], steps[k]
+            for _ in range(40):  # bisect the first contact to ~1e-12 px
+                mid = 0.5 * (s_out + s_in)
+                if _segment_distance((start + mid * a[i])[None], seg_a, seg_b)[0].min() <= radius:
+                    s_in = mid
+                else:
+                    s_out = mid
+            centre = start + s_in * a[i]
+            dist, foot = _segment_distance(centre[None], seg_a, seg_b)
+            feet[i] = foot[0, int(np.argmin(dist[0]))]
+            nrm[i] = (feet[i] - centre) / np.linalg.norm(feet[i] - centre)
+            ok[i] = True
+        return feet, nrm, ok
+
     def corner_distance(self, q) -> np.ndarray:
         """Distances (px) from mm points q (K, 2) to the nearest true corner (inf: none)."""
         q = np.atleast_2d(np.asarray(q, np.float64))
@@ -295,6 +334,14 @@ class Truth:
         pts = (1 - t) * self.points[j] + t * self.points[nxt]
         nrm = (1 - t) * self.normals[j] + t * self.normals[nxt]
         return pts, nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+
+
+def _segment_distance(c: np.ndarray, a: np.ndarray, b: np.ndarray):
+    """Distances (S, M) from points c (S, 2) to the segments a -> b (M, 2), and the feet (S, M, 2)."""
+    d = b - a
+    t = np.clip(np.einsum("smk,mk->sm", c[:, None] - a[None], d) / np.maximum((d * d).sum(axis=1), 1e-300), 0, 1)
+    foot = a[None] + t[..., None] * d[None]
+    return np.linalg.norm(c[:, None] - foot, axis=2), foot
 
 
 def _resample_closed(p: np.ndarray, spacing: float) -> np.ndarray:
@@ -574,6 +621,12 @@ def _cofactors(w: np.ndarray) -> np.ndarray:
     return np.array([(-1) ** i * np.linalg.det(np.delete(w, i, axis=0)) for i in range(4)])
 
 
+def form_closed(w: np.ndarray) -> bool:
+    """The exact test of (4, 3) float64 wrenches: the four cofactors of one sign, |c| > FORM_CLOSURE_TOL."""
+    c = _cofactors(w)
+    return bool(np.all(np.abs(c) > FORM_CLOSURE_TOL) and (np.all(c > 0) or np.all(c < 0)))
+
+
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     a = a / np.linalg.norm(a, axis=-1, keepdims=True)
     b = b / np.linalg.norm(b, axis=-1, keepdims=True)
@@ -587,7 +640,7 @@ def wrench_terms(truth: Truth, points: np.ndarray, normals: np.ndarray) -> dict:
     m = d[:, 0] * normals[:, 1] - d[:, 1] * normals[:, 0]
     w = np.c_[normals, m / truth.rho]
     c = _cofactors(w)
-    closed = bool(np.all(np.abs(c) > FORM_CLOSURE_TOL) and (np.all(c > 0) or np.all(c < 0)))
+    closed = form_closed(w)
     n_cw, n_ccw = int(np.sum(m < 0)), int(np.sum(m > 0))
     value = float(np.sum(np.abs(m)) / (n_cw - n_ccw + 0.01))
     eps = 0.0
@@ -630,6 +683,21 @@ def score_on_truth(truth: Truth, contacts_mm, normals_mm) -> dict:
                 value=t["value"] if feasible else None, epsilon=t["epsilon"],
                 points=feet, normals=nrm, gap_px=gap, normal_error_deg=_angle_deg(a, nrm),
                 corner_px=truth.corner_distance(feet), width_px=truth.width(feet, nrm))
+
+
+def score_fingertip(truth: Truth, contacts_mm, normals_mm, radius: float) -> dict:
+    """A planned grasp executed on the truth by round fingertips of ``radius`` px
+    (:meth:`Truth.fingertip`): ``holds`` (form closure with the discs' contacts and
+    normals, the true centroid and rho), ``reached`` (every disc met the outline where it
+    was sent), ``normal_error_deg`` (planned against the disc's normal, None unless
+    reached), ``points`` and ``normals``."""
+    p = np.asarray(contacts_mm, np.float64).reshape(4, 2)
+    a = np.asarray(normals_mm, np.float64).reshape(4, 2)
+    feet, nrm, ok = truth.fingertip(p, a, radius)
+    if not ok.all():
+        return dict(holds=False, reached=False, normal_error_deg=None, points=feet, normals=nrm)
+    return dict(holds=wrench_terms(truth, feet, nrm)["form_closure"], reached=True,
+                normal_error_deg=_angle_deg(a, nrm), points=feet, normals=nrm)
 
 
 # ================================================================================ error model

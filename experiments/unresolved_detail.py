@@ -1,4 +1,4 @@
-"""Can the planner see the detail the camera does not resolve? Two probes (issue 24).
+"""Can the planner see the detail the camera does not resolve? Four probes (issue 24).
 
 The grasps that still fail on real silhouettes (docs/performance.md, "Only what the camera
 resolves") have a contact within a fraction of a pixel of a true tip whose normal is tens of
@@ -14,8 +14,16 @@ still avoid them, measured on the frames of ``real_silhouettes.cases`` (the defa
   normal error by sharpness, and the sharpness of the failing grasps' contacts against the
   holding grasps' weakest contact.
 
+* ``single``: each contact's own tolerance, the largest angle its normal can turn either
+  way with the other three fixed and the grasp still in form closure (the model's
+  centroid and rho): do the failing grasps have a weaker contact than the holding ones?
+* ``fingertip``: the truth touched by round fingertips of radius 0.5, 1 and 2 px instead
+  of points (``real_silhouettes.score_fingertip``): a disc cannot follow detail finer than
+  itself, so do the grasps that fail for point fingers hold for a small round one?
+
     python experiments/unresolved_detail.py [--sources mpeg7,davis] [--size 100]
-    -> two tables, results/unresolved_detail.json
+    python experiments/unresolved_detail.py --probes single,fingertip --sources mpeg7,davis,kimia,ctc
+    -> the tables, results/unresolved_detail.json (or --out)
 """
 from __future__ import annotations
 
@@ -42,6 +50,11 @@ from jaxgrasp.vision.units import mm_to_pixels  # noqa: E402
 DEFAULT_N = {"mpeg7": 70, "kimia": 99, "davis": 60, "ctc": 60}
 TOLERANCES_DEG = (3.0, 6.0, 10.0, 15.0)
 SHARPNESS_BINS = (0.0, 0.6, 0.75, 0.9, 1.1, np.inf)
+PROBES = ("tolerance", "sharpness", "single", "fingertip")
+#: Each contact's own tolerance: searched in steps of SINGLE_STEP_DEG up to SINGLE_MAX_DEG.
+SINGLE_STEP_DEG, SINGLE_MAX_DEG = 0.5, 90.0
+SINGLE_THRESHOLDS_DEG = (10.0, 15.0, 20.0, 25.0, 30.0)
+FINGERTIP_RADII_PX = (0.5, 1.0, 2.0)
 
 
 def bilinear(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -66,11 +79,13 @@ def sharpness(frame: np.ndarray, fb) -> np.ndarray:
 
 
 def plan(cases, boundaries, config):
-    """(case index, SolveResult row) of every delivered grasp, and the score on its truth."""
+    """(case index, indices, score on its truth with the planned points and normals) of every
+    delivered grasp."""
     keep = [i for i, fb in enumerate(boundaries) if fb.ok]
     r = jg.solve_batch(jg.pad_boundaries([boundaries[i].boundary for i in keep]), config, jax.random.key(0))
-    viol, idx, pts, nrm, val = (np.asarray(x) for x in (r.violations, r.indices, r.points, r.normals, r.value))
-    return [(i, idx[k], rs.score_on_truth(cases[i].truth, pts[k], nrm[k])) for k, i in enumerate(keep) if viol[k] == 0]
+    viol, idx, pts, nrm = (np.asarray(x) for x in (r.violations, r.indices, r.points, r.normals))
+    return [(i, idx[k], dict(rs.score_on_truth(cases[i].truth, pts[k], nrm[k]), planned_points=pts[k],
+                             planned_normals=nrm[k])) for k, i in enumerate(keep) if viol[k] == 0]
 
 
 def tolerance_rows(source, size, cases, boundaries) -> list[dict]:
@@ -86,8 +101,7 @@ def tolerance_rows(source, size, cases, boundaries) -> list[dict]:
     return rows
 
 
-def sharpness_rows(source, size, cases, boundaries) -> tuple[list[dict], list[dict]]:
-    got = plan(cases, boundaries, jg.GAConfig())
+def sharpness_rows(source, size, cases, boundaries, got) -> tuple[list[dict], list[dict]]:
     errors, sharp = [], []
     for fb, case in zip(boundaries, cases):
         if fb.ok:
@@ -119,25 +133,118 @@ def sharpness_rows(source, size, cases, boundaries) -> tuple[list[dict], list[di
     return rows + [summary], failures
 
 
+def single_contact_tolerance(points, normals, centroid, rho) -> np.ndarray:
+    """(4,) degrees: for each contact, the largest angle (in SINGLE_STEP_DEG steps, at most
+    SINGLE_MAX_DEG) by which its normal can turn either way, the other three fixed, with
+    the four wrenches (n, (p - c) x n / rho) still in form closure; 0 when not closed."""
+    p, n = np.asarray(points, np.float64), np.asarray(normals, np.float64)
+    d = p - np.asarray(centroid, np.float64)
+
+    def closed(nrm) -> bool:
+        return rs.form_closed(np.c_[nrm, (d[:, 0] * nrm[:, 1] - d[:, 1] * nrm[:, 0]) / float(rho)])
+
+    if not closed(n):
+        return np.zeros(4)
+    out = np.full(4, SINGLE_MAX_DEG)
+    for i in range(4):
+        for deg in np.arange(SINGLE_STEP_DEG, SINGLE_MAX_DEG + SINGLE_STEP_DEG / 2, SINGLE_STEP_DEG):
+            turned = []
+            for sign in (1.0, -1.0):
+                t = np.radians(sign * deg)
+                m = n.copy()
+                m[i] = [np.cos(t) * n[i, 0] - np.sin(t) * n[i, 1], np.sin(t) * n[i, 0] + np.cos(t) * n[i, 1]]
+                turned.append(closed(m))
+            if not all(turned):
+                out[i] = deg - SINGLE_STEP_DEG
+                break
+    return out
+
+
+def single_rows(source, size, cases, boundaries, got) -> tuple[list[dict], list[dict]]:
+    """The weakest contact's own tolerance of the holding and the failing grasps, and the
+    share of each a threshold on it would keep."""
+    weakest = {True: [], False: []}
+    failures = []
+    for i, idx, s in got:
+        b = boundaries[i].boundary
+        tol = single_contact_tolerance(np.asarray(b.points)[idx], np.asarray(b.normals)[idx], b.centroid, b.rho)
+        weakest[bool(s["holds"])].append(float(tol.min()))
+        if not s["holds"]:
+            failures.append(dict(probe="single", source=source, size=size, case=str(cases[i].name),
+                                 tolerance_deg=tol.tolist(), normal_error_deg=np.round(s["normal_error_deg"], 1).tolist()))
+    hold, fail = np.asarray(weakest[True]), np.asarray(weakest[False])
+    rows = [dict(probe="single", source=source, size=size, threshold_deg=t,
+                 holding_kept=float(np.mean(hold >= t)) if len(hold) else None,
+                 failing_kept=int(np.sum(fail >= t)), failing=len(fail)) for t in SINGLE_THRESHOLDS_DEG]
+    if len(hold):
+        rows.append(dict(probe="single", source=source, size=size, threshold_deg="holding p10 / p50",
+                         holding_kept=f"{np.percentile(hold, 10):.1f} / {np.median(hold):.1f}",
+                         failing_kept=", ".join(f"{v:.1f}" for v in fail), failing=len(fail)))
+    return rows, failures
+
+
+def fingertip_rows(source, size, cases, got) -> tuple[list[dict], list[dict]]:
+    """Validity of the delivered grasps for point fingers and for round fingertips."""
+    holds = {0.0: [bool(s["holds"]) for _, _, s in got]}
+    reached = {0.0: [True] * len(got)}
+    changed = []
+    for radius in FINGERTIP_RADII_PX:
+        holds[radius], reached[radius] = [], []
+        for i, idx, s in got:
+            t = rs.score_fingertip(cases[i].truth, s["planned_points"], s["planned_normals"], radius)
+            holds[radius].append(bool(t["holds"]))
+            reached[radius].append(bool(t["reached"]))
+            if bool(t["holds"]) != bool(s["holds"]):
+                changed.append(dict(probe="fingertip", source=source, size=size, case=str(cases[i].name),
+                                    radius_px=radius, point_holds=bool(s["holds"]), fingertip_holds=bool(t["holds"]),
+                                    reached=bool(t["reached"]),
+                                    normal_error_deg=None if t["normal_error_deg"] is None
+                                    else np.round(t["normal_error_deg"], 1).tolist()))
+    rows = []
+    for radius in holds:
+        h, r = np.asarray(holds[radius]), np.asarray(reached[radius])
+        rows.append(dict(probe="fingertip", source=source, size=size, radius_px=radius, delivered=len(h),
+                         holding=int(h.sum()), valid=float(h.mean()) if len(h) else None,
+                         unreached=int((~r).sum()), valid_of_reached=float(h[r].mean()) if r.any() else None))
+    return rows, changed
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sources", default="mpeg7,davis")
     ap.add_argument("--size", type=int, default=100)
     ap.add_argument("-n", type=int, default=None, help="at most this many cases a source (default DEFAULT_N)")
+    ap.add_argument("--probes", default=",".join(PROBES), help="comma-separated, of " + ",".join(PROBES))
+    ap.add_argument("--out", default="unresolved_detail.json", help="the JSON: a name (under results/) or a path")
     args = ap.parse_args(argv)
-    tol, sharp, failures = [], [], []
+    probes = args.probes.split(",")
+    unknown = sorted(set(probes) - set(PROBES)) + sorted(set(args.sources.split(",")) - set(DEFAULT_N))
+    if unknown:
+        ap.error(f"unknown probe or source: {', '.join(unknown)}")
+    tables: dict[str, list] = {p: [] for p in probes}
+    failures = []
     for source in args.sources.split(","):
         cases = rs.cases(source, args.size, n=args.n or DEFAULT_N[source])
         boundaries = [vision.frame_boundary(c.frame) for c in cases]
-        tol += tolerance_rows(source, args.size, cases, boundaries)
-        rows, fails = sharpness_rows(source, args.size, cases, boundaries)
-        sharp += rows
-        failures += fails
-    _common.print_table(tol)
-    _common.print_table([r for r in sharp if r["sharpness"] != "weakest contact"])
-    _common.print_table([r for r in sharp if r["sharpness"] == "weakest contact"])
-    _common.print_table(failures)
-    print(f"wrote {_common.write_json('unresolved_detail.json', dict(tolerance=tol, sharpness=sharp, failures=failures))}")
+        if "tolerance" in probes:
+            tables["tolerance"] += tolerance_rows(source, args.size, cases, boundaries)
+        got = plan(cases, boundaries, jg.GAConfig()) if set(probes) - {"tolerance"} else []
+        for name, rows_of in (("sharpness", lambda: sharpness_rows(source, args.size, cases, boundaries, got)),
+                              ("single", lambda: single_rows(source, args.size, cases, boundaries, got)),
+                              ("fingertip", lambda: fingertip_rows(source, args.size, cases, got))):
+            if name in probes:
+                rows, fails = rows_of()
+                tables[name] += rows
+                failures += fails
+    for name, rows in tables.items():
+        if name == "sharpness":
+            _common.print_table([r for r in rows if r["sharpness"] != "weakest contact"])
+            _common.print_table([r for r in rows if r["sharpness"] == "weakest contact"])
+        elif rows:
+            _common.print_table(rows)
+    for name in probes:  # each probe's failing (or changed) grasps, with its own columns
+        _common.print_table([f for f in failures if f.get("probe", "sharpness") == name])
+    print(f"wrote {_common.write_json(args.out, dict(**tables, failures=failures))}")
     return 0
 
 

@@ -86,6 +86,41 @@ def test_a_finger_meets_the_side_of_a_thin_strip_that_faces_it():
     assert truth.corner.any()  # the strip's ends turn by 90 degrees within a pixel
 
 
+def test_a_round_fingertip_touches_sides_and_arcs_where_their_normal_is_its_own():
+    truth = _rounded_rectangle()  # sides 60 x 30 about (50, 50), corners of radius 3
+    for radius in (0.5, 1.0, 2.0):
+        feet, normals, ok = truth.fingertip([[60.0, 35.3], [80.2, 50.0]], [[0.0, 1.0], [-1.0, 0.0]], radius)
+        assert ok.all()
+        assert feet == pytest.approx(np.array([[60.0, 35.0], [80.0, 50.0]]), abs=1e-6)
+        assert normals == pytest.approx(np.array([[0.0, 1.0], [-1.0, 0.0]]), abs=1e-6)
+        # pressing diagonally into a rounded corner: the disc meets the arc where its normal is the push
+        a = -np.array([1.0, 1.0]) / np.sqrt(2.0)
+        centre = np.array([77.0, 62.0])  # the top right corner's centre
+        feet, normals, ok = truth.fingertip([centre - 3 * a], [a], radius)
+        assert ok[0] and normals[0] == pytest.approx(a, abs=2e-3) and feet[0] == pytest.approx(centre - 3 * a, abs=0.01)
+    # a finger sent 10 px inside the outline, past the side it was meant for, meets nothing of it
+    assert not truth.fingertip([[60.0, 45.0]], [[0.0, 1.0]], 1.0)[2][0]
+
+
+def test_a_round_fingertip_rests_on_a_serration_a_point_finger_follows():
+    """A top edge serrated 0.1 px deep every 0.5 px (normals 38.7 degrees off): a point
+    finger meets a flank, a disc of radius r the tips, within asin(0.25 / r) of vertical."""
+    x = np.arange(0.0, 40.0, 0.0125)
+    y = 51.0 + 0.1 * (1.0 - np.abs(((x / 0.5) % 1.0) * 2.0 - 1.0))  # tips at x = 0.25 + 0.5 k
+    slope = np.where(((x / 0.5) % 1.0) < 0.5, 0.4, -0.4)
+    top = np.c_[x, y][::-1] + [30, 0]
+    top_n = (np.c_[slope, -np.ones_like(x)] / np.hypot(slope, 1.0)[:, None])[::-1]
+    bottom = np.c_[x + 30, np.full_like(x, 45.0)]
+    truth = RS.Truth(np.r_[bottom, top], np.r_[np.tile([0.0, 1.0], (len(x), 1)), top_n], 100, 1.0)
+    q, a = np.array([[50.1, 51.05]]), np.array([[0.0, -1.0]])  # on a flank, pressing down
+    off_deg = lambda n: float(np.degrees(np.arccos(np.clip(n[0] @ a[0], -1.0, 1.0))))  # noqa: E731
+    assert off_deg(truth.facing(q, a)[1]) == pytest.approx(np.degrees(np.arctan(0.4)), abs=0.5)
+    for radius in (1.0, 2.0):
+        feet, normals, ok = truth.fingertip(q, a, radius)
+        assert ok[0] and feet[0, 1] == pytest.approx(51.1, abs=1e-3)  # on a tip
+        assert off_deg(normals) <= np.degrees(np.arcsin(0.25 / radius)) + 0.1
+
+
 def test_a_notch_one_pixel_wide_leaves_the_truth_simple():
     mask = np.zeros((80, 80), bool)
     mask[10:70, 10:70] = True
