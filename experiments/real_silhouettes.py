@@ -259,8 +259,9 @@ class Truth:
         + 3 px of q (other parts of the object are left out: whether the finger can reach
         is accessibility's question). Returns (feet, normals: the centre-to-foot directions,
         ok); ok is False where the disc already meets the arc at its start (a concavity
-        tighter than the disc) or never does. A disc on a smooth curve touches where the
-        curve's normal is the disc's: radius -> 0 is :meth:`facing` on the arc."""
+        tighter than the disc) or never does. On a smooth curve the disc touches where the
+        curve's normal is its own; as the radius goes to 0 its contact is where the line
+        through q along a first meets the arc (not :meth:`facing`'s nearest facing point)."""
         q = np.atleast_2d(np.asarray(q, np.float64))
         a = np.atleast_2d(np.asarray(a, np.float64))
         m, span = len(self.points), 2 * radius + lead + 3.0
