@@ -255,13 +255,20 @@ class Truth:
     def fingertip(self, q, a, radius: float, lead: float = 2.0, samples: int = 400):
         """Where round fingertips of ``radius`` (frame px = mm) touch the truth: each centre
         starts ``radius + lead`` outside planned contact q (K, 2) and moves along its inward
-        normal a (K, 2) until the disc first meets the outline's arc within 2 radius + lead
-        + 3 px of q (other parts of the object are left out: whether the finger can reach
-        is accessibility's question). Returns (feet, normals: the centre-to-foot directions,
-        ok); ok is False where the disc already meets the arc at its start (a concavity
-        tighter than the disc) or never does. On a smooth curve the disc touches where the
-        curve's normal is its own; as the radius goes to 0 its contact is where the line
-        through q along a first meets the arc (not :meth:`facing`'s nearest facing point)."""
+        normal a (K, 2) until the disc first meets the outline's arc, the points within
+        2 radius + lead + 3 px along the outline of q's nearest truth point (other parts of
+        the object are left out: whether the finger can reach is accessibility's question).
+        ``radius`` 0: a point finger moving along the line, its contact the line's first
+        meeting with the arc, with the truth's normal there (the limit of small discs; not
+        :meth:`facing`'s nearest facing point).
+
+        Returns (feet, normals, ok); the normals are the centre-to-foot directions (a disc's
+        contact normal, inward), the truth's at the foot for radius 0. ok is False where the
+        disc already meets the arc at its start (q more than ``lead`` inside the truth, or a
+        concavity tighter than the disc), meets nothing of it within 2 (radius + lead) px of
+        travel, or meets it from inside (the truth's normal at the foot against the disc's:
+        the near side of a thin part left out of the arc). On a smooth curve a disc touches
+        where the curve's normal is its own."""
         q = np.atleast_2d(np.asarray(q, np.float64))
         a = np.atleast_2d(np.asarray(a, np.float64))
         m, span = len(self.points), 2 * radius + lead + 3.0
@@ -272,24 +279,39 @@ class Truth:
             along = (self.arclength - self.arclength[j0] + 0.5 * self.perimeter) % self.perimeter - 0.5 * self.perimeter
             lo = np.flatnonzero(np.abs(along) <= span)
             lo = lo[np.isin((lo + 1) % m, lo)]
-            seg_a, seg_b = self.points[lo], self.points[(lo + 1) % m]
+            hi = (lo + 1) % m
+            seg_a, seg_b = self.points[lo], self.points[hi]
             start = q[i] - a[i] * (radius + lead)
-            inside = _segment_distance(start + steps[:, None] * a[i], seg_a, seg_b)[0].min(axis=1) <= radius
-            if inside[0] or not inside.any():
+            if radius == 0:
+                hit = _ray_hit(start, a[i], seg_a, seg_b, steps[-1])
+                if hit is None:
+                    continue
+                k, u = hit
+                foot = (1 - u) * seg_a[k] + u * seg_b[k]
+                normal = (1 - u) * self.normals[lo[k]] + u * self.normals[hi[k]]
+                normal /= np.linalg.norm(normal)
+                facing = normal
+            else:
+                inside = _segment_distance(start + steps[:, None] * a[i], seg_a, seg_b)[0].min(axis=1) <= radius
+                if inside[0] or not inside.any():
+                    continue
+                k = int(np.argmax(inside))
+                s_out, s_in = steps[k - 1], steps[k]
+                for _ in range(40):  # bisect the first contact to ~1e-12 px
+                    mid = 0.5 * (s_out + s_in)
+                    if _segment_distance((start + mid * a[i])[None], seg_a, seg_b)[0].min() <= radius:
+                        s_in = mid
+                    else:
+                        s_out = mid
+                centre = start + s_in * a[i]
+                dist, feet_all, t = _segment_distance(centre[None], seg_a, seg_b)
+                k = int(np.argmin(dist[0]))
+                foot, u = feet_all[0, k], t[0, k]
+                normal = (foot - centre) / np.linalg.norm(foot - centre)
+                facing = (1 - u) * self.normals[lo[k]] + u * self.normals[hi[k]]
+            if float(np.dot(facing, normal if radius else a[i])) <= 0:  # met from inside
                 continue
-            k = int(np.argmax(inside))
-            s_out, s_in = steps[k - 1], steps[k]
-            for _ in range(40):  # bisect the first contact to ~1e-12 px
-                mid = 0.5 * (s_out + s_in)
-                if _segment_distance((start + mid * a[i])[None], seg_a, seg_b)[0].min() <= radius:
-                    s_in = mid
-                else:
-                    s_out = mid
-            centre = start + s_in * a[i]
-            dist, foot = _segment_distance(centre[None], seg_a, seg_b)
-            feet[i] = foot[0, int(np.argmin(dist[0]))]
-            nrm[i] = (feet[i] - centre) / np.linalg.norm(feet[i] - centre)
-            ok[i] = True
+            feet[i], nrm[i], ok[i] = foot, normal, True
         return feet, nrm, ok
 
     def corner_distance(self, q) -> np.ndarray:
@@ -338,11 +360,26 @@ class Truth:
 
 
 def _segment_distance(c: np.ndarray, a: np.ndarray, b: np.ndarray):
-    """Distances (S, M) from points c (S, 2) to the segments a -> b (M, 2), and the feet (S, M, 2)."""
+    """Distances (S, M) from points c (S, 2) to the segments a -> b (M, 2), the feet
+    (S, M, 2) and their places t (S, M) in [0, 1] along the segments."""
     d = b - a
     t = np.clip(np.einsum("smk,mk->sm", c[:, None] - a[None], d) / np.maximum((d * d).sum(axis=1), 1e-300), 0, 1)
     foot = a[None] + t[..., None] * d[None]
-    return np.linalg.norm(c[:, None] - foot, axis=2), foot
+    return np.linalg.norm(c[:, None] - foot, axis=2), foot, t
+
+
+def _ray_hit(start: np.ndarray, direction: np.ndarray, a: np.ndarray, b: np.ndarray, reach: float):
+    """The first segment a -> b (M, 2) the ray start + s direction (0 <= s <= reach) meets:
+    (its index, the place u in [0, 1] along it), or None."""
+    d = b - a
+    den = direction[0] * d[:, 1] - direction[1] * d[:, 0]
+    rel = a - start
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (rel[:, 0] * d[:, 1] - rel[:, 1] * d[:, 0]) / den
+        u = (rel[:, 0] * direction[1] - rel[:, 1] * direction[0]) / den
+    s = np.where((den != 0) & (u >= 0) & (u <= 1) & (s >= 0) & (s <= reach), s, np.inf)
+    k = int(np.argmin(s))
+    return None if not np.isfinite(s[k]) else (k, float(u[k]))
 
 
 def _resample_closed(p: np.ndarray, spacing: float) -> np.ndarray:

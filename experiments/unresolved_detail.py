@@ -54,7 +54,7 @@ PROBES = ("tolerance", "sharpness", "single", "fingertip")
 #: Each contact's own tolerance: searched in steps of SINGLE_STEP_DEG up to SINGLE_MAX_DEG.
 SINGLE_STEP_DEG, SINGLE_MAX_DEG = 0.5, 90.0
 SINGLE_THRESHOLDS_DEG = (10.0, 15.0, 20.0, 25.0, 30.0)
-FINGERTIP_RADII_PX = (0.5, 1.0, 2.0)
+FINGERTIP_RADII_PX = (0.0, 0.5, 1.0, 2.0)
 
 
 def bilinear(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -101,7 +101,10 @@ def tolerance_rows(source, size, cases, boundaries) -> list[dict]:
     return rows
 
 
-def sharpness_rows(source, size, cases, boundaries, got) -> tuple[list[dict], list[dict]]:
+def sharpness_rows(source, size, cases, boundaries, got) -> dict[str, list[dict]]:
+    """The graspable points' normal error by the edge's sharpness ("sharpness"), the
+    weakest contact's sharpness of the holding and the failing grasps ("sharpness_weakest")
+    and the failing grasps' contacts ("sharpness_failures")."""
     errors, sharp = [], []
     for fb, case in zip(boundaries, cases):
         if fb.ok:
@@ -122,7 +125,8 @@ def sharpness_rows(source, size, cases, boundaries, got) -> tuple[list[dict], li
         at = sharpness(cases[i].frame, boundaries[i])[idx]
         weakest[bool(s["holds"])].append(float(at.min()))
         if not s["holds"]:
-            failures.append(dict(source=source, size=size, case=str(cases[i].name), contact_sharpness=at.round(3).tolist(),
+            failures.append(dict(probe="sharpness", source=source, size=size, case=str(cases[i].name),
+                                 contact_sharpness=at.round(3).tolist(),
                                  normal_error_deg=np.round(s["normal_error_deg"], 1).tolist(),
                                  corner_px=np.round(s["corner_px"], 2).tolist()))
     hold = np.asarray(weakest[True])
@@ -130,7 +134,7 @@ def sharpness_rows(source, size, cases, boundaries, got) -> tuple[list[dict], li
                    holding_p5=float(np.percentile(hold, 5)), holding_p50=float(np.median(hold)),
                    failing=[round(v, 3) for v in weakest[False]],
                    failing_below_holding_p5=int(sum(v < np.percentile(hold, 5) for v in weakest[False])))
-    return rows + [summary], failures
+    return dict(sharpness=rows, sharpness_weakest=[summary], sharpness_failures=failures)
 
 
 def single_contact_tolerance(points, normals, centroid, rho) -> np.ndarray:
@@ -160,9 +164,10 @@ def single_contact_tolerance(points, normals, centroid, rho) -> np.ndarray:
     return out
 
 
-def single_rows(source, size, cases, boundaries, got) -> tuple[list[dict], list[dict]]:
-    """The weakest contact's own tolerance of the holding and the failing grasps, and the
-    share of each a threshold on it would keep."""
+def single_rows(source, size, cases, boundaries, got) -> dict[str, list[dict]]:
+    """The share of the holding and the failing grasps a threshold on the weakest contact's
+    own tolerance would keep ("single"), that tolerance's spread ("single_weakest") and the
+    failing grasps' tolerances and normal errors ("single_failures")."""
     weakest = {True: [], False: []}
     failures = []
     for i, idx, s in got:
@@ -176,37 +181,38 @@ def single_rows(source, size, cases, boundaries, got) -> tuple[list[dict], list[
     rows = [dict(probe="single", source=source, size=size, threshold_deg=t,
                  holding_kept=float(np.mean(hold >= t)) if len(hold) else None,
                  failing_kept=int(np.sum(fail >= t)), failing=len(fail)) for t in SINGLE_THRESHOLDS_DEG]
-    if len(hold):
-        rows.append(dict(probe="single", source=source, size=size, threshold_deg="holding p10 / p50",
-                         holding_kept=f"{np.percentile(hold, 10):.1f} / {np.median(hold):.1f}",
-                         failing_kept=", ".join(f"{v:.1f}" for v in fail), failing=len(fail)))
-    return rows, failures
+    spread = [dict(probe="single", source=source, size=size, holding=len(hold),
+                   holding_weakest_p10=float(np.percentile(hold, 10)) if len(hold) else None,
+                   holding_weakest_p50=float(np.median(hold)) if len(hold) else None,
+                   failing_weakest=fail.tolist())]
+    return dict(single=rows, single_weakest=spread, single_failures=failures)
 
 
-def fingertip_rows(source, size, cases, got) -> tuple[list[dict], list[dict]]:
-    """Validity of the delivered grasps for point fingers and for round fingertips."""
-    holds = {0.0: [bool(s["holds"]) for _, _, s in got]}
-    reached = {0.0: [True] * len(got)}
-    changed = []
-    for radius in FINGERTIP_RADII_PX:
-        holds[radius], reached[radius] = [], []
+def fingertip_rows(source, size, cases, got) -> dict[str, list[dict]]:
+    """Validity of the delivered grasps for the scoring's point fingers (the nearest facing
+    truth point), for a point finger moving along its planned normal (radius 0) and for
+    round fingertips ("fingertip"), and the grasps whose verdict a contact model changes
+    against the scoring's ("fingertip_changed")."""
+    models = {"nearest facing point": None, **{f"disc r = {r:g} px": r for r in FINGERTIP_RADII_PX}}
+    rows, changed = [], []
+    for label, radius in models.items():
+        holds, reached = [], []
         for i, idx, s in got:
-            t = rs.score_fingertip(cases[i].truth, s["planned_points"], s["planned_normals"], radius)
-            holds[radius].append(bool(t["holds"]))
-            reached[radius].append(bool(t["reached"]))
+            t = dict(holds=s["holds"], reached=True, normal_error_deg=s["normal_error_deg"]) if radius is None else \
+                rs.score_fingertip(cases[i].truth, s["planned_points"], s["planned_normals"], radius)
+            holds.append(bool(t["holds"]))
+            reached.append(bool(t["reached"]))
             if bool(t["holds"]) != bool(s["holds"]):
                 changed.append(dict(probe="fingertip", source=source, size=size, case=str(cases[i].name),
-                                    radius_px=radius, point_holds=bool(s["holds"]), fingertip_holds=bool(t["holds"]),
+                                    contact=label, point_holds=bool(s["holds"]), holds=bool(t["holds"]),
                                     reached=bool(t["reached"]),
                                     normal_error_deg=None if t["normal_error_deg"] is None
                                     else np.round(t["normal_error_deg"], 1).tolist()))
-    rows = []
-    for radius in holds:
-        h, r = np.asarray(holds[radius]), np.asarray(reached[radius])
-        rows.append(dict(probe="fingertip", source=source, size=size, radius_px=radius, delivered=len(h),
+        h, r = np.asarray(holds, bool), np.asarray(reached, bool)
+        rows.append(dict(probe="fingertip", source=source, size=size, contact=label, delivered=len(h),
                          holding=int(h.sum()), valid=float(h.mean()) if len(h) else None,
                          unreached=int((~r).sum()), valid_of_reached=float(h[r].mean()) if r.any() else None))
-    return rows, changed
+    return dict(fingertip=rows, fingertip_changed=changed)
 
 
 def main(argv=None) -> int:
@@ -221,30 +227,21 @@ def main(argv=None) -> int:
     unknown = sorted(set(probes) - set(PROBES)) + sorted(set(args.sources.split(",")) - set(DEFAULT_N))
     if unknown:
         ap.error(f"unknown probe or source: {', '.join(unknown)}")
-    tables: dict[str, list] = {p: [] for p in probes}
-    failures = []
+    tables: dict[str, list] = {}  # every probe's tables, in the order they come
     for source in args.sources.split(","):
         cases = rs.cases(source, args.size, n=args.n or DEFAULT_N[source])
         boundaries = [vision.frame_boundary(c.frame) for c in cases]
-        if "tolerance" in probes:
-            tables["tolerance"] += tolerance_rows(source, args.size, cases, boundaries)
         got = plan(cases, boundaries, jg.GAConfig()) if set(probes) - {"tolerance"} else []
-        for name, rows_of in (("sharpness", lambda: sharpness_rows(source, args.size, cases, boundaries, got)),
-                              ("single", lambda: single_rows(source, args.size, cases, boundaries, got)),
-                              ("fingertip", lambda: fingertip_rows(source, args.size, cases, got))):
+        for name, tables_of in (("tolerance", lambda: dict(tolerance=tolerance_rows(source, args.size, cases, boundaries))),
+                                ("sharpness", lambda: sharpness_rows(source, args.size, cases, boundaries, got)),
+                                ("single", lambda: single_rows(source, args.size, cases, boundaries, got)),
+                                ("fingertip", lambda: fingertip_rows(source, args.size, cases, got))):
             if name in probes:
-                rows, fails = rows_of()
-                tables[name] += rows
-                failures += fails
-    for name, rows in tables.items():
-        if name == "sharpness":
-            _common.print_table([r for r in rows if r["sharpness"] != "weakest contact"])
-            _common.print_table([r for r in rows if r["sharpness"] == "weakest contact"])
-        elif rows:
-            _common.print_table(rows)
-    for name in probes:  # each probe's failing (or changed) grasps, with its own columns
-        _common.print_table([f for f in failures if f.get("probe", "sharpness") == name])
-    print(f"wrote {_common.write_json(args.out, dict(**tables, failures=failures))}")
+                for table, rows in tables_of().items():
+                    tables.setdefault(table, []).extend(rows)
+    for rows in tables.values():
+        _common.print_table(rows)
+    print(f"wrote {_common.write_json(args.out, tables)}")
     return 0
 
 

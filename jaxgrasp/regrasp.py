@@ -265,47 +265,75 @@ def _frames_step(carry: TrackCarry, frames: Boundary, t, lengths, seeds, params:
     generation and is dropped: a chunk that starts cold and one that starts warm run one
     program, and a sequence's frame 0 is cold or warm by its own carry alone."""
     numbers = jnp.broadcast_to(t, (frames.points.shape[0],)) if numbers is None else numbers
-
-    def solve_and_finalize(params, structure, is_warm, max_generations=None):
-        ga = partial(_frame_ga, structure=structure, is_warm=is_warm, mapping=mapping,
-                     n_mutants=n_mutants, radius=radius, use_travel=use_travel)
-        if max_generations is None:
-            run = jax.vmap(lambda c, b, s, n: ga(c, b, n, seed=s, params=params))
-            state, mapped, p, ref = run(carry, frames, seeds, numbers)
-        else:  # each sequence its own budget
-            run = jax.vmap(lambda c, b, s, n, g: ga(c, b, n, seed=s, params=params._replace(max_generations=g)))
-            state, mapped, p, ref = run(carry, frames, seeds, numbers, max_generations)
-        return finalize_frames(frames, state, p, structure, references=ref), mapped, p
-
-    budget = None
-    if force_cold is not None:
-        budget = jnp.where(force_cold, jnp.int32(1), params.max_generations)
-    res, mapped, p = solve_and_finalize(params, structure, is_warm, budget)
-    p = p._replace(max_generations=params.max_generations)
+    ga = partial(_frame_ga, mapping=mapping, n_mutants=n_mutants, radius=radius, use_travel=use_travel)
     valid = t < lengths
     retried = jnp.zeros_like(valid)
-    if retry is not None:
-        failed = valid & carry.have_prev & (res.violations > 0) if cold_retry else jnp.zeros_like(valid)
-        forced = jnp.zeros_like(valid) if force_cold is None else force_cold
-
-        def again(res):
-            cold, _, _ = solve_and_finalize(*retry, False)
-            better = forced | (failed & (cold.objective > res.objective))
-            spent = res.generations + cold.generations  # the frame's cost: both searches
-
-            def pick(new, old):
-                return jnp.where(better.reshape(better.shape + (1,) * (jnp.ndim(old) - 1)), new, old)
-
-            out = jax.tree_util.tree_map(pick, cold, res)
-            generations = jnp.where(forced, cold.generations, jnp.where(failed, spent, res.generations))
-            return out._replace(generations=generations), failed & ~forced
-
-        # one branch runs: the cold GA costs only in frames that need it
-        res, retried = jax.lax.cond(jnp.any(failed | forced), again, lambda res: (res, retried), res)
+    if retry is None:
+        run = jax.vmap(lambda c, b, s, n: ga(c, b, n, seed=s, params=params, structure=structure, is_warm=is_warm))
+        state, mapped, p, ref = run(carry, frames, seeds, numbers)
+        res = finalize_frames(frames, state, p, structure, references=ref)
+    else:
+        res, mapped, p, retried = _warm_then_cold(carry, frames, seeds, numbers, valid, ga, params, structure, *retry,
+                                                  cold_retry, force_cold)
     if refine is not None:  # the warm params serve the retried frames too: a retry changes no tolerance
         res = refine_results(frames, res, p, structure, refine)
     carry, per_finger, total = jax.vmap(_frame_update)(carry, frames, res, valid)
     return carry, (res, per_finger, total, mapped, valid, retried)
+
+
+def _warm_then_cold(carry, frames, seeds, numbers, valid, ga, warm_params: GAParams, warm: GAStructure,
+                    cold_params: GAParams, cold: GAStructure, cold_retry: bool, force_cold):
+    """A frame's two attempts: the warm GA, then, for the sequences whose warm frame is left
+    infeasible (``cold_retry``) or that start cold (``force_cold``), the cold GA, the
+    better of the two kept. The attempts are one scan of two steps over one GA (the warm and
+    the cold GA differ only in traced params and the polish, which ``run_frame`` does not
+    use): the program holds the GA once, and the second step runs only when a sequence
+    needs it. Returns (the result, the warm attempt's mapped grasp and params, retried)."""
+    if warm._replace(polish=cold.polish) != cold:
+        raise ValueError(f"the warm and cold GAs must differ only in their polish to share one GA: {warm}, {cold}")
+    n_seq = frames.points.shape[0]
+    budgets = (jnp.where(force_cold, jnp.int32(1), warm_params.max_generations) if force_cold is not None
+               else jnp.broadcast_to(warm_params.max_generations, (n_seq,)),
+               jnp.broadcast_to(cold_params.max_generations, (n_seq,)))
+    forced = jnp.zeros_like(valid) if force_cold is None else force_cold
+
+    def failed_of(res):  # the warm frames left infeasible, to solve again
+        return valid & carry.have_prev & (res.violations > 0) if cold_retry else jnp.zeros_like(valid)
+
+    @jax.jit  # traced once: for its output's shapes, then called (the same trace) inside the scan
+    def attempt(k, carry, frames, seeds, numbers, warm_params, cold_params, budgets):
+        """Attempt k (0 warm, 1 cold) of every sequence, finalized with its own polish."""
+        params = jax.tree_util.tree_map(lambda w, c: jnp.where(k == 0, w, c), warm_params, cold_params)
+        budget = jnp.where(k == 0, budgets[0], budgets[1])
+        run = jax.vmap(lambda c, b, s, n, g: ga(c, b, n, seed=s, params=params._replace(max_generations=g),
+                                                structure=warm, is_warm=k == 0))
+        state, mapped, p, ref = run(carry, frames, seeds, numbers, budget)
+        res = jax.lax.cond(k == 0, lambda: finalize_frames(frames, state, p, warm, references=ref),
+                           lambda: finalize_frames(frames, state, p, cold, references=ref))
+        return res, mapped, p
+
+    operands = (carry, frames, seeds, numbers, warm_params, cold_params, budgets)
+    shapes = jax.eval_shape(attempt, jnp.int32(0), *operands)
+
+    def step(need, k):
+        out = jax.lax.cond((k == 0) | need, lambda k: attempt(k, *operands), lambda k: jax.tree_util.tree_map(
+            lambda x: jnp.zeros(x.shape, x.dtype), shapes), k)
+        return jnp.where(k == 0, jnp.any(failed_of(out[0]) | forced), need), out
+
+    _, (res_k, mapped_k, p_k) = jax.lax.scan(step, jnp.bool_(False), jnp.arange(2, dtype=jnp.int32))
+    take = lambda tree, k: jax.tree_util.tree_map(lambda x: x[k], tree)  # noqa: E731
+    res, cold_res = take(res_k, 0), take(res_k, 1)
+    failed = failed_of(res)
+    better = forced | (failed & (cold_res.objective > res.objective))
+    spent = res.generations + cold_res.generations  # the frame's cost: both searches
+
+    def pick(new, old):
+        return jnp.where(better.reshape(better.shape + (1,) * (jnp.ndim(old) - 1)), new, old)
+
+    out = jax.tree_util.tree_map(pick, cold_res, res)
+    generations = jnp.where(forced, cold_res.generations, jnp.where(failed, spent, res.generations))
+    p = take(p_k, 0)._replace(max_generations=warm_params.max_generations)
+    return out._replace(generations=generations), take(mapped_k, 0), p, failed & ~forced
 
 
 @partial(jax.jit, static_argnames=("cold", "warm", "mapping", "n_mutants", "use_travel", "refine", "cold_retry"),

@@ -98,13 +98,21 @@ def test_a_round_fingertip_touches_sides_and_arcs_where_their_normal_is_its_own(
         centre = np.array([77.0, 62.0])  # the top right corner's centre
         feet, normals, ok = truth.fingertip([centre - 3 * a], [a], radius)
         assert ok[0] and normals[0] == pytest.approx(a, abs=2e-3) and feet[0] == pytest.approx(centre - 3 * a, abs=0.01)
-    # a finger sent 10 px inside the outline, past the side it was meant for, meets nothing of it
-    assert not truth.fingertip([[60.0, 45.0]], [[0.0, 1.0]], 1.0)[2][0]
+    # around the outline's first point (77, 35), where its arc wraps past the last point
+    feet, normals, ok = truth.fingertip([[76.5, 35.3], [76.5, 35.3]], [[0.0, 1.0], [0.0, 1.0]], 0.0)
+    assert ok.all() and feet[0] == pytest.approx([76.5, 35.0], abs=1e-9) and normals[0] == pytest.approx([0.0, 1.0])
+    assert truth.fingertip([[76.5, 35.3]], [[0.0, 1.0]], 0.5)[0][0] == pytest.approx([76.5, 35.0], abs=1e-6)
+    # a disc sent 3 px inside the outline (more than its 2 px lead) starts on the side: nothing
+    assert not truth.fingertip([[60.0, 38.0]], [[0.0, 1.0]], 1.0)[2][0]
+    # a finger that would meet a side from inside (a planned normal pointing out of the object)
+    assert not truth.fingertip([[60.0, 35.5]], [[0.0, -1.0]], 0.0)[2][0]
+    assert not truth.fingertip([[60.0, 35.5]], [[0.0, -1.0]], 1.0)[2][0]
 
 
 def test_a_round_fingertip_rests_on_a_serration_a_point_finger_follows():
-    """A top edge serrated 0.1 px deep every 0.5 px (normals 38.7 degrees off): a point
-    finger meets a flank, a disc of radius r the tips, within asin(0.25 / r) of vertical."""
+    """A top edge serrated 0.1 px deep every 0.5 px (flank normals atan(0.4) = 21.8
+    degrees off): a point finger meets a flank, a disc of radius r the tips, within
+    asin(0.25 / r) of vertical."""
     x = np.arange(0.0, 40.0, 0.0125)
     y = 51.0 + 0.1 * (1.0 - np.abs(((x / 0.5) % 1.0) * 2.0 - 1.0))  # tips at x = 0.25 + 0.5 k
     slope = np.where(((x / 0.5) % 1.0) < 0.5, 0.4, -0.4)
@@ -115,6 +123,7 @@ def test_a_round_fingertip_rests_on_a_serration_a_point_finger_follows():
     q, a = np.array([[50.1, 51.05]]), np.array([[0.0, -1.0]])  # on a flank, pressing down
     off_deg = lambda n: float(np.degrees(np.arccos(np.clip(n[0] @ a[0], -1.0, 1.0))))  # noqa: E731
     assert off_deg(truth.facing(q, a)[1]) == pytest.approx(np.degrees(np.arctan(0.4)), abs=0.5)
+    assert off_deg(truth.fingertip(q, a, 0.0)[1]) == pytest.approx(np.degrees(np.arctan(0.4)), abs=0.5)
     for radius in (1.0, 2.0):
         feet, normals, ok = truth.fingertip(q, a, radius)
         assert ok[0] and feet[0, 1] == pytest.approx(51.1, abs=1e-3)  # on a tip
