@@ -2,10 +2,12 @@
 
 The demo's frames (``render.render_demo_frames``: 100x100, the slowly deforming blob) as
 one (1, T) chunk on one bucket, the default config; the program compiled by a first call,
-then ``--repeats`` calls timed. Frames 0-63 need no cold retry; frames 64-127 come to
-the near-disc frames, where 12 warm frames are left infeasible and solved again cold (the
-retries are counted). Run it for two checkouts alternately (``JAXGRASP_CHECKOUT``) to
-compare a change of the tracking program at the same work.
+then ``--repeats`` calls timed (each call's host-side checks and its transfer included).
+Each chunk starts without a carried grasp, so its frame 0 is solved cold; in frames 0-63
+no warm frame is left infeasible, while frames 64-127 come to the near-disc frames, where
+warm frames are left infeasible and solved again cold (the table counts the retries and
+the generations: compare checkouts at equal counts). Run it for two checkouts alternately
+(``JAXGRASP_CHECKOUT``) to compare a change of the tracking program at the same work.
 
     python experiments/bench_track_chunk.py                        # frames 0-63 and 64-127
     python experiments/bench_track_chunk.py --frames 64:128 --repeats 15

@@ -108,6 +108,19 @@ def test_a_chunk_that_starts_cold_and_one_that_starts_warm_share_one_program(fra
     assert np.asarray(whole.grasp.generations[:, :2]).tolist() == np.asarray(a.grasp.generations).tolist()
 
 
+def test_the_warm_attempt_and_its_cold_retry_share_one_traced_ga(frames, monkeypatch):
+    # the two attempts differ only in traced params and the polish: one GA in the program
+    # (tracing only, nothing compiled), for the default config (polish triples, warm pairs)
+    traced = []
+    real = regrasp.run_frame
+    monkeypatch.setattr(regrasp, "run_frame", lambda *a, **k: traced.append(1) or real(*a, **k))
+    two = jax.tree_util.tree_map(lambda x: x[:1, :2], frames)
+    static, args, kwargs = regrasp._track_arguments(two, jg.GAConfig(), jax.random.key(0))
+    assert static["cold"].polish != static["warm"].polish  # the case that shares it across two polishes
+    regrasp._track_jit.trace(*args, **(kwargs or {}), **static)
+    assert len(traced) == 1
+
+
 @pytest.mark.slow
 def test_a_cold_first_frame_beside_carried_grasps_is_no_retry(frames):
     # a chunk whose carry lacks a grasp for one sequence starts that one cold, and only that
