@@ -43,11 +43,7 @@ def chunk_row(frames: list, lo: int, hi: int, repeats: int) -> dict:
     t0 = time.perf_counter()
     result = jax.block_until_ready(jg.track(batch, config, key))
     first = time.perf_counter() - t0
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        result = jax.block_until_ready(jg.track(batch, config, key))
-        times.append(time.perf_counter() - t0)
+    times = _common.time_call(lambda: jax.block_until_ready(jg.track(batch, config, key)), repeats=repeats, warmup=0)
     per_frame = 1000 * np.asarray(times) / len(boundaries)
     return dict(frames=f"{lo}-{hi - 1}", bucket=BUCKET, first_call_s=round(first, 2),
                 median_ms_a_frame=float(np.median(per_frame)), min_ms_a_frame=float(per_frame.min()),

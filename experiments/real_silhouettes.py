@@ -336,12 +336,7 @@ class Truth:
         a, d = self._coarse
         out = np.full(len(q), np.inf)
         for lo in range(0, len(q), 256):
-            qq, nn = q[lo:lo + 256], n[lo:lo + 256]
-            # q + t n = a + u d  ->  t = cross(a - q, d) / cross(n, d), u = cross(a - q, n) / cross(n, d)
-            den = nn[:, None, 0] * d[None, :, 1] - nn[:, None, 1] * d[None, :, 0]
-            aq = a[None] - qq[:, None]
-            t = (aq[..., 0] * d[None, :, 1] - aq[..., 1] * d[None, :, 0]) / np.where(den == 0, np.inf, den)
-            u = (aq[..., 0] * nn[:, None, 1] - aq[..., 1] * nn[:, None, 0]) / np.where(den == 0, np.inf, den)
+            t, u = _ray_segment(q[lo:lo + 256], n[lo:lo + 256], a, d)
             hit = (u >= 0) & (u <= 1) & (t > 0.05)
             out[lo:lo + 256] = np.where(hit, t, np.inf).min(axis=1)
         return out
@@ -368,16 +363,24 @@ def _segment_distance(c: np.ndarray, a: np.ndarray, b: np.ndarray):
     return np.linalg.norm(c[:, None] - foot, axis=2), foot, t
 
 
+def _ray_segment(q: np.ndarray, n: np.ndarray, a: np.ndarray, d: np.ndarray):
+    """Where the rays q + t n (K, 2) meet the lines a + u d (M, 2): (t, u), each (K, M);
+    parallel pairs get t = u = inf. The segment a -> a + d is met where 0 <= u <= 1."""
+    # q + t n = a + u d  ->  t = cross(a - q, d) / cross(n, d), u = cross(a - q, n) / cross(n, d)
+    den = n[:, None, 0] * d[None, :, 1] - n[:, None, 1] * d[None, :, 0]
+    parallel = den == 0
+    den = np.where(parallel, 1.0, den)
+    aq = a[None] - q[:, None]
+    t = (aq[..., 0] * d[None, :, 1] - aq[..., 1] * d[None, :, 0]) / den
+    u = (aq[..., 0] * n[:, None, 1] - aq[..., 1] * n[:, None, 0]) / den
+    return np.where(parallel, np.inf, t), np.where(parallel, np.inf, u)
+
+
 def _ray_hit(start: np.ndarray, direction: np.ndarray, a: np.ndarray, b: np.ndarray, reach: float):
     """The first segment a -> b (M, 2) the ray start + s direction (0 <= s <= reach) meets:
     (its index, the place u in [0, 1] along it), or None."""
-    d = b - a
-    den = direction[0] * d[:, 1] - direction[1] * d[:, 0]
-    rel = a - start
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = (rel[:, 0] * d[:, 1] - rel[:, 1] * d[:, 0]) / den
-        u = (rel[:, 0] * direction[1] - rel[:, 1] * direction[0]) / den
-    s = np.where((den != 0) & (u >= 0) & (u <= 1) & (s >= 0) & (s <= reach), s, np.inf)
+    s, u = (x[0] for x in _ray_segment(start[None], direction[None], a, b - a))
+    s = np.where((u >= 0) & (u <= 1) & (s >= 0) & (s <= reach), s, np.inf)
     k = int(np.argmin(s))
     return None if not np.isfinite(s[k]) else (k, float(u[k]))
 
@@ -659,9 +662,18 @@ def _cofactors(w: np.ndarray) -> np.ndarray:
     return np.array([(-1) ** i * np.linalg.det(np.delete(w, i, axis=0)) for i in range(4)])
 
 
-def form_closed(w: np.ndarray) -> bool:
-    """The exact test of (4, 3) float64 wrenches: the four cofactors of one sign, |c| > FORM_CLOSURE_TOL."""
-    c = _cofactors(w)
+def wrenches(points: np.ndarray, normals: np.ndarray, centroid, rho: float) -> tuple[np.ndarray, np.ndarray]:
+    """The unit-free wrenches (n, m / rho) of contacts (K, 2) with unit normals, float64, and
+    their moments m = (p - c) x n: ((K, 3), (K,))."""
+    d = np.asarray(points, np.float64) - np.asarray(centroid, np.float64)
+    m = d[:, 0] * normals[:, 1] - d[:, 1] * normals[:, 0]
+    return np.c_[normals, m / float(rho)], m
+
+
+def form_closed(w: np.ndarray, cofactors: np.ndarray | None = None) -> bool:
+    """The exact test of (4, 3) float64 wrenches: the four cofactors of one sign, |c| >
+    FORM_CLOSURE_TOL (``cofactors``: those of ``w``, when already computed)."""
+    c = _cofactors(w) if cofactors is None else cofactors
     return bool(np.all(np.abs(c) > FORM_CLOSURE_TOL) and (np.all(c > 0) or np.all(c < 0)))
 
 
@@ -674,11 +686,9 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def wrench_terms(truth: Truth, points: np.ndarray, normals: np.ndarray) -> dict:
     """Closure, the paper's value and epsilon of four contacts (mm) with unit normals, with
     the truth's centroid and rho, in float64."""
-    d = points - truth.centroid
-    m = d[:, 0] * normals[:, 1] - d[:, 1] * normals[:, 0]
-    w = np.c_[normals, m / truth.rho]
+    w, m = wrenches(points, normals, truth.centroid, truth.rho)
     c = _cofactors(w)
-    closed = form_closed(w)
+    closed = form_closed(w, c)
     n_cw, n_ccw = int(np.sum(m < 0)), int(np.sum(m > 0))
     value = float(np.sum(np.abs(m)) / (n_cw - n_ccw + 0.01))
     eps = 0.0

@@ -141,11 +141,10 @@ def single_contact_tolerance(points, normals, centroid, rho) -> np.ndarray:
     """(4,) degrees: for each contact, the largest angle (in SINGLE_STEP_DEG steps, at most
     SINGLE_MAX_DEG) by which its normal can turn either way, the other three fixed, with
     the four wrenches (n, (p - c) x n / rho) still in form closure; 0 when not closed."""
-    p, n = np.asarray(points, np.float64), np.asarray(normals, np.float64)
-    d = p - np.asarray(centroid, np.float64)
+    n = np.asarray(normals, np.float64)
 
     def closed(nrm) -> bool:
-        return rs.form_closed(np.c_[nrm, (d[:, 0] * nrm[:, 1] - d[:, 1] * nrm[:, 0]) / float(rho)])
+        return rs.form_closed(rs.wrenches(points, nrm, centroid, rho)[0])
 
     if not closed(n):
         return np.zeros(4)

@@ -282,20 +282,17 @@ def _frames_step(carry: TrackCarry, frames: Boundary, t, lengths, seeds, params:
 
 
 def _warm_then_cold(carry, frames, seeds, numbers, valid, ga, warm_params: GAParams, warm: GAStructure,
-                    cold_params: GAParams, cold: GAStructure, cold_retry: bool, force_cold):
+                    cold_params: GAParams, cold: GAStructure, cold_retry: bool, forced):
     """A frame's two attempts: the warm GA, then, for the sequences whose warm frame is left
-    infeasible (``cold_retry``) or that start cold (``force_cold``), the cold GA, the
+    infeasible (``cold_retry``) or that start cold (``forced``, (S,) bools), the cold GA, the
     better of the two kept. The attempts are one scan of two steps over one GA (the warm and
     the cold GA differ only in traced params and the polish, which ``run_frame`` does not
     use): the program holds the GA once, and the second step runs only when a sequence
     needs it. Returns (the result, the warm attempt's mapped grasp and params, retried)."""
     if warm._replace(polish=cold.polish) != cold:
         raise ValueError(f"the warm and cold GAs must differ only in their polish to share one GA: {warm}, {cold}")
-    n_seq = frames.points.shape[0]
-    budgets = (jnp.where(force_cold, jnp.int32(1), warm_params.max_generations) if force_cold is not None
-               else jnp.broadcast_to(warm_params.max_generations, (n_seq,)),
-               jnp.broadcast_to(cold_params.max_generations, (n_seq,)))
-    forced = jnp.zeros_like(valid) if force_cold is None else force_cold
+    budgets = (jnp.where(forced, jnp.int32(1), warm_params.max_generations),
+               jnp.broadcast_to(cold_params.max_generations, forced.shape))
 
     def failed_of(res):  # the warm frames left infeasible, to solve again
         return valid & carry.have_prev & (res.violations > 0) if cold_retry else jnp.zeros_like(valid)
